@@ -1,0 +1,39 @@
+"""physics_bridge: one robot-arm interface over MuJoCo and PyBullet that agree numerically."""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+from .backends import available_backends, engine_class
+from .engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
+                     JointState, Pose)
+from .errors import (BackendNotAvailable, CapabilityMissing, InvalidArgument, ModelLoadError,
+                     PhysicsBridgeError, SimulationDiverged, UnknownNameError)
+from .objects import Box, SceneObject, Sphere
+from .robot_model import JointSpec, RobotModel, load_robot_model
+
+__version__ = "0.1.0"
+
+
+def make_engine(backend: str, robot, objects: Sequence[SceneObject] = (), dt: float = 0.002,
+                gravity=(0.0, 0.0, -9.81), fixed_base: bool = True, ground: bool = True,
+                self_collision: bool = False, home=None,
+                packages: Mapping[str, str] | None = None) -> BasePhysicsEngine:
+    """Load `robot` (a URDF path, an MJCF path for MuJoCo, or a RobotModel) in `backend`.
+
+    dt in [s]; gravity in [m/s²]; `home` is the pose reset() returns to (default: zero, clipped
+    to the joint limits); `packages` maps ROS package names to folders for `package://` URIs.
+    """
+    cls = engine_class(backend)
+    model = robot if isinstance(robot, RobotModel) else load_robot_model(robot, packages, home)
+    return cls(model, objects=tuple(objects), dt=dt, gravity=gravity, fixed_base=fixed_base,
+               ground=ground, self_collision=self_collision)
+
+
+__all__ = [
+    "make_engine", "available_backends", "load_robot_model", "BasePhysicsEngine", "JointState",
+    "Contact", "Pose", "Capabilities", "NATIVE", "EMULATED", "UNSUPPORTED", "RobotModel",
+    "JointSpec", "Box", "Sphere", "SceneObject", "PhysicsBridgeError", "BackendNotAvailable",
+    "ModelLoadError", "SimulationDiverged", "UnknownNameError", "InvalidArgument",
+    "CapabilityMissing",
+]

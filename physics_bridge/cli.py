@@ -1,0 +1,60 @@
+"""The `physics-bridge` command: subcommands are contributed by the package areas."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from .errors import PhysicsBridgeError
+
+# Modules that contribute subcommands. Each has `add_commands(subparsers)`, which registers its
+# subparsers and sets `func(args) -> int` on them. Imported lazily so that a missing optional
+# dependency (torch for training) only disables its own commands.
+COMMAND_MODULES = (
+    "physics_bridge.check_command",
+    "urdf_tools.cli",
+    "physics_bridge.training.cli",
+    "physics_bridge.sim2real.cli",
+    "physics_bridge.demo",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="physics-bridge",
+        description="One robot-arm interface over MuJoCo and PyBullet.")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name and name.startswith(exc.name):
+                continue  # that area is not part of this install
+            raise
+        module.add_commands(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except PhysicsBridgeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""Exceptions raised by physics_bridge: one root, one subclass per concern."""
+
+from __future__ import annotations
+
+
+class PhysicsBridgeError(Exception):
+    """Root of every error this package raises on purpose."""
+
+
+class BackendNotAvailable(PhysicsBridgeError):
+    """The requested engine is unknown or its Python package is not installed."""
+
+
+class ModelLoadError(PhysicsBridgeError):
+    """A robot or scene file could not be loaded; the message names the file and element."""
+
+    def __init__(self, path, message: str, element: str | None = None, hint: str | None = None):
+        self.path = str(path)
+        self.element = element
+        self.hint = hint
+        where = f"{self.path}" + (f" ({element})" if element else "")
+        text = f"{where}: {message}"
+        if hint:
+            text += f". {hint}"
+        super().__init__(text)
+
+
+class UnknownNameError(PhysicsBridgeError, KeyError):
+    """A link, joint or object name that the model does not have."""
+
+    def __init__(self, kind: str, name: str, valid):
+        self.kind, self.name, self.valid = kind, name, tuple(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid {kind} names: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the whole message
+        return self.args[0]
+
+
+class InvalidArgument(PhysicsBridgeError, ValueError):
+    """An argument with the wrong shape, range or type."""
+
+
+class SimulationDiverged(PhysicsBridgeError):
+    """The state became NaN, infinite or absurdly fast; names the time and first bad joint."""
+
+    def __init__(self, time: float, joint: str, value: float, backend: str):
+        self.time, self.joint, self.value, self.backend = time, joint, value, backend
+        super().__init__(
+            f"{backend} simulation diverged at t={time:.4f} s: joint {joint!r} reached {value!r}. "
+            "Reduce dt, lower the PD gains, or check the model's inertias (urdf-fix --check)."
+        )
+
+
+class CapabilityMissing(PhysicsBridgeError):
+    """The backend cannot do what was asked, natively or by emulation."""
