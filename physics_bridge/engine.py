@@ -227,6 +227,10 @@ class BasePhysicsEngine(abc.ABC):
         """Viscous damping [N·m·s/rad] and Coulomb friction [N·m] of one joint."""
 
     @abc.abstractmethod
+    def set_gravity(self, gravity) -> None:
+        """World gravity vector in [m/s²]; a tilted vector models a mis-mounted base."""
+
+    @abc.abstractmethod
     def set_friction(self, body: str, friction: float) -> None:
         """Sliding friction coefficient of a link's or object's collision shapes."""
 

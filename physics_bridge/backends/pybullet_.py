@@ -1,0 +1,413 @@
+"""PyBullet adapter.
+
+Each engine owns one DIRECT physics client, and every call names it, so engines in one process
+never share state. The adapter undoes PyBullet's defaults that would make it disagree with the
+URDF and with MuJoCo: inertias are taken from the file (`URDF_USE_INERTIA_FROM_FILE`), links
+without an `<inertial>` get zero mass instead of 1 kg, the per-joint velocity motors are
+switched off, and linear/angular damping is zeroed.
+
+PyBullet's TORQUE_CONTROL lasts one stepSimulation and is not clamped, so this adapter steps in a
+Python loop, re-applying the held torque or re-evaluating the PD law (and g(q) when asked) at
+every physics step, clipped to the URDF effort.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+
+import numpy as np
+import pybullet as p
+
+from ..engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
+                      JointState, Pose)
+from ..errors import InvalidArgument, ModelLoadError, UnknownNameError
+from ..objects import Box, Sphere
+
+GROUND = "ground"
+_ZERO_INERTIAL = ('<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0"/>'
+                  '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>')
+
+
+def _xyzw(wxyz) -> list[float]:
+    w, x, y, z = wxyz
+    return [x, y, z, w]
+
+
+def _wxyz(xyzw) -> np.ndarray:
+    x, y, z, w = xyzw
+    return np.array([w, x, y, z])
+
+
+def _massless_links_explicit(text: str) -> str:
+    """Give every <link> without an <inertial> an explicit zero one, as MuJoCo treats it;
+    PyBullet would otherwise invent 1 kg and a unit inertia."""
+    def fix(match):
+        body = match.group(0)
+        if "<inertial" in body or body.endswith("/>"):
+            return body if "<inertial" in body else body[:-2] + ">" + _ZERO_INERTIAL + "</link>"
+        return body.replace("</link>", _ZERO_INERTIAL + "</link>")
+    return re.sub(r"<link\b[^>]*/>|<link\b.*?</link>", fix, text, flags=re.S)
+
+
+class PyBulletEngine(BasePhysicsEngine):
+    """A robot in PyBullet, behind the shared interface."""
+
+    backend = "pybullet"
+
+    def __init__(self, model, objects, dt, gravity, fixed_base, ground, self_collision):
+        super().__init__(model, objects, dt, gravity, fixed_base, ground, self_collision)
+        if model.format != "urdf":
+            raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
+                                 hint="Convert the MJCF to URDF or use backend='mujoco'")
+        if np.any(model.armature > 0):
+            # Not silent: the capability table says so and the user is told here.
+            import logging
+            logging.getLogger(__name__).warning(
+                "%s: joint armature %s is not simulated by PyBullet", model.path,
+                dict(zip(model.joint_names, model.armature)))
+        self.cid = p.connect(p.DIRECT)
+        try:
+            self._load()
+        except Exception:
+            p.disconnect(self.cid)
+            raise
+        self.reset()
+
+    # ----- construction ---------------------------------------------------------------------
+    def _load(self) -> None:
+        cid = self.cid
+        p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSubSteps=0, physicsClientId=cid)
+        p.setGravity(*self.gravity, physicsClientId=cid)
+        flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER
+        if self.self_collision:
+            flags |= p.URDF_USE_SELF_COLLISION
+        text = _massless_links_explicit(self.model.source_text)
+        # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
+        fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix=f"{self.model.name}_")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            body = p.loadURDF(tmp, useFixedBase=self.fixed_base, flags=flags, physicsClientId=cid)
+        except p.error as exc:
+            raise ModelLoadError(self.model.path, f"PyBullet cannot load the URDF: {exc}") from None
+        finally:
+            os.unlink(tmp)
+        self.body = body
+        n = p.getNumJoints(body, physicsClientId=cid)
+        info = [p.getJointInfo(body, i, physicsClientId=cid) for i in range(n)]
+        by_name = {i[1].decode(): i[0] for i in info}
+        self._link_index = {i[12].decode(): i[0] for i in info}
+        self._link_index[self.model.root_link] = -1
+        self._jidx = [by_name[name] for name in self.joint_names]
+        movable = [i[0] for i in info if i[2] != p.JOINT_FIXED]
+        # PyBullet's dynamics calls take every movable DoF in index order
+        self._dof_of_joint = np.array([movable.index(j) for j in self._jidx])
+        self._n_dof = len(movable)
+        self._zeros_dof = [0.0] * self._n_dof
+        p.setJointMotorControlArray(body, movable, p.VELOCITY_CONTROL, forces=[0.0] * len(movable),
+                                    physicsClientId=cid)
+        for link in range(-1, n):
+            p.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
+                             lateralFriction=1.0, physicsClientId=cid)
+        for joint, idx in zip(self.model.joints, self._jidx):
+            p.changeDynamics(body, idx, jointDamping=joint.damping, physicsClientId=cid)
+        self._friction = self.model.friction.copy()
+        self._apply_friction_motors()
+        self._add_mimic_constraints(by_name)
+        # the inertial frame of each link, to turn PyBullet's COM frames into link frames
+        self._inertial = {}
+        for name, idx in self._link_index.items():
+            dyn = p.getDynamicsInfo(body, idx, physicsClientId=cid)
+            self._inertial[name] = (np.array(dyn[3]), np.array(dyn[4]))
+        self._ground = None
+        if self.ground:
+            plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+            self._ground = p.createMultiBody(0, plane, physicsClientId=cid)
+            p.changeDynamics(self._ground, -1, lateralFriction=1.0, physicsClientId=cid)
+        self._obj_body = {}
+        for obj in self.objects.values():
+            self._obj_body[obj.name] = self._add_object(obj)
+        self._owner = {self.body: None, self._ground: GROUND}
+        self._owner.update({b: name for name, b in self._obj_body.items()})
+        self._index_to_link = {v: k for k, v in self._link_index.items()}
+
+    def _apply_friction_motors(self) -> None:
+        # Coulomb friction as a velocity motor held at zero speed whose force is capped at the
+        # friction torque: a dry-friction constraint, like MuJoCo's frictionloss.
+        p.setJointMotorControlArray(self.body, self._jidx, p.VELOCITY_CONTROL,
+                                    targetVelocities=[0.0] * self.n_joints,
+                                    forces=list(self._friction), physicsClientId=self.cid)
+
+    def _add_mimic_constraints(self, by_name) -> None:
+        for joint, idx in zip(self.model.joints, self._jidx):
+            if joint.mimic is None:
+                continue
+            leader, multiplier, _offset = joint.mimic
+            if leader not in by_name:
+                raise ModelLoadError(self.model.path, f"mimic refers to unknown joint {leader!r}",
+                                     f"<joint name={joint.name!r}>")
+            c = p.createConstraint(self.body, by_name[leader], self.body, idx, p.JOINT_GEAR,
+                                   [0, 0, 1], [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+            # JOINT_GEAR enforces ratio*q_leader + q_follower = 0
+            p.changeConstraint(c, gearRatio=-multiplier, maxForce=1e4, erp=0.2,
+                               physicsClientId=self.cid)
+
+    def _add_object(self, obj) -> int:
+        cid = self.cid
+        if isinstance(obj, Box):
+            half = list(np.asarray(obj.size) / 2)
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=obj.rgba,
+                                      physicsClientId=cid)
+        elif isinstance(obj, Sphere):
+            col = p.createCollisionShape(p.GEOM_SPHERE, radius=obj.radius, physicsClientId=cid)
+            vis = p.createVisualShape(p.GEOM_SPHERE, radius=obj.radius, rgbaColor=obj.rgba,
+                                      physicsClientId=cid)
+        else:
+            raise InvalidArgument(f"object {obj.name!r}: unsupported shape {type(obj).__name__}")
+        body = p.createMultiBody(obj.mass, col, vis, basePosition=obj.position,
+                                 baseOrientation=_xyzw(obj.orientation), physicsClientId=cid)
+        p.changeDynamics(body, -1, lateralFriction=obj.friction, linearDamping=0.0,
+                         angularDamping=0.0, physicsClientId=cid)
+        if obj.mass > 0:
+            p.changeDynamics(body, -1, localInertiaDiagonal=list(obj.inertia_diagonal()),
+                             physicsClientId=cid)
+        if not obj.collides_with_robot:
+            for link in range(-1, p.getNumJoints(self.body, physicsClientId=cid)):
+                p.setCollisionFilterPair(self.body, body, link, -1, 0, physicsClientId=cid)
+        return body
+
+    @property
+    def capabilities(self) -> Capabilities:
+        return Capabilities(
+            features={
+                "inertia_from_file": NATIVE, "joint_damping": NATIVE, "joint_friction": EMULATED,
+                "armature": UNSUPPORTED, "effort_limits": EMULATED, "velocity_limits": UNSUPPORTED,
+                "position_limits": NATIVE, "mimic_joints": EMULATED, "pd_control": EMULATED,
+                "gravity_compensation": EMULATED, "self_collision": NATIVE, "contacts": NATIVE,
+                "rendering": NATIVE,
+            },
+            notes={
+                "inertia_from_file": "URDF_USE_INERTIA_FROM_FILE; links without <inertial> get 0 kg",
+                "joint_friction": "zero-velocity motor with force capped at the Coulomb torque",
+                "armature": "not simulated; a warning is logged when the model has armature",
+                "effort_limits": "torques clipped in the shared layer before TORQUE_CONTROL",
+                "velocity_limits": "read from the URDF (model.velocity_limits), not enforced",
+                "mimic_joints": "JOINT_GEAR constraint",
+                "pd_control": "PD law re-evaluated in Python before every stepSimulation",
+                "gravity_compensation": "calculateInverseDynamics at zero velocity, every step",
+                "rendering": "TinyRenderer (CPU), no OpenGL needed",
+            })
+
+    # ----- state ----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self._time
+
+    def _reset(self, q, dq) -> None:
+        cid = self.cid
+        for idx, qi, dqi in zip(self._jidx, q, dq):
+            p.resetJointState(self.body, idx, float(qi), float(dqi), physicsClientId=cid)
+        for obj in self.objects.values():
+            b = self._obj_body[obj.name]
+            p.resetBasePositionAndOrientation(b, obj.position, _xyzw(obj.orientation),
+                                              physicsClientId=cid)
+            p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        self._time = 0.0
+        self._tau = np.zeros(self.n_joints)
+        self._set_torque(np.zeros(self.n_joints))
+
+    def _read(self) -> tuple[np.ndarray, np.ndarray]:
+        states = p.getJointStates(self.body, self._jidx, physicsClientId=self.cid)
+        q = np.array([s[0] for s in states])
+        dq = np.array([s[1] for s in states])
+        return q, dq
+
+    def sync_state(self) -> JointState:
+        q, dq = self._read()
+        return JointState(self._time, q, dq, self._tau.copy())
+
+    # ----- actuation ------------------------------------------------------------------------
+    def _set_torque(self, tau) -> None:
+        self._mode = ("torque", tau.copy())
+
+    def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation) -> None:
+        self._mode = ("pd", q_des, dq_des, kp, kd, gravity_compensation)
+
+    def _gravity_at(self, q) -> np.ndarray:
+        full = list(self._zeros_dof)
+        for k, dof in enumerate(self._dof_of_joint):
+            full[dof] = float(q[k])
+        g = p.calculateInverseDynamics(self.body, full, self._zeros_dof, self._zeros_dof,
+                                       physicsClientId=self.cid)
+        return np.asarray(g)[self._dof_of_joint]
+
+    def _step(self, n: int) -> None:
+        body, cid, idx, lim = self.body, self.cid, self._jidx, self.effort_limit
+        mode = self._mode
+        for _ in range(n):
+            if mode[0] == "torque":
+                tau = mode[1]
+            else:
+                _, q_des, dq_des, kp, kd, gravcomp = mode
+                q, dq = self._read()
+                tau = kp * (q_des - q) + kd * (dq_des - dq)
+                if gravcomp:
+                    tau = tau + self._gravity_at(q)
+                tau = np.clip(tau, -lim, lim)
+            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=tau,
+                                        physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+            self._time += self.dt
+        self._tau = np.array(tau, dtype=float)
+
+    # ----- scene queries --------------------------------------------------------------------
+    def _com_to_link(self, name, com_pos, com_orn) -> Pose:
+        ipos, iorn = self._inertial[name]
+        inv_pos, inv_orn = p.invertTransform(ipos, iorn)
+        pos, orn = p.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn)
+        return Pose(np.array(pos), _wxyz(orn))
+
+    def link_pose(self, name: str) -> Pose:
+        idx = self._link_id(name, self._link_index)
+        if idx == -1:  # the base pose PyBullet reports is its COM frame
+            pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+            return self._com_to_link(name, pos, orn)
+        state = p.getLinkState(self.body, idx, computeForwardKinematics=1, physicsClientId=self.cid)
+        return Pose(np.array(state[4]), _wxyz(state[5]))
+
+    def object_pose(self, name: str) -> Pose:
+        b = self._object_id(name, self._obj_body)
+        pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=self.cid)
+        return Pose(np.array(pos), _wxyz(orn))
+
+    def object_velocity(self, name: str):
+        b = self._object_id(name, self._obj_body)
+        lin, ang = p.getBaseVelocity(b, physicsClientId=self.cid)
+        return np.array(lin), np.array(ang)
+
+    def set_object_pose(self, name, position, quaternion=None, linear_velocity=None) -> None:
+        b = self._object_id(name, self._obj_body)
+        if quaternion is None:
+            quaternion = self.object_pose(name).quaternion
+        quat = np.asarray(quaternion, float).reshape(4)
+        p.resetBasePositionAndOrientation(b, list(np.asarray(position, float).reshape(3)),
+                                          _xyzw(quat / np.linalg.norm(quat)), physicsClientId=self.cid)
+        lin = [0, 0, 0] if linear_velocity is None else list(np.asarray(linear_velocity, float))
+        p.resetBaseVelocity(b, lin, [0, 0, 0], physicsClientId=self.cid)
+
+    def _body_name(self, body_id: int, link: int) -> str:
+        owner = self._owner.get(body_id)
+        return self._index_to_link[link] if owner is None else owner
+
+    def contact_forces(self, body: str | None = None) -> list[Contact]:
+        valid = [*self.link_names, *self.objects, GROUND]
+        if body is not None and body not in valid:
+            raise UnknownNameError("body", body, valid)
+        out = []
+        for c in p.getContactPoints(physicsClientId=self.cid):
+            a = self._body_name(c[1], c[3])
+            b = self._body_name(c[2], c[4])
+            if body is not None and body not in (a, b):
+                continue
+            # PyBullet's normal points from B to A; the interface's from a to b.
+            normal = -np.array(c[7])
+            # lateral friction forces, as applied to body B
+            friction = -(c[10] * np.array(c[11]) + c[12] * np.array(c[13]))
+            position = np.array(c[6])
+            if body is not None and b == body and a != body:
+                a, b, normal, friction = b, a, -normal, -friction
+                position = np.array(c[5])
+            out.append(Contact(a, b, position, normal, float(max(c[9], 0.0)), friction))
+        return out
+
+    # ----- dynamics queries -----------------------------------------------------------------
+    def _dofs(self, q) -> list[float]:
+        q = self.sync_state().q if q is None else self._joint_vector(q, "q")
+        full = list(self._zeros_dof)
+        for k, dof in enumerate(self._dof_of_joint):
+            full[dof] = float(q[k])
+        return full
+
+    def jacobian(self, link: str, q=None) -> np.ndarray:
+        idx = self._link_id(link, self._link_index)
+        if idx == -1:
+            return np.zeros((6, self.n_joints))
+        # The docs place calculateJacobian's point in the link's COM frame, but PyBullet 3.2.7
+        # measures it from the URDF link frame (checked against MuJoCo to 1e-15 in the tests),
+        # so the link origin is the zero vector.
+        jl, ja = p.calculateJacobian(self.body, idx, [0.0, 0.0, 0.0], self._dofs(q),
+                                     self._zeros_dof, self._zeros_dof, physicsClientId=self.cid)
+        jac = np.vstack([np.asarray(jl), np.asarray(ja)])
+        return jac[:, self._dof_of_joint]
+
+    def mass_matrix(self, q=None) -> np.ndarray:
+        mm = np.asarray(p.calculateMassMatrix(self.body, self._dofs(q), physicsClientId=self.cid))
+        return mm[np.ix_(self._dof_of_joint, self._dof_of_joint)]
+
+    def gravity_torques(self, q=None) -> np.ndarray:
+        q = self.sync_state().q if q is None else self._joint_vector(q, "q")
+        return self._gravity_at(q)
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        dq_full, ddq_full = list(self._zeros_dof), list(self._zeros_dof)
+        dq, ddq = self._joint_vector(dq, "dq"), self._joint_vector(ddq, "ddq")
+        for k, dof in enumerate(self._dof_of_joint):
+            dq_full[dof], ddq_full[dof] = float(dq[k]), float(ddq[k])
+        tau = p.calculateInverseDynamics(self.body, self._dofs(q), dq_full, ddq_full,
+                                         physicsClientId=self.cid)
+        return np.asarray(tau)[self._dof_of_joint]
+
+    # ----- parameters -----------------------------------------------------------------------
+    def link_mass(self, link: str) -> float:
+        idx = self._link_id(link, self._link_index)
+        return float(p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)[0])
+
+    def set_link_mass(self, link: str, mass: float) -> None:
+        idx = self._link_id(link, self._link_index)
+        if not (np.isfinite(mass) and mass > 0):
+            raise InvalidArgument(f"link {link!r}: mass must be > 0 kg, got {mass}")
+        dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
+        scale = mass / dyn[0] if dyn[0] > 0 else 1.0
+        p.changeDynamics(self.body, idx, mass=float(mass),
+                         localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
+                         physicsClientId=self.cid)
+
+    def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
+        k = self._joint_id(joint)
+        if damping is not None:
+            p.changeDynamics(self.body, self._jidx[k], jointDamping=float(damping),
+                             physicsClientId=self.cid)
+        if friction is not None:
+            self._friction[k] = float(friction)
+            self._apply_friction_motors()
+
+    def set_gravity(self, gravity) -> None:
+        self.gravity = np.asarray(gravity, dtype=float).reshape(3)
+        p.setGravity(*self.gravity, physicsClientId=self.cid)
+
+    def set_friction(self, body: str, friction: float) -> None:
+        if body in self._link_index:
+            p.changeDynamics(self.body, self._link_index[body], lateralFriction=float(friction),
+                             physicsClientId=self.cid)
+        elif body in self._obj_body:
+            p.changeDynamics(self._obj_body[body], -1, lateralFriction=float(friction),
+                             physicsClientId=self.cid)
+        else:
+            raise UnknownNameError("body", body, [*self.link_names, *self.objects])
+
+    def close(self) -> None:
+        if getattr(self, "cid", None) is not None:
+            try:
+                p.disconnect(self.cid)
+            except p.error:
+                pass
+            self.cid = None
+
+    def __del__(self):
+        self.close()
+
+
+ENGINE_CLASS = PyBulletEngine
