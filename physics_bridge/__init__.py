@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
+# MuJoCo picks its OpenGL backend when it is first imported. Without a display, GLFW cannot
+# work, so offscreen EGL (Mesa on the CPU) is the default; users may still choose osmesa.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
 from typing import Mapping, Sequence
 
 from .backends import available_backends, engine_class

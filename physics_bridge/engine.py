@@ -234,6 +234,20 @@ class BasePhysicsEngine(abc.ABC):
     def set_friction(self, body: str, friction: float) -> None:
         """Sliding friction coefficient of a link's or object's collision shapes."""
 
+    def render(self, width: int = 320, height: int = 240, eye=(1.3, 1.3, 1.0),
+               target=(0.0, 0.0, 0.4), fovy: float = 45.0) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8 from a camera at `eye` [m] looking at `target`
+        with vertical field of view `fovy` [deg]."""
+        if not (16 <= int(width) <= 2048 and 16 <= int(height) <= 2048):
+            raise InvalidArgument(f"image size must be 16..2048 pixels, got {width}x{height}")
+        eye, target = np.asarray(eye, float).reshape(3), np.asarray(target, float).reshape(3)
+        if np.linalg.norm(eye - target) < 1e-6:
+            raise InvalidArgument("camera eye and target must differ")
+        return self._render(int(width), int(height), eye, target, float(fovy))
+
+    @abc.abstractmethod
+    def _render(self, width, height, eye, target, fovy) -> np.ndarray: ...
+
     def close(self) -> None:
         """Free the engine's resources; the engine is unusable afterwards."""
 

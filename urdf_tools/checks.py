@@ -221,10 +221,13 @@ def survey(loaded: LoadedURDF, out: list) -> tuple[dict, dict, str | None]:
             where = f"link[{name}]/inertial"
             try:
                 mass_e = inertial.find("mass")
-                info.mass = float(floats(mass_e, "value", 1)[0]) if mass_e is not None else None
+                if mass_e is None:
+                    raise _Bad("<mass> is missing")
+                info.mass = float(floats(mass_e, "value", 1)[0])
             except _Bad as exc:
                 add("MASS_INVALID", "error", where + "/mass", f"mass: {exc}; expected a number "
-                    "> 0 in kg", mass_e.get("value"), mass_e, name)
+                    "> 0 in kg", None if mass_e is None else mass_e.get("value"),
+                    inertial if mass_e is None else mass_e, name)
             try:
                 frame = origin_transform(inertial)
                 info.com = frame[:3, 3]

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
                       JointState, Pose)
-from ..errors import InvalidArgument, ModelLoadError
+from ..errors import CapabilityMissing, InvalidArgument, ModelLoadError
 from ..objects import Box, SceneObject, Sphere
 
 GROUND = "ground"
@@ -68,6 +68,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._index_model()
         self._kinematics_stale = True
         self._forward_stale = True
+        self._renderer, self._renderer_size = None, None
         self.reset()
 
     # ----- construction ---------------------------------------------------------------------
@@ -88,6 +89,8 @@ class MujocoEngine(BasePhysicsEngine):
         spec.option.timestep = self.dt
         spec.option.gravity = self.gravity
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+        spec.visual.global_.offwidth = 2048
+        spec.visual.global_.offheight = 2048
 
         robot_bodies = [b for b in spec.bodies if b.name in model.link_names]
         for body in robot_bodies:
@@ -134,6 +137,10 @@ class MujocoEngine(BasePhysicsEngine):
             plane.size = [0, 0, 1]
             plane.contype, plane.conaffinity = _WORLD_TYPE, _ROBOT_TYPE | _WORLD_TYPE
             plane.friction = [1.0, 0.005, 0.0001]
+            plane.rgba = [0.75, 0.78, 0.82, 1.0]
+            light = spec.worldbody.add_light()
+            light.pos = [0.0, 0.0, 3.0]
+            light.dir = [0.0, 0.0, -1.0]
         for obj in self.objects.values():
             self._add_object(spec, obj)
         return spec
@@ -416,7 +423,31 @@ class MujocoEngine(BasePhysicsEngine):
         geoms = np.flatnonzero(self.m.geom_bodyid == bid)
         self.m.geom_friction[geoms, 0] = float(friction)
 
+    def _render(self, width, height, eye, target, fovy) -> np.ndarray:
+        self._ensure_forward()
+        if self._renderer is None or self._renderer_size != (width, height):
+            try:
+                self._renderer = mujoco.Renderer(self.m, height, width)
+            except Exception as exc:  # GL context creation fails in many backend-specific ways
+                raise CapabilityMissing(
+                    f"MuJoCo offscreen rendering needs OpenGL ({exc}). Install Mesa "
+                    "(apt-get install libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or "
+                    "install libosmesa6 and set MUJOCO_GL=osmesa") from None
+            self._renderer_size = (width, height)
+        offset = eye - target
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = target
+        cam.distance = float(np.linalg.norm(offset))
+        cam.azimuth = float(np.degrees(np.arctan2(offset[1], offset[0]))) + 180.0
+        cam.elevation = -float(np.degrees(np.arcsin(offset[2] / cam.distance)))
+        self.m.vis.global_.fovy = fovy
+        self._renderer.update_scene(self.d, camera=cam)
+        return self._renderer.render().copy()
+
     def close(self) -> None:
+        if getattr(self, "_renderer", None) is not None:
+            self._renderer.close()
+        self._renderer = None
         self.m = self.d = self._scratch = None
 
 

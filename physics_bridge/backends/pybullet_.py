@@ -398,6 +398,14 @@ class PyBulletEngine(BasePhysicsEngine):
         else:
             raise UnknownNameError("body", body, [*self.link_names, *self.objects])
 
+    def _render(self, width, height, eye, target, fovy) -> np.ndarray:
+        view = p.computeViewMatrix(list(eye), list(target), [0, 0, 1], physicsClientId=self.cid)
+        proj = p.computeProjectionMatrixFOV(fovy, width / height, 0.01, 20.0,
+                                            physicsClientId=self.cid)
+        _, _, rgba, _, _ = p.getCameraImage(width, height, view, proj,
+                                            renderer=p.ER_TINY_RENDERER, physicsClientId=self.cid)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
     def close(self) -> None:
         if getattr(self, "cid", None) is not None:
             try:

@@ -1,0 +1,328 @@
+"""Repair stage: minimal, explicit changes, each driven by a finding and recorded as a Change.
+
+Repairs run in two passes. The first fixes structure, tags, limits, joint dynamics and meshes;
+the tree is then checked again so that the second pass computes inertials on the geometry as it
+will be written (after a unit fix, for instance).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
+
+import numpy as np
+
+from .checks import CheckResult, Finding, _jsonable, check
+from .inertia import geometry_inertial, geometry_solids, nearest_valid_inertia, principal_moments
+from .load import LoadedURDF, MeshRef
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Change", "RepairOptions", "RepairResult", "repair"]
+
+FRAME_MASS = 1e-3        # [kg] for a moving link with no geometry and no inertial
+FRAME_INERTIA = 1e-7     # [kg·m²]
+
+
+@dataclass(frozen=True)
+class Change:
+    """One edit: which finding caused it, on which element, the value before and after."""
+
+    code: str
+    element: str
+    action: str
+    before: Any
+    after: Any
+
+    def to_dict(self) -> dict:
+        return {"code": self.code, "element": self.element, "action": self.action,
+                "before": _jsonable(self.before), "after": _jsonable(self.after)}
+
+
+@dataclass(frozen=True)
+class RepairOptions:
+    density: float = 1000.0                       # [kg/m³]
+    profile: Any = None                           # profiles.Profile or None
+    decompose: bool = False
+    progress: bool = False
+
+    def __post_init__(self):
+        if not (math.isfinite(self.density) and self.density > 0):
+            raise ValueError(f"density must be > 0 kg/m³, got {self.density}")
+
+
+@dataclass(frozen=True)
+class RepairResult:
+    loaded: LoadedURDF                 # the repaired tree (mesh paths absolute)
+    changes: tuple[Change, ...]
+    armature: Mapping[str, float] = field(default_factory=dict)   # MJCF-only joint values
+
+
+def _fmt(x: float) -> str:
+    return f"{float(x):.9g}"
+
+
+def _relocate(loaded: LoadedURDF, root) -> LoadedURDF:
+    """A LoadedURDF for an edited tree: mesh list rebuilt, known lines kept."""
+    meshes = []
+    for link in root.findall("link"):
+        for role in ("visual", "collision"):
+            for index, item in enumerate(link.findall(role)):
+                for mesh in item.iter("mesh"):
+                    ref = mesh.get("filename") or ""
+                    path = loaded.resolver.resolve(ref) if ref.strip() else loaded.path.parent
+                    meshes.append(MeshRef(mesh, link.get("name") or "", role, index, ref, path,
+                                          loaded.lines.get(id(mesh), 0)))
+    return replace(loaded, root=root, meshes=tuple(meshes))
+
+
+def _copy(loaded: LoadedURDF) -> LoadedURDF:
+    """Deep copy of the tree, carrying the line numbers over to the copied elements."""
+    root = copy.deepcopy(loaded.root)
+    lines = {}
+    for a, b in zip(loaded.root.iter(), root.iter()):
+        if id(a) in loaded.lines:
+            lines[id(b)] = loaded.lines[id(a)]
+    return _relocate(replace(loaded, lines=lines), root)
+
+
+def _find(root, tag, name):
+    for e in root.findall(tag):
+        if e.get("name") == name:
+            return e
+    return None
+
+
+def _write_inertial(link, mass, com, tensor):
+    old = link.find("inertial")
+    index = list(link).index(old) if old is not None else 0
+    if old is not None:
+        link.remove(old)
+    import xml.etree.ElementTree as ET
+    new = ET.Element("inertial")
+    ET.SubElement(new, "origin", xyz=" ".join(_fmt(v) for v in com), rpy="0 0 0")
+    ET.SubElement(new, "mass", value=_fmt(mass))
+    t = np.asarray(tensor, dtype=float)
+    ET.SubElement(new, "inertia", ixx=_fmt(t[0, 0]), ixy=_fmt(t[0, 1]), ixz=_fmt(t[0, 2]),
+                  iyy=_fmt(t[1, 1]), iyz=_fmt(t[1, 2]), izz=_fmt(t[2, 2]))
+    new.tail = old.tail if old is not None else None
+    link.insert(index, new)
+
+
+def _pass_structure(work: LoadedURDF, result: CheckResult, options: RepairOptions, changes):
+    import xml.etree.ElementTree as ET
+    root = work.root
+    for tag, code in (("gazebo", "GAZEBO_TAG"), ("transmission", "TRANSMISSION_TAG")):
+        elems = root.findall(tag)
+        for e in elems:
+            root.remove(e)
+        if elems:
+            changes.append(Change(code, f"robot/{tag}", "removed", len(elems), 0))
+    # Absolute mesh paths from here on; the writer makes them relative to the output.
+    for m in work.meshes:
+        if m.exists:
+            m.element.set("filename", str(m.path))
+    for f in result.findings:
+        joint = _find(root, "joint", f.name) if f.element.startswith("joint[") else None
+        if f.code == "MIMIC_BROKEN" and joint is not None:
+            joint.remove(joint.find("mimic"))
+            changes.append(Change(f.code, f.element, "removed <mimic>", f.before, None))
+        elif f.code == "LIMIT_INVERTED" and joint is not None:
+            limit = joint.find("limit")
+            lo, hi = f.before
+            limit.set("lower", _fmt(hi))
+            limit.set("upper", _fmt(lo))
+            changes.append(Change(f.code, f.element, "swapped lower and upper", [lo, hi],
+                                  [hi, lo]))
+        elif f.code == "LIMIT_MISSING" and joint is not None and joint.get("type") == "revolute":
+            ET.SubElement(joint, "limit", lower=_fmt(-math.pi), upper=_fmt(math.pi),
+                          effort="0", velocity="0")
+            changes.append(Change(f.code, f.element, "added a ±π position limit (effort and "
+                                  "velocity left unlimited)", None, [-math.pi, math.pi]))
+        elif f.code == "LIMIT_INVALID" and joint is not None:
+            limit = joint.find("limit")
+            for attr in ("lower", "upper", "effort", "velocity"):
+                raw = limit.get(attr)
+                if raw is None:
+                    continue
+                try:
+                    ok = math.isfinite(float(raw))
+                except ValueError:
+                    ok = False
+                if not ok:
+                    default = {"lower": -math.pi, "upper": math.pi}.get(attr, 0.0)
+                    if joint.get("type") == "prismatic" and attr in ("lower", "upper"):
+                        default = 0.0
+                    limit.set(attr, _fmt(default))
+                    changes.append(Change(f.code, f"{f.element}@{attr}", "replaced an "
+                                          "unreadable value", raw, default))
+        elif f.code == "DYNAMICS_INVALID" and joint is not None:
+            dyn = joint.find("dynamics")
+            for attr in f.before:
+                dyn.set(attr, "0")
+                changes.append(Change(f.code, f"{f.element}@{attr}", "set to 0", f.before[attr],
+                                      0.0))
+        elif f.code == "COLLISION_MISSING":
+            link = _find(root, "link", f.name)
+            for vis in link.findall("visual"):
+                col = copy.deepcopy(vis)
+                col.tag = "collision"
+                for mat in col.findall("material"):
+                    col.remove(mat)
+                col.attrib.pop("name", None)
+                link.append(col)
+            changes.append(Change(f.code, f.element, "copied the visual geometry to "
+                                  "<collision>", None, len(link.findall("collision"))))
+        elif f.code == "MESH_UNITS":
+            link = _find(root, "link", f.name)
+            for mesh in link.iter("mesh"):
+                scale = [float(x) for x in (mesh.get("scale") or "1 1 1").split()]
+                new = [s * 1e-3 for s in scale]
+                mesh.set("scale", " ".join(_fmt(s) for s in new))
+                changes.append(Change(f.code, f"link[{f.name}]/mesh", "scaled by 0.001 (mm to m)",
+                                      scale, new))
+    _apply_profile(root, result, options, changes)
+
+
+def _apply_profile(root, result: CheckResult, options: RepairOptions, changes):
+    """Joint dynamics and limits from a profile. Without one, the documented rule is: keep what
+    the file says and leave missing values at 0, the default of both engines."""
+    profile = options.profile
+    if profile is None:
+        return
+    import xml.etree.ElementTree as ET
+    for name, values in profile.joints.items():
+        joint = _find(root, "joint", name)
+        if joint is None:
+            log.warning("profile joint %r is not in the model; skipped", name)
+            continue
+        dyn = joint.find("dynamics")
+        if dyn is None and ({"damping", "frictionloss"} & set(values)):
+            dyn = ET.SubElement(joint, "dynamics")
+        for key, attr in (("damping", "damping"), ("frictionloss", "friction")):
+            if key in values:
+                before = dyn.get(attr)
+                dyn.set(attr, _fmt(values[key]))
+                changes.append(Change("PROFILE", f"joint[{name}]/dynamics@{attr}",
+                                      f"set from profile {profile.name}",
+                                      None if before is None else float(before),
+                                      float(values[key])))
+        limit = joint.find("limit")
+        for key in ("effort", "velocity"):
+            if key in values and limit is not None:
+                before = limit.get(key)
+                limit.set(key, _fmt(values[key]))
+                changes.append(Change("PROFILE", f"joint[{name}]/limit@{key}",
+                                      f"set from profile {profile.name}", before,
+                                      float(values[key])))
+
+
+def _density(options: RepairOptions, link: str) -> float:
+    if options.profile is not None:
+        return float(options.profile.links.get(link, {}).get("density", options.profile.density
+                                                              or options.density))
+    return options.density
+
+
+def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions, changes):
+    by_link: dict[str, list[Finding]] = {}
+    for f in result.findings:
+        if f.name and f.element.startswith(f"link[{f.name}]"):
+            by_link.setdefault(f.name, []).append(f)
+    for name, fs in by_link.items():
+        codes = {f.code for f in fs}
+        info = result.links.get(name)
+        link = _find(work.root, "link", name)
+        if info is None or link is None:
+            continue
+        where = f"link[{name}]/inertial"
+        parts = info.collision or info.visual
+        solids = geometry_solids(parts) if parts else None
+        before = {"mass": info.mass,
+                  "com": None if info.com is None else info.com.tolist(),
+                  "principal": None if info.tensor is None
+                  else principal_moments(info.tensor).tolist()}
+        if "INERTIAL_MISSING" in codes or "MASS_INVALID" in codes or "INERTIA_INVALID" in codes:
+            code = sorted(codes & {"INERTIAL_MISSING", "MASS_INVALID", "INERTIA_INVALID"})[0]
+            frame_only = any(f.code == "INERTIAL_MISSING" and f.severity == "info" for f in fs)
+            if frame_only:
+                _write_inertial(link, 0.0, (0, 0, 0), np.zeros((3, 3)))
+                changes.append(Change(code, where, "wrote an explicit zero inertial", None,
+                                      {"mass": 0.0}))
+                continue
+            mass = info.mass if (info.mass is not None and info.mass > 0
+                                 and "MASS_INVALID" not in codes) else None
+            if solids:
+                density = _density(options, name)
+                ref = geometry_inertial(solids, mass=mass, density=density)
+                com = info.com if (mass is not None and info.com is not None
+                                   and "COM_OUTSIDE" not in codes) else ref.com
+                _write_inertial(link, ref.mass, com, ref.matrix)
+                how = "from the collision geometry" + ("" if mass else f" at {density:g} kg/m³")
+                changes.append(Change(code, where, f"computed {how}", before,
+                                      {"mass": ref.mass, "com": list(com),
+                                       "principal": principal_moments(ref.matrix).tolist()}))
+            else:
+                m = mass or FRAME_MASS
+                _write_inertial(link, m, (0, 0, 0) if info.com is None else info.com,
+                                np.eye(3) * FRAME_INERTIA * m / FRAME_MASS)
+                changes.append(Change(code, where, "no geometry: wrote a small point inertial",
+                                      before, {"mass": m}))
+            continue
+        if "INERTIA_MASSLESS" in codes:
+            _write_inertial(link, 0.0, info.com, np.zeros((3, 3)))
+            changes.append(Change("INERTIA_MASSLESS", where, "zeroed the inertia of a massless "
+                                  "link", before, {"mass": 0.0, "principal": [0.0, 0.0, 0.0]}))
+            continue
+        mass, com, tensor = info.mass, info.com, info.tensor
+        touched = []
+        if "MASS_IMPLAUSIBLE" in codes and solids:
+            density = _density(options, name)
+            mass = geometry_inertial(solids, density=density).mass
+            tensor = tensor * (mass / info.mass)
+            touched.append(("MASS_IMPLAUSIBLE", f"mass from geometry at {density:g} kg/m³"))
+        if "COM_OUTSIDE" in codes and solids:
+            com = np.asarray(geometry_inertial(solids, mass=mass).com)
+            touched.append(("COM_OUTSIDE", "COM moved to the geometry's centroid"))
+        if "INERTIA_IMPLAUSIBLE" in codes and solids:
+            tensor = geometry_inertial(solids, mass=mass).matrix
+            touched.append(("INERTIA_IMPLAUSIBLE", "inertia from the collision geometry at the "
+                            "URDF mass"))
+        elif codes & {"INERTIA_NOT_PD", "INERTIA_TRIANGLE"}:
+            code = "INERTIA_TRIANGLE" if "INERTIA_TRIANGLE" in codes else "INERTIA_NOT_PD"
+            new = nearest_valid_inertia(tensor)
+            touched.append((code, "nearest valid tensor (principal axes kept, moments moved by "
+                            f"{np.abs(principal_moments(new) - principal_moments(tensor)).max():.3g}"
+                            " kg·m² at most)"))
+            tensor = new
+        if touched:
+            _write_inertial(link, mass, com, tensor)
+            after = {"mass": mass, "com": np.asarray(com).tolist(),
+                     "principal": principal_moments(tensor).tolist()}
+            for code, action in touched:
+                changes.append(Change(code, where, action, before, after))
+
+
+def repair(loaded: LoadedURDF, result: CheckResult | None = None,
+           options: RepairOptions | None = None) -> RepairResult:
+    """Apply every repair the findings call for to a copy of the tree; the input is untouched."""
+    options = options or RepairOptions()
+    result = result or check(loaded, options.density)
+    work = _copy(loaded)
+    changes: list[Change] = []
+    _pass_structure(work, result, options, changes)
+    work = _relocate(work, work.root)
+    if options.decompose:
+        from .decompose import decompose_collisions
+        decompose_collisions(work, result, changes, progress=options.progress)
+        work = _relocate(work, work.root)
+    second = check(work, options.density)
+    _pass_inertia(work, second, options, changes)
+    armature = {}
+    if options.profile is not None:
+        armature = {n: float(v["armature"]) for n, v in options.profile.joints.items()
+                    if "armature" in v}
+    return RepairResult(_relocate(work, work.root), tuple(changes), armature)
