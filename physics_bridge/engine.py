@@ -216,6 +216,11 @@ class BasePhysicsEngine(abc.ABC):
 
     # ----- model parameters that domain randomisation and sim-to-real change ----------------
     @abc.abstractmethod
+    def link_inertial(self, link: str) -> tuple[float, np.ndarray, np.ndarray]:
+        """(mass [kg], COM (3,) in the link frame [m], inertia (3, 3) about the COM in the
+        link frame's axes [kg·m²]) as the engine simulates it."""
+
+    @abc.abstractmethod
     def set_link_mass(self, link: str, mass: float) -> None: ...
 
     @abc.abstractmethod

@@ -55,6 +55,20 @@ class RobotModel:
     home: np.ndarray
     fixed_links: tuple[str, ...] = ()
     mesh_files: tuple[Path, ...] = field(default=())
+    # link name -> (mass [kg], inertia (3, 3) about the COM [kg·m²]) for links with <inertial>
+    inertials: dict = field(default_factory=dict)
+
+    def invalid_inertias(self) -> list[str]:
+        """Links whose inertia tensor is not physical: not positive semi-definite, or principal
+        moments that break the triangle inequality (A + B >= C). Both engines mishandle these:
+        MuJoCo refuses the model, PyBullet silently zeroes the inertia."""
+        bad = []
+        for name, (mass, inertia) in self.inertials.items():
+            moments = np.linalg.eigvalsh(inertia)
+            tol = 1e-9 * max(1e-12, float(np.abs(moments).max()))
+            if mass < 0 or moments[0] < -tol or moments[0] + moments[1] < moments[2] - tol:
+                bad.append(name)
+        return bad
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -151,6 +165,20 @@ def _from_urdf(path: Path, root, packages, home) -> RobotModel:
         mesh_files.append(resolved)
 
     links = [link.get("name") for link in root.findall("link")]
+    inertials = {}
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"<link name={link.get('name')!r}> <inertial>"
+        mass_el, tensor = inertial.find("mass"), inertial.find("inertia")
+        mass = _float(mass_el, "value", 0.0, path, where) if mass_el is not None else 0.0
+        if tensor is not None:
+            c = {k: _float(tensor, k, 0.0, path, where)
+                 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+            inertia = np.array([[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]],
+                                [c["ixz"], c["iyz"], c["izz"]]])
+            inertials[link.get("name")] = (mass, inertia)
     if not links or any(n is None for n in links):
         raise ModelLoadError(path, "every <link> needs a name and the robot needs one link", "link")
     if len(set(links)) != len(links):
@@ -225,4 +253,4 @@ def _from_urdf(path: Path, root, packages, home) -> RobotModel:
         name=root.get("name") or path.stem, path=path.resolve(), format="urdf",
         source_text=ET.tostring(root, encoding="unicode"), joints=tuple(joints),
         link_names=tuple(links), root_link=roots[0], home=home_q,
-        fixed_links=tuple(fixed_children), mesh_files=tuple(mesh_files))
+        fixed_links=tuple(fixed_children), mesh_files=tuple(mesh_files), inertials=inertials)

@@ -389,6 +389,14 @@ class MujocoEngine(BasePhysicsEngine):
                          self._joint_vector(ddq, "ddq"))
 
     # ----- parameters -----------------------------------------------------------------------
+    def link_inertial(self, link: str):
+        bid = self._link_id(link, self._body)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, self.m.body_iquat[bid])
+        rot = rot.reshape(3, 3)
+        inertia = rot @ np.diag(self.m.body_inertia[bid]) @ rot.T
+        return float(self.m.body_mass[bid]), self.m.body_ipos[bid].copy(), inertia
+
     def link_mass(self, link: str) -> float:
         return float(self.m.body_mass[self._link_id(link, self._body)])
 

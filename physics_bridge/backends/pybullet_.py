@@ -61,6 +61,13 @@ class PyBulletEngine(BasePhysicsEngine):
         if model.format != "urdf":
             raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
                                  hint="Convert the MJCF to URDF or use backend='mujoco'")
+        bad = model.invalid_inertias()
+        if bad:
+            # PyBullet would print a warning and simulate these links with zero inertia.
+            raise ModelLoadError(
+                model.path, "inertia is not physical (not positive definite or principal "
+                "moments break A + B >= C)", f"<link name={bad[0]!r}> <inertial>",
+                f"Links {bad}: run `urdf-fix` to project them onto the nearest valid tensor")
         if np.any(model.armature > 0):
             # Not silent: the capability table says so and the user is told here.
             import logging
@@ -361,6 +368,13 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.asarray(tau)[self._dof_of_joint]
 
     # ----- parameters -----------------------------------------------------------------------
+    def link_inertial(self, link: str):
+        idx = self._link_id(link, self._link_index)
+        dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
+        rot = np.asarray(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
+        inertia = rot @ np.diag(dyn[2]) @ rot.T
+        return float(dyn[0]), np.asarray(dyn[3], dtype=float), inertia
+
     def link_mass(self, link: str) -> float:
         idx = self._link_id(link, self._link_index)
         return float(p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)[0])

@@ -1,0 +1,82 @@
+"""Effects that make the encoder read something other than the link position.
+
+With the link at q_l and the encoder at q_m = q_l + theta·u(t), the torque that moved the link
+is ID(q_m - theta·u), so the residual is r ≈ theta·Phi with
+Phi = [ID(q_m - delta·u) - ID(q_m)] / delta, where u, du, ddu are filtered and differentiated
+exactly like q (the filter is linear). One inverse-dynamics pass per hypothesis.
+  encoder_offset    u = 1                       theta = offset [rad]
+  joint_elasticity  u = tau_j                   theta = 1/k [rad/(N·m)]
+  backlash          u = tanh(tau_j / band)      theta = width/2 [rad]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..signals import differentiate, lowpass
+from .base import Candidate, Fit, linear_fit, linear_candidate
+
+BANDS = (0.03, 0.06, 0.12)  # backlash bands tried, as fractions of the joint's RMS torque
+
+
+def _phi_shift(ctx, j, u, du, ddu, size):
+    """Regressor of a position correction along u on logged joint j (numerical derivative)."""
+    jj = ctx.idx[j]
+    delta = size / max(np.abs(u).max(), 1e-12)
+    Q, DQ, DDQ = ctx.Q.copy(), ctx.DQ.copy(), ctx.DDQ.copy()
+    Q[:, jj] -= delta * u
+    DQ[:, jj] -= delta * du
+    DDQ[:, jj] -= delta * ddu
+    phi = (ctx.inverse_dynamics(Q, DQ, DDQ) - ctx.base_id()) / delta
+    return phi[:, :, None]
+
+
+def _derived(ctx, u_fine):
+    """u filtered and differentiated like q, then taken at the analysis rate."""
+    f = ctx.fine
+    uf = lowpass(u_fine, f.cutoff, f.rate)
+    du, ddu = differentiate(uf, f.rate)
+    step = int(round(f.rate / ctx.data.rate))
+    n = ctx.n
+    return uf[::step][:n], du[::step][:n], ddu[::step][:n]
+
+
+def candidates(ctx):
+    out = []
+    for j, name in enumerate(ctx.names):
+        ones = np.ones(ctx.n)
+        zeros = np.zeros(ctx.n)
+        out.append(linear_candidate(
+            "encoder_offset", name, None,
+            lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros, 1e-3),
+            lambda th: {"offset": float(th[0])}))
+        tau_f = ctx.fine.tau[:, j]
+        out.append(linear_candidate(
+            "joint_elasticity", name, None,
+            lambda j=j, tau_f=tau_f: _phi_shift(ctx, j, *_derived(ctx, tau_f), 1e-3),
+            lambda th: {"stiffness": float(1.0 / th[0]) if th[0] > 0 else float("inf"),
+                        "compliance": float(th[0])}, lower=[0.0]))
+        out.append(_backlash(ctx, j, name, tau_f))
+    return out
+
+
+def _backlash(ctx, j, name, tau_f):
+    holder = {}
+
+    def fitter(r, ctx):
+        if "phis" not in holder:
+            holder["phis"] = []
+            for frac in BANDS:
+                band = frac * ctx.scale[j]
+                u = np.tanh(tau_f / band)
+                holder["phis"].append((band, _phi_shift(ctx, j, *_derived(ctx, u), 1e-3)))
+        best = None
+        for band, phi in holder["phis"]:
+            theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, [0.0], None)
+            sse = float((((r - pred)[ctx.train] ** 2) * ctx.weights).sum())
+            if best is None or sse < best[0]:
+                best = (sse, band, theta, pred)
+        _, band, theta, pred = best
+        return Fit({"width": float(2 * theta[0]), "band": float(band)}, pred, 2)
+
+    return Candidate("backlash", name, None, fitter)

@@ -1,0 +1,172 @@
+"""PPO training (stable-baselines3) on vector envs of one engine, with observation
+normalisation saved beside the model, TensorBoard logs and checkpoints.
+
+The same seed reproduces the run: envs are seeded `seed + i`, torch runs on one thread,
+and PPO samples from its own seeded generators.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..errors import InvalidArgument
+from . import env_id, make_env, require_rl
+from .policy import META_FILE, NORM_FILE, POLICY_FILE
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters; n_steps is per env, so one rollout is n_steps * n_envs steps."""
+
+    n_steps: int = 512
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 1e-3
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    log_std_init: float = -1.0
+    net_arch: tuple = (64, 64)
+    clip_obs: float = 10.0
+    norm_reward: bool = True
+
+    def __post_init__(self):
+        if self.n_steps < 2 or self.batch_size < 2 or self.n_epochs < 1:
+            raise InvalidArgument(f"PPO sizes must be >= 2 (epochs >= 1), got {self}")
+        if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
+            raise InvalidArgument(f"gamma and gae_lambda must be in (0, 1], got {self}")
+
+
+# Per-task settings that differ from PPOConfig's defaults (tuned on this project's tasks).
+TASK_CONFIGS: dict[str, dict] = {
+    "physics_bridge/Reach-v0": {},
+    "physics_bridge/ReachAvoid-v0": {"gamma": 0.97},
+    "physics_bridge/Pick-v0": {"gamma": 0.98, "n_steps": 1024, "learning_rate": 5e-4},
+}
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """Where the run saved its files and what it cost."""
+
+    out: Path
+    policy: Path
+    vecnormalize: Path
+    wall_time_s: float
+    steps: int
+    meta: dict = field(default_factory=dict)
+
+
+def config_for(env: str, **overrides) -> PPOConfig:
+    """The PPO config used for `env`, with `overrides` on top."""
+    values = {**TASK_CONFIGS.get(env_id(env), {}), **overrides}
+    return PPOConfig(**values)
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for module in ("stable_baselines3", "torch", "gymnasium", "mujoco", "pybullet", "numpy"):
+        try:
+            out[module] = getattr(__import__(module), "__version__", "?")
+        except ModuleNotFoundError:
+            pass
+    return out
+
+
+def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_envs: int = 2,
+          config: PPOConfig | None = None, vec: str = "dummy", checkpoints: int = 5,
+          progress_bar: bool = True, env_kwargs: dict | None = None,
+          command: str | None = None) -> TrainResult:
+    """Train PPO on `env` in `backend` for `steps` env steps and save the policy in `out`.
+
+    Files written in `out`: policy.zip, vecnormalize.pkl, train.json, checkpoints/ (every
+    steps/checkpoints steps, with VecNormalize statistics) and tb/ (TensorBoard).
+    """
+    require_rl()
+    if steps < 1 or n_envs < 1:
+        raise InvalidArgument(f"--steps and --n-envs must be >= 1, got {steps}, {n_envs}")
+    if vec not in ("dummy", "subproc"):
+        raise InvalidArgument(f"vec must be 'dummy' or 'subproc', got {vec!r}")
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    cfg = config or config_for(env)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    set_random_seed(seed)
+    full = env_id(env)
+    kwargs = dict(env_kwargs or {})
+    make_env(full, backend, **kwargs).close()  # fail fast, with our error, on a bad env/backend
+
+    venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
+                        vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
+                        gamma=cfg.gamma)
+    model = PPO(
+        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=str(out / "tb"),
+        n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init},
+    )
+    callbacks = []
+    if checkpoints > 0:
+        every = max(steps // checkpoints // n_envs, 1)
+        callbacks.append(CheckpointCallback(every, str(out / "checkpoints"), name_prefix="ppo",
+                                            save_vecnormalize=True))
+    log.info("training %s in %s for %d steps (seed %d, %d envs)", full, backend, steps, seed,
+             n_envs)
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=steps, callback=callbacks, progress_bar=progress_bar,
+                    tb_log_name=f"{full.split('/')[-1]}_{backend}_s{seed}")
+    finally:
+        wall = time.perf_counter() - t0
+        venv.close()
+    policy_path, norm_path = out / POLICY_FILE, out / NORM_FILE
+    model.save(policy_path)
+    venv.save(str(norm_path))
+    meta = {
+        "env": full, "backend": backend, "steps": int(model.num_timesteps), "requested_steps": steps,
+        "seed": seed, "n_envs": n_envs, "vec": vec, "wall_time_s": round(wall, 1),
+        "env_kwargs": kwargs, "ppo": asdict(cfg),
+        "training_reset_seeds": f"{seed}..{seed + n_envs - 1} (first reset of each env; later "
+                                "resets continue those generators)",
+        "command": command or "physics_bridge.training.train.train(...)",
+        "versions": _versions(), "cpu": platform.processor() or platform.machine(),
+    }
+    (out / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
+    return TrainResult(out, policy_path, norm_path, wall, int(model.num_timesteps), meta)
+
+
+class _EnvFactory:
+    """Picklable env constructor, so that SubprocVecEnv can ship it to worker processes."""
+
+    def __init__(self, name: str, backend: str, kwargs: dict):
+        self.name, self.backend, self.kwargs = name, backend, kwargs
+
+    def __call__(self):
+        return make_env(self.name, self.backend, **self.kwargs)
+
+
+def command_line() -> str:
+    """The command that started this process, for the record in train.json."""
+    return " ".join(shlex.quote(a) for a in [Path(sys.executable).name, *sys.argv])
