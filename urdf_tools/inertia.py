@@ -92,7 +92,8 @@ def nearest_valid_inertia(tensor, slack: float = TRIANGLE_SLACK) -> np.ndarray:
 @lru_cache(maxsize=256)
 def _load_mesh_cached(path: str, mtime: float):
     import trimesh
-    mesh = trimesh.load(path, force="mesh", process=True)
+    kwargs = {"skip_materials": True} if path.lower().endswith(".obj") else {}
+    mesh = trimesh.load(path, force="mesh", process=True, **kwargs)
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"{path}: no triangles")
     return mesh

@@ -1,0 +1,102 @@
+"""Report stage: a JSON document with every finding and change, and a terminal summary."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .checks import Finding
+from .repairs import Change
+
+__all__ = ["Report", "build_report", "print_summary"]
+
+
+@dataclass(frozen=True)
+class Report:
+    robot: str
+    input: str
+    findings: tuple[dict, ...]
+    changes: tuple[dict, ...]
+    validation: dict | None = None
+    outputs: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"robot": self.robot, "input": self.input, "findings": list(self.findings),
+                "changes": list(self.changes), "validation": self.validation,
+                "outputs": self.outputs, "timings_s": self.timings,
+                "summary": self.summary()}
+
+    def summary(self) -> dict:
+        counts = {}
+        for f in self.findings:
+            counts[f["severity"]] = counts.get(f["severity"], 0) + 1
+        fixed = sum(1 for f in self.findings if f.get("fixed"))
+        return {"findings": len(self.findings), **counts, "fixed": fixed,
+                "changes": len(self.changes)}
+
+    def write(self, path) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+
+def _key(code: str, element: str) -> tuple[str, str]:
+    return code, element.split("/")[0]
+
+
+def build_report(robot: str, input_path, findings, changes, residual=None, validation=None,
+                 outputs=None, timings=None) -> Report:
+    """Findings get `fixed` (a change addresses them and the re-check no longer reports them)."""
+    changed = {_key(c.code, c.element) for c in changes}
+    still = {_key(f.code, f.element) for f in (residual or ())}
+    rows = []
+    for f in findings:
+        row = f.to_dict()
+        k = _key(f.code, f.element)
+        if residual is not None:
+            row["fixed"] = k in changed and k not in still
+        rows.append(row)
+    return Report(robot, str(input_path), tuple(rows), tuple(c.to_dict() for c in changes),
+                  validation.to_dict() if validation is not None else None, outputs or {},
+                  timings or {})
+
+
+def print_summary(report: Report, console=None, verbose: bool = False) -> None:
+    """A readable table of findings (and changes with -v) on the terminal."""
+    from rich.console import Console
+    from rich.table import Table
+    console = console or Console(stderr=False, highlight=False)
+    colors = {"error": "red", "warning": "yellow", "info": "cyan"}
+    table = Table(title=f"urdf-fix: {report.robot}", show_lines=False)
+    for col in ("severity", "code", "element", "line", "fixed", "message"):
+        table.add_column(col, overflow="fold")
+    for f in report.findings:
+        if f["severity"] == "info" and not verbose:
+            continue
+        fixed = f.get("fixed")
+        table.add_row(f"[{colors[f['severity']]}]{f['severity']}[/]", f["code"], f["element"],
+                      str(f["line"] or ""), "" if fixed is None else ("yes" if fixed else "no"),
+                      f["message"])
+    console.print(table)
+    if verbose and report.changes:
+        ct = Table(title="changes")
+        for col in ("code", "element", "action"):
+            ct.add_column(col, overflow="fold")
+        for c in report.changes:
+            ct.add_row(c["code"], c["element"], c["action"])
+        console.print(ct)
+    s = report.summary()
+    line = (f"{report.robot}: {s['findings']} findings ({s.get('error', 0)} errors, "
+            f"{s.get('warning', 0)} warnings, {s.get('info', 0)} info), {s['fixed']} fixed, "
+            f"{s['changes']} changes")
+    v = report.validation
+    if v:
+        line += (f"; MuJoCo {'ok' if v['mujoco_urdf_ok'] and v['mujoco_mjcf_ok'] else 'FAILED'}, "
+                 f"PyBullet {'ok' if v['pybullet_ok'] else 'FAILED'}, "
+                 f"{len(v['warnings'])} engine warnings, max mass gap "
+                 f"{v['max_mass_error_kg']:.2g} kg, max gravity-torque gap "
+                 f"{v['gravity_torque_max_error_Nm']:.2g} N·m")
+    console.print(line)
