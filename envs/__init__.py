@@ -1,0 +1,18 @@
+"""Gymnasium tasks on physics_bridge, with identical code in every engine.
+
+Importing this package registers `physics_bridge/Reach-v0`, `physics_bridge/Pick-v0` and
+`physics_bridge/ReachAvoid-v0`, so `gymnasium.make(id, backend="pybullet")` works.
+"""
+
+from __future__ import annotations
+
+from .core import BridgeEnv, StepResult, Task
+from .randomization import Randomization
+from .reach import ReachEnv
+from .registration import env_id, make, register_all
+from .robots import ROBOTS, RobotSpec
+
+ENV_IDS = register_all()
+
+__all__ = ["ReachEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
+           "Task", "StepResult", "Randomization", "RobotSpec", "ROBOTS"]

@@ -1,0 +1,315 @@
+"""The thin core every task shares: it composes a robot, a task and a physics_bridge engine.
+
+Nothing here (or in any task) is engine-specific: the engine is built with
+`physics_bridge.make_engine` and driven only through its interface, so a policy trained in one
+backend runs unchanged in the other.
+
+A control step: clip the action to [-1, 1], delay it by the latency in control steps (domain
+randomisation), map it to joint-position targets (joint deltas, or end-effector deltas through
+damped least squares on the engine's Jacobian), hold them with `apply_pd_control` (gravity
+compensated) for `substeps` physics steps of `dt`, then observe and score.
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import physics_bridge as pb
+from physics_bridge import InvalidArgument
+
+from . import observation as ob
+from . import randomization as rz
+from .robots import RobotSpec, get_robot
+
+log = logging.getLogger(__name__)
+
+CONTROLS = ("joint_delta", "ee_delta")
+REWARDS = ("dense", "sparse")
+BACKENDS = ("mujoco", "pybullet")
+EE_STEP = 0.05  # [m] largest end-effector displacement one ee_delta action asks for
+DLS_DAMPING = 0.05  # damped least squares lambda
+ORIENTATION_GAIN = 0.5  # fraction of the orientation error corrected per ee_delta step
+GROUND = "ground"
+# The PD target integrates the actions but may lead the measured joints by at most this much
+# [rad]: without the bound a blocked arm would wind the target up without limit.
+TARGET_LEAD = 0.15
+
+
+def damped_least_squares(jac: np.ndarray, err: np.ndarray, damping: float = DLS_DAMPING):
+    """dq = J^T (J J^T + damping^2 I)^-1 err: the joint step that best moves the frame by err."""
+    jjt = jac @ jac.T
+    return jac.T @ np.linalg.solve(jjt + damping**2 * np.eye(jjt.shape[0]), err)
+
+
+def orientation_error(rot: np.ndarray, rot_des: np.ndarray) -> np.ndarray:
+    """Small-angle rotation vector [rad] that takes rot to rot_des, in the world frame."""
+    return 0.5 * sum(np.cross(rot[:, i], rot_des[:, i]) for i in range(3))
+
+
+@dataclass
+class StepResult:
+    """What a task reports after a control step."""
+
+    distance: float
+    success: bool
+    terminated: bool = False
+    penalty: float = 0.0  # added to the reward (for example on a forbidden contact)
+    info: dict = field(default_factory=dict)
+
+
+class Task(abc.ABC):
+    """What differs between tasks: scene objects, goal sampling, task observation, scoring."""
+
+    name: str = ""
+    max_episode_steps: int = 50
+    uses_gripper: bool = False
+    obs_size: int = 0
+    # rows of the task part of the observation, for the docs and the README table
+    obs_layout: tuple = ()
+
+    def objects(self, robot: RobotSpec) -> list[pb.SceneObject]:
+        return []
+
+    @abc.abstractmethod
+    def reset(self, env: "BridgeEnv", rng: np.random.Generator) -> None: ...
+
+    def before_physics(self, env: "BridgeEnv") -> None:
+        """Called before every control step's substeps (moves kinematic obstacles)."""
+
+    @abc.abstractmethod
+    def observation(self, env: "BridgeEnv") -> np.ndarray: ...
+
+    @abc.abstractmethod
+    def evaluate(self, env: "BridgeEnv") -> StepResult: ...
+
+
+class BridgeEnv(gym.Env):
+    """A Gymnasium env made of a robot, a task and a physics_bridge engine (see module doc)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, task: Task, backend: str = "mujoco", robot: str = "panda",
+                 control: str = "joint_delta", reward: str = "dense",
+                 render_mode: str | None = None, randomize=None, dt: float = 0.002,
+                 substeps: int = 20, render_size: tuple = (480, 480)):
+        if backend not in BACKENDS:
+            raise InvalidArgument(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
+        if control not in CONTROLS:
+            raise InvalidArgument(f"unknown control {control!r}; valid: {', '.join(CONTROLS)}")
+        if reward not in REWARDS:
+            raise InvalidArgument(f"unknown reward {reward!r}; valid: {', '.join(REWARDS)}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise InvalidArgument(f"unknown render_mode {render_mode!r}; valid: None, "
+                                  f"{', '.join(self.metadata['render_modes'])}")
+        if int(substeps) < 1:
+            raise InvalidArgument(f"substeps must be >= 1, got {substeps}")
+        self.task = task
+        self.robot = get_robot(robot)
+        if task.uses_gripper and not self.robot.has_gripper:
+            raise InvalidArgument(f"task {task.name!r} needs a gripper; robot {robot!r} has "
+                                  "none (use robot='panda')")
+        self.backend, self.control, self.reward_type = backend, control, reward
+        self.render_mode = render_mode
+        self.render_size = tuple(int(v) for v in render_size)
+        self.substeps = int(substeps)
+        self.randomization = rz.Randomization.from_arg(randomize)
+        self.engine = pb.make_engine(backend, self.robot.urdf, objects=task.objects(self.robot),
+                                     dt=dt, ground=True, self_collision=False,
+                                     home=list(self.robot.home))
+        self.dt_control = dt * self.substeps
+        eng = self.engine
+        self.n_arm = self.robot.arm_joints
+        self.home = np.array(self.robot.home, dtype=float)
+        self.lower = np.array(eng.model.lower, dtype=float)
+        self.upper = np.array(eng.model.upper, dtype=float)
+        self._gripper_idx = np.array([eng.joint_names.index(j) for j in self.robot.gripper_joints],
+                                     dtype=int)
+        kp, kd = self.robot.gains()
+        self.nominal = rz.Nominal(
+            link_masses={n: eng.link_mass(n) for n in eng.link_names if eng.link_mass(n) > 0},
+            frictions={n: 1.0 for n in eng.link_names} | {o.name: o.friction
+                                                          for o in eng.objects.values()},
+            joint_damping=np.array(eng.model.damping, dtype=float),
+            joint_friction=np.array(eng.model.friction, dtype=float),
+            kp=kp, kd=kd)
+        self.params = self.nominal.as_sample()
+        self._randomized_last = False
+        eng.reset()
+        self.home_rot = ob.quat_to_matrix(eng.link_pose(self.robot.ee_link).quaternion)
+
+        n_act = (self.n_arm if control == "joint_delta" else 3) + (1 if task.uses_gripper else 0)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
+        n_obs = ob.robot_observation_size(self.n_arm, task.uses_gripper) + task.obs_size
+        self.observation_space = gym.spaces.Box(-ob.OBS_LIMIT, ob.OBS_LIMIT, (n_obs,),
+                                                dtype=np.float32)
+        self.max_episode_steps = task.max_episode_steps
+        self._queue: deque = deque()
+        self._q_ref = self.home.copy()
+        self.steps = 0
+        self.state = None
+        self._contacts = None
+
+    # ----- state the tasks read -------------------------------------------------------------
+    @property
+    def q(self) -> np.ndarray:
+        return self.state.q
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pose = self.engine.link_pose(self.robot.ee_link)
+        return pose.position, ob.quat_to_matrix(pose.quaternion)
+
+    def gripper_opening(self) -> float:
+        """Mean finger travel as a fraction of its range: 0 closed, 1 fully open."""
+        lo, hi = self.robot.gripper_range
+        return float((np.mean(self.state.q[self._gripper_idx]) - lo) / (hi - lo))
+
+    def contacts(self) -> list[pb.Contact]:
+        """Every contact of the scene at the current state (cached for the control step)."""
+        if self._contacts is None:
+            self._contacts = self.engine.contact_forces()
+        return self._contacts
+
+    def robot_contacts_with(self, body: str) -> list[pb.Contact]:
+        """Contacts between a robot link and `body` (an object name or 'ground')."""
+        links = set(self.engine.link_names)
+        out = []
+        for c in self.contacts():
+            if c.body_a == body and c.body_b in links or c.body_b == body and c.body_a in links:
+                out.append(c)
+        return out
+
+    # ----- gymnasium API --------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        if self.randomization is not None:
+            self.params = rz.sample(self.randomization, self.nominal, rng)
+            rz.apply(self.engine, self.params, self.nominal)
+            self._randomized_last = True
+        elif self._randomized_last:
+            self.params = self.nominal.as_sample()
+            rz.apply(self.engine, self.params, self.nominal)
+            self._randomized_last = False
+        self.state = self.engine.reset(self.home, None)
+        self._hold(self.home)
+        self._queue = deque([np.zeros(self.action_space.shape, dtype=float)] * self.params.latency)
+        self.steps = 0
+        self._contacts = None
+        self.task.reset(self, rng)
+        self._contacts = None
+        self._ee_ref = self.ee_pose()[0]
+        obs = self._observe()
+        result = self.task.evaluate(self)
+        return obs, self._info(result)
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, dtype=float).reshape(self.action_space.shape), -1, 1)
+        if not np.all(np.isfinite(action)):
+            raise InvalidArgument(f"action contains NaN or inf: {action}")
+        self._queue.append(action)
+        action = self._queue.popleft()
+        q_des, dq_des = self._targets(action)
+        self._hold(q_des, dq_des)
+        self.task.before_physics(self)
+        self.state = self.engine.step(self.substeps)
+        self._contacts = None
+        self.steps += 1
+        result = self.task.evaluate(self)
+        obs = self._observe()
+        if self.reward_type == "dense":
+            reward = -result.distance
+        else:
+            reward = 0.0 if result.success else -1.0
+        reward += result.penalty
+        terminated = bool(result.terminated)
+        truncated = self.steps >= self.max_episode_steps and not terminated
+        return obs, float(reward), terminated, truncated, self._info(result)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        render = getattr(self.engine, "render", None)
+        if render is None:
+            raise pb.CapabilityMissing(
+                f"the {self.backend} engine in this physics_bridge version has no render(); "
+                "update physics_bridge")
+        w, h = self.render_size
+        return render(width=w, height=h, eye=(1.3, 0.9, 0.9), target=(0.35, 0.0, 0.2), fovy=45.0)
+
+    def close(self):
+        if getattr(self, "engine", None) is not None:
+            self.engine.close()
+            self.engine = None
+
+    # ----- internals ------------------------------------------------------------------------
+    def _hold(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> None:
+        self._q_ref = q_des
+        self.engine.apply_pd_control(q_des, dq_des, self.params.kp, self.params.kd,
+                                     gravity_compensation=True)
+
+    def _targets(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """PD position and velocity targets for one action.
+
+        The arm's position target integrates the commanded joint steps (bounded to lead the
+        measured joints by TARGET_LEAD), and the step divided by the control period is fed
+        forward as the velocity target, so a constant action moves the joints by the full
+        commanded step per control period instead of lagging behind a PD held at q + step.
+        """
+        q = self.state.q
+        n = self.n_arm
+        q_des = self._q_ref.copy()
+        dq_des = np.zeros_like(q)
+        if self.control == "joint_delta":
+            step = self.robot.joint_delta * action[:n]
+            q_des[:n] = np.clip(q_des[:n], q[:n] - TARGET_LEAD, q[:n] + TARGET_LEAD) + step
+            dq_des[:n] = step / self.dt_control
+            grip = action[n] if self.task.uses_gripper else None
+        else:
+            # The EE position reference integrates the commanded displacements; the joint
+            # target corrects the whole remaining error (so the path does not drift), and the
+            # commanded displacement alone is fed forward as the velocity target.
+            pos, rot = self.ee_pose()
+            jac = self.engine.jacobian(self.robot.ee_link, q)[:, :n]
+            move = EE_STEP * action[:3]
+            self._ee_ref = np.clip(self._ee_ref, pos - EE_STEP, pos + EE_STEP) + move
+            err = np.concatenate([self._ee_ref - pos,
+                                  ORIENTATION_GAIN * orientation_error(rot, self.home_rot)])
+            limit = 4 * self.robot.joint_delta
+            q_des[:n] = q[:n] + np.clip(damped_least_squares(jac, err), -limit, limit)
+            feed = damped_least_squares(jac, np.concatenate([move, np.zeros(3)]))
+            dq_des[:n] = np.clip(feed, -limit, limit) / self.dt_control
+            grip = action[3] if self.task.uses_gripper else None
+        if self.robot.has_gripper:
+            if grip is None:
+                q_des[self._gripper_idx] = self.home[self._gripper_idx]
+            else:
+                lo, hi = self.robot.gripper_range
+                q_des[self._gripper_idx] = lo + (grip + 1.0) / 2.0 * (hi - lo)
+        clipped = np.clip(q_des, self.lower, self.upper)
+        dq_des[clipped != q_des] = 0.0  # no feed-forward into a joint limit
+        return clipped, dq_des
+
+    def _observe(self) -> np.ndarray:
+        n = self.n_arm
+        pos, rot = self.ee_pose()
+        grip = self.gripper_opening() if self.task.uses_gripper else None
+        obs = np.concatenate([ob.robot_observation(self.state.q[:n], self.state.dq[:n], pos, rot,
+                                                   grip),
+                              self.task.observation(self)])
+        if self.params.obs_noise_std > 0:
+            obs = obs + self.np_random.normal(0.0, self.params.obs_noise_std, size=obs.shape)
+        return ob.finalize(obs)
+
+    def _info(self, result: StepResult) -> dict[str, Any]:
+        info = {"is_success": bool(result.success), "distance": float(result.distance),
+                "ground_contact": bool(self.robot_contacts_with(GROUND)),
+                "latency_steps": int(self.params.latency)}
+        info.update(result.info)
+        return info

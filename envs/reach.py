@@ -1,0 +1,68 @@
+"""Reach: move the end effector to a random target in the workspace."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import observation as ob
+from .core import BridgeEnv, StepResult, Task
+
+# Targets are drawn uniformly in this box [m], in front of the robot base.
+GOAL_CENTRE = np.array([0.45, 0.0, 0.30])
+GOAL_HALF_EXTENT = np.array([0.15, 0.25, 0.15])
+SUCCESS_DISTANCE = 0.02  # [m]
+
+
+class ReachTask(Task):
+    """Target sampling, observation and scoring of Reach."""
+
+    name = "Reach"
+    max_episode_steps = 50  # 2 s at 25 Hz
+    obs_size = 6
+    obs_layout = (
+        ("goal - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
+        ("goal position (base frame)", 3, f"/ {ob.POSITION_SCALE} m"),
+    )
+
+    def __init__(self):
+        self.goal = GOAL_CENTRE.copy()
+
+    def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
+        return GOAL_CENTRE + rng.uniform(-GOAL_HALF_EXTENT, GOAL_HALF_EXTENT)
+
+    def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
+        self.goal = self.sample_goal(rng)
+
+    def observation(self, env: BridgeEnv) -> np.ndarray:
+        pos, _ = env.ee_pose()
+        return np.concatenate([(self.goal - pos) / ob.RELATIVE_SCALE,
+                               self.goal / ob.POSITION_SCALE])
+
+    def evaluate(self, env: BridgeEnv) -> StepResult:
+        pos, _ = env.ee_pose()
+        distance = float(np.linalg.norm(self.goal - pos))
+        success = distance < SUCCESS_DISTANCE
+        return StepResult(distance=distance, success=success, terminated=success,
+                          info={"goal": self.goal.copy()})
+
+
+class ReachEnv(BridgeEnv):
+    """Reach a random target with the end effector; success within 2 cm ends the episode.
+
+    Observation (float32, clipped to +-10): the robot part documented in `envs.observation`
+    (for the Panda: 7 sin q, 7 cos q, 7 dq / 2 rad/s, EE position / 1 m, 6 EE rotation-matrix
+    entries = 30 values), then goal - EE / 0.25 m (3) and the goal position / 1 m (3); 36 in all.
+    Action: 7 joint-position deltas of up to 0.05 rad (joint_delta), or an EE displacement of up
+    to 5 cm per step (ee_delta, 3 values). The fingers stay open.
+    Reward: dense -distance [m], or sparse -1 until success. Time limit: 50 steps (2 s).
+    """
+
+    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+                 control: str = "joint_delta", reward: str = "dense",
+                 render_mode: str | None = None, randomize=None, **kwargs):
+        super().__init__(ReachTask(), backend=backend, robot=robot, control=control,
+                         reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.task.goal
