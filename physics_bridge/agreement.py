@@ -145,7 +145,8 @@ def resting_box_force(backend: str, mass: float = 2.0, dt: float = 0.001,
     robot = bundled_robot("iiwa")
     box = Box("box", size=(0.1, 0.1, 0.1), mass=mass, position=(1.5, 0.0, 0.05))
     with make_engine(backend, robot.path, objects=[box], dt=dt, home=robot.home) as eng:
-        eng.apply_pd_control(eng.model.home, kp=400.0, kd=40.0, gravity_compensation=True)
+        kp, kd = critically_damped_gains(eng)
+        eng.apply_pd_control(eng.model.home, kp=kp, kd=kd, gravity_compensation=True)
         eng.step(int(settle / dt))
         contacts = [c for c in eng.contact_forces("box") if c.body_b == "ground"]
         total = sum(c.normal_force for c in contacts)

@@ -66,9 +66,10 @@ class Capabilities:
         return [(k, v, self.notes.get(k, "")) for k, v in self.features.items()]
 
 
-# Any joint faster than this is treated as a blown-up simulation, not physics. Real arms move
-# below 10 rad/s; the margin leaves room for free fingers and light links hitting limits.
-DIVERGENCE_SPEED = 1.0e3
+# Any joint faster than this [rad/s or m/s] is treated as a blown-up simulation, not physics.
+# Real arms move below 10 rad/s. It sits below PyBullet's silent joint-speed clamp (100 rad/s),
+# so that a blow-up is reported by both engines instead of being clamped in one of them.
+DIVERGENCE_SPEED = 80.0
 
 
 class BasePhysicsEngine(abc.ABC):

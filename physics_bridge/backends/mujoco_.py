@@ -111,6 +111,9 @@ class MujocoEngine(BasePhysicsEngine):
                                      f"<joint name={joint.name!r}>")
             js.damping = [joint.damping, 0.0, 0.0] if np.ndim(js.damping) else joint.damping
             js.frictionloss = joint.friction
+            # a stiffer friction constraint than MuJoCo's default 20 ms sticks like PyBullet's
+            # zero-velocity motor does
+            js.solref_friction = [max(_LIMIT_TIMECONST, 2 * self.dt), 1.0]
             js.armature = joint.armature
             js.actgravcomp = True
             if np.isfinite(joint.effort):
@@ -409,8 +412,13 @@ class MujocoEngine(BasePhysicsEngine):
         if old > 0:
             self.m.body_inertia[bid] *= mass / old
         self.m.body_mass[bid] = mass
-        # the gravity-compensation and rne paths read body_subtreemass and cached CRB terms
-        mujoco.mj_setConst(self.m, self.d)
+        # Refresh the mass-dependent constants (body_subtreemass...). mj_setConst runs the model
+        # at qpos0 in the data it is given, so it gets the scratch data, not the live state; it
+        # also recounts gravcomp bodies, so they must be switched on while it runs.
+        gravcomp = self.m.body_gravcomp[self._robot_bodies].copy()
+        self.m.body_gravcomp[self._robot_bodies] = 1.0
+        mujoco.mj_setConst(self.m, self._scratch)
+        self.m.body_gravcomp[self._robot_bodies] = gravcomp
 
     def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
         dof = self._dadr[self._joint_id(joint)]

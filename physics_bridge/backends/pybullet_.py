@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pybullet as p
@@ -78,7 +79,7 @@ class PyBulletEngine(BasePhysicsEngine):
         try:
             self._load()
         except Exception:
-            p.disconnect(self.cid)
+            self.close()
             raise
         self.reset()
 
@@ -90,18 +91,11 @@ class PyBulletEngine(BasePhysicsEngine):
         flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER
         if self.self_collision:
             flags |= p.URDF_USE_SELF_COLLISION
-        text = _massless_links_explicit(self.model.source_text)
-        # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
-        fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix=f"{self.model.name}_")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            body = p.loadURDF(tmp, useFixedBase=self.fixed_base, flags=flags, physicsClientId=cid)
-        except p.error as exc:
-            raise ModelLoadError(self.model.path, f"PyBullet cannot load the URDF: {exc}") from None
-        finally:
-            os.unlink(tmp)
+        self._urdf = ET.fromstring(_massless_links_explicit(self.model.source_text))
+        body = self._load_urdf(ET.tostring(self._urdf, encoding="unicode"), cid, flags)
         self.body = body
+        self._dyn_cid = p.connect(p.DIRECT)
+        self._load_dynamics_copy()
         n = p.getNumJoints(body, physicsClientId=cid)
         info = [p.getJointInfo(body, i, physicsClientId=cid) for i in range(n)]
         by_name = {i[1].decode(): i[0] for i in info}
@@ -139,6 +133,35 @@ class PyBulletEngine(BasePhysicsEngine):
         self._owner = {self.body: None, self._ground: GROUND}
         self._owner.update({b: name for name, b in self._obj_body.items()})
         self._index_to_link = {v: k for k, v in self._link_index.items()}
+
+    def _load_urdf(self, text: str, cid: int, flags: int) -> int:
+        # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
+        fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix=f"{self.model.name}_")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            return p.loadURDF(tmp, useFixedBase=self.fixed_base, flags=flags, physicsClientId=cid)
+        except p.error as exc:
+            raise ModelLoadError(self.model.path, f"PyBullet cannot load the URDF: {exc}") from None
+        finally:
+            os.unlink(tmp)
+
+    def _load_dynamics_copy(self) -> None:
+        """Load a geometry-free copy of the robot in a second client for dynamics queries.
+
+        PyBullet builds its inverse-dynamics tree (used by calculateInverseDynamics and
+        calculateMassMatrix) once per body and never updates it after changeDynamics, so a mass
+        change would leave g(q), M(q) and gravity compensation on the old masses. The copy is
+        reloaded whenever a mass changes; without meshes that takes about a millisecond."""
+        copy = ET.fromstring(ET.tostring(self._urdf))
+        for link in copy.findall("link"):
+            for tag in ("visual", "collision"):
+                for elem in link.findall(tag):
+                    link.remove(elem)
+        p.resetSimulation(physicsClientId=self._dyn_cid)
+        p.setGravity(*self.gravity, physicsClientId=self._dyn_cid)
+        self._dyn_body = self._load_urdf(ET.tostring(copy, encoding="unicode"), self._dyn_cid,
+                                         p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER)
 
     def _apply_friction_motors(self) -> None:
         # Coulomb friction as a velocity motor held at zero speed whose force is capped at the
@@ -247,8 +270,8 @@ class PyBulletEngine(BasePhysicsEngine):
         full = list(self._zeros_dof)
         for k, dof in enumerate(self._dof_of_joint):
             full[dof] = float(q[k])
-        g = p.calculateInverseDynamics(self.body, full, self._zeros_dof, self._zeros_dof,
-                                       physicsClientId=self.cid)
+        g = p.calculateInverseDynamics(self._dyn_body, full, self._zeros_dof, self._zeros_dof,
+                                       physicsClientId=self._dyn_cid)
         return np.asarray(g)[self._dof_of_joint]
 
     def _step(self, n: int) -> None:
@@ -345,13 +368,15 @@ class PyBulletEngine(BasePhysicsEngine):
         # The docs place calculateJacobian's point in the link's COM frame, but PyBullet 3.2.7
         # measures it from the URDF link frame (checked against MuJoCo to 1e-15 in the tests),
         # so the link origin is the zero vector.
-        jl, ja = p.calculateJacobian(self.body, idx, [0.0, 0.0, 0.0], self._dofs(q),
-                                     self._zeros_dof, self._zeros_dof, physicsClientId=self.cid)
+        jl, ja = p.calculateJacobian(self._dyn_body, idx, [0.0, 0.0, 0.0], self._dofs(q),
+                                     self._zeros_dof, self._zeros_dof,
+                                     physicsClientId=self._dyn_cid)
         jac = np.vstack([np.asarray(jl), np.asarray(ja)])
         return jac[:, self._dof_of_joint]
 
     def mass_matrix(self, q=None) -> np.ndarray:
-        mm = np.asarray(p.calculateMassMatrix(self.body, self._dofs(q), physicsClientId=self.cid))
+        mm = np.asarray(p.calculateMassMatrix(self._dyn_body, self._dofs(q),
+                                              physicsClientId=self._dyn_cid))
         return mm[np.ix_(self._dof_of_joint, self._dof_of_joint)]
 
     def gravity_torques(self, q=None) -> np.ndarray:
@@ -363,8 +388,8 @@ class PyBulletEngine(BasePhysicsEngine):
         dq, ddq = self._joint_vector(dq, "dq"), self._joint_vector(ddq, "ddq")
         for k, dof in enumerate(self._dof_of_joint):
             dq_full[dof], ddq_full[dof] = float(dq[k]), float(ddq[k])
-        tau = p.calculateInverseDynamics(self.body, self._dofs(q), dq_full, ddq_full,
-                                         physicsClientId=self.cid)
+        tau = p.calculateInverseDynamics(self._dyn_body, self._dofs(q), dq_full, ddq_full,
+                                         physicsClientId=self._dyn_cid)
         return np.asarray(tau)[self._dof_of_joint]
 
     # ----- parameters -----------------------------------------------------------------------
@@ -388,6 +413,14 @@ class PyBulletEngine(BasePhysicsEngine):
         p.changeDynamics(self.body, idx, mass=float(mass),
                          localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
                          physicsClientId=self.cid)
+        # the same change in the URDF behind the dynamics copy, scaling the inertia with it
+        inertial = next(l for l in self._urdf.findall("link") if l.get("name") == link).find(
+            "inertial")
+        inertial.find("mass").set("value", repr(float(mass)))
+        tensor = inertial.find("inertia")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            tensor.set(key, repr(float(tensor.get(key, "0")) * scale))
+        self._load_dynamics_copy()
 
     def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
         k = self._joint_id(joint)
@@ -401,6 +434,7 @@ class PyBulletEngine(BasePhysicsEngine):
     def set_gravity(self, gravity) -> None:
         self.gravity = np.asarray(gravity, dtype=float).reshape(3)
         p.setGravity(*self.gravity, physicsClientId=self.cid)
+        p.setGravity(*self.gravity, physicsClientId=self._dyn_cid)
 
     def set_friction(self, body: str, friction: float) -> None:
         if body in self._link_index:
@@ -421,12 +455,14 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
 
     def close(self) -> None:
-        if getattr(self, "cid", None) is not None:
-            try:
-                p.disconnect(self.cid)
-            except p.error:
-                pass
-            self.cid = None
+        for attr in ("cid", "_dyn_cid"):
+            cid = getattr(self, attr, None)
+            if cid is not None:
+                try:
+                    p.disconnect(cid)
+                except p.error:
+                    pass
+                setattr(self, attr, None)
 
     def __del__(self):
         self.close()

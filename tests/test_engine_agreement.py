@@ -1,0 +1,86 @@
+"""MuJoCo and PyBullet on the same real arms: the numbers the core issue sets as targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import physics_bridge as pb
+from physics_bridge import agreement
+from physics_bridge.robots import bundled_robot
+from tests.conftest import need_two_backends
+
+ROBOTS = ["panda", "iiwa"]
+
+
+@pytest.fixture(params=ROBOTS)
+def engine_pair(request):
+    need_two_backends()
+    robot = bundled_robot(request.param)
+    engines = [pb.make_engine(b, robot.path, dt=0.001, home=robot.home, ground=False)
+               for b in ("mujoco", "pybullet")]
+    yield engines
+    for eng in engines:
+        eng.close()
+
+
+def test_dynamics_agree_to_1e6_relative(engine_pair):
+    result = agreement.compare_dynamics(*engine_pair, n_configs=20)
+    assert result.gravity <= 1e-6
+    assert result.mass_matrix <= 1e-6
+    assert result.inverse_dynamics <= 1e-6
+    assert result.jacobian <= 1e-6
+
+
+def test_per_link_inertials_agree(engine_pair):
+    for row in agreement.link_inertial_table(engine_pair):
+        assert row["mass_diff"] <= 1e-9, row["link"]
+        assert row["com_diff"] <= 1e-6, row["link"]
+        assert row["inertia_diff"] <= 1e-6, row["link"]
+
+
+def test_pd_tracking_of_multisine_agrees(engine_pair):
+    result, _ = agreement.pd_tracking(engine_pair, duration=5.0)
+    assert result.rms <= 1e-3
+    assert result.max <= 5e-3
+
+
+def test_zero_torque_fall_agrees(engine_pair):
+    assert agreement.zero_torque_fall(engine_pair, duration=0.25).rms <= 1e-2
+
+
+def test_link_poses_agree_at_random_configurations(engine_pair):
+    a, b = engine_pair
+    for q in agreement.sample_configurations(a, 10, seed=5):
+        a.reset(q)
+        b.reset(q)
+        for link in a.link_names:
+            pa, pb_ = a.link_pose(link), b.link_pose(link)
+            np.testing.assert_allclose(pa.position, pb_.position, atol=1e-6, err_msg=link)
+            # q and -q are the same rotation
+            dot = abs(float(np.dot(pa.quaternion, pb_.quaternion)))
+            assert dot == pytest.approx(1.0, abs=1e-6), link
+
+
+def test_coulomb_friction_emulation_agrees(engine_pair):
+    """MuJoCo's frictionloss and PyBullet's capped zero-velocity motor under the same torques."""
+    a, b = engine_pair
+    out = []
+    for eng in (a, b):
+        eng.reset()
+        for name in eng.joint_names:
+            eng.set_joint_dynamics(name, friction=1.0)
+        q = []
+        for k in range(1000):
+            tau = 3.0 * np.sin(2 * np.pi * 1.0 * k * eng.dt + np.arange(eng.n_joints))
+            eng.apply_torque(tau + eng.gravity_torques())
+            q.append(eng.step().q)
+        out.append(np.array(q))
+    diff = out[0] - out[1]
+    assert np.sqrt(np.mean(diff ** 2)) <= 5e-3
+
+
+def test_resting_box_agrees_between_engines():
+    need_two_backends()
+    forces = [agreement.resting_box_force(b)[0] for b in ("mujoco", "pybullet")]
+    assert forces[0] == pytest.approx(forces[1], rel=1e-3)

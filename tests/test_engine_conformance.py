@@ -1,0 +1,236 @@
+"""Behaviour every backend must show, run identically on each installed backend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import physics_bridge as pb
+from physics_bridge.agreement import resting_box_force
+
+ZERO_G = (0.0, 0.0, 0.0)
+
+
+@pytest.fixture
+def panda_engine(backend, panda):
+    with pb.make_engine(backend, panda.path, dt=0.001, home=panda.home, ground=False) as eng:
+        yield eng
+
+
+def test_joint_names_follow_urdf_order(panda_engine):
+    assert panda_engine.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8)) + (
+        "panda_finger_joint1", "panda_finger_joint2")
+    assert panda_engine.backend in pb.available_backends()
+
+
+def test_reset_to_home_and_to_given_state(panda_engine, panda):
+    panda_engine.step(50)
+    state = panda_engine.reset()
+    assert state.time == 0.0
+    np.testing.assert_allclose(state.q, panda.home, atol=1e-12)
+    q = np.array(panda.home) + 0.1
+    dq = np.linspace(-0.5, 0.5, 9)
+    state = panda_engine.reset(q, dq)
+    np.testing.assert_allclose(state.q, q, atol=1e-12)
+    np.testing.assert_allclose(state.dq, dq, atol=1e-12)
+    np.testing.assert_allclose(state.tau, 0.0)
+
+
+def test_torque_is_clipped_to_effort_and_held(backend, panda):
+    with pb.make_engine(backend, panda.path, dt=0.001, gravity=ZERO_G, home=panda.home,
+                        ground=False) as eng:
+        tau = np.zeros(9)
+        tau[4] = 500.0  # joint 5 is rated 12 N·m
+        eng.apply_torque(tau)
+        first = eng.step()
+        assert first.tau[4] == pytest.approx(12.0, abs=1e-9)
+        later = eng.step(20)
+        assert later.tau[4] == pytest.approx(12.0, abs=1e-9), "torque must be held across steps"
+        assert later.dq[4] > first.dq[4] > 0
+
+
+def test_constant_torque_accelerates_as_mass_matrix_predicts(backend, panda):
+    with pb.make_engine(backend, panda.path, dt=0.001, gravity=ZERO_G, home=panda.home,
+                        ground=False) as eng:
+        tau = np.r_[[2.0, -1.0, 1.0, 1.0, 0.5, 0.5, 0.2], [0.0, 0.0]]
+        expected = np.linalg.solve(eng.mass_matrix()[:7, :7], tau[:7])
+        eng.apply_torque(tau)
+        state = eng.step(10)  # 10 ms: velocities small enough that M stays constant
+        np.testing.assert_allclose(state.dq[:7] / 0.01, expected, rtol=2e-2, atol=5e-3)
+
+
+def test_pd_with_gravity_compensation_holds_pose(panda_engine, panda):
+    panda_engine.apply_pd_control(panda.home, kp=400.0, kd=40.0, gravity_compensation=True)
+    state = panda_engine.step(1000)
+    assert np.abs(state.q - panda.home).max() < 1e-6
+    np.testing.assert_allclose(state.tau, panda_engine.gravity_torques(), atol=1e-4)
+
+
+def test_pd_without_gravity_compensation_sags(panda_engine, panda):
+    panda_engine.apply_pd_control(panda.home, kp=400.0, kd=40.0)
+    state = panda_engine.step(2000)
+    sag = state.q - panda.home
+    # steady state: kp * error = -g(q)  ->  error ≈ g / kp (joints 2 and 4 carry the load)
+    np.testing.assert_allclose(sag[:7], -panda_engine.gravity_torques()[:7] / 400.0, atol=2e-3)
+    assert np.abs(sag[:7]).max() > 0.01
+
+
+def test_divergence_raises_with_time_and_joint(panda_engine, panda):
+    dq = np.zeros(9)
+    dq[2] = 200.0  # above the divergence speed, and above PyBullet's silent 100 rad/s clamp
+    panda_engine.reset(panda.home, dq)
+    with pytest.raises(pb.SimulationDiverged) as err:
+        panda_engine.step()
+    assert "panda_joint" in str(err.value) and "t=" in str(err.value)
+
+
+def test_nan_command_is_rejected(panda_engine):
+    with pytest.raises(pb.InvalidArgument, match="NaN"):
+        panda_engine.apply_torque([np.nan] * 9)
+    with pytest.raises(pb.InvalidArgument, match="one entry per joint"):
+        panda_engine.apply_pd_control(np.zeros(3))
+
+
+def test_link_pose_is_link_frame_in_wxyz(backend, panda):
+    q = np.array(panda.home)
+    q[0] = 0.7
+    with pb.make_engine(backend, panda.path, home=q, ground=False) as eng:
+        base = eng.link_pose("panda_link0")
+        np.testing.assert_allclose(base.position, 0.0, atol=1e-9)  # link frame, not COM
+        np.testing.assert_allclose(base.quaternion, [1, 0, 0, 0], atol=1e-9)
+        link1 = eng.link_pose("panda_link1")
+        np.testing.assert_allclose(link1.position, [0, 0, 0.333], atol=1e-6)
+        np.testing.assert_allclose(link1.quaternion, [np.cos(0.35), 0, 0, np.sin(0.35)],
+                                   atol=1e-6)
+        # fixed links survive the import in both engines
+        assert eng.link_pose("panda_grasptarget").position[2] > 0.3
+
+
+def test_jacobian_matches_finite_differences(backend, panda):
+    with pb.make_engine(backend, panda.path, home=panda.home, ground=False) as eng:
+        q = np.array(panda.home) + 0.1
+        jac = eng.jacobian("panda_hand", q)
+        eps = 1e-4  # PyBullet link positions carry single-precision noise
+        numeric = np.zeros((3, 9))
+        for i in range(9):
+            step = np.zeros(9)
+            step[i] = eps
+            eng.reset(q + step)
+            up = eng.link_pose("panda_hand").position
+            eng.reset(q - step)
+            numeric[:, i] = (up - eng.link_pose("panda_hand").position) / (2 * eps)
+        np.testing.assert_allclose(jac[:3], numeric, atol=1e-3)
+
+
+def test_inverse_dynamics_is_consistent_with_mass_matrix_and_gravity(panda_engine, panda):
+    rng = np.random.default_rng(3)
+    q = np.array(panda.home) + rng.normal(0, 0.2, 9)
+    ddq = rng.normal(0, 1, 9)
+    g = panda_engine.gravity_torques(q)
+    np.testing.assert_allclose(panda_engine.inverse_dynamics(q, np.zeros(9), np.zeros(9)), g,
+                               atol=1e-9)
+    np.testing.assert_allclose(panda_engine.inverse_dynamics(q, np.zeros(9), ddq) - g,
+                               panda_engine.mass_matrix(q) @ ddq, atol=1e-9)
+
+
+def test_resting_box_normal_force(backend):
+    force, normal = resting_box_force(backend, mass=2.0)
+    assert force == pytest.approx(19.62, rel=0.01)
+    assert normal[2] > 0.999  # the ground pushes the box up
+
+
+def test_contacts_name_bodies_and_orient_from_queried_body(backend, panda):
+    box = pb.Box("cube", size=(0.05,) * 3, mass=0.1, position=(0.6, 0.0, 0.025))
+    with pb.make_engine(backend, panda.path, objects=[box], home=panda.home) as eng:
+        eng.apply_pd_control(panda.home, kp=400, kd=40, gravity_compensation=True)
+        eng.step(200)
+        contacts = eng.contact_forces("cube")
+        assert contacts and all(c.body_a == "cube" and c.body_b == "ground" for c in contacts)
+        assert all(c.normal_force >= 0 and c.normal[2] < -0.999 for c in contacts)
+        assert sum(c.normal_force for c in contacts) == pytest.approx(0.981, rel=0.02)
+        friction = sum(np.linalg.norm(c.friction_force) for c in contacts)
+        assert friction < 0.01  # nothing pushes the cube sideways
+
+
+def test_joint_damping_from_urdf_brakes_motion(backend, iiwa):
+    with pb.make_engine(backend, iiwa.path, gravity=ZERO_G, home=iiwa.home, ground=False) as eng:
+        assert eng.model.damping == pytest.approx([0.5] * 7)
+        dq = np.zeros(7)
+        dq[0] = 1.0
+        eng.reset(dq=dq)
+        damped = eng.step(200).dq[0]
+        eng.set_joint_dynamics("lbr_iiwa_joint_1", damping=0.0)
+        eng.reset(dq=dq)
+        free = eng.step(200).dq[0]
+        assert free > 0.8  # only the coupling to the other free joints slows it
+        assert damped < 0.9 * free
+
+
+def test_coulomb_friction_holds_below_and_slips_above(backend, iiwa):
+    with pb.make_engine(backend, iiwa.path, gravity=ZERO_G, home=iiwa.home, ground=False) as eng:
+        eng.set_joint_dynamics("lbr_iiwa_joint_1", damping=0.0, friction=2.0)
+        eng.apply_torque([1.0, 0, 0, 0, 0, 0, 0])
+        stuck = eng.step(500)
+        # MuJoCo's friction constraint is soft and creeps by a few mrad
+        assert abs(stuck.q[0] - iiwa.home[0]) < 1e-2
+        eng.reset()
+        eng.apply_torque([4.0, 0, 0, 0, 0, 0, 0])
+        assert eng.step(500).q[0] - iiwa.home[0] > 0.05
+
+
+def test_mimic_finger_follows_leader(backend, panda):
+    with pb.make_engine(backend, panda.path, gravity=ZERO_G, home=panda.home,
+                        ground=False) as eng:
+        q_des = np.array(panda.home)
+        q_des[7] = 0.01
+        kp = np.r_[[400.0] * 7, [200.0, 0.0]]  # only the leader finger is driven
+        eng.apply_pd_control(q_des, kp=kp, kd=np.r_[[40.0] * 7, [20.0, 0.0]])
+        state = eng.step(1000)
+        assert state.q[7] == pytest.approx(0.01, abs=2e-3)
+        assert state.q[8] == pytest.approx(state.q[7], abs=2e-3)
+
+
+def test_engines_in_one_process_do_not_interfere(backend, panda):
+    a = pb.make_engine(backend, panda.path, gravity=ZERO_G, home=panda.home, ground=False)
+    b = pb.make_engine(backend, panda.path, gravity=ZERO_G, home=panda.home, ground=False)
+    try:
+        a.apply_torque(np.r_[[5.0] * 7, 0, 0])
+        a.step(100)
+        state_b = b.step(100)
+        np.testing.assert_allclose(state_b.q, panda.home, atol=1e-9)
+        assert np.abs(a.sync_state().q - panda.home).max() > 0.01
+    finally:
+        a.close()
+        b.close()
+
+
+def test_capabilities_cover_the_same_features(panda_engine):
+    caps = panda_engine.capabilities
+    assert {"armature", "joint_friction", "joint_damping", "pd_control"} <= set(caps.features)
+    assert set(caps.features.values()) <= {pb.NATIVE, pb.EMULATED, pb.UNSUPPORTED}
+
+
+def test_render_gives_an_image(panda_engine):
+    try:
+        img = panda_engine.render(96, 64)
+    except pb.CapabilityMissing as exc:
+        pytest.skip(f"no offscreen OpenGL for MuJoCo: {exc}")
+    assert img.shape == (64, 96, 3) and img.dtype == np.uint8
+    assert img.std() > 5  # the robot is visible against the background
+
+
+def test_set_link_mass_changes_gravity_torque(panda_engine):
+    before = panda_engine.gravity_torques()
+    hand = panda_engine.link_pose("panda_hand").position
+    panda_engine.set_link_mass("panda_hand", 0.81 + 1.0)
+    assert panda_engine.link_mass("panda_hand") == pytest.approx(1.81)
+    # joint 1's axis is vertical (no gravity load); joint 2's is horizontal through the base:
+    # one more kg at the hand's COM adds about 9.81 * (horizontal lever) N·m
+    com = hand + 0.0  # the hand's COM sits within a few cm of its frame
+    expected = -9.81 * np.hypot(com[0], com[1])
+    change = panda_engine.gravity_torques() - before
+    assert change[0] == pytest.approx(0.0, abs=1e-9)
+    assert change[1] == pytest.approx(expected, abs=0.4)
+    state_before = panda_engine.sync_state().q
+    panda_engine.apply_pd_control(state_before, kp=400, kd=40, gravity_compensation=True)
+    assert np.abs(panda_engine.step(500).q - state_before).max() < 1e-5

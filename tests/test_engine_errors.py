@@ -1,0 +1,57 @@
+"""Bad input gets a PhysicsBridgeError that names the file, element or name and what to do."""
+
+from __future__ import annotations
+
+import pytest
+
+import physics_bridge as pb
+from physics_bridge.robots import bundled_robot
+
+PENDULUM = """<robot name="pendulum">
+  <link name="base"/>
+  <link name="arm"><inertial><origin xyz="0 0 -0.5"/><mass value="1"/>
+    <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="hinge" type="revolute"><parent link="base"/><child link="arm"/>
+    <axis xyz="0 1 0"/><limit effort="10" lower="-3" upper="3" velocity="5"/></joint>
+</robot>"""
+
+
+def test_unknown_backend_lists_installed_ones():
+    with pytest.raises(pb.BackendNotAvailable) as err:
+        pb.make_engine("gazebo", bundled_robot("panda").path)
+    for name in pb.available_backends():
+        assert name in str(err.value)
+
+
+def test_missing_file_names_the_file(backend, tmp_path):
+    with pytest.raises(pb.ModelLoadError, match="nope.urdf.*not found"):
+        pb.make_engine(backend, tmp_path / "nope.urdf")
+
+
+def test_malformed_xml_gives_line_and_column(backend, tmp_path):
+    path = tmp_path / "broken.urdf"
+    path.write_text('<robot name="x">\n  <link name="a">\n</robot>\n')
+    with pytest.raises(pb.ModelLoadError, match=r"broken.urdf.*line 3"):
+        pb.make_engine(backend, path)
+
+
+def test_dangling_joint_reference_names_the_joint(backend, tmp_path):
+    path = tmp_path / "dangling.urdf"
+    path.write_text(PENDULUM.format(ixx=0.01).replace('<child link="arm"/>', '<child link="ghost"/>'))
+    with pytest.raises(pb.ModelLoadError, match="hinge.*ghost"):
+        pb.make_engine(backend, path)
+
+
+def test_non_physical_inertia_is_refused_in_both_engines(backend, tmp_path):
+    path = tmp_path / "triangle.urdf"
+    path.write_text(PENDULUM.format(ixx=0.05))  # 0.01 + 0.01 < 0.05
+    with pytest.raises(pb.ModelLoadError, match="arm"):
+        pb.make_engine(backend, path)
+
+
+def test_unknown_link_lists_valid_names(backend, tmp_path):
+    path = tmp_path / "pendulum.urdf"
+    path.write_text(PENDULUM.format(ixx=0.01))
+    with pb.make_engine(backend, path, ground=False) as eng:
+        with pytest.raises(pb.UnknownNameError, match="valid link names: base, arm"):
+            eng.link_pose("hand")
