@@ -205,8 +205,9 @@ def survey(loaded: LoadedURDF, out: list) -> tuple[dict, dict, str | None]:
     names = [e.get("name") for e in link_elems]
     for name, count in Counter(n for n in names if n).items():
         if count > 1:
+            dup = [e for e in link_elems if e.get("name") == name][-1]
             add("NAME_DUPLICATE", "error", f"link[{name}]",
-                f"{count} links are named {name!r}; names must be unique", count, name=name)
+                f"{count} links are named {name!r}; names must be unique", count, dup, name)
     for elem in link_elems:
         name = elem.get("name")
         if not name:
@@ -256,9 +257,11 @@ def survey(loaded: LoadedURDF, out: list) -> tuple[dict, dict, str | None]:
     jnames = [e.get("name") for e in root.findall("joint")]
     for name, count in Counter(n for n in jnames if n).items():
         if count > 1:
+            dup = [e for e in root.findall("joint") if e.get("name") == name][-1]
             add("NAME_DUPLICATE", "error", f"joint[{name}]",
-                f"{count} joints are named {name!r}; names must be unique", count, name=name)
+                f"{count} joints are named {name!r}; names must be unique", count, dup, name)
     parents_of: dict[str, list[str]] = {}
+    joint_elems: dict[str, object] = {}
     for elem in root.findall("joint"):
         name = elem.get("name")
         jtype = elem.get("type")
@@ -291,17 +294,20 @@ def survey(loaded: LoadedURDF, out: list) -> tuple[dict, dict, str | None]:
                 name)
         joints.setdefault(name, JointInfo(name, elem, jtype, parent, child))
         parents_of.setdefault(child, []).append(name)
+        joint_elems[name] = elem
         if child in links:
             links[child].parent_joint = name
     for child, js in parents_of.items():
         if len(js) > 1:
             add("TREE_CYCLE", "error", f"link[{child}]", f"link {child!r} is the child of "
-                f"{len(js)} joints ({', '.join(js)}); a URDF must be a tree", js, name=child)
+                f"{len(js)} joints ({', '.join(js)}); a URDF must be a tree", js,
+                joint_elems.get(js[-1]), child)
     roots = [n for n in links if n not in parents_of]
     root_link = roots[0] if len(roots) == 1 else None
     if links and len(roots) > 1:
         add("TREE_MULTIPLE_ROOTS", "error", "robot", f"{len(roots)} links have no parent joint "
-            f"({', '.join(roots[:8])}); connect them with joints so that one root remains", roots)
+            f"({', '.join(roots[:8])}); connect them with joints so that one root remains", roots,
+            links[roots[-1]].element)
     elif links and not roots:
         add("TREE_CYCLE", "error", "robot", "every link has a parent: the joints form a cycle",
             None)
@@ -320,7 +326,8 @@ def survey(loaded: LoadedURDF, out: list) -> tuple[dict, dict, str | None]:
         lost = [n for n in links if n not in seen]
         if lost:
             add("TREE_CYCLE", "error", f"link[{lost[0]}]", f"links {lost[:6]} are not reachable "
-                f"from the root {root_link!r}: their joints form a cycle", lost, name=lost[0])
+                f"from the root {root_link!r}: their joints form a cycle", lost,
+                links[lost[0]].element, lost[0])
     return links, joints, root_link
 
 
