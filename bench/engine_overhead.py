@@ -1,0 +1,123 @@
+"""Cost of the physics_bridge interface over a hand-written loop on the raw engine.
+
+For each backend, the Panda from pybullet_data tracks a PD target at dt = 1 ms:
+  interface  eng.apply_pd_control(...) once, then eng.step(N)
+  per-step   eng.apply_pd_control(...) + eng.step() every physics step (a changing target)
+  raw        a Python loop on the engine's own API with the same PD law, clip and dt
+All three run in the same process, interleaved, best of several repeats; the ratio is what
+counts, since absolute times move with the machine's load.
+
+    python bench/engine_overhead.py [--steps 5000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import physics_bridge as pb
+from physics_bridge.robots import bundled_robot
+
+KP, KD = 400.0, 40.0
+
+
+def raw_mujoco_loop(eng, q_des, steps: int) -> None:
+    import mujoco
+
+    m, d = eng.m, eng.d  # the same compiled model and data the interface uses
+    qadr, dadr, act = eng._qadr, eng._dadr, eng._act
+    m.actuator_biasprm[act, 1:3] = 0.0  # plain torque actuators, as a raw user would have
+    lim = eng.effort_limit
+    for _ in range(steps):
+        tau = KP * (q_des - d.qpos[qadr]) - KD * d.qvel[dadr]
+        d.ctrl[act] = np.clip(tau, -lim, lim)
+        mujoco.mj_step(m, d)
+
+
+def raw_pybullet_loop(client, body, joints, q_des, lim, steps: int) -> None:
+    import pybullet as p
+
+    for _ in range(steps):
+        states = p.getJointStates(body, joints, physicsClientId=client)
+        q = np.array([s[0] for s in states])
+        dq = np.array([s[1] for s in states])
+        tau = np.clip(KP * (q_des - q) - KD * dq, -lim, lim)
+        p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau,
+                                    physicsClientId=client)
+        p.stepSimulation(physicsClientId=client)
+
+
+def raw_pybullet_setup(robot, dt):
+    import pybullet as p
+
+    client = p.connect(p.DIRECT)
+    p.setPhysicsEngineParameter(fixedTimeStep=dt, physicsClientId=client)
+    p.setGravity(0, 0, -9.81, physicsClientId=client)
+    body = p.loadURDF(str(robot.path), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                      physicsClientId=client)
+    joints = [i for i in range(p.getNumJoints(body, physicsClientId=client))
+              if p.getJointInfo(body, i, physicsClientId=client)[2] != p.JOINT_FIXED]
+    p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints),
+                                physicsClientId=client)
+    for j, q in zip(joints, robot.home):
+        p.resetJointState(body, j, q, physicsClientId=client)
+    return client, body, joints
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    robot = bundled_robot("panda")
+    dt, n = 0.001, args.steps
+    q_des = np.array(robot.home) + 0.05
+    print(f"Panda, dt = {dt * 1e3:g} ms, {n} steps, best of {args.repeats}")
+    print(f"{'backend':<10}{'raw µs/step':>13}{'interface':>11}{'ratio':>8}"
+          f"{'per-step':>10}{'ratio':>8}")
+    for backend in pb.available_backends():
+        eng = pb.make_engine(backend, robot.path, dt=dt, home=robot.home, ground=False)
+
+        def interface():
+            eng.reset()
+            eng.apply_pd_control(q_des, kp=KP, kd=KD)
+            eng.step(n)
+
+        def per_step():
+            eng.reset()
+            for _ in range(n):
+                eng.apply_pd_control(q_des, kp=KP, kd=KD)
+                eng.step()
+
+        if backend == "mujoco":
+            def raw():
+                eng.reset()
+                raw_mujoco_loop(eng, q_des, n)
+        else:
+            client, body, joints = raw_pybullet_setup(robot, dt)
+
+            def raw():
+                raw_pybullet_loop(client, body, joints, q_des, eng.effort_limit, n)
+
+        t_raw = best_of(raw, args.repeats)
+        t_if = best_of(interface, args.repeats)
+        t_ps = best_of(per_step, args.repeats)
+        us = 1e6 / n
+        print(f"{backend:<10}{t_raw * us:>13.2f}{t_if * us:>11.2f}{t_if / t_raw:>8.2f}"
+              f"{t_ps * us:>10.2f}{t_ps / t_raw:>8.2f}")
+        eng.close()
+
+
+if __name__ == "__main__":
+    main()
