@@ -64,7 +64,11 @@ def resolve(path) -> tuple[Path, Path | None]:
         return p, None
     if p.suffix != ".zip":
         raise InvalidArgument(f"policy {p} must be an SB3 .zip or an .onnx file")
-    for candidate in (p.with_name(p.stem + "_" + NORM_FILE), p.with_name(NORM_FILE)):
+    # beside a zip: <stem>_vecnormalize.pkl, SB3 checkpoints' <prefix>_vecnormalize_<n>_steps.pkl,
+    # or the run's vecnormalize.pkl
+    checkpoint = p.stem.replace("_", "_vecnormalize_", 1) + ".pkl"
+    for candidate in (p.with_name(p.stem + "_" + NORM_FILE), p.with_name(checkpoint),
+                      p.with_name(NORM_FILE)):
         if candidate.exists():
             return p, candidate
     return p, None

@@ -1,0 +1,150 @@
+"""Subcommands `train`, `validate`, `robustness` and `export` of `physics-bridge`.
+
+Heavy imports (torch, stable-baselines3, onnxruntime) happen inside the handlers, so the
+parser builds, and `--help` works, without the training extra installed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import InvalidArgument
+
+BACKENDS = ("pybullet", "mujoco")
+
+
+def _backends(text: str) -> list[str]:
+    names = [b.strip() for b in text.split(",") if b.strip()]
+    bad = [b for b in names if b not in BACKENDS]
+    if not names or bad:
+        raise InvalidArgument(f"--backends must be a comma-separated list of "
+                              f"{', '.join(BACKENDS)}; got {text!r}")
+    if len(set(names)) != len(names):
+        raise InvalidArgument(f"--backends lists an engine twice: {text!r}")
+    return names
+
+
+def _write_json(path: str, data: dict) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(data, indent=2) + "\n")
+
+
+def cmd_train(args) -> int:
+    from .train import command_line, config_for, train
+
+    cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
+    result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
+                   n_envs=args.n_envs, config=cfg, vec=args.vec,
+                   progress_bar=not args.no_progress, command=command_line())
+    print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
+          f"{result.wall_time_s:.0f} s -> {result.policy} (+ {result.vecnormalize.name})")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .robustness import perturbation
+    from .validate import format_report, plot, public, validate
+
+    backends = _backends(args.backends)
+    wrappers: dict = {}
+    for item in args.perturb or ():
+        backend, sep, name = item.partition(":")
+        if not sep or backend not in backends:
+            raise InvalidArgument(f"--perturb takes BACKEND:NAME with BACKEND in {backends}, "
+                                  f"got {item!r}")
+        wrappers.setdefault(backend, []).append(perturbation(name))
+    result = validate(args.policy, args.env, backends, args.episodes, args.seed,
+                      wrappers=wrappers, divergence_episodes=args.divergence_episodes,
+                      show_progress=not args.no_progress)
+    print(format_report(result))
+    if args.json:
+        _write_json(args.json, public(result))
+    if args.plot:
+        plot(result, args.plot)
+    return 1 if result["transfer_failure"] else 0
+
+
+def cmd_robustness(args) -> int:
+    from .robustness import format_table, robustness
+
+    result = robustness(args.policy, args.env, _backends(args.backend), args.episodes, args.seed,
+                        show_progress=not args.no_progress)
+    print(format_table(result))
+    if args.json:
+        _write_json(args.json, result)
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .export import PARITY_TOLERANCE, export
+
+    r = export(args.policy, args.onnx, n_check=args.n_check)
+    verdict = "ok" if r.parity_ok else f"FAILED (tolerance {PARITY_TOLERANCE:g})"
+    print(f"wrote {r.path} ({r.size_bytes / 1024:.1f} KiB); parity vs torch over {r.n_checked} "
+          f"observations: max abs diff {r.max_abs_diff:.2e} {verdict}; onnxruntime "
+          f"{r.inference_us_per_step:.1f} us per step (batch 1, 1 thread)")
+    return 0 if r.parity_ok else 1
+
+
+def add_commands(subparsers) -> None:
+    """Register train, validate, robustness and export on the main CLI's subparsers."""
+    from .validate import HELD_OUT_SEED
+
+    def common(p):
+        p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    p = subparsers.add_parser("train", help="train a PPO policy in one engine",
+                              description="PPO (stable-baselines3) on vector envs; saves "
+                              "policy.zip, vecnormalize.pkl, train.json, checkpoints/ and tb/.")
+    p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
+    p.add_argument("--backend", required=True, choices=BACKENDS)
+    p.add_argument("--steps", type=int, required=True, help="environment steps in total")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
+    p.add_argument("--n-envs", type=int, default=2, help="parallel envs (default 2)")
+    p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
+                   help="vector env: subproc steps envs in worker processes (default)")
+    p.add_argument("--lr", type=float, default=None, help="override the learning rate")
+    common(p)
+    p.set_defaults(func=cmd_train)
+
+    p = subparsers.add_parser("validate", help="run a policy with the same seeds in each engine",
+                              description="Success (95%% Wilson CI), return and length per "
+                              "engine, paired bootstrap gap, open-loop divergence. Exit 1 on a "
+                              "transfer failure.")
+    p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")
+    p.add_argument("--env", required=True)
+    p.add_argument("--backends", default="pybullet,mujoco",
+                   help="comma-separated; the first is the open-loop reference")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED,
+                   help=f"first episode seed (default {HELD_OUT_SEED}, disjoint from training)")
+    p.add_argument("--json", metavar="OUT.json")
+    p.add_argument("--plot", metavar="OUT.png")
+    p.add_argument("--perturb", action="append", metavar="BACKEND:NAME",
+                   help="deliberate mismatch in one engine (damping_x10, damping_x3, "
+                   "obs_noise_5mm, init_spread); repeatable")
+    p.add_argument("--divergence-episodes", type=int, default=None,
+                   help="episodes replayed open loop (default: all)")
+    common(p)
+    p.set_defaults(func=cmd_validate)
+
+    p = subparsers.add_parser("robustness", help="success under parameter, sensing and "
+                              "latency perturbations")
+    p.add_argument("policy", metavar="POLICY")
+    p.add_argument("--env", required=True)
+    p.add_argument("--backend", default="pybullet,mujoco",
+                   help="engine, or a comma-separated list (default both)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per test and engine")
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED)
+    p.add_argument("--json", metavar="OUT.json")
+    common(p)
+    p.set_defaults(func=cmd_robustness)
+
+    p = subparsers.add_parser("export", help="export a policy to ONNX and check parity")
+    p.add_argument("policy", metavar="POLICY")
+    p.add_argument("--onnx", required=True, metavar="OUT.onnx")
+    p.add_argument("--n-check", type=int, default=1000, help="observations for the parity check")
+    p.set_defaults(func=cmd_export)
+

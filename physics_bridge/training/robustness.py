@@ -1,0 +1,245 @@
+"""Robustness tests practitioners run before trusting a policy, as gymnasium wrappers.
+
+Each test perturbs one thing per episode, drawn from a generator seeded by the episode seed, so
+that the same seed gives the same perturbation in every engine:
+
+| test            | what changes                                                              |
+|-----------------|---------------------------------------------------------------------------|
+| nominal         | nothing                                                                   |
+| damping ±20%    | each joint's damping (URDF viscous damping + the PD's kd) × U(0.8, 1.2)   |
+| friction ±30%   | sliding friction of every link and object × U(0.7, 1.3) (envs randomize)  |
+| mass ±10%       | every link mass × U(0.9, 1.1) (envs randomize)                            |
+| obs noise 5 mm  | N(0, 5 mm) on every position in the observation (EE, goal, relative)      |
+| init spread     | arm joints start at home + U(-0.15, 0.15) rad instead of home             |
+| latency 1 / 2   | actions delayed by 1 or 2 control steps (envs randomize)                  |
+
+Engine parameters are changed only through the physics_bridge interface the env exposes
+(`env.unwrapped.engine`), never with engine-specific calls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from ..errors import CapabilityMissing, InvalidArgument
+from .validate import HELD_OUT_SEED, evaluate, wilson_interval
+
+# Offsets keep the wrappers' draws independent of the env's own generator.
+_SEED_SALT = 7_919
+
+
+class _SeededWrapper(gym.Wrapper):
+    """A wrapper with its own generator, reseeded from each reset seed."""
+
+    label = ""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.rng = np.random.default_rng(_SEED_SALT)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng([_SEED_SALT, int(seed)])
+        return self._after_reset(*self.env.reset(seed=seed, options=options))
+
+    def _after_reset(self, obs, info):
+        return obs, info
+
+    def _bridge(self):
+        u = self.env.unwrapped
+        if getattr(u, "engine", None) is None or not hasattr(u, "params"):
+            raise CapabilityMissing(
+                f"{self.label} needs a physics_bridge env (envs.BridgeEnv); got {type(u).__name__}")
+        return u
+
+
+class JointDampingScale(_SeededWrapper):
+    """Scale each joint's total damping (viscous joint damping + PD derivative gain kd) by a
+    factor drawn in [lo, hi] per joint and per episode. The Panda's URDF declares no joint
+    damping, so the damping that the arm actually has is the controller's kd."""
+
+    def __init__(self, env, lo: float = 0.8, hi: float = 1.2):
+        super().__init__(env)
+        if not 0 < lo <= hi:
+            raise InvalidArgument(f"damping scale must satisfy 0 < lo <= hi, got {lo}, {hi}")
+        self.lo, self.hi = lo, hi
+        self.label = (f"damping x{lo:g}" if lo == hi else
+                      f"damping ±{100 * (hi - 1):.0f}%" if abs(lo + hi - 2) < 1e-9
+                      else f"damping x[{lo:g}, {hi:g}]")
+
+    def _after_reset(self, obs, info):
+        u = self._bridge()
+        engine = u.engine
+        s = self.rng.uniform(self.lo, self.hi, size=engine.n_joints)
+        nominal_d = np.asarray(u.nominal.joint_damping, dtype=float)
+        for j, (name, d, f) in enumerate(zip(engine.joint_names, nominal_d,
+                                             u.nominal.joint_friction)):
+            engine.set_joint_dynamics(name, damping=float(d * s[j]), friction=float(f))
+        u.params = dataclasses.replace(u.params, kd=np.asarray(u.params.kd) * s)
+        u._hold(u.home)  # noqa: SLF001  (re-issue reset's PD hold with the new kd)
+        return obs, info
+
+
+_POSITION_SCALE = re.compile(r"^/\s*([0-9.eE+-]+)\s*m$")
+
+
+def position_indices(env) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, scale [m per unit]) of every position entry of a BridgeEnv observation: the
+    end-effector position of the robot part and the task rows documented in metres."""
+    from envs import observation as ob
+
+    u = env.unwrapped
+    n = u.n_arm
+    idx = list(range(3 * n, 3 * n + 3))
+    scale = [ob.POSITION_SCALE] * 3
+    start = ob.robot_observation_size(n, u.task.uses_gripper)
+    for _name, size, text in u.task.obs_layout:
+        m = _POSITION_SCALE.match(str(text).strip())
+        if m:
+            idx += range(start, start + size)
+            scale += [float(m.group(1))] * size
+        start += size
+    return np.array(idx), np.array(scale)
+
+
+class PositionNoise(_SeededWrapper):
+    """Add N(0, std [m]) to every position in the observation, in the obs's own scaling."""
+
+    def __init__(self, env, std: float = 0.005):
+        super().__init__(env)
+        self.std = float(std)
+        self.label = f"obs noise {1000 * std:g} mm"
+        self.idx, self.scale = position_indices(env)
+
+    def _noisy(self, obs):
+        out = np.array(obs, dtype=np.float32)
+        out[self.idx] += (self.rng.normal(0.0, self.std, size=len(self.idx)) / self.scale)
+        return out
+
+    def _after_reset(self, obs, info):
+        return self._noisy(obs), info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        return self._noisy(obs), r, term, trunc, info
+
+
+class InitialStateSpread(_SeededWrapper):
+    """Start the arm joints at home + U(-spread, spread) [rad] (clipped to the limits)."""
+
+    def __init__(self, env, spread: float = 0.15):
+        super().__init__(env)
+        self.spread = float(spread)
+        self.label = f"init spread ±{spread:g} rad"
+
+    def _after_reset(self, obs, info):
+        u = self._bridge()
+        q = u.home.copy()
+        q[:u.n_arm] += self.rng.uniform(-self.spread, self.spread, size=u.n_arm)
+        q = np.clip(q, u.lower, u.upper)
+        u.state = u.engine.reset(q, None)
+        u._hold(q)  # noqa: SLF001  (the env's PD hold at the new start)
+        u._contacts = None  # noqa: SLF001
+        return u._observe(), info  # noqa: SLF001
+
+
+@dataclass(frozen=True)
+class RobustnessTest:
+    """One row of the table: a name, env keyword arguments, and wrappers to apply."""
+
+    name: str
+    env_kwargs: dict
+    wrappers: tuple = ()
+
+
+def _neutral_randomization(**changes) -> dict:
+    """An envs randomisation dict that leaves everything at nominal except `changes`."""
+    base = {"link_mass_scale": (1.0, 1.0), "friction_scale": (1.0, 1.0),
+            "joint_damping": (0.0, 0.0), "gain_scale": (1.0, 1.0), "obs_noise_std": 0.0,
+            "latency_steps": (0, 0)}
+    base.update(changes)
+    return {"randomize": base}
+
+
+TESTS: tuple[RobustnessTest, ...] = (
+    RobustnessTest("nominal", {}),
+    RobustnessTest("damping ±20%", {}, (lambda e: JointDampingScale(e, 0.8, 1.2),)),
+    RobustnessTest("friction ±30%", _neutral_randomization(friction_scale=(0.7, 1.3))),
+    RobustnessTest("mass ±10%", _neutral_randomization(link_mass_scale=(0.9, 1.1))),
+    RobustnessTest("obs noise 5 mm", {}, (lambda e: PositionNoise(e, 0.005),)),
+    RobustnessTest("init spread ±0.15 rad", {}, (lambda e: InitialStateSpread(e, 0.15),)),
+    RobustnessTest("latency 1 step", _neutral_randomization(latency_steps=(1, 1))),
+    RobustnessTest("latency 2 steps", _neutral_randomization(latency_steps=(2, 2))),
+)
+
+# Strong, deliberate mismatches for `validate --perturb BACKEND:NAME` (see tests).
+PERTURBATIONS: dict[str, Callable] = {
+    "damping_x10": lambda e: JointDampingScale(e, 10.0, 10.0),
+    "damping_x3": lambda e: JointDampingScale(e, 3.0, 3.0),
+    "obs_noise_5mm": lambda e: PositionNoise(e, 0.005),
+    "init_spread": lambda e: InitialStateSpread(e, 0.15),
+}
+
+
+def perturbation(name: str) -> Callable:
+    try:
+        factory = PERTURBATIONS[name]
+    except KeyError:
+        raise InvalidArgument(f"unknown perturbation {name!r}; valid: "
+                              f"{', '.join(PERTURBATIONS)}") from None
+
+    def wrap(env):
+        w = factory(env)
+        w.label = name
+        return w
+
+    wrap.label = name
+    return wrap
+
+
+def robustness(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
+               episodes: int = 50, seed: int = HELD_OUT_SEED,
+               tests: Sequence[RobustnessTest] = TESTS, show_progress: bool = False) -> dict:
+    """Success of `policy` under each test, in each backend (seeds seed..seed+episodes-1)."""
+    from .policy import Policy, load_policy
+    from .validate import _progress
+
+    if episodes < 1:
+        raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    pol = policy if isinstance(policy, Policy) else load_policy(policy)
+    seeds = list(range(seed, seed + episodes))
+    rows = []
+    with _progress(show_progress, episodes * len(backends) * len(tests), "robustness") as tick:
+        for test in tests:
+            row = {"test": test.name}
+            for b in backends:
+                rep = evaluate(pol, env, b, seeds, test.env_kwargs, test.wrappers, progress=tick)
+                k = int(rep.successes.sum())
+                row[b] = {"success_rate": k / episodes, "success_ci95": wilson_interval(k, episodes),
+                          "mean_length": float(np.mean([e.length for e in rep.episodes]))}
+            rows.append(row)
+    return {"policy": str(pol.path), "env": env, "backends": list(backends), "episodes": episodes,
+            "seeds": [seeds[0], seeds[-1]], "tests": rows}
+
+
+def format_table(result: dict) -> str:
+    """The success table: one row per test, one column per engine (with 95% Wilson CI)."""
+    bs = result["backends"]
+    head = f"| {'test':24s} | " + " | ".join(f"{b:>22s}" for b in bs) + " |"
+    lines = [f"{result['env']}, {result['episodes']} episodes per cell, seeds "
+             f"{result['seeds'][0]}..{result['seeds'][1]}", head,
+             "|" + "-" * 26 + "|" + "|".join("-" * 24 for _ in bs) + "|"]
+    for row in result["tests"]:
+        cells = []
+        for b in bs:
+            c = row[b]
+            lo, hi = c["success_ci95"]
+            cells.append(f"{100 * c['success_rate']:5.1f}% [{100 * lo:4.1f}, {100 * hi:5.1f}]")
+        lines.append(f"| {row['test']:24s} | " + " | ".join(f"{c:>22s}" for c in cells) + " |")
+    return "\n".join(lines)

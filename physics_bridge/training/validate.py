@@ -1,0 +1,376 @@
+"""Cross-engine validation: the same policy, the same seeds, every engine.
+
+Per engine: success rate with a 95% Wilson interval, mean return, episode length. Between
+engines: the paired difference of success rates with a bootstrap 95% interval (episodes are
+paired by seed), and open-loop divergence, where the first engine's actions are replayed in the
+other from the same seed and the joint and end-effector trajectories are compared.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..errors import InvalidArgument
+from . import env_id, make_env
+
+log = logging.getLogger(__name__)
+
+# Validation seeds start here, far from the training seeds (0..n_envs-1 by default), so that
+# validation always runs on held-out episodes.
+HELD_OUT_SEED = 1_000_000
+TRANSFER_GAP = 0.10  # success-rate gap between engines that counts as a transfer failure
+DIVERGENCE_EE = 0.01  # [m] end-effector distance that counts as open-loop divergence
+
+Wrapper = Callable  # gymnasium.Env -> gymnasium.Env
+
+
+@dataclass
+class Episode:
+    """One episode. actions (T, m); q (T+1, n) joint angles [rad] and ee (T+1, 3) end-effector
+    positions [m] when the env exposes a physics_bridge engine, else None."""
+
+    seed: int
+    success: bool
+    ret: float
+    length: int
+    actions: np.ndarray
+    q: np.ndarray | None = None
+    ee: np.ndarray | None = None
+
+
+@dataclass
+class EngineReport:
+    """Summary of one engine's episodes."""
+
+    backend: str
+    episodes: list = field(repr=False)
+
+    @property
+    def successes(self) -> np.ndarray:
+        return np.array([e.success for e in self.episodes], dtype=float)
+
+    def summary(self) -> dict:
+        s = self.successes
+        returns = np.array([e.ret for e in self.episodes])
+        lengths = np.array([e.length for e in self.episodes])
+        lo, hi = wilson_interval(int(s.sum()), len(s))
+        return {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
+                "successes": int(s.sum()), "episodes": len(s),
+                "mean_return": float(returns.mean()), "std_return": float(returns.std()),
+                "mean_length": float(lengths.mean()), "std_length": float(lengths.std())}
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion (well-behaved at 0% and 100%)."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
+def paired_bootstrap_gap(a: np.ndarray, b: np.ndarray, n_boot: int = 10_000,
+                         seed: int = 0) -> tuple[float, float, float]:
+    """(mean(a) - mean(b), 2.5%, 97.5%) with episodes resampled jointly (paired by seed)."""
+    if len(a) != len(b) or len(a) == 0:
+        raise InvalidArgument(f"paired samples must have the same non-zero length: {len(a)}, {len(b)}")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(a), size=(n_boot, len(a)))
+    gaps = a[idx].mean(axis=1) - b[idx].mean(axis=1)
+    lo, hi = np.percentile(gaps, [2.5, 97.5])
+    return float(a.mean() - b.mean()), float(lo), float(hi)
+
+
+# ----- running episodes -----------------------------------------------------------------------
+def _engine(env):
+    return getattr(env.unwrapped, "engine", None)
+
+
+def _ee_link(env) -> str | None:
+    u = env.unwrapped
+    for attr in ("ee_link",):
+        if isinstance(getattr(u, attr, None), str):
+            return getattr(u, attr)
+    robot = getattr(u, "robot", None) or getattr(u, "robot_spec", None)
+    return getattr(robot, "ee_link", None)
+
+
+def _probe(env) -> tuple[np.ndarray, np.ndarray] | None:
+    engine, link = _engine(env), _ee_link(env)
+    if engine is None or link is None:
+        return None
+    return engine.sync_state().q.copy(), np.asarray(engine.link_pose(link).position, float).copy()
+
+
+def control_dt(env) -> float:
+    """Seconds per env step, from the env's own timing (1 when it has none)."""
+    u = env.unwrapped
+    for attr in ("control_dt", "dt_control", "dt"):
+        value = getattr(u, attr, None)
+        if isinstance(value, (int, float)) and value > 0:
+            return float(value)
+    fps = u.metadata.get("render_fps") if hasattr(u, "metadata") else None
+    return 1.0 / fps if fps else 1.0
+
+
+def run_episode(env, policy, seed: int, actions: np.ndarray | None = None,
+                record: bool = False) -> Episode:
+    """One episode from `env.reset(seed=seed)`: the policy acts, or `actions` are replayed
+    open loop (stopping early if the env ends first). Success is the last step's
+    `info["is_success"]`."""
+    obs, info = env.reset(seed=int(seed))
+    qs, ees, acts = [], [], []
+    if record:
+        p = _probe(env)
+        if p is not None:
+            qs.append(p[0]), ees.append(p[1])
+    ret, t, success, done = 0.0, 0, False, False
+    horizon = len(actions) if actions is not None else None
+    while not done and (horizon is None or t < horizon):
+        a = policy.act(obs) if actions is None else actions[t]
+        obs, r, terminated, truncated, info = env.step(a)
+        acts.append(np.asarray(a, dtype=np.float64))
+        ret += float(r)
+        t += 1
+        done = terminated or truncated
+        success = bool(info.get("is_success", False))
+        if qs:
+            q, ee = _probe(env)
+            qs.append(q), ees.append(ee)
+    return Episode(int(seed), success, ret, t, np.array(acts),
+                   np.array(qs) if qs else None, np.array(ees) if ees else None)
+
+
+def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: dict | None = None,
+             wrappers: Sequence[Wrapper] = (), record: bool = False,
+             progress: Callable | None = None) -> EngineReport:
+    """Run `policy` once per seed in `backend`; wrappers are applied innermost first."""
+    e = make_env(env, backend, **(env_kwargs or {}))
+    for w in wrappers:
+        e = w(e)
+    try:
+        episodes = []
+        for s in seeds:
+            episodes.append(run_episode(e, policy, s, record=record))
+            if progress:
+                progress()
+        return EngineReport(backend, episodes)
+    finally:
+        e.close()
+
+
+def open_loop_divergence(reference: EngineReport, env: str, backend: str,
+                         env_kwargs: dict | None = None, wrappers: Sequence[Wrapper] = (),
+                         max_episodes: int | None = None, progress: Callable | None = None) -> dict:
+    """Replay `reference`'s actions in `backend` from the same seeds and compare the paths.
+
+    Returns per-joint RMS of q differences [rad] over all compared steps, and per episode the
+    time [s] until the end effectors are more than DIVERGENCE_EE apart (None: never).
+    """
+    e = make_env(env, backend, **(env_kwargs or {}))
+    for w in wrappers:
+        e = w(e)
+    dt = control_dt(e)
+    try:
+        sq, count, times, max_gap, curves = None, 0, [], [], []
+        for ep in reference.episodes[:max_episodes]:
+            if ep.q is None:
+                return {"available": False,
+                        "reason": "the env exposes no physics_bridge engine or end-effector link"}
+            rep = run_episode(e, None, ep.seed, actions=ep.actions, record=True)
+            n = min(len(rep.q), len(ep.q))
+            dq = rep.q[:n] - ep.q[:n]
+            sq = (dq ** 2).sum(axis=0) + (0 if sq is None else sq)
+            count += n
+            gap = np.linalg.norm(rep.ee[:n] - ep.ee[:n], axis=1)
+            curves.append(gap)
+            max_gap.append(float(gap.max()))
+            over = np.flatnonzero(gap > DIVERGENCE_EE)
+            times.append(float(over[0] * dt) if over.size else None)
+            if progress:
+                progress()
+    finally:
+        e.close()
+    diverged = [t for t in times if t is not None]
+    sq = np.zeros(0) if sq is None else sq
+    names = list(getattr(_engine(e), "joint_names", ())) or [f"j{i}" for i in range(len(sq))]
+    return {
+        "available": True, "from": reference.backend, "to": backend, "episodes": len(times),
+        "control_dt_s": dt,
+        "joint_rms_rad": {n: float(v) for n, v in zip(names, np.sqrt(sq / max(count, 1)))},
+        "time_to_1cm_s": times,
+        "diverged_fraction": len(diverged) / max(len(times), 1),
+        "median_time_to_1cm_s": float(np.median(diverged)) if diverged else None,
+        "min_time_to_1cm_s": float(min(diverged)) if diverged else None,
+        "max_ee_gap_m": float(max(max_gap)) if max_gap else 0.0,
+        "_curves": curves,
+    }
+
+
+# ----- the whole comparison -------------------------------------------------------------------
+def compare(reports: Sequence[EngineReport], seed: int = 0) -> list[dict]:
+    """Differences of every engine from the first one, with the transfer-failure verdict.
+
+    transfer_failure: the bootstrap 95% interval of the success gap lies entirely beyond
+    TRANSFER_GAP (the engines differ by more than 10 points, with confidence);
+    transfer_warning: the point estimate is beyond TRANSFER_GAP but the interval is not.
+    """
+    base = reports[0]
+    out = []
+    for other in reports[1:]:
+        gap, lo, hi = paired_bootstrap_gap(base.successes, other.successes, seed=seed)
+        sa, sb = base.summary(), other.summary()
+        failure = lo > TRANSFER_GAP or hi < -TRANSFER_GAP
+        out.append({
+            "from": base.backend, "to": other.backend,
+            "success_gap": gap, "success_gap_ci95": [lo, hi],
+            "return_gap": sa["mean_return"] - sb["mean_return"],
+            "length_gap": sa["mean_length"] - sb["mean_length"],
+            "transfer_failure": bool(failure),
+            "transfer_warning": bool(not failure and abs(gap) > TRANSFER_GAP),
+        })
+    return out
+
+
+def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
+             episodes: int = 100, seed: int = HELD_OUT_SEED, env_kwargs: dict | None = None,
+             wrappers: dict | None = None, divergence_episodes: int | None = None,
+             show_progress: bool = False) -> dict:
+    """Evaluate `policy` (a Policy or a path) in every backend with seeds seed..seed+episodes-1.
+
+    wrappers maps a backend to a list of gymnasium wrappers applied only there (for example a
+    perturbation from `robustness.PERTURBATIONS` to check that a mismatch is caught).
+    Returns a JSON-ready dict; `success_rate` maps backend -> rate.
+    """
+    from .policy import Policy, load_policy
+
+    if not backends:
+        raise InvalidArgument("validate needs at least one backend")
+    if episodes < 1:
+        raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    pol = policy if isinstance(policy, Policy) else load_policy(policy)
+    wrappers = wrappers or {}
+    unknown = set(wrappers) - set(backends)
+    if unknown:
+        raise InvalidArgument(f"wrappers given for {sorted(unknown)}, not in backends {backends}")
+    seeds = list(range(seed, seed + episodes))
+    n_div = episodes if divergence_episodes is None else min(divergence_episodes, episodes)
+    total = episodes * len(backends) + n_div * (len(backends) - 1)
+    with _progress(show_progress, total, "validating") as tick:
+        reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
+                            record=(i == 0), progress=tick) for i, b in enumerate(backends)]
+        divergence = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
+                                           max_episodes=n_div, progress=tick)
+                      for b in backends[1:]]
+    diffs = compare(reports, seed=seed)
+    return {
+        "env": env_id(env), "policy": str(getattr(pol, "path", policy)), "backends": list(backends),
+        "episodes": episodes, "seeds": [seeds[0], seeds[-1]],
+        "perturbed": {b: [getattr(w, "label", getattr(w, "__name__", repr(w))) for w in ws]
+                      for b, ws in wrappers.items()},
+        "success_rate": {r.backend: r.summary()["success_rate"] for r in reports},
+        "per_backend": {r.backend: r.summary() for r in reports},
+        "differences": diffs,
+        "open_loop": divergence,
+        "transfer_failure": any(d["transfer_failure"] for d in diffs),
+    }
+
+
+class _progress:
+    """A rich progress bar when asked for, else a no-op tick."""
+
+    def __init__(self, enabled: bool, total: int, label: str):
+        self.enabled, self.total, self.label = enabled, total, label
+
+    def __enter__(self):
+        if not self.enabled:
+            return lambda: None
+        from rich.progress import Progress
+        self.bar = Progress(transient=True)
+        self.bar.start()
+        task = self.bar.add_task(self.label, total=self.total)
+        return lambda: self.bar.advance(task)
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.bar.stop()
+
+
+def public(result: dict) -> dict:
+    """`result` without the private plotting arrays, for JSON."""
+    out = dict(result)
+    out["open_loop"] = [{k: v for k, v in d.items() if not k.startswith("_")}
+                        for d in result["open_loop"]]
+    return out
+
+
+def format_report(result: dict) -> str:
+    """Human-readable lines for the terminal."""
+    lines = [f"{result['env']}  policy {result['policy']}  seeds "
+             f"{result['seeds'][0]}..{result['seeds'][1]}"]
+    for b, s in result["per_backend"].items():
+        lo, hi = s["success_ci95"]
+        pert = result["perturbed"].get(b)
+        lines.append(f"  {b:9s} success {100 * s['success_rate']:5.1f}% "
+                     f"[{100 * lo:.1f}, {100 * hi:.1f}]  return {s['mean_return']:8.2f}  "
+                     f"length {s['mean_length']:5.1f}" + (f"  (perturbed: {', '.join(pert)})"
+                                                          if pert else ""))
+    for d in result["differences"]:
+        lo, hi = d["success_gap_ci95"]
+        verdict = ("TRANSFER FAILURE" if d["transfer_failure"] else
+                   "warning: gap > 10 points, interval inconclusive" if d["transfer_warning"]
+                   else "ok")
+        lines.append(f"  {d['from']} - {d['to']}: success {100 * d['success_gap']:+.1f} points "
+                     f"[{100 * lo:+.1f}, {100 * hi:+.1f}]  return {d['return_gap']:+.2f}  "
+                     f"length {d['length_gap']:+.1f}  -> {verdict}")
+    for o in result["open_loop"]:
+        if not o.get("available"):
+            lines.append(f"  open loop: {o.get('reason')}")
+            continue
+        rms = ", ".join(f"{v:.1e}" for v in o["joint_rms_rad"].values())
+        med = o["median_time_to_1cm_s"]
+        lines.append(f"  open loop {o['from']} -> {o['to']}: joint RMS [rad] {rms}; EE > 1 cm in "
+                     f"{100 * o['diverged_fraction']:.0f}% of episodes"
+                     + (f" (median {med:.2f} s)" if med is not None else "")
+                     + f"; max EE gap {1000 * o['max_ee_gap_m']:.1f} mm")
+    return "\n".join(lines)
+
+
+def plot(result: dict, path) -> None:
+    """Success per engine with Wilson intervals, and open-loop end-effector gap over time."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    names = list(result["per_backend"])
+    rates = [100 * result["per_backend"][b]["success_rate"] for b in names]
+    err = np.array([[r - 100 * result["per_backend"][b]["success_ci95"][0],
+                     100 * result["per_backend"][b]["success_ci95"][1] - r]
+                    for b, r in zip(names, rates)]).T
+    ax1.bar(names, rates, yerr=err, capsize=6, color=["tab:blue", "tab:orange", "tab:green"][:len(names)])
+    ax1.set_ylim(0, 105)
+    ax1.set_ylabel("success [%] (95% Wilson CI)")
+    ax1.set_title(result["env"])
+    for o in result["open_loop"]:
+        if not o.get("available"):
+            continue
+        dt = o["control_dt_s"]
+        for c in o["_curves"]:
+            ax2.plot(np.arange(len(c)) * dt, np.maximum(1000 * c, 1e-6), color="tab:gray",
+                     alpha=0.3, lw=0.8)
+        ax2.axhline(1000 * DIVERGENCE_EE, color="tab:red", ls="--", label="1 cm")
+        ax2.set_title(f"open loop: {o['from']} actions replayed in {o['to']}")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("end-effector gap [mm]")
+    ax2.set_yscale("log")
+    ax2.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
