@@ -113,7 +113,8 @@ def _run(args) -> int:
     from .profiles import load_profile
     from .repairs import RepairOptions, repair
     from .report import build_report
-    from .validate import validate
+    from .checks import Finding
+    from .validate import captured_output, validate
 
     timings = {}
     t0 = time.perf_counter()
@@ -155,8 +156,10 @@ def _run(args) -> int:
     try:
         t1 = time.perf_counter()
         urdf_path, moves = write_urdf(repaired, tmp, name)
+        compile_output: list[str] = []
         try:
-            info = to_mjcf(urdf_path, tmp / f"{name}.xml", repaired.armature)
+            with captured_output(compile_output):
+                info = to_mjcf(urdf_path, tmp / f"{name}.xml", repaired.armature)
         except Exception as exc:  # MuJoCo compile errors come as ValueError
             raise ModelLoadError(loaded.path, f"MuJoCo rejects the repaired model: {exc}",
                                  hint="This defect has no automatic repair; fix it in the "
@@ -176,7 +179,11 @@ def _run(args) -> int:
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,
                    "excluded_pairs": [list(p) for p in info.excluded_pairs],
                    "equalities": info.equalities, "home": list(info.home)}
-        report = build_report(name, loaded.path, result.findings + validation.findings,
+        compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
+                                         f"engine warning: {line}", line)
+                                 for line in compile_output)
+        report = build_report(name, loaded.path,
+                              result.findings + validation.findings + compile_findings,
                               repaired.changes, residual, validation, outputs, timings)
         report.write(tmp / "report.json")
         _replace_dir(tmp, outdir)

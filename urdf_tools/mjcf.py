@@ -83,10 +83,12 @@ def _copy_obj_companions(src: Path, dst_dir: Path):
 
 
 def _strip_texcoords(src: Path, dst: Path):
-    """Copy an OBJ with the texture indices removed from its faces (`a/b/c` -> `a//c`)."""
+    """Copy an OBJ without texture coordinates (`vt` lines dropped, `a/b/c` -> `a//c`)."""
     out = []
     with open(src, "r", errors="replace") as fh:
         for line in fh:
+            if line.startswith("vt "):
+                continue  # MuJoCo still warns when unused texture coordinates remain
             if line.startswith("f "):
                 tokens = []
                 for token in line.split()[1:]:
