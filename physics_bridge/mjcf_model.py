@@ -10,7 +10,7 @@ import numpy as np
 from .errors import ModelLoadError
 from .robot_model import JointSpec, RobotModel, default_home
 
-_TYPES = {mujoco.mjtJoint.mjJNT_HINGE: "revolute", mujoco.mjtJoint.mjJNT_SLIDE: "prismatic"}
+_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
 
 
 def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
@@ -20,7 +20,7 @@ def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
         raise ModelLoadError(path, f"MuJoCo cannot load the MJCF: {exc}") from None
     joints = []
     for j in range(m.njnt):
-        if m.jnt_type[j] not in _TYPES:
+        if int(m.jnt_type[j]) not in _TYPES:
             continue  # free and ball joints are not arm joints
         body = m.jnt_bodyid[j]
         limited = bool(m.jnt_limited[j])
@@ -29,7 +29,7 @@ def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
                   if m.jnt_actfrclimited[j] else np.inf)
         dof = m.jnt_dofadr[j]
         joints.append(JointSpec(
-            name=m.joint(j).name, type="revolute" if limited or _TYPES[m.jnt_type[j]] != "revolute"
+            name=m.joint(j).name, type="revolute" if limited or _TYPES[int(m.jnt_type[j])] != "revolute"
             else "continuous", parent=m.body(m.body_parentid[body]).name, child=m.body(body).name,
             lower=float(lower), upper=float(upper), effort=float(effort), velocity=np.inf,
             damping=float(m.dof_damping[dof]), friction=float(m.dof_frictionloss[dof]),

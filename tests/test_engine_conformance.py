@@ -234,3 +234,49 @@ def test_set_link_mass_changes_gravity_torque(panda_engine):
     state_before = panda_engine.sync_state().q
     panda_engine.apply_pd_control(state_before, kp=400, kd=40, gravity_compensation=True)
     assert np.abs(panda_engine.step(500).q - state_before).max() < 1e-5
+
+
+def test_joint_limit_overshoot_is_small(backend, panda):
+    """MuJoCo's limits are soft constraints, PyBullet's stiffer. Joint 4 starts 50 mrad from its
+    upper limit (0 rad) and is pushed with its full 87 N·m: measured peak overshoot is 11 mrad
+    in MuJoCo and 5 mrad in PyBullet; at rest, under 1 mrad in both."""
+    q = np.array(panda.home)
+    q[3] = -0.05
+    with pb.make_engine(backend, panda.path, dt=0.001, gravity=ZERO_G, home=q,
+                        ground=False) as eng:
+        tau = np.zeros(9)
+        tau[3] = 87.0
+        eng.apply_torque(tau)
+        trace = [eng.step().q[3] for _ in range(1000)]
+        assert max(trace) < 0.015
+        assert abs(trace[-1]) < 1e-3
+
+
+MJCF_PENDULUM = """<mujoco model="pendulum">
+  <worldbody>
+    <body name="arm" pos="0 0 1">
+      <joint name="hinge" type="hinge" axis="0 1 0" range="-3 3" damping="0.1"
+             actuatorfrcrange="-5 5"/>
+      <geom type="capsule" fromto="0 0 0 0 0 -0.5" size="0.02" mass="1"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hinge"/></actuator>
+</mujoco>"""
+
+
+def test_mjcf_loads_in_mujoco_and_is_refused_clearly_by_pybullet(backend, tmp_path):
+    path = tmp_path / "pendulum.xml"
+    path.write_text(MJCF_PENDULUM)
+    if backend == "pybullet":
+        with pytest.raises(pb.ModelLoadError, match="URDF only"):
+            pb.make_engine(backend, path)
+        return
+    with pb.make_engine(backend, path, ground=False) as eng:
+        assert eng.joint_names == ("hinge",)
+        assert eng.model.effort_limits == pytest.approx([5.0])
+        assert eng.model.damping == pytest.approx([0.1])
+        # the file's own motor is replaced by the interface's actuator: no double actuation
+        eng.apply_torque([100.0])
+        assert eng.step().tau == pytest.approx([5.0])
+        # a 1 kg rod of 0.5 m hanging straight down has no gravity torque
+        assert eng.gravity_torques([0.0]) == pytest.approx([0.0], abs=1e-9)
