@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from .core import BridgeEnv, StepResult, Task
 from .randomization import Randomization
+from .pick import PickEnv
 from .reach import ReachEnv
 from .registration import env_id, make, register_all
 from .robots import ROBOTS, RobotSpec
 
 ENV_IDS = register_all()
 
-__all__ = ["ReachEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
+__all__ = ["ReachEnv", "PickEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
            "Task", "StepResult", "Randomization", "RobotSpec", "ROBOTS"]

@@ -61,6 +61,7 @@ class StepResult:
     success: bool
     terminated: bool = False
     penalty: float = 0.0  # added to the reward (for example on a forbidden contact)
+    shaped_distance: float | None = None  # what the dense reward negates, if not `distance`
     info: dict = field(default_factory=dict)
 
 
@@ -197,7 +198,7 @@ class BridgeEnv(gym.Env):
             self.params = self.nominal.as_sample()
             rz.apply(self.engine, self.params, self.nominal)
             self._randomized_last = False
-        self.state = self.engine.reset(self.home, None)
+        self.state = self._reset_engine()
         self._hold(self.home)
         self._queue = deque([np.zeros(self.action_space.shape, dtype=float)] * self.params.latency)
         self.steps = 0
@@ -224,7 +225,8 @@ class BridgeEnv(gym.Env):
         result = self.task.evaluate(self)
         obs = self._observe()
         if self.reward_type == "dense":
-            reward = -result.distance
+            reward = -(result.distance if result.shaped_distance is None
+                       else result.shaped_distance)
         else:
             reward = 0.0 if result.success else -1.0
         reward += result.penalty
@@ -249,6 +251,21 @@ class BridgeEnv(gym.Env):
             self.engine = None
 
     # ----- internals ------------------------------------------------------------------------
+    def _reset_engine(self) -> pb.JointState:
+        """Reset the engine so that an episode does not depend on the ones before it.
+
+        PyBullet keeps contact manifolds (with their warm-start impulses) across `reset()`, so
+        an episode that starts where the last one left a contact is not bitwise repeatable.
+        One physics step with every object moved far apart, the robot at home, drops them;
+        the engine is then reset again. The same is done in every backend (it is a no-op for
+        MuJoCo, whose reset clears everything), so no engine-specific code is needed.
+        """
+        self.engine.reset(self.home, None)
+        for i, name in enumerate(self.engine.objects):
+            self.engine.set_object_pose(name, (10.0 + 2.0 * i, 10.0, 10.0))
+        self.engine.step(1)
+        return self.engine.reset(self.home, None)
+
     def _hold(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> None:
         self._q_ref = q_des
         self.engine.apply_pd_control(q_des, dq_des, self.params.kp, self.params.kd,

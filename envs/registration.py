@@ -11,6 +11,7 @@ NAMESPACE = "physics_bridge"
 # name -> (entry point, time limit in control steps)
 TASKS = {
     "Reach": ("envs.reach:ReachEnv", 50),
+    "Pick": ("envs.pick:PickEnv", 100),
 }
 
 

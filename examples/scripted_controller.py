@@ -47,8 +47,9 @@ class IKController:
             err = np.concatenate([err, 0.5 * orientation_error(rot, env.home_rot)])
         else:
             jac = jac[:3]
-        dq = damped_least_squares(jac, err, damping=0.02)
-        return np.clip(dq / env.robot.joint_delta, -1.0, 1.0)
+        dq = damped_least_squares(jac, err, damping=0.02) / env.robot.joint_delta
+        # scale the whole step, not each joint, so the end effector keeps its direction
+        return dq / max(1.0, float(np.max(np.abs(dq))))
 
     def act(self) -> np.ndarray:
         task = self.env.task
@@ -75,8 +76,7 @@ class IKController:
             if np.linalg.norm(target - pos) < 0.008 or self.timer > 25:
                 self.phase, self.timer = "close", 0
         elif self.phase == "close":
-            target, grip = pos.copy(), -1.0
-            target[:2] = cube[:2]
+            target, grip = task.rest_position.copy(), -1.0
             if self.timer >= 8:
                 self.phase, self.timer = "lift", 0
         else:

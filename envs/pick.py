@@ -1,0 +1,110 @@
+"""Pick: grasp a 5 cm, 100 g cube from the ground and hold it 10 cm up for 0.5 s."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import physics_bridge as pb
+
+from . import observation as ob
+from .core import BridgeEnv, StepResult, Task
+
+CUBE = "cube"
+CUBE_SIZE = 0.05  # [m]
+CUBE_MASS = 0.1  # [kg]
+CUBE_FRICTION = 1.0
+# Cube centres are drawn uniformly in this box [m] on the ground, yaw 0 (aligned with the hand).
+CUBE_CENTRE = np.array([0.5, 0.0])
+CUBE_HALF_EXTENT = np.array([0.1, 0.15])
+LIFT_HEIGHT = 0.10  # [m] above the resting height
+HOLD_TIME = 0.5  # [s]
+
+
+class PickTask(Task):
+    """Cube placement, observation and scoring of Pick."""
+
+    name = "Pick"
+    max_episode_steps = 100  # 4 s at 25 Hz
+    uses_gripper = True
+    obs_size = 18
+    cube_name = CUBE
+    obs_layout = (
+        ("cube - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
+        ("cube position (base frame)", 3, f"/ {ob.POSITION_SCALE} m"),
+        ("cube orientation: first two columns of R", 6, "none"),
+        ("cube linear velocity", 3, f"/ {ob.LINEAR_VELOCITY_SCALE} m/s"),
+        ("lift goal - cube", 3, f"/ {ob.RELATIVE_SCALE} m"),
+    )
+
+    def __init__(self):
+        self.rest_position = np.array([*CUBE_CENTRE, CUBE_SIZE / 2])
+        self.held_steps = 0
+        self.hold_steps_needed = 1
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.rest_position + np.array([0.0, 0.0, LIFT_HEIGHT])
+
+    def objects(self, robot):
+        return [pb.Box(CUBE, mass=CUBE_MASS, position=tuple(self.rest_position),
+                       friction=CUBE_FRICTION, size=(CUBE_SIZE,) * 3, rgba=(0.9, 0.2, 0.2, 1.0))]
+
+    def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
+        xy = CUBE_CENTRE + rng.uniform(-CUBE_HALF_EXTENT, CUBE_HALF_EXTENT)
+        self.rest_position = np.array([xy[0], xy[1], CUBE_SIZE / 2])
+        env.engine.set_object_pose(CUBE, self.rest_position, (1.0, 0.0, 0.0, 0.0))
+        self.held_steps = 0
+        self.hold_steps_needed = int(np.ceil(HOLD_TIME / env.dt_control - 1e-9))
+
+    def observation(self, env: BridgeEnv) -> np.ndarray:
+        pos, _ = env.ee_pose()
+        cube = env.engine.object_pose(CUBE)
+        rot = ob.quat_to_matrix(cube.quaternion)
+        vel, _ = env.engine.object_velocity(CUBE)
+        return np.concatenate([(cube.position - pos) / ob.RELATIVE_SCALE,
+                               cube.position / ob.POSITION_SCALE, rot[:, 0], rot[:, 1],
+                               vel / ob.LINEAR_VELOCITY_SCALE,
+                               (self.goal - cube.position) / ob.RELATIVE_SCALE])
+
+    def evaluate(self, env: BridgeEnv) -> StepResult:
+        pos, _ = env.ee_pose()
+        cube = env.engine.object_pose(CUBE).position
+        touching = {c.body_a if c.body_b == CUBE else c.body_b
+                    for c in env.robot_contacts_with(CUBE)}
+        fingers = {"panda_leftfinger", "panda_rightfinger"}
+        grasped = fingers <= touching
+        lifted = cube[2] - self.rest_position[2] >= LIFT_HEIGHT
+        if env.steps == 0:
+            self.held_steps = 0
+        elif lifted:
+            self.held_steps += 1
+        else:
+            self.held_steps = 0
+        success = self.held_steps >= self.hold_steps_needed
+        to_goal = float(np.linalg.norm(self.goal - cube))
+        reach = float(np.linalg.norm(cube - pos))
+        return StepResult(distance=to_goal, success=success, terminated=success,
+                          shaped_distance=reach + to_goal,
+                          info={"cube_contact": bool(touching), "grasped": bool(grasped),
+                                "lift": float(cube[2] - self.rest_position[2]),
+                                "held_time": self.held_steps * env.dt_control})
+
+
+class PickEnv(BridgeEnv):
+    """Pick up a 5 cm, 100 g cube from the ground, lift it 10 cm and hold it there for 0.5 s.
+
+    Observation (float32, clipped to +-10): the robot part of `envs.observation` with the
+    gripper opening (31 values for the Panda), then cube - EE / 0.25 m (3), cube position / 1 m
+    (3), cube rotation-matrix columns (6), cube velocity / 0.5 m/s (3) and lift goal - cube /
+    0.25 m (3); 49 in all.
+    Action: 7 joint deltas (or 3 EE deltas) plus one gripper command, -1 closed .. 1 open.
+    Reward: dense -(|cube - EE| + |goal - cube|) [m], or sparse -1 until success.
+    Success (ends the episode): the cube has been >= 10 cm above its resting height for
+    0.5 s (13 control steps). Time limit: 100 steps (4 s). Needs a robot with a gripper.
+    """
+
+    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+                 control: str = "joint_delta", reward: str = "dense",
+                 render_mode: str | None = None, randomize=None, **kwargs):
+        super().__init__(PickTask(), backend=backend, robot=robot, control=control,
+                         reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
