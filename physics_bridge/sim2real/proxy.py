@@ -183,9 +183,12 @@ def _tilted_gravity(ax: float, ay: float) -> np.ndarray:
 
 
 def controller_gains(nominal, q0: np.ndarray, bandwidth: float = 3.0, zeta: float = 0.8):
-    """PD gains from the nominal mass matrix at q0: a `bandwidth` [Hz] loop per joint."""
+    """PD gains from the nominal mass matrix at q0: a `bandwidth` [Hz] loop per joint.
+
+    The effective inertia of a joint with the others free, 1/(M^-1)_jj, is used rather than
+    M_jj: nearly coaxial joints (Panda 1 and 3) share a light mode that M_jj overestimates."""
     w = 2 * np.pi * bandwidth
-    mjj = np.maximum(np.diag(nominal.mass_matrix(q0)), 0.02)
+    mjj = np.maximum(1.0 / np.diag(np.linalg.inv(nominal.mass_matrix(q0))), 0.02)
     return w * w * mjj, 2 * zeta * w * mjj
 
 
@@ -285,7 +288,7 @@ def run_proxy(urdf, effects=(), duration: float = 20.0, seed: int = 0, backend: 
     tau_prev = np.zeros(n)
     q_meas_prev = None
     dq_f = np.zeros(n)
-    queue = [np.zeros(n)] * (delay_steps + 1)
+    queue = [np.zeros(n)] * delay_steps
     rows_t, rows_q, rows_dq, rows_tau, rows_qd, rows_dqd = [], [], [], [], [], []
     for k in range(steps):
         t = k * dt

@@ -31,6 +31,7 @@ class Context:
     scale: np.ndarray            # per logged joint: RMS torque [N·m]
     links: list                  # (link, parent joint) of the moving links
     last_link: str
+    tau_light: np.ndarray        # log-rate torque, lightly filtered, (N_fine, n_logged)
     _cache: dict = field(default_factory=dict)
 
     @property

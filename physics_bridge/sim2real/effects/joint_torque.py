@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..signals import lowpass
 from .base import Candidate, Fit, linear_candidate, weighted_sse
 
 V0 = 0.02  # [rad/s] smoothing velocity of the Coulomb term
@@ -41,15 +42,21 @@ def _armature(ctx, j, name):
 
 
 def _saturation(ctx, j, name):
-    tau = ctx.data.tau[:, j]
+    # clip the (nearly raw) log-rate torque, then filter like the residual: the drive clips
+    # the raw command, and clipping does not commute with the filter
+    tau = ctx.tau_light[:, j]
+    step = int(round(ctx.fine.rate / ctx.data.rate))
+    offset = int(round((ctx.data.t[0] - ctx.fine.t[0]) * ctx.fine.rate))
+    take = slice(offset, offset + step * ctx.n, step)
 
     def fitter(r, ctx):
-        mag = np.abs(tau[ctx.train])
+        mag = np.abs(ctx.data.tau[ctx.train, j])
         best = None
         for qtl in np.linspace(0.6, 0.995, 60):
             s = float(np.quantile(mag, qtl))
             pred = np.zeros_like(r)
-            pred[:, j] = tau - np.clip(tau, -s, s)
+            excess = tau - np.clip(tau, -s, s)
+            pred[:, j] = lowpass(excess, ctx.fine.cutoff, ctx.fine.rate)[take]
             sse = weighted_sse(r - pred, ctx.weights, ctx.train)
             if best is None or sse < best[0]:
                 best = (sse, s, pred)

@@ -37,8 +37,9 @@ def _derived(ctx, u_fine):
     uf = lowpass(u_fine, f.cutoff, f.rate)
     du, ddu = differentiate(uf, f.rate)
     step = int(round(f.rate / ctx.data.rate))
-    n = ctx.n
-    return uf[::step][:n], du[::step][:n], ddu[::step][:n]
+    offset = int(round((ctx.data.t[0] - f.t[0]) * f.rate))
+    take = slice(offset, offset + step * ctx.n, step)
+    return uf[take], du[take], ddu[take]
 
 
 def candidates(ctx):
@@ -50,7 +51,7 @@ def candidates(ctx):
             "encoder_offset", name, None,
             lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros, 1e-3),
             lambda th: {"offset": float(th[0])}))
-        tau_f = ctx.fine.tau[:, j]
+        tau_f = ctx.tau_light[:, j]
         out.append(linear_candidate(
             "joint_elasticity", name, None,
             lambda j=j, tau_f=tau_f: _phi_shift(ctx, j, *_derived(ctx, tau_f), 1e-3),

@@ -1,0 +1,101 @@
+"""Effects on the bodies and the mounting: an unmodelled payload, a wrong link mass, a tilted base.
+
+  payload_mass     point mass m at c (last link frame):
+                   r = J_v^T m (a_o - g) + J_w^T ((R·m c) × (a_o - g)), linear in (m, m c)
+                   (a_o: link origin acceleration; terms of order |c|·|alpha| are dropped)
+  link_mass_error  r = dm · d ID / d m_link (numerical, through engine.set_link_mass)
+  base_tilt        r = dg_x · G_x(q) + dg_y · G_y(q), G_* gravity torques for unit gravity
+                   along x and y (through engine.set_gravity)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import linear_candidate
+
+G = np.array([0.0, 0.0, -9.81])
+
+
+def _quat_to_matrix(qw, qx, qy, qz):
+    return np.array([
+        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+
+
+def _skew(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def payload_phi(ctx):
+    e, link = ctx.engine, ctx.last_link
+    n = ctx.n
+    jac = np.empty((n, 6, e.n_joints))
+    rot = np.empty((n, 3, 3))
+    for k in range(n):
+        jac[k] = e.jacobian(link, ctx.Q[k])
+        e.reset(ctx.Q[k])
+        rot[k] = _quat_to_matrix(*e.link_pose(link).quaternion)
+    v = np.einsum("nij,nj->ni", jac[:, :3], ctx.DQ)
+    acc = np.gradient(v, 1.0 / ctx.data.rate, axis=0)
+    f = acc - G                                           # per unit mass
+    phi = np.zeros((n, len(ctx.idx), 4))
+    phi[:, :, 0] = np.einsum("nij,ni->nj", jac[:, :3], f)[:, ctx.idx]
+    for a in range(3):
+        ra = rot[:, :, a]                                 # R e_a in world
+        torque = np.cross(ra, f)                          # (R e_a) × f
+        phi[:, :, 1 + a] = np.einsum("nij,ni->nj", jac[:, 3:], torque)[:, ctx.idx]
+    return phi
+
+
+def _payload_params(th):
+    m = float(th[0])
+    com = (th[1:] / m).tolist() if m > 1e-6 else [0.0, 0.0, 0.0]
+    return {"mass": m, "com": [float(c) for c in com]}
+
+
+def link_mass_phi(ctx, link):
+    e = ctx.engine
+    m0 = e.link_mass(link)
+    dm = max(0.05 * m0, 0.01)
+    e.set_link_mass(link, m0 + dm)
+    try:
+        moved = ctx.inverse_dynamics()
+    finally:
+        e.set_link_mass(link, m0)
+    return ((moved - ctx.base_id()) / dm)[:, :, None]
+
+
+def tilt_phi(ctx):
+    e = ctx.engine
+    g0 = np.array(e.gravity, dtype=float)
+    cols = []
+    try:
+        for axis in (np.array([1.0, 0, 0]), np.array([0, 1.0, 0])):
+            e.set_gravity(axis)
+            cols.append(np.array([e.gravity_torques(q)[ctx.idx] for q in ctx.Q]))
+    finally:
+        e.set_gravity(g0)
+    return np.stack(cols, axis=2)
+
+
+def _tilt_params(th):
+    gx, gy = float(th[0]), float(th[1])
+    return {"angle_x": float(-np.arcsin(np.clip(gy / 9.81, -1, 1))),
+            "angle_y": float(np.arcsin(np.clip(gx / 9.81, -1, 1))),
+            "tilt": float(np.arctan2(np.hypot(gx, gy), 9.81))}
+
+
+def candidates(ctx):
+    out = [linear_candidate("payload_mass", None, ctx.last_link, lambda: payload_phi(ctx),
+                            _payload_params, lower=[0.0, -np.inf, -np.inf, -np.inf]),
+           linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params)]
+    for link, joint in ctx.links:
+        m0 = ctx.engine.link_mass(link)
+        if m0 <= 0:
+            continue
+        out.append(linear_candidate(
+            "link_mass_error", joint, link, lambda link=link: link_mass_phi(ctx, link),
+            lambda th, m0=m0: {"delta_mass": float(th[0]), "ratio": float(1 + th[0] / m0)}))
+    return out
