@@ -10,10 +10,11 @@ from .core import BridgeEnv, StepResult, Task
 from .randomization import Randomization
 from .pick import PickEnv
 from .reach import ReachEnv
+from .reach_avoid import ReachAvoidEnv
 from .registration import env_id, make, register_all
 from .robots import ROBOTS, RobotSpec
 
 ENV_IDS = register_all()
 
-__all__ = ["ReachEnv", "PickEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
+__all__ = ["ReachEnv", "PickEnv", "ReachAvoidEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
            "Task", "StepResult", "Randomization", "RobotSpec", "ROBOTS"]

@@ -12,6 +12,7 @@ NAMESPACE = "physics_bridge"
 TASKS = {
     "Reach": ("envs.reach:ReachEnv", 50),
     "Pick": ("envs.pick:PickEnv", 100),
+    "ReachAvoid": ("envs.reach_avoid:ReachAvoidEnv", 75),
 }
 
 

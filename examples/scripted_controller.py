@@ -56,10 +56,22 @@ class IKController:
         if task.name == "Pick":
             return self._pick()
         if task.name == "ReachAvoid":
-            return self._joint_action(task.waypoint(self.env), hold_orientation=False)
+            return self._joint_action(self._avoiding_waypoint(), hold_orientation=True)
         # A top-down hand keeps the Panda's elbow and wrist well conditioned for low targets;
         # the iiwa's wrist limit (2.09 rad) makes the same constraint infeasible there.
         return self._joint_action(task.goal, hold_orientation=self.env.robot.has_gripper)
+
+    def _avoiding_waypoint(self) -> np.ndarray:
+        """The goal, pushed away from the ball when it comes within 20 cm of the hand."""
+        env, task = self.env, self.env.task
+        pos, _ = env.ee_pose()
+        ball = env.engine.object_pose("obstacle").position + task.velocity * 2 * env.dt_control
+        away = pos - ball
+        gap = np.linalg.norm(away)
+        target = task.goal.copy()
+        if gap < 0.20:
+            target = pos + (target - pos) * 0.3 + away / gap * 0.06
+        return target
 
     def _pick(self) -> np.ndarray:
         env, task = self.env, self.env.task
