@@ -99,7 +99,7 @@ class BridgeEnv(gym.Env):
     def __init__(self, task: Task, backend: str = "mujoco", robot: str = "panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, dt: float = 0.002,
-                 substeps: int = 20, render_size: tuple = (480, 480)):
+                 substeps: int = 20, render_size: tuple = (320, 240)):
         if backend not in BACKENDS:
             raise InvalidArgument(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
         if control not in CONTROLS:
@@ -134,7 +134,10 @@ class BridgeEnv(gym.Env):
                                      dtype=int)
         kp, kd = self.robot.gains()
         self.nominal = rz.Nominal(
-            link_masses={n: eng.link_mass(n) for n in eng.link_names if eng.link_mass(n) > 0},
+            # the fixed root link is left out: its mass does not act on anything, and PyBullet
+            # reports 0 kg for a fixed base where MuJoCo reports the URDF mass
+            link_masses={n: eng.link_mass(n) for n in eng.link_names
+                         if n != eng.model.root_link and eng.link_mass(n) > 0},
             frictions={n: 1.0 for n in eng.link_names} | {o.name: o.friction
                                                           for o in eng.objects.values()},
             joint_damping=np.array(eng.model.damping, dtype=float),
@@ -190,8 +193,11 @@ class BridgeEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         rng = self.np_random
+        # The parameters come from their own stream, drawn first whether or not randomisation
+        # is on, so a seed gives the same goal and scene with and without it.
+        param_rng = np.random.default_rng(int(rng.integers(2**63)))
         if self.randomization is not None:
-            self.params = rz.sample(self.randomization, self.nominal, rng)
+            self.params = rz.sample(self.randomization, self.nominal, param_rng)
             rz.apply(self.engine, self.params, self.nominal)
             self._randomized_last = True
         elif self._randomized_last:
@@ -243,7 +249,7 @@ class BridgeEnv(gym.Env):
                 f"the {self.backend} engine in this physics_bridge version has no render(); "
                 "update physics_bridge")
         w, h = self.render_size
-        return render(width=w, height=h, eye=(1.3, 0.9, 0.9), target=(0.35, 0.0, 0.2), fovy=45.0)
+        return render(width=w, height=h, eye=(1.7, 1.2, 1.1), target=(0.3, 0.0, 0.35), fovy=45.0)
 
     def close(self):
         if getattr(self, "engine", None) is not None:
