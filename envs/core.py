@@ -156,6 +156,7 @@ class BridgeEnv(gym.Env):
         self.max_episode_steps = task.max_episode_steps
         self._queue: deque = deque()
         self._q_ref = self.home.copy()
+        self._cache: dict = {}
         self.steps = 0
         self.state = None
         self._contacts = None
@@ -166,8 +167,19 @@ class BridgeEnv(gym.Env):
         return self.state.q
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector position [m] and rotation matrix (cached until the state changes)."""
+        return self.cached("ee_pose", self._read_ee_pose)
+
+    def _read_ee_pose(self):
         pose = self.engine.link_pose(self.robot.ee_link)
         return pose.position, ob.quat_to_matrix(pose.quaternion)
+
+    def cached(self, key: str, compute):
+        """A value computed once per physics state: the cache is cleared whenever the engine
+        steps or the scene is changed by reset."""
+        if key not in self._cache:
+            self._cache[key] = compute()
+        return self._cache[key]
 
     def gripper_opening(self) -> float:
         """Mean finger travel as a fraction of its range: 0 closed, 1 fully open."""
@@ -209,8 +221,10 @@ class BridgeEnv(gym.Env):
         self._queue = deque([np.zeros(self.action_space.shape, dtype=float)] * self.params.latency)
         self.steps = 0
         self._contacts = None
+        self._cache = {}
         self.task.reset(self, rng)
         self._contacts = None
+        self._cache = {}
         self._ee_ref = self.ee_pose()[0]
         obs = self._observe()
         result = self.task.evaluate(self)
@@ -227,6 +241,7 @@ class BridgeEnv(gym.Env):
         self.task.before_physics(self)
         self.state = self.engine.step(self.substeps)
         self._contacts = None
+        self._cache = {}
         self.steps += 1
         result = self.task.evaluate(self)
         obs = self._observe()

@@ -70,6 +70,9 @@ class ReachAvoidTask(ReachTask):
 
     def clearance(self, env: BridgeEnv) -> float:
         """Distance [m] from the ball's surface to the nearest arm link origin or the EE."""
+        return env.cached("obstacle_clearance", lambda: self._clearance(env))
+
+    def _clearance(self, env: BridgeEnv) -> float:
         centre = env.engine.object_pose(OBSTACLE).position
         links = env.robot.clearance_links or (env.robot.ee_link,)
         return min(float(np.linalg.norm(env.engine.link_pose(n).position - centre))
