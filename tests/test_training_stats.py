@@ -10,8 +10,14 @@ import pytest
 
 from physics_bridge.errors import InvalidArgument, PhysicsBridgeError
 from physics_bridge.training import env_id
-from physics_bridge.training.validate import TRANSFER_GAP, compare, paired_bootstrap_gap, \
-    wilson_interval, EngineReport, Episode
+from physics_bridge.training.validate import (
+    TRANSFER_GAP,
+    EngineReport,
+    Episode,
+    compare,
+    paired_bootstrap_gap,
+    wilson_interval,
+)
 
 
 def test_env_names_resolve_to_full_ids():

@@ -66,4 +66,4 @@ def require_rl() -> None:
         raise BackendNotAvailable(f"{', '.join(missing)} not installed; {RL_EXTRA_HINT}")
 
 
-__all__ = ["TASKS", "env_id", "is_bridge_env", "make_env", "require_rl", "RL_EXTRA_HINT"]
+__all__ = ["RL_EXTRA_HINT", "TASKS", "env_id", "is_bridge_env", "make_env", "require_rl"]

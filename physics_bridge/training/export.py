@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,9 +103,15 @@ def export(policy_path, onnx_path, n_check: int = 1000, seed: int = 0,
     out = Path(onnx_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     dummy = torch.zeros(1, policy.obs_dim, dtype=torch.float32)
-    torch.onnx.export(module, (dummy,), str(out), input_names=["obs"], output_names=["action"],
-                      dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
-                      opset_version=OPSET, dynamo=False)
+    # The TorchScript exporter needs no onnxscript and handles an MLP exactly; torch marks it
+    # deprecated, which is noise for the user of this command.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        torch.onnx.export(module, (dummy,), str(out), input_names=["obs"],
+                          output_names=["action"],
+                          dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
+                          opset_version=OPSET, dynamo=False)
     model = onnx.load(str(out))
     for key, value in (("action_low", json.dumps(policy.low.tolist())),
                        ("action_high", json.dumps(policy.high.tolist())),

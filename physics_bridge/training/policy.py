@@ -40,10 +40,10 @@ class ObsNormalizer:
         return np.clip(z, -self.clip, self.clip).astype(np.float32)
 
     @classmethod
-    def load(cls, path: Path) -> "ObsNormalizer | None":
+    def load(cls, path: Path) -> ObsNormalizer | None:
         """Read the statistics from a VecNormalize pickle; None when it did not normalise obs."""
         with open(path, "rb") as f:
-            vn = pickle.load(f)  # noqa: S301  (our own training output)
+            vn = pickle.load(f)
         if not getattr(vn, "norm_obs", False):
             return None
         rms = vn.obs_rms

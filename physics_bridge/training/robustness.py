@@ -6,7 +6,7 @@ that the same seed gives the same perturbation in every engine:
 | test            | what changes                                                              |
 |-----------------|---------------------------------------------------------------------------|
 | nominal         | nothing                                                                   |
-| damping ±20%    | each joint's damping (URDF viscous damping + the PD's kd) × U(0.8, 1.2)   |
+| damping ±20%    | each joint's damping (viscous joint damping + the PD's kd) × U(0.8, 1.2)  |
 | friction ±30%   | sliding friction of every link and object × U(0.7, 1.3) (envs randomize)  |
 | mass ±10%       | every link mass × U(0.9, 1.1) (envs randomize)                            |
 | obs noise 5 mm  | N(0, 5 mm) on every position in the observation (EE, goal, relative)      |
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -60,9 +60,14 @@ class _SeededWrapper(gym.Wrapper):
 
 
 class JointDampingScale(_SeededWrapper):
-    """Scale each joint's total damping (viscous joint damping + PD derivative gain kd) by a
-    factor drawn in [lo, hi] per joint and per episode. The Panda's URDF declares no joint
-    damping, so the damping that the arm actually has is the controller's kd."""
+    """Scale each joint's total damping D = d + kd (viscous joint damping + the PD's derivative
+    gain) by a factor s drawn in [lo, hi] per joint and per episode.
+
+    The Panda's URDF declares no joint damping, so the damping the arm has is the controller's
+    kd. An increase goes into the engine's joint damping, (s - 1) * D on top of d, which both
+    engines integrate stably even at 10x (a 10x kd in an explicit PD law is not). A decrease
+    scales d and kd by s.
+    """
 
     def __init__(self, env, lo: float = 0.8, hi: float = 1.2):
         super().__init__(env)
@@ -77,12 +82,16 @@ class JointDampingScale(_SeededWrapper):
         u = self._bridge()
         engine = u.engine
         s = self.rng.uniform(self.lo, self.hi, size=engine.n_joints)
-        nominal_d = np.asarray(u.nominal.joint_damping, dtype=float)
-        for j, (name, d, f) in enumerate(zip(engine.joint_names, nominal_d,
-                                             u.nominal.joint_friction)):
-            engine.set_joint_dynamics(name, damping=float(d * s[j]), friction=float(f))
-        u.params = dataclasses.replace(u.params, kd=np.asarray(u.params.kd) * s)
-        u._hold(u.home)  # noqa: SLF001  (re-issue reset's PD hold with the new kd)
+        d = np.asarray(u.nominal.joint_damping, dtype=float)
+        # without env randomisation the env keeps params across resets, so start from nominal
+        kd = np.asarray(u.nominal.kd if u.randomization is None else u.params.kd, dtype=float)
+        up = s >= 1
+        d_new = np.where(up, d + (s - 1) * (d + kd), s * d)
+        kd_new = np.where(up, kd, s * kd)
+        for name, dj, fj in zip(engine.joint_names, d_new, u.nominal.joint_friction):
+            engine.set_joint_dynamics(name, damping=float(dj), friction=float(fj))
+        u.params = dataclasses.replace(u.params, kd=kd_new)
+        u._hold(u.home)  # reset's PD hold was issued with the old kd
         return obs, info
 
 
@@ -143,10 +152,12 @@ class InitialStateSpread(_SeededWrapper):
         q = u.home.copy()
         q[:u.n_arm] += self.rng.uniform(-self.spread, self.spread, size=u.n_arm)
         q = np.clip(q, u.lower, u.upper)
+        # the env has no public hook to start from a given state: restart the engine there,
+        # re-issue the env's PD hold at q and observe again
         u.state = u.engine.reset(q, None)
-        u._hold(q)  # noqa: SLF001  (the env's PD hold at the new start)
-        u._contacts = None  # noqa: SLF001
-        return u._observe(), info  # noqa: SLF001
+        u._hold(q)
+        u._contacts = None
+        return u._observe(), info
 
 
 @dataclass(frozen=True)
@@ -232,8 +243,8 @@ def format_table(result: dict) -> str:
     """The success table: one row per test, one column per engine (with 95% Wilson CI)."""
     bs = result["backends"]
     head = f"| {'test':24s} | " + " | ".join(f"{b:>22s}" for b in bs) + " |"
-    lines = [f"{result['env']}, {result['episodes']} episodes per cell, seeds "
-             f"{result['seeds'][0]}..{result['seeds'][1]}", head,
+    lines = [(f"{result['env']}, {result['episodes']} episodes per cell, seeds "
+             f"{result['seeds'][0]}..{result['seeds'][1]}"), head,
              "|" + "-" * 26 + "|" + "|".join("-" * 24 for _ in bs) + "|"]
     for row in result["tests"]:
         cells = []

@@ -9,8 +9,8 @@ other from the same seed and the joint and end-effector trajectories are compare
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -312,8 +312,8 @@ def public(result: dict) -> dict:
 
 def format_report(result: dict) -> str:
     """Human-readable lines for the terminal."""
-    lines = [f"{result['env']}  policy {result['policy']}  seeds "
-             f"{result['seeds'][0]}..{result['seeds'][1]}"]
+    lines = [(f"{result['env']}  policy {result['policy']}  seeds "
+             f"{result['seeds'][0]}..{result['seeds'][1]}")]
     for b, s in result["per_backend"].items():
         lo, hi = s["success_ci95"]
         pert = result["perturbed"].get(b)

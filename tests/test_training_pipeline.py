@@ -1,0 +1,74 @@
+"""End to end on the real engines: a short PPO run in each backend, reproducibility, ONNX
+parity, and the ONNX policy acting like the SB3 one in an env."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch", reason="training tests need the rl extra (torch)")
+pytest.importorskip("stable_baselines3", reason="training tests need the rl extra (sb3)")
+pytest.importorskip("onnxruntime", reason="export tests need the rl extra (onnxruntime)")
+pytest.importorskip("envs", reason="the envs package provides the tasks")
+
+from physics_bridge.training.export import PARITY_TOLERANCE, export
+from physics_bridge.training.policy import load_policy
+from physics_bridge.training.train import config_for, train
+from physics_bridge.training.validate import validate
+
+from .conftest import BACKENDS
+
+# Small rollouts so that a few thousand steps still make several PPO updates.
+TINY = {"n_steps": 256, "batch_size": 128, "n_epochs": 2}
+STEPS = 2048
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = {}
+    for b in BACKENDS:
+        d = tmp_path_factory.mktemp(f"train_{b}")
+        out[b] = train("Reach", b, STEPS, seed=3, out=d, n_envs=2, config=config_for("Reach", **TINY),
+                       checkpoints=2, progress_bar=False)
+    return out
+
+
+def test_short_training_runs_end_to_end_in_each_backend(runs):
+    for b, r in runs.items():
+        assert r.steps == STEPS, b
+        assert r.policy.exists() and r.vecnormalize.exists()
+        assert r.policy.stat().st_size < 400_000, "the policy zip must stay small"
+        assert any((r.out / "checkpoints").glob("*.zip")), "checkpoints are written"
+        assert any((r.out / "tb").rglob("events.out.tfevents.*")), "TensorBoard logs are written"
+        assert r.meta["backend"] == b and r.meta["seed"] == 3
+        # the normalisation statistics saw the training data
+        pol = load_policy(r.out)
+        assert pol.normalizer is not None and np.all(pol.normalizer.var > 0)
+
+
+def test_same_seed_reproduces_the_run(runs, tmp_path):
+    b = BACKENDS[0]
+    again = train("Reach", b, STEPS, seed=3, out=tmp_path, n_envs=2,
+                  config=config_for("Reach", **TINY), checkpoints=0, progress_bar=False)
+    a, c = load_policy(runs[b].out), load_policy(again.out)
+    for (name, pa), (_, pc) in zip(a.model.policy.state_dict().items(),
+                                   c.model.policy.state_dict().items()):
+        assert np.array_equal(pa.numpy(), pc.numpy()), name
+    assert np.array_equal(a.normalizer.mean, c.normalizer.mean)
+
+
+def test_onnx_export_matches_torch_within_1e_5(runs, tmp_path):
+    r = export(runs[BACKENDS[0]].out, tmp_path / "p.onnx", n_check=1000)
+    assert r.n_checked == 1000
+    assert r.max_abs_diff <= PARITY_TOLERANCE
+    assert 0 < r.inference_us_per_step < 5_000  # [us]; a 64x64 MLP on one thread
+
+
+def test_onnx_policy_acts_like_the_sb3_policy_in_the_env(runs, tmp_path):
+    src = runs[BACKENDS[0]].out
+    onnx_path = export(src, tmp_path / "p.onnx", n_check=10).path
+    a = validate(src, "Reach", BACKENDS[:1], episodes=3, seed=1_000_000)
+    b = validate(onnx_path, "Reach", BACKENDS[:1], episodes=3, seed=1_000_000)
+    ra, rb = a["per_backend"][BACKENDS[0]], b["per_backend"][BACKENDS[0]]
+    assert ra["mean_length"] == rb["mean_length"]
+    assert ra["mean_return"] == pytest.approx(rb["mean_return"], abs=1e-3)
