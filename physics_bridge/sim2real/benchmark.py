@@ -1,0 +1,202 @@
+"""s2r-benchmark: blind check of the diagnosis on hardware-proxy logs with hidden effects.
+
+Each case draws a robot, an effect (or none: a null case), a location and a realistic
+magnitude, runs the proxy, and diagnoses the log without the label.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet_data
+
+from ..errors import InvalidArgument
+from .diagnose import Settings, diagnose_log
+from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
+from .proxy import HiddenEffect, controller_gains, logged_joints, run_proxy, work_pose
+
+log = logging.getLogger(__name__)
+
+ROBOTS = {"panda": "franka_panda/panda.urdf", "iiwa": "kuka_iiwa/model.urdf"}
+NULL = "none"
+
+# Joints (0-based, among the logged ones) where an effect is observable from joint torques and
+# positions. A vertical first axis makes an encoder offset invisible to gravity, and the wrist
+# joints carry so little load that a realistic offset moves gravity torques by < 0.02 N·m.
+# Elasticity needs a joint with a large torque; backlash one whose torque changes sign and
+# that carries enough inertia for the take-up of the play to show (the light wrists do not).
+OBSERVABLE = {
+    "encoder_offset": (1, 2, 3),
+    "joint_elasticity": (1, 3),
+    "backlash": (0, 2),
+}
+MASS_LINKS = (1, 2, 3, 4)   # child links of these logged joints get a mass error
+
+
+def robot_path(name: str) -> str:
+    if name not in ROBOTS:
+        raise InvalidArgument(f"unknown robot {name!r}; choose from {', '.join(ROBOTS)}")
+    return f"{pybullet_data.getDataPath()}/{ROBOTS[name]}"
+
+
+@dataclass
+class Case:
+    robot: str
+    effect: HiddenEffect | None
+    seed: int
+
+    @property
+    def label(self) -> str:
+        return self.effect.name if self.effect else NULL
+
+
+def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: float) -> Case:
+    """One random case: a hidden effect with a realistic magnitude, or a null case."""
+    import physics_bridge as pb
+    if rng.random() < null_fraction:
+        return Case(robot, None, seed)
+    name = str(rng.choice(EFFECT_NAMES))
+    model = pb.load_robot_model(robot_path(robot))
+    idx = logged_joints(model)
+    names = [model.joint_names[i] for i in idx]
+    pick = lambda pool: int(rng.choice(pool))  # noqa: E731
+    if name == "joint_friction":
+        j = pick(range(len(idx)))
+        big = j < 4
+        e = HiddenEffect(name, names[j], params={
+            "coulomb": rng.uniform(0.8, 2.5) if big else rng.uniform(0.2, 0.6),
+            "viscous": rng.uniform(0.3, 1.5) if big else rng.uniform(0.05, 0.3)})
+    elif name == "armature":
+        j = pick(range(len(idx)))
+        e = HiddenEffect(name, names[j], params={
+            "inertia": rng.uniform(0.1, 0.3) if j < 4 else rng.uniform(0.03, 0.1)})
+    elif name == "actuation_delay":
+        e = HiddenEffect(name, params={"delay": float(rng.integers(2, 5)) * 1e-3})
+    elif name == "torque_saturation":
+        j = pick(range(len(idx)))
+        e = HiddenEffect(name, names[j], params={"fraction": rng.uniform(0.75, 0.9)})
+    elif name == "backlash":
+        j = pick(OBSERVABLE["backlash"])
+        nominal = pb.make_engine("mujoco", model, dt=1e-3, ground=False)
+        kp = controller_gains(nominal, work_pose(model))[0][idx[j]]
+        nominal.close()
+        width = rng.uniform(0.004, 0.01)
+        # a play taken up over a torque band narrower than kp·width would make the encoder
+        # feedback loop unstable (a limit cycle the PD controller cannot damp)
+        e = HiddenEffect(name, names[j], params={"width": width,
+                                                 "band": kp * width * rng.uniform(1.0, 1.6)})
+    elif name == "encoder_offset":
+        j = pick(OBSERVABLE["encoder_offset"])
+        e = HiddenEffect(name, names[j], params={
+            "offset": float(rng.choice([-1, 1]) * rng.uniform(0.015, 0.04))})
+    elif name == "payload_mass":
+        e = HiddenEffect(name, params={"mass": rng.uniform(0.5, 2.0), "com": [
+            rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(0.1, 0.2)]})
+    elif name == "link_mass_error":
+        j = pick(MASS_LINKS)
+        e = HiddenEffect(name, link=model.joints[idx[j]].child, params={
+            "ratio": float(1 + rng.choice([-1, 1]) * rng.uniform(0.15, 0.35))})
+    elif name == "joint_elasticity":
+        j = pick(OBSERVABLE["joint_elasticity"])
+        e = HiddenEffect(name, names[j], params={"stiffness": rng.uniform(1500, 4000)})
+    else:  # base_tilt
+        angle, axis = np.deg2rad(rng.uniform(1.0, 3.0)), rng.uniform(0, 2 * np.pi)
+        e = HiddenEffect(name, params={"angle_x": angle * np.cos(axis),
+                                       "angle_y": angle * np.sin(axis)})
+    return Case(robot, e, seed)
+
+
+def _truth_location(case: Case, model):
+    e = case.effect
+    if e is None:
+        return None
+    if e.name == "link_mass_error":
+        return e.link
+    return e.joint
+
+
+def run_benchmark(cases: int = 50, seed: int = 0, robots=("panda", "iiwa"),
+                  duration: float = 12.0, null_fraction: float = 0.2, backend: str = "mujoco",
+                  settings: Settings = Settings(), progress=None) -> dict:
+    """Run `cases` blind cases and return the scores and the per-case results."""
+    if cases < 1:
+        raise InvalidArgument(f"--cases must be >= 1, got {cases}")
+    rng = np.random.default_rng(seed)
+    results = []
+    iterator = range(cases)
+    if progress is not None:
+        iterator = progress(iterator)
+    for i in iterator:
+        robot = robots[i % len(robots)]
+        case = draw_case(rng, robot, seed * 100003 + i, null_fraction)
+        urdf = robot_path(robot)
+        effects = [case.effect] if case.effect else []
+        traj = run_proxy(urdf, effects, duration=duration, seed=case.seed, backend=backend)
+        diag = diagnose_log(urdf, traj, backend=backend, settings=settings)
+        top = diag.findings[0] if diag.findings else None
+        e = case.effect
+        where_true = None if e is None else (e.link if e.name == "link_mass_error" else e.joint)
+        where_found = None if top is None else (top["link"] if top["effect"] == "link_mass_error"
+                                                else top["joint"])
+        results.append({
+            "robot": robot, "truth": case.label, "truth_location": where_true,
+            "truth_params": e.params if e else {},
+            "found": top["effect"] if top else NULL, "found_location": where_found,
+            "found_params": top["params"] if top else {},
+            "reduction": top["reduction"] if top else None, "n_findings": len(diag.findings),
+            "runtime": round(diag.runtime, 2)})
+        log.info("case %d %s: truth %s@%s found %s@%s", i, robot, case.label, where_true,
+                 results[-1]["found"], where_found)
+    return score(results)
+
+
+def score(results: list) -> dict:
+    """Top-1 effect accuracy, joint accuracy, null false positives, reductions, confusion."""
+    effect_cases = [r for r in results if r["truth"] != NULL]
+    null_cases = [r for r in results if r["truth"] == NULL]
+    correct = [r for r in effect_cases if r["found"] == r["truth"]]
+    local = [r for r in effect_cases if r["truth"] in JOINT_LOCAL_EFFECTS]
+    local_ok = [r for r in local if r["found_location"] == r["truth_location"]]
+    links = [r for r in effect_cases if r["truth"] == "link_mass_error"]
+    labels = [NULL, *EFFECT_NAMES]
+    confusion = {t: {f: 0 for f in labels} for t in labels}
+    for r in results:
+        confusion[r["truth"]][r["found"]] += 1
+    reds = [r["reduction"] for r in correct if r["reduction"] is not None]
+    frac = lambda a, b: (len(a) / len(b)) if b else None  # noqa: E731
+    return {
+        "cases": len(results), "effect_cases": len(effect_cases), "null_cases": len(null_cases),
+        "top1_accuracy": frac(correct, effect_cases),
+        "joint_accuracy": frac(local_ok, local),
+        "link_accuracy": frac([r for r in links if r["found_location"] == r["truth_location"]],
+                              links),
+        "null_clean_rate": frac([r for r in null_cases if r["n_findings"] == 0], null_cases),
+        "null_false_positives": sum(1 for r in null_cases if r["n_findings"] > 0),
+        "mean_reduction_correct": float(np.mean(reds)) if reds else None,
+        "confusion": confusion, "results": results,
+    }
+
+
+def format_scores(s: dict) -> str:
+    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}%"  # noqa: E731
+    lines = [
+        f"cases: {s['cases']} ({s['effect_cases']} with an effect, {s['null_cases']} null)",
+        f"top-1 effect accuracy: {pct(s['top1_accuracy'])}",
+        f"joint accuracy (joint-local effects): {pct(s['joint_accuracy'])}",
+        f"link accuracy (link_mass_error): {pct(s['link_accuracy'])}",
+        f"null cases with no finding: {pct(s['null_clean_rate'])} "
+        f"({s['null_false_positives']} false positives)",
+        f"mean held-out reduction, correctly named: {pct(s['mean_reduction_correct'])}",
+        "confusion matrix (rows: hidden effect, columns: top finding):",
+    ]
+    labels = list(s["confusion"])
+    short = {n: n[:6] for n in labels}
+    lines.append(" " * 18 + " ".join(f"{short[c]:>6}" for c in labels))
+    for t in labels:
+        row = s["confusion"][t]
+        if sum(row.values()) == 0:
+            continue
+        lines.append(f"{t:>18}" + " ".join(f"{row[c]:>6}" for c in labels))
+    return "\n".join(lines)

@@ -1,0 +1,73 @@
+"""`physics-bridge diagnose` and `physics-bridge s2r-benchmark`."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def _progress(description):
+    from rich.progress import track
+
+    def wrap(iterable, label=None):
+        items = list(iterable)
+        return track(items, description=label or description, transient=True)
+    return wrap
+
+
+def _diagnose(args) -> int:
+    from .diagnose import Settings, diagnose
+    from .report import summary_lines, write_report
+    settings = Settings(holdout=args.holdout)
+    d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
+                 progress=_progress("fitting effects"))
+    for line in summary_lines(d):
+        print(line)
+    print(f"diagnosed in {d.runtime:.1f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(d.to_json(), indent=2))
+        print(f"wrote {args.json}")
+    if args.report:
+        print(f"wrote {write_report(d, args.report)}")
+    return 0
+
+
+def _benchmark(args) -> int:
+    from .benchmark import format_scores, run_benchmark
+    robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
+    s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, duration=args.duration,
+                      backend=args.backend, progress=_progress("s2r cases"))
+    print(format_scores(s))
+    if args.json:
+        Path(args.json).write_text(json.dumps(s, indent=2, default=float))
+        print(f"wrote {args.json}")
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    p = subparsers.add_parser("diagnose", help="name the unmodelled effect behind a sim-to-real gap",
+                              description="Diagnose where a robot log and a model disagree, "
+                              "which catalogue effect explains it, and how far the gap shrinks "
+                              "on the held-out tail once it is modelled.")
+    p.add_argument("model", help="URDF or MJCF of the robot")
+    p.add_argument("log", help="CSV log: time, <joint>.q, <joint>.tau, optional dq/q_des/dq_des")
+    p.add_argument("--backend", default="mujoco", choices=("mujoco", "pybullet"))
+    p.add_argument("--json", help="write the machine-readable result here")
+    p.add_argument("--report", help="write a report (.md or .html) with PNG plots")
+    p.add_argument("--holdout", type=float, default=0.3,
+                   help="fraction of the log (its tail) used only for scoring (default 0.3)")
+    p.set_defaults(func=_diagnose)
+
+    b = subparsers.add_parser("s2r-benchmark", help="blind check of diagnose on proxy logs",
+                              description="Draw cases with hidden effects on the hardware proxy "
+                              "and score the diagnosis.")
+    b.add_argument("--cases", type=int, default=50)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--robots", default="panda,iiwa")
+    b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
+    b.add_argument("--backend", default="mujoco", choices=("mujoco", "pybullet"))
+    b.add_argument("--json", help="write the scores and per-case results here")
+    b.set_defaults(func=_benchmark)

@@ -1,0 +1,102 @@
+"""Markdown or HTML report of a diagnosis, with PNG plots (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+from .diagnose import PHASES, Diagnosis
+
+PHASE_COLOURS = {"near_torque_limit": "#d62728", "velocity_reversal": "#9467bd",
+                 "high_acceleration": "#ff7f0e", "high_speed": "#1f77b4", "static": "#7f7f7f"}
+
+
+def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = d.series
+    t, r, ra, lab, names = s["t"], s["residual"], s["residual_after"], s["labels"], s["names"]
+    n = len(names)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.6 * n + 1), sharex=True, squeeze=False)
+    for j, ax in enumerate(axes[:, 0]):
+        for phase, colour in PHASE_COLOURS.items():
+            mask = lab[:, j] == PHASES.index(phase)
+            if mask.any():
+                ax.fill_between(t, 0, 1, where=mask, color=colour, alpha=0.15, step="mid",
+                                transform=ax.get_xaxis_transform(), linewidth=0)
+        ax.plot(t, r[:, j], lw=0.8, color="k", label="before")
+        ax.plot(t, ra[:, j], lw=0.8, color="tab:green", label="after findings")
+        ax.axvline(s["split"], color="k", ls="--", lw=0.7)
+        ax.set_ylabel(f"{names[j]}\n[N·m]", fontsize=7)
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3) for c in PHASE_COLOURS.values()]
+    fig.legend(handles, list(PHASE_COLOURS), loc="lower center", ncol=5, fontsize=7)
+    axes[-1, 0].set_xlabel("time [s] (dashed: start of the held-out tail)")
+    fig.suptitle("torque residual per joint, phases shaded")
+    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    p1 = folder / f"{stem}_residual.png"
+    fig.savefig(p1, dpi=90)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    x = np.arange(n)
+    ax.bar(x - 0.2, [d.gap["per_joint"][k] for k in names], 0.4, label="before")
+    ax.bar(x + 0.2, [d.gap["per_joint_after"][k] for k in names], 0.4, label="after")
+    ax.set_xticks(x, names, rotation=30, fontsize=7)
+    ax.set_ylabel("held-out RMS residual [N·m]")
+    ax.legend()
+    fig.tight_layout()
+    p2 = folder / f"{stem}_gap.png"
+    fig.savefig(p2, dpi=90)
+    plt.close(fig)
+    return [p1, p2]
+
+
+def summary_lines(d: Diagnosis) -> list[str]:
+    g = d.gap
+    lines = [f"gap ({g['metric']}): {g['total']:.4g} N·m -> {g['total_after']:.4g} N·m after "
+             f"{len(d.findings)} finding(s); unexplained {d.unexplained:.0%}"]
+    for w in d.where[:5]:
+        lines.append(f"  where: {w['joint']} during {w['phase']}: {w['share']:.0%} of the residual")
+    if not d.findings:
+        lines.append("findings: none (no unmodelled effect is significant)")
+    for i, f in enumerate(d.findings, 1):
+        loc = f["link"] if f["effect"] == "link_mass_error" else (f["joint"] or "all joints")
+        params = ", ".join(f"{k}={v}" for k, v in f["params"].items())
+        lines.append(f"{i}. {f['effect']} at {loc}: {params}; held-out gap {f['gap_before']:.4g}"
+                     f" -> {f['gap_after']:.4g} N·m ({f['reduction']:.0%} less)")
+    for w in d.warnings:
+        lines.append(f"warning: {w}")
+    return lines
+
+
+def write_report(d: Diagnosis, path) -> Path:
+    """Write `path` (.md or .html) and its PNG plots beside it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plots = _plots(d, path.parent, path.stem)
+    lines = summary_lines(d)
+    table = ["| # | effect | joint | link | params | gap before | gap after | reduction |",
+             "|---|---|---|---|---|---|---|---|"]
+    for i, f in enumerate(d.findings, 1):
+        table.append(f"| {i} | {f['effect']} | {f['joint']} | {f['link']} | {f['params']} | "
+                     f"{f['gap_before']:.4g} | {f['gap_after']:.4g} | {f['reduction']:.0%} |")
+    if path.suffix.lower() in (".html", ".htm"):
+        body = "".join(f"<li>{html.escape(x)}</li>" for x in lines)
+        rows = "".join("<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>"
+                                        for c in row.strip("|").split("|")) + "</tr>"
+                       for row in table[2:])
+        imgs = "".join(f'<p><img src="{p.name}"></p>' for p in plots)
+        path.write_text(f"<html><body><h1>Sim-to-real gap diagnosis</h1><ul>{body}</ul>"
+                        f"<table border=1><tr><th>#</th><th>effect</th><th>joint</th>"
+                        f"<th>link</th><th>params</th><th>before</th><th>after</th>"
+                        f"<th>reduction</th></tr>{rows}</table>{imgs}</body></html>")
+    else:
+        md = ["# Sim-to-real gap diagnosis", "", *[f"- {x}" for x in lines], "", *table, "",
+              *[f"![{p.stem}]({p.name})" for p in plots], ""]
+        path.write_text("\n".join(md))
+    return path
