@@ -280,3 +280,23 @@ def test_mjcf_loads_in_mujoco_and_is_refused_clearly_by_pybullet(backend, tmp_pa
         assert eng.step().tau == pytest.approx([5.0])
         # a 1 kg rod of 0.5 m hanging straight down has no gravity torque
         assert eng.gravity_torques([0.0]) == pytest.approx([0.0], abs=1e-9)
+
+
+def test_reset_after_contacts_is_bitwise_repeatable(backend, panda):
+    """Contact caches and warm starts must not leak from one episode into the next (PyBullet's
+    contact manifolds survive resetJointState and restoreState)."""
+    box = pb.Box("cube", size=(0.05,) * 3, mass=0.1, position=(0.45, 0.0, 0.025))
+    with pb.make_engine(backend, panda.path, objects=[box], home=panda.home) as eng:
+        def episode():
+            eng.reset()
+            eng.apply_pd_control(panda.home, kp=400, kd=40, gravity_compensation=True)
+            eng.step(300)  # the cube rests on the ground: contacts and warm starts build up
+            return eng.sync_state().q, eng.object_pose("cube").position
+        first = episode()
+        second = episode()
+        assert np.array_equal(first[0], second[0])
+        assert np.array_equal(first[1], second[1])
+
+
+def test_fixed_base_mass_reads_the_same_in_every_engine(panda_engine):
+    assert panda_engine.link_mass("panda_link0") == pytest.approx(2.9)

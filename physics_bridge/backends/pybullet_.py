@@ -238,6 +238,14 @@ class PyBulletEngine(BasePhysicsEngine):
 
     def _reset(self, q, dq) -> None:
         cid = self.cid
+        # Contact manifolds (and the solver warm starts they carry) survive resetJointState and
+        # restoreState, so an episode after one with contacts would not repeat bitwise. Moving
+        # the objects far apart and running collision detection drops every manifold.
+        for i, b in enumerate(self._obj_body.values()):
+            p.resetBasePositionAndOrientation(b, [1e3 + 10.0 * i, 1e3, 1e3], [0, 0, 0, 1],
+                                              physicsClientId=cid)
+        if self._obj_body:
+            p.performCollisionDetection(physicsClientId=cid)
         for idx, qi, dqi in zip(self._jidx, q, dq):
             p.resetJointState(self.body, idx, float(qi), float(dqi), physicsClientId=cid)
         for obj in self.objects.values():
@@ -393,26 +401,49 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.asarray(tau)[self._dof_of_joint]
 
     # ----- parameters -----------------------------------------------------------------------
+    def _urdf_inertial(self, link: str):
+        """The inertial of the URDF behind this engine (it follows set_link_mass)."""
+        elem = next(l for l in self._urdf.findall("link") if l.get("name") == link).find("inertial")
+        origin = elem.find("origin")
+        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
+                                  else "0 0 0").split()]
+        rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None
+                                  else "0 0 0").split()]
+        t = elem.find("inertia")
+        t = t if t is not None else ET.Element("inertia")
+        c = {k: float(t.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array([[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]],
+                           [c["ixz"], c["iyz"], c["izz"]]])
+        rot = np.asarray(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
+        mass = elem.find("mass")
+        mass = float(mass.get("value", "0")) if mass is not None else 0.0
+        return mass, np.array(xyz), rot @ tensor @ rot.T
+
     def link_inertial(self, link: str):
         idx = self._link_id(link, self._link_index)
+        if idx == -1 and self.fixed_base:
+            # PyBullet zeroes a fixed base's mass; report the file's, as MuJoCo does (it has
+            # no effect on the motion in either engine)
+            return self._urdf_inertial(link)
         dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
         rot = np.asarray(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
         inertia = rot @ np.diag(dyn[2]) @ rot.T
         return float(dyn[0]), np.asarray(dyn[3], dtype=float), inertia
 
     def link_mass(self, link: str) -> float:
-        idx = self._link_id(link, self._link_index)
-        return float(p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)[0])
+        return self.link_inertial(link)[0]
 
     def set_link_mass(self, link: str, mass: float) -> None:
         idx = self._link_id(link, self._link_index)
         if not (np.isfinite(mass) and mass > 0):
             raise InvalidArgument(f"link {link!r}: mass must be > 0 kg, got {mass}")
-        dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
-        scale = mass / dyn[0] if dyn[0] > 0 else 1.0
-        p.changeDynamics(self.body, idx, mass=float(mass),
-                         localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
-                         physicsClientId=self.cid)
+        old = self.link_mass(link)
+        scale = mass / old if old > 0 else 1.0
+        if not (idx == -1 and self.fixed_base):  # a fixed base is not simulated
+            dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
+            p.changeDynamics(self.body, idx, mass=float(mass),
+                             localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
+                             physicsClientId=self.cid)
         # the same change in the URDF behind the dynamics copy, scaling the inertia with it
         inertial = next(l for l in self._urdf.findall("link") if l.get("name") == link).find(
             "inertial")
