@@ -258,13 +258,8 @@ class BridgeEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        render = getattr(self.engine, "render", None)
-        if render is None:
-            raise pb.CapabilityMissing(
-                f"the {self.backend} engine in this physics_bridge version has no render(); "
-                "update physics_bridge")
         w, h = self.render_size
-        return render(width=w, height=h, eye=(1.7, 1.2, 1.1), target=(0.3, 0.0, 0.35), fovy=45.0)
+        return self.engine.render(width=w, height=h, eye=(1.7, 1.2, 1.1), target=(0.3, 0.0, 0.35), fovy=45.0)
 
     def close(self):
         if getattr(self, "engine", None) is not None:
@@ -273,18 +268,8 @@ class BridgeEnv(gym.Env):
 
     # ----- internals ------------------------------------------------------------------------
     def _reset_engine(self) -> pb.JointState:
-        """Reset the engine so that an episode does not depend on the ones before it.
-
-        PyBullet keeps contact manifolds (with their warm-start impulses) across `reset()`, so
-        an episode that starts where the last one left a contact is not bitwise repeatable.
-        One physics step with every object moved far apart, the robot at home, drops them;
-        the engine is then reset again. The same is done in every backend (it is a no-op for
-        MuJoCo, whose reset clears everything), so no engine-specific code is needed.
-        """
-        self.engine.reset(self.home, None)
-        for i, name in enumerate(self.engine.objects):
-            self.engine.set_object_pose(name, (10.0 + 2.0 * i, 10.0, 10.0))
-        self.engine.step(1)
+        """Reset the engine; physics_bridge guarantees that an episode does not depend on the
+        ones before it (contact caches are dropped on reset in every backend)."""
         return self.engine.reset(self.home, None)
 
     def _hold(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> None:
