@@ -75,8 +75,11 @@ ROBOTS: dict[str, RobotSpec] = {
         home=(0.0, 0.6, 0.0, -1.6, 0.0, 0.9, 0.0),
         ee_link="lbr_iiwa_link_7",
         arm_joints=7,
-        kp=(400.0,) * 7,
-        kd=(40.0,) * 7,
+        # Critically damped at about 30 rad/s per joint from the diagonal of M at home
+        # (1.76 ... 0.001 kg·m²). The wrist joints are light: a uniform kd = 40 would make the
+        # explicit PD update at dt = 2 ms unstable and joint 7 would spin up.
+        kp=(1500.0, 2300.0, 450.0, 480.0, 12.0, 8.0, 1.0),
+        kd=(100.0, 150.0, 30.0, 32.0, 0.8, 0.5, 0.06),
         clearance_links=("lbr_iiwa_link_3", "lbr_iiwa_link_4", "lbr_iiwa_link_5",
                          "lbr_iiwa_link_6", "lbr_iiwa_link_7"),
     ),
