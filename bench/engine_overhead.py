@@ -63,6 +63,10 @@ def raw_pybullet_setup(robot, dt):
                                 physicsClientId=client)
     for j, q in zip(joints, robot.home):
         p.resetJointState(body, j, q, physicsClientId=client)
+    # the same physics as the adapter: the Panda's mimic finger as a gear constraint
+    gear = p.createConstraint(body, joints[-2], body, joints[-1], p.JOINT_GEAR, [0, 0, 1],
+                              [0, 0, 0], [0, 0, 0], physicsClientId=client)
+    p.changeConstraint(gear, gearRatio=-1.0, maxForce=1e4, erp=0.2, physicsClientId=client)
     return client, body, joints
 
 

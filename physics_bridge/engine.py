@@ -101,6 +101,7 @@ class BasePhysicsEngine(abc.ABC):
         self.objects = {o.name: o for o in objects}
         self.effort_limit = model.effort_limits.copy()
         self.joint_index = {n: i for i, n in enumerate(model.joint_names)}
+        self._n_joints = len(model.joint_names)
 
     # ----- identity -------------------------------------------------------------------------
     @property
@@ -113,7 +114,7 @@ class BasePhysicsEngine(abc.ABC):
 
     @property
     def n_joints(self) -> int:
-        return len(self.model.joint_names)
+        return self._n_joints
 
     @property
     @abc.abstractmethod
@@ -265,19 +266,22 @@ class BasePhysicsEngine(abc.ABC):
 
     # ----- helpers shared by the backends ---------------------------------------------------
     def _joint_vector(self, value, what: str) -> np.ndarray:
+        # on every control call: kept to a few array operations
         arr = np.asarray(value, dtype=float).reshape(-1)
-        if arr.shape != (self.n_joints,):
+        if arr.shape[0] != self.n_joints:
             raise InvalidArgument(
                 f"{what} must have one entry per joint ({self.n_joints}: "
                 f"{', '.join(self.joint_names)}), got shape {np.shape(value)}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise InvalidArgument(f"{what} contains NaN or inf: {arr}")
         return arr
 
     def _gain(self, value, what: str) -> np.ndarray:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.n_joints,)).copy()
-        if not np.all(np.isfinite(arr)) or (arr < 0).any():
-            raise InvalidArgument(f"{what} must be finite and >= 0, got {value}")
+        arr = np.asarray(value, dtype=float)
+        arr = np.full(self.n_joints, float(arr)) if arr.ndim == 0 else arr.reshape(-1)
+        if arr.shape[0] != self.n_joints or not np.isfinite(arr).all() or (arr < 0).any():
+            raise InvalidArgument(
+                f"{what} must be a scalar or one value per joint, finite and >= 0, got {value}")
         return arr
 
     def _link_id(self, name: str, table: dict):

@@ -106,6 +106,7 @@ class PyBulletEngine(BasePhysicsEngine):
         # PyBullet's dynamics calls take every movable DoF in index order
         self._dof_of_joint = np.array([movable.index(j) for j in self._jidx])
         self._n_dof = len(movable)
+        self._dofs_in_order = bool(np.array_equal(self._dof_of_joint, np.arange(self._n_dof)))
         self._zeros_dof = [0.0] * self._n_dof
         p.setJointMotorControlArray(body, movable, p.VELOCITY_CONTROL, forces=[0.0] * len(movable),
                                     physicsClientId=cid)
@@ -259,9 +260,7 @@ class PyBulletEngine(BasePhysicsEngine):
 
     def _read(self) -> tuple[np.ndarray, np.ndarray]:
         states = p.getJointStates(self.body, self._jidx, physicsClientId=self.cid)
-        q = np.array([s[0] for s in states])
-        dq = np.array([s[1] for s in states])
-        return q, dq
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def sync_state(self) -> JointState:
         q, dq = self._read()
@@ -272,29 +271,36 @@ class PyBulletEngine(BasePhysicsEngine):
         self._mode = ("torque", tau.copy())
 
     def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation) -> None:
-        self._mode = ("pd", q_des, dq_des, kp, kd, gravity_compensation)
+        # kp*(q_des - q) + kd*(dq_des - dq) = bias - kp*q - kd*dq, with the bias computed once
+        self._mode = ("pd", kp * q_des + kd * dq_des, kp, kd, gravity_compensation)
 
     def _gravity_at(self, q) -> np.ndarray:
-        full = list(self._zeros_dof)
-        for k, dof in enumerate(self._dof_of_joint):
-            full[dof] = float(q[k])
+        if self._dofs_in_order:
+            full = q.tolist()
+        else:
+            full = list(self._zeros_dof)
+            for k, dof in enumerate(self._dof_of_joint):
+                full[dof] = float(q[k])
         g = p.calculateInverseDynamics(self._dyn_body, full, self._zeros_dof, self._zeros_dof,
                                        physicsClientId=self._dyn_cid)
-        return np.asarray(g)[self._dof_of_joint]
+        return np.array(g) if self._dofs_in_order else np.asarray(g)[self._dof_of_joint]
 
     def _step(self, n: int) -> None:
-        body, cid, idx, lim = self.body, self.cid, self._jidx, self.effort_limit
+        # The hot loop: one read, the PD law, one write and one step per physics step.
+        body, cid, idx, lim, neg_lim = self.body, self.cid, self._jidx, self.effort_limit, \
+            -self.effort_limit
         mode = self._mode
+        torque_mode = mode[0] == "torque"
         for _ in range(n):
-            if mode[0] == "torque":
+            if torque_mode:
                 tau = mode[1]
             else:
-                _, q_des, dq_des, kp, kd, gravcomp = mode
+                _, bias, kp, kd, gravcomp = mode
                 q, dq = self._read()
-                tau = kp * (q_des - q) + kd * (dq_des - dq)
+                tau = bias - kp * q - kd * dq
                 if gravcomp:
-                    tau = tau + self._gravity_at(q)
-                tau = np.clip(tau, -lim, lim)
+                    tau += self._gravity_at(q)
+                tau = np.minimum(np.maximum(tau, neg_lim), lim)
             p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=tau,
                                         physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
