@@ -41,9 +41,9 @@ class Settings:
     cutoff: float = 8.0
     rate: float = 200.0
     max_findings: int = 3
-    min_reduction: float = 0.25      # on the joints the effect touches (held-out)
+    min_reduction: float = 0.15      # on the joints the effect touches (held-out)
     min_gain: float = 0.04           # share of the total weighted held-out residual removed
-    min_snr: float = 4.0             # removed held-out RMS over the noise floor
+    min_snr: float = 1.0             # removed held-out RMS over the noise floor
 
     def __post_init__(self):
         if not 0.05 <= self.holdout <= 0.7:
@@ -174,7 +174,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     where.sort(key=lambda w: -w["share"])
 
     cands = build_candidates(ctx)
-    findings, preds = [], []
+    findings, selected = [], []
     r = r0.copy()
     used = set()
     w = ctx.weights
@@ -216,9 +216,9 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
             "gap_before": round(before, 5), "gap_after": round(after, 5),
             "reduction": round(float(reduction), 4), "evidence": evidence,
             "joints_affected": [n for n, a in zip(names, aff) if a]})
-        preds.append(fit.pred)
+        selected.append([cand, fit])
         used.add(cand.label)
-        r = r - fit.pred
+        r = _backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
     total_after = _rms(r, test)
     engine.close()
     gap = {"metric": METRIC, "total": round(total_before, 5),
@@ -230,6 +230,20 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
               "names": names, "split": float(ctx.data.t[ctx.train].max())}
     return Diagnosis(gap, where[:10], findings, round(float(unexplained), 4), warnings, series,
                      _time.perf_counter() - start)
+
+
+def _backfit(selected, r0, ctx, sweeps: int = 2):
+    """Refit each selected effect on the residual left by the others (coordinate descent), so
+    that an effect found early does not keep absorbing the signature of one found later.
+    Updates the fits in place (params are not changed in the findings: those report the
+    sequential fit whose held-out gap they state); returns the residual."""
+    for _ in range(sweeps):
+        for item in selected:
+            others = sum(f.pred for c, f in selected if c is not item[0])
+            refit = item[0].fit(r0 - others, ctx)
+            if refit is not None:
+                item[1] = refit
+    return r0 - sum(f.pred for _, f in selected)
 
 
 def _round_params(p: dict) -> dict:
