@@ -48,6 +48,14 @@ def _urdf_for_mujoco(text: str) -> str:
                   if not m.group(2) else m.group(0), text, count=1)
 
 
+def _fast_index(idx: np.ndarray):
+    """A slice when the indices are contiguous: slicing MuJoCo's arrays costs far less than
+    fancy indexing, and the control path indexes them on every call."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 class MujocoEngine(BasePhysicsEngine):
     """A robot in MuJoCo, behind the shared interface."""
 
@@ -189,6 +197,9 @@ class MujocoEngine(BasePhysicsEngine):
                               for n in self.joint_names])
         self._body = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.link_names}
         self._robot_bodies = np.array(sorted(self._body.values()))
+        self._q_ix, self._d_ix = _fast_index(self._qadr), _fast_index(self._dadr)
+        self._act_ix, self._bodies_ix = _fast_index(self._act), _fast_index(self._robot_bodies)
+        self._gravcomp_on = None
         self._obj_body = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.objects}
         self._obj_qadr = {}
         for name, bid in self._obj_body.items():
@@ -247,20 +258,27 @@ class MujocoEngine(BasePhysicsEngine):
 
     def sync_state(self) -> JointState:
         d = self.d
-        return JointState(float(d.time), d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy(),
-                          d.qfrc_actuator[self._dadr].copy())
+        return JointState(float(d.time), d.qpos[self._q_ix].copy(), d.qvel[self._d_ix].copy(),
+                          d.qfrc_actuator[self._d_ix].copy())
 
     # ----- actuation ------------------------------------------------------------------------
     def _set_torque(self, tau) -> None:
-        self.m.actuator_biasprm[self._act, 1:3] = 0.0
-        self.m.body_gravcomp[self._robot_bodies] = 0.0
-        self.d.ctrl[self._act] = tau
+        self.m.actuator_biasprm[self._act_ix, 1:3] = 0.0
+        self._set_gravcomp(False)
+        self.d.ctrl[self._act_ix] = tau
 
     def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation) -> None:
-        self.m.actuator_biasprm[self._act, 1] = -kp
-        self.m.actuator_biasprm[self._act, 2] = -kd
-        self.m.body_gravcomp[self._robot_bodies] = 1.0 if gravity_compensation else 0.0
-        self.d.ctrl[self._act] = kp * q_des + kd * dq_des
+        bias = self.m.actuator_biasprm[self._act_ix]
+        bias[:, 1] = -kp
+        bias[:, 2] = -kd
+        self.m.actuator_biasprm[self._act_ix] = bias
+        self._set_gravcomp(gravity_compensation)
+        self.d.ctrl[self._act_ix] = kp * q_des + kd * dq_des
+
+    def _set_gravcomp(self, on: bool) -> None:
+        if on != self._gravcomp_on:
+            self.m.body_gravcomp[self._bodies_ix] = 1.0 if on else 0.0
+            self._gravcomp_on = on
 
     def _step(self, n: int) -> None:
         mujoco.mj_step(self.m, self.d, nstep=n)
@@ -323,21 +341,27 @@ class MujocoEngine(BasePhysicsEngine):
             from ..errors import UnknownNameError
             raise UnknownNameError("body", body, [*self.link_names, *self.objects, GROUND])
         self._ensure_forward()
+        ncon = self.d.ncon
+        if ncon == 0:
+            return []
+        # read the contact arrays once; indexing d.contact[i] per contact is slow
+        con = self.d.contact
+        geoms, frames, positions = con.geom, con.frame.reshape(-1, 3, 3), con.pos
+        owner = self._geom_owner
         out = []
-        for i in range(self.d.ncon):
-            c = self.d.contact[i]
-            a, b = self._geom_owner[c.geom[0]], self._geom_owner[c.geom[1]]
-            if body is not None and body not in (a, b):
+        for i in range(ncon):
+            a, b = owner[geoms[i, 0]], owner[geoms[i, 1]]
+            if body is not None and body != a and body != b:
                 continue
             mujoco.mj_contactForce(self.m, self.d, i, self._f6)
-            frame = c.frame.reshape(3, 3)
+            frame = frames[i]
             normal = frame[0].copy()
             # the force geom1 exerts on geom2, in the world frame
             friction = self._f6[1] * frame[1] + self._f6[2] * frame[2]
             if body is not None and b == body and a != body:
                 a, b, normal, friction = b, a, -normal, -friction
-            out.append(Contact(a, b, c.pos.copy(), normal, float(max(self._f6[0], 0.0)),
-                               friction))
+            out.append(Contact(a, b, positions[i].copy(), normal,
+                               float(max(self._f6[0], 0.0)), friction))
         return out
 
     # ----- dynamics queries -----------------------------------------------------------------
@@ -415,10 +439,10 @@ class MujocoEngine(BasePhysicsEngine):
         # Refresh the mass-dependent constants (body_subtreemass...). mj_setConst runs the model
         # at qpos0 in the data it is given, so it gets the scratch data, not the live state; it
         # also recounts gravcomp bodies, so they must be switched on while it runs.
-        gravcomp = self.m.body_gravcomp[self._robot_bodies].copy()
         self.m.body_gravcomp[self._robot_bodies] = 1.0
         mujoco.mj_setConst(self.m, self._scratch)
-        self.m.body_gravcomp[self._robot_bodies] = gravcomp
+        on, self._gravcomp_on = self._gravcomp_on, None
+        self._set_gravcomp(bool(on))
 
     def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
         dof = self._dadr[self._joint_id(joint)]
