@@ -65,7 +65,8 @@ def summary_lines(d: Diagnosis) -> list[str]:
     if not d.findings:
         lines.append("findings: none (no unmodelled effect is significant)")
     for i, f in enumerate(d.findings, 1):
-        loc = f["link"] if f["effect"] == "link_mass_error" else (f["joint"] or "all joints")
+        loc = f["link"] if f["effect"] in ("link_mass_error", "payload_mass") \
+            else (f["joint"] or "all joints")
         params = ", ".join(f"{k}={v}" for k, v in f["params"].items())
         lines.append(f"{i}. {f['effect']} at {loc}: {params}; held-out gap {f['gap_before']:.4g}"
                      f" -> {f['gap_after']:.4g} N·m ({f['reduction']:.0%} less)")

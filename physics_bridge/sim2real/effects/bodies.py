@@ -2,7 +2,10 @@
 
   payload_mass     point mass m at c (last link frame):
                    r = J_v^T m (a_o - g) + J_w^T ((R·m c) × (a_o - g)), linear in (m, m c)
-                   (a_o: link origin acceleration; terms of order |c|·|alpha| are dropped)
+                   + J_v^T (alpha × R m c + omega × (omega × R m c))
+                   + J_w^T (R c × (alpha × R c + omega × (omega × R c))) m
+                   (a_o: link origin acceleration; the last term, quadratic in c, is
+                   handled by a fixed-point iteration on c)
   link_mass_error  r = dm · d ID / d m_link (numerical, through engine.set_link_mass)
   base_tilt        r = dg_x · G_x(q) + dg_y · G_y(q), G_* gravity torques for unit gravity
                    along x and y (through engine.set_gravity)
@@ -12,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import linear_candidate
+from .base import Candidate, Fit, linear_candidate, linear_fit
 
 G = np.array([0.0, 0.0, -9.81])
 
@@ -38,15 +41,50 @@ def payload_phi(ctx):
         e.reset(ctx.Q[k])
         rot[k] = _quat_to_matrix(*e.link_pose(link).quaternion)
     v = np.einsum("nij,nj->ni", jac[:, :3], ctx.DQ)
+    w = np.einsum("nij,nj->ni", jac[:, 3:], ctx.DQ)
     acc = np.gradient(v, 1.0 / ctx.data.rate, axis=0)
+    alpha = np.gradient(w, 1.0 / ctx.data.rate, axis=0)
     f = acc - G                                           # per unit mass
     phi = np.zeros((n, len(ctx.idx), 4))
     phi[:, :, 0] = np.einsum("nij,ni->nj", jac[:, :3], f)[:, ctx.idx]
     for a in range(3):
         ra = rot[:, :, a]                                 # R e_a in world
-        torque = np.cross(ra, f)                          # (R e_a) × f
-        phi[:, :, 1 + a] = np.einsum("nij,ni->nj", jac[:, 3:], torque)[:, ctx.idx]
-    return phi
+        # force from the COM offset: m (alpha × c + omega × (omega × c)), linear in m c
+        fc = np.cross(alpha, ra) + np.cross(w, np.cross(w, ra))
+        torque = np.cross(ra, f)                          # (R e_a) × m (a_o - g)
+        phi[:, :, 1 + a] = (np.einsum("nij,ni->nj", jac[:, 3:], torque)
+                            + np.einsum("nij,ni->nj", jac[:, :3], fc))[:, ctx.idx]
+    return phi, (jac, rot, w, alpha)
+
+
+def payload_rotational(kin, com, idx):
+    """Per unit mass, the torque of a point mass's own rotational inertia about the link
+    origin: J_w^T (a × (alpha × a + omega × (omega × a))), a = R c; quadratic in c."""
+    jac, rot, w, alpha = kin
+    a = np.einsum("nij,j->ni", rot, np.asarray(com, dtype=float))
+    moment = np.cross(a, np.cross(alpha, a) + np.cross(w, np.cross(w, a)))
+    return np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, idx]
+
+
+def _payload_candidate(ctx):
+    """Linear in (m, m c) except the rotational-inertia term: fixed-point on c (3 passes)."""
+    holder = {}
+
+    def fitter(r, ctx):
+        if "phi" not in holder:
+            holder["phi"], holder["kin"] = payload_phi(ctx)
+        phi = holder["phi"].copy()
+        base0 = phi[:, :, 0].copy()
+        com = np.zeros(3)
+        for _ in range(3):
+            phi[:, :, 0] = base0 + payload_rotational(holder["kin"], com, ctx.idx)
+            theta, pred = linear_fit(phi, r, ctx.weights, ctx.train,
+                                     [0.0, -np.inf, -np.inf, -np.inf])
+            params = _payload_params(theta)
+            com = np.asarray(params["com"])
+        return Fit(params, pred, 4)
+
+    return Candidate("payload_mass", None, ctx.last_link, fitter)
 
 
 def _payload_params(th):
@@ -88,8 +126,7 @@ def _tilt_params(th):
 
 
 def candidates(ctx):
-    out = [linear_candidate("payload_mass", None, ctx.last_link, lambda: payload_phi(ctx),
-                            _payload_params, lower=[0.0, -np.inf, -np.inf, -np.inf]),
+    out = [_payload_candidate(ctx),
            linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params)]
     for link, joint in ctx.links:
         m0 = ctx.engine.link_mass(link)
