@@ -85,3 +85,30 @@ def test_small_blind_benchmark_meets_thresholds():
         assert s["joint_accuracy"] >= 0.75
     assert s["null_false_positives"] == 0
     assert s["mean_reduction_correct"] >= 0.6
+
+
+def test_two_hidden_effects_are_both_reported():
+    effects = [HiddenEffect("joint_friction", "panda_joint4", params={"coulomb": 1.5, "viscous": 0.6}),
+               HiddenEffect("payload_mass", params={"mass": 1.2, "com": [0.0, 0.02, 0.15]})]
+    d = diagnose_log(PANDA, run_proxy(PANDA, effects, duration=8.0, seed=4))
+    named = {(f["effect"], f["joint"]) for f in d.findings}
+    assert {("payload_mass", None), ("joint_friction", "panda_joint4")} <= named
+    assert d.unexplained < 0.1
+
+
+def test_pybullet_backend_names_friction_on_the_iiwa():
+    effect = HiddenEffect("joint_friction", "lbr_iiwa_joint_2", params={"coulomb": 1.5, "viscous": 0.6})
+    traj = run_proxy(IIWA, [effect], duration=8.0, seed=4, backend="pybullet")
+    d = diagnose_log(IIWA, traj, backend="pybullet")
+    top = d.findings[0]
+    assert (top["effect"], top["joint"]) == ("joint_friction", "lbr_iiwa_joint_2")
+    assert top["params"]["coulomb"] == pytest.approx(1.5, rel=0.2)
+    assert top["reduction"] >= 0.7
+
+
+def test_a_log_without_motion_is_rejected_as_not_exciting():
+    traj = run_proxy(PANDA, [], duration=3.0, seed=1)
+    traj.q[:] = traj.q[0]
+    from physics_bridge.sim2real.log_io import LogError
+    with pytest.raises(LogError, match="not exciting enough"):
+        diagnose_log(PANDA, traj)
