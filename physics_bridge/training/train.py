@@ -169,4 +169,9 @@ class _EnvFactory:
 
 def command_line() -> str:
     """The command that started this process, for the record in train.json."""
-    return " ".join(shlex.quote(a) for a in [Path(sys.executable).name, *sys.argv])
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).as_posix().endswith("physics_bridge/cli.py"):
+        argv[0:1] = ["-m", "physics_bridge.cli"]  # how `python -m` shows up in sys.argv
+    elif argv and Path(argv[0]).name == "physics-bridge":
+        return " ".join(shlex.quote(a) for a in ["physics-bridge", *argv[1:]])
+    return " ".join(shlex.quote(a) for a in ["python", *argv])

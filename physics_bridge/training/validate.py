@@ -177,6 +177,7 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
     for w in wrappers:
         e = w(e)
     dt = control_dt(e)
+    joint_names = list(getattr(_engine(e), "joint_names", ()))
     try:
         sq, count, times, max_gap, curves = None, 0, [], [], []
         for ep in reference.episodes[:max_episodes]:
@@ -199,7 +200,7 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
         e.close()
     diverged = [t for t in times if t is not None]
     sq = np.zeros(0) if sq is None else sq
-    names = list(getattr(_engine(e), "joint_names", ())) or [f"j{i}" for i in range(len(sq))]
+    names = joint_names or [f"j{i}" for i in range(len(sq))]
     return {
         "available": True, "from": reference.backend, "to": backend, "episodes": len(times),
         "control_dt_s": dt,
