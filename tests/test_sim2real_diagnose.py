@@ -3,7 +3,6 @@ effects are named with their joint and parameters, and the CLI writes the JSON s
 
 import json
 
-import numpy as np
 import pytest
 
 from physics_bridge.cli import main

@@ -15,7 +15,15 @@ import pybullet_data
 from ..errors import InvalidArgument
 from .diagnose import Settings, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
-from .proxy import HiddenEffect, controller_gains, logged_joints, run_proxy, work_pose
+from .proxy import (
+    HiddenEffect,
+    MultiSine,
+    controller_gains,
+    logged_joints,
+    reference_torques,
+    run_proxy,
+    work_pose,
+)
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +60,8 @@ class Case:
         return self.effect.name if self.effect else NULL
 
 
-def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: float) -> Case:
+def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: float,
+              excitation: MultiSine, duration: float) -> Case:
     """One random case: a hidden effect with a realistic magnitude, or a null case."""
     import physics_bridge as pb
     if rng.random() < null_fraction:
@@ -61,7 +70,7 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: fl
     model = pb.load_robot_model(robot_path(robot))
     idx = logged_joints(model)
     names = [model.joint_names[i] for i in idx]
-    pick = lambda pool: int(rng.choice(pool))  # noqa: E731
+    pick = lambda pool: int(rng.choice(pool))
     if name == "joint_friction":
         j = pick(range(len(idx)))
         big = j < 4
@@ -100,7 +109,13 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: fl
             "ratio": float(1 + rng.choice([-1, 1]) * rng.uniform(0.15, 0.35))})
     elif name == "joint_elasticity":
         j = pick(OBSERVABLE["joint_elasticity"])
-        e = HiddenEffect(name, names[j], params={"stiffness": rng.uniform(1500, 4000)})
+        # the magnitude is a deflection at the trajectory's peak torque, 0.2-0.6 degrees
+        # (harmonic drives), rather than a stiffness that a lightly loaded joint would hide
+        nominal = pb.make_engine("mujoco", model, dt=1e-3, ground=False)
+        peak = np.abs(reference_torques(nominal, excitation, idx, duration)[:, j]).max()
+        nominal.close()
+        e = HiddenEffect(name, names[j], params={
+            "stiffness": peak / np.deg2rad(rng.uniform(0.2, 0.6))})
     else:  # base_tilt
         angle, axis = np.deg2rad(rng.uniform(1.0, 3.0)), rng.uniform(0, 2 * np.pi)
         e = HiddenEffect(name, params={"angle_x": angle * np.cos(axis),
@@ -108,19 +123,11 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: fl
     return Case(robot, e, seed)
 
 
-def _truth_location(case: Case, model):
-    e = case.effect
-    if e is None:
-        return None
-    if e.name == "link_mass_error":
-        return e.link
-    return e.joint
-
-
 def run_benchmark(cases: int = 50, seed: int = 0, robots=("panda", "iiwa"),
                   duration: float = 12.0, null_fraction: float = 0.2, backend: str = "mujoco",
-                  settings: Settings = Settings(), progress=None) -> dict:
+                  settings: Settings | None = None, progress=None) -> dict:
     """Run `cases` blind cases and return the scores and the per-case results."""
+    import physics_bridge as pb
     if cases < 1:
         raise InvalidArgument(f"--cases must be >= 1, got {cases}")
     rng = np.random.default_rng(seed)
@@ -130,11 +137,14 @@ def run_benchmark(cases: int = 50, seed: int = 0, robots=("panda", "iiwa"),
         iterator = progress(iterator)
     for i in iterator:
         robot = robots[i % len(robots)]
-        case = draw_case(rng, robot, seed * 100003 + i, null_fraction)
         urdf = robot_path(robot)
+        case_seed = seed * 100003 + i
+        excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
+        case = draw_case(rng, robot, case_seed, null_fraction, excitation, duration)
         effects = [case.effect] if case.effect else []
-        traj = run_proxy(urdf, effects, duration=duration, seed=case.seed, backend=backend)
-        diag = diagnose_log(urdf, traj, backend=backend, settings=settings)
+        traj = run_proxy(urdf, effects, duration=duration, seed=case.seed, backend=backend,
+                         excitation=excitation)
+        diag = diagnose_log(urdf, traj, backend=backend, settings=settings or Settings())
         top = diag.findings[0] if diag.findings else None
         e = case.effect
         where_true = None if e is None else (e.link if e.name == "link_mass_error" else e.joint)
@@ -165,7 +175,7 @@ def score(results: list) -> dict:
     for r in results:
         confusion[r["truth"]][r["found"]] += 1
     reds = [r["reduction"] for r in correct if r["reduction"] is not None]
-    frac = lambda a, b: (len(a) / len(b)) if b else None  # noqa: E731
+    frac = lambda a, b: (len(a) / len(b)) if b else None
     return {
         "cases": len(results), "effect_cases": len(effect_cases), "null_cases": len(null_cases),
         "top1_accuracy": frac(correct, effect_cases),
@@ -180,14 +190,14 @@ def score(results: list) -> dict:
 
 
 def format_scores(s: dict) -> str:
-    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}%"  # noqa: E731
+    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}%"
     lines = [
         f"cases: {s['cases']} ({s['effect_cases']} with an effect, {s['null_cases']} null)",
         f"top-1 effect accuracy: {pct(s['top1_accuracy'])}",
         f"joint accuracy (joint-local effects): {pct(s['joint_accuracy'])}",
         f"link accuracy (link_mass_error): {pct(s['link_accuracy'])}",
-        f"null cases with no finding: {pct(s['null_clean_rate'])} "
-        f"({s['null_false_positives']} false positives)",
+        (f"null cases with no finding: {pct(s['null_clean_rate'])} "
+         f"({s['null_false_positives']} false positives)"),
         f"mean held-out reduction, correctly named: {pct(s['mean_reduction_correct'])}",
         "confusion matrix (rows: hidden effect, columns: top finding):",
     ]

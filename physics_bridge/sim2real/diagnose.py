@@ -141,9 +141,10 @@ def _affected(pred, ctx) -> np.ndarray:
 
 
 def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
-                 settings: Settings = Settings(), progress=None) -> Diagnosis:
+                 settings: Settings | None = None, progress=None) -> Diagnosis:
     """Diagnose a validated log against the model at `model_path`."""
     start = _time.perf_counter()
+    settings = settings or Settings()
     robot, engine, ctx, r0, floor = prepare(model_path, trajectory, backend, settings)
     warnings = list(trajectory.warnings)
     lag = velocity_lag(trajectory, ctx.fine)
@@ -256,7 +257,7 @@ def _round_params(p: dict) -> dict:
     return out
 
 
-def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings = Settings(),
+def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings | None = None,
              progress=None) -> Diagnosis:
     """Read, validate and diagnose a log file; raises LogError on a log that cannot be used."""
     robot = load_robot_model(model_path)

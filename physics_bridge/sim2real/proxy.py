@@ -103,7 +103,7 @@ class MultiSine:
 
     @classmethod
     def random(cls, model: RobotModel, rng: np.random.Generator, components: int = 4,
-               amplitude: float = 0.45) -> "MultiSine":
+               amplitude: float = 0.45) -> MultiSine:
         idx = logged_joints(model)
         q0 = work_pose(model)[idx]
         n = len(idx)

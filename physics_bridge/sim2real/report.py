@@ -58,8 +58,8 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
 
 def summary_lines(d: Diagnosis) -> list[str]:
     g = d.gap
-    lines = [f"gap ({g['metric']}): {g['total']:.4g} N·m -> {g['total_after']:.4g} N·m after "
-             f"{len(d.findings)} finding(s); unexplained {d.unexplained:.0%}"]
+    lines = [(f"gap ({g['metric']}): {g['total']:.4g} N·m -> {g['total_after']:.4g} N·m after "
+              f"{len(d.findings)} finding(s); unexplained {d.unexplained:.0%}")]
     for w in d.where[:5]:
         lines.append(f"  where: {w['joint']} during {w['phase']}: {w['share']:.0%} of the residual")
     if not d.findings:

@@ -29,7 +29,7 @@ class Conditioned:
     rate: float
     cutoff: float
 
-    def decimate(self, factor: int) -> "Conditioned":
+    def decimate(self, factor: int) -> Conditioned:
         s = slice(None, None, max(1, int(factor)))
         return Conditioned(self.t[s], self.q[s], self.dq[s], self.ddq[s], self.tau[s],
                            self.rate / max(1, int(factor)), self.cutoff)
@@ -90,7 +90,7 @@ def velocity_lag(trajectory: TrajectoryLog, c: Conditioned) -> float | None:
                               for i in range(trajectory.dq.shape[1])])
     dq_log = lowpass(dq_log, c.cutoff, c.rate)
     best, best_err = 0, np.inf
-    for lag in range(0, int(0.05 * c.rate)):
+    for lag in range(int(0.05 * c.rate)):
         a = c.dq[: len(c.dq) - lag] if lag else c.dq
         b = dq_log[lag:]
         err = float(np.mean((a - b) ** 2))

@@ -94,15 +94,23 @@ def _payload_params(th):
 
 
 def link_mass_phi(ctx, link):
+    """d ID / d m_link, or zeros when the link's mass has no gravity effect here: then only its
+    inertia about the joint axes is seen, which is the armature's signature, not a mass's
+    (the first link of an arm with a vertical first axis)."""
     e = ctx.engine
     m0 = e.link_mass(link)
     dm = max(0.05 * m0, 0.01)
+    g0 = np.array([e.gravity_torques(q)[ctx.idx] for q in ctx.Q])
     e.set_link_mass(link, m0 + dm)
     try:
         moved = ctx.inverse_dynamics()
+        g1 = np.array([e.gravity_torques(q)[ctx.idx] for q in ctx.Q])
     finally:
         e.set_link_mass(link, m0)
-    return ((moved - ctx.base_id()) / dm)[:, :, None]
+    phi = (moved - ctx.base_id()) / dm
+    if np.sqrt(np.mean((g1 - g0) ** 2)) < 0.05 * np.sqrt(np.mean((moved - ctx.base_id()) ** 2)):
+        return np.zeros(phi.shape + (1,))
+    return phi[:, :, None]
 
 
 def tilt_phi(ctx):

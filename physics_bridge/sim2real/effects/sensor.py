@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..signals import differentiate, lowpass
-from .base import Candidate, Fit, linear_fit, linear_candidate
+from .base import Candidate, Fit, linear_candidate, linear_fit
 
 BANDS = (0.03, 0.06, 0.12)  # backlash bands tried, as fractions of the joint's RMS torque
 
