@@ -32,6 +32,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=tempfile.mkdtemp(prefix="pb_cross_engine_"))
     args = parser.parse_args(argv)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
 
     # 1. A policy trained in PyBullet: train one, or take the bundled one.
     if args.train:

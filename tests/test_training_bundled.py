@@ -51,3 +51,28 @@ def test_mismatched_engine_is_flagged_as_transfer_failure():
     gap = r["differences"][0]
     assert gap["success_gap_ci95"][0] > 0.10  # the whole interval is beyond 10 points
     assert r["open_loop"][0]["diverged_fraction"] > 0.5  # replayed actions drift > 1 cm
+
+
+def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
+    from physics_bridge.cli import main
+
+    path = POLICIES / "reach_pybullet"
+    if not (path / "policy.zip").exists():
+        pytest.skip(f"{path} is not bundled")
+    out_json, out_png = tmp_path / "v.json", tmp_path / "v.png"
+    assert main(["validate", str(path), "--env", "Reach", "--episodes", "5", "--no-progress",
+                 "--json", str(out_json), "--plot", str(out_png)]) == 0
+    import json
+
+    data = json.loads(out_json.read_text())
+    assert set(data["success_rate"]) == {"pybullet", "mujoco"}
+    assert out_png.stat().st_size > 10_000
+    assert main(["robustness", str(path), "--env", "physics_bridge/Reach-v0", "--backend",
+                 "mujoco", "--episodes", "2", "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert "latency 2 steps" in table and "damping ±20%" in table
+    assert main(["export", str(path), "--onnx", str(tmp_path / "p.onnx")]) == 0
+    assert "max abs diff" in capsys.readouterr().out
+    # a mismatch through the command line: exit 1 (findings), not 0
+    assert main(["validate", str(path), "--env", "Reach", "--episodes", "20", "--no-progress",
+                 "--divergence-episodes", "2", "--perturb", "mujoco:damping_x10"]) == 1

@@ -34,8 +34,15 @@ def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
     cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
+    env_kwargs = {}
+    if args.randomize:
+        try:
+            env_kwargs["randomize"] = json.loads(args.randomize)
+        except json.JSONDecodeError as exc:
+            raise InvalidArgument(f"--randomize must be a JSON object of envs.Randomization "
+                                  f"fields, e.g. '{{\"latency_steps\": [0, 2]}}': {exc}") from None
     result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
-                   n_envs=args.n_envs, config=cfg, vec=args.vec,
+                   n_envs=args.n_envs, config=cfg, vec=args.vec, env_kwargs=env_kwargs,
                    progress_bar=not args.no_progress, command=command_line())
     print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
           f"{result.wall_time_s:.0f} s -> {result.policy} (+ {result.vecnormalize.name})")
@@ -106,6 +113,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
                    help="vector env: subproc steps envs in worker processes (default)")
     p.add_argument("--lr", type=float, default=None, help="override the learning rate")
+    p.add_argument("--randomize", metavar="JSON", default=None,
+                   help='domain randomisation during training, envs.Randomization fields as '
+                   'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
     common(p)
     p.set_defaults(func=cmd_train)
 

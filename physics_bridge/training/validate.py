@@ -354,7 +354,7 @@ def plot(result: dict, path) -> None:
     rates = [100 * result["per_backend"][b]["success_rate"] for b in names]
     err = np.array([[r - 100 * result["per_backend"][b]["success_ci95"][0],
                      100 * result["per_backend"][b]["success_ci95"][1] - r]
-                    for b, r in zip(names, rates)]).T
+                    for b, r in zip(names, rates)]).T.clip(min=0.0)  # rounding at 0% / 100%
     ax1.bar(names, rates, yerr=err, capsize=6, color=["tab:blue", "tab:orange", "tab:green"][:len(names)])
     ax1.set_ylim(0, 105)
     ax1.set_ylabel("success [%] (95% Wilson CI)")
