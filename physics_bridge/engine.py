@@ -71,6 +71,10 @@ class Capabilities:
 # so that a blow-up is reported by both engines instead of being clamped in one of them.
 DIVERGENCE_SPEED = 80.0
 
+# PD gains above this are a units mistake, not a controller, and would overflow MuJoCo's
+# control range check (it resets the state when |ctrl| > 1e10).
+MAX_GAIN = 1.0e7
+
 
 class BasePhysicsEngine(abc.ABC):
     """One robot (plus optional free objects) in one physics engine.
@@ -279,9 +283,10 @@ class BasePhysicsEngine(abc.ABC):
     def _gain(self, value, what: str) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
         arr = np.full(self.n_joints, float(arr)) if arr.ndim == 0 else arr.reshape(-1)
-        if arr.shape[0] != self.n_joints or not np.isfinite(arr).all() or (arr < 0).any():
+        if arr.shape[0] != self.n_joints or not np.isfinite(arr).all() or (arr < 0).any() \
+                or (arr > MAX_GAIN).any():
             raise InvalidArgument(
-                f"{what} must be a scalar or one value per joint, finite and >= 0, got {value}")
+                f"{what} must be a scalar or one value per joint in [0, {MAX_GAIN:g}], got {value}")
         return arr
 
     def _link_id(self, name: str, table: dict):

@@ -84,6 +84,20 @@ def test_divergence_raises_with_time_and_joint(panda_engine, panda):
     assert "panda_joint" in str(err.value) and "t=" in str(err.value)
 
 
+def test_absurd_gains_are_rejected(panda_engine, panda):
+    with pytest.raises(pb.InvalidArgument, match="kp"):
+        panda_engine.apply_pd_control(panda.home, kp=1e12, kd=0.0)
+
+
+def test_unstable_pd_raises_divergence(backend, iiwa):
+    """Stiff PD on the iiwa's 1e-3 kg·m² wrist at dt = 10 ms is numerically unstable; the run
+    must stop with SimulationDiverged, not return garbage (or MuJoCo's silent reset)."""
+    with pb.make_engine(backend, iiwa.path, dt=0.01, home=iiwa.home, ground=False) as eng:
+        eng.apply_pd_control(np.array(iiwa.home) + 0.1, kp=1e4, kd=1e3)
+        with pytest.raises(pb.SimulationDiverged, match="lbr_iiwa_joint"):
+            eng.step(200)
+
+
 def test_nan_command_is_rejected(panda_engine):
     with pytest.raises(pb.InvalidArgument, match="NaN"):
         panda_engine.apply_torque([np.nan] * 9)

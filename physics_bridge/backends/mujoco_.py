@@ -48,6 +48,10 @@ def _urdf_for_mujoco(text: str) -> str:
                   if not m.group(2) else m.group(0), text, count=1)
 
 
+_INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                         mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
 def _fast_index(idx: np.ndarray):
     """A slice when the indices are contiguous: slicing MuJoCo's arrays costs far less than
     fancy indexing, and the control path indexes them on every call."""
@@ -281,8 +285,25 @@ class MujocoEngine(BasePhysicsEngine):
             self._gravcomp_on = on
 
     def _step(self, n: int) -> None:
+        before = [self.d.warning[w].number for w in _INSTABILITY_WARNINGS]
         mujoco.mj_step(self.m, self.d, nstep=n)
         self._kinematics_stale = self._forward_stale = True
+        # On NaN or huge values MuJoCo logs a warning and silently resets the state to qpos0;
+        # that reset must surface as divergence, not pass for a valid state.
+        for w, count in zip(_INSTABILITY_WARNINGS, before):
+            if self.d.warning[w].number != count:
+                self._raise_unstable(w, int(self.d.warning[w].lastinfo))
+
+    def _raise_unstable(self, warning, info: int) -> None:
+        from ..errors import SimulationDiverged
+
+        if warning == mujoco.mjtWarning.mjWARN_BADCTRL:
+            index = np.flatnonzero(self._act == info)
+        else:  # BADQACC/BADQVEL report a dof, BADQPOS a qpos address
+            index = np.flatnonzero((self._dadr if warning != mujoco.mjtWarning.mjWARN_BADQPOS
+                                    else self._qadr) == info)
+        joint = self.joint_names[int(index[0])] if index.size else f"index {info}"
+        raise SimulationDiverged(self.time, joint, float("nan"), self.backend)
 
     # ----- scene queries --------------------------------------------------------------------
     def _ensure_forward(self) -> None:
