@@ -127,7 +127,7 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     weights = 1.0 / floor ** 2
     links = [(robot.joints[i].child, robot.joints[i].name) for i in idx]
     ctx = Context(engine, idx, names, data, fine, Q, DQ, DDQ, train, weights, scale, links,
-                  robot.joints[idx[-1]].child, tau_light)
+                  robot.joints[idx[-1]].child, tau_light, tau_rs)
     nominal = (ctx.base_id() + robot.damping[idx] * data.dq
                + robot.friction[idx] * np.tanh(data.dq / 0.02) + robot.armature[idx] * data.ddq)
     residual = data.tau - nominal

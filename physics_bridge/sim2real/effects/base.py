@@ -32,6 +32,7 @@ class Context:
     links: list                  # (link, parent joint) of the moving links
     last_link: str
     tau_light: np.ndarray        # log-rate torque, lightly filtered, (N_fine, n_logged)
+    tau_raw: np.ndarray          # log-rate torque, resampled only, (N_fine, n_logged)
     _cache: dict = field(default_factory=dict)
 
     @property

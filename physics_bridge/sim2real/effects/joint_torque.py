@@ -42,17 +42,18 @@ def _armature(ctx, j, name):
 
 
 def _saturation(ctx, j, name):
-    # clip the (nearly raw) log-rate torque, then filter like the residual: the drive clips
-    # the raw command, and clipping does not commute with the filter
-    tau = ctx.tau_light[:, j]
+    # clip the raw log-rate torque, then filter like the residual: the drive clips the raw
+    # command (which chatters once the joint saturates), and clipping does not commute with
+    # the filter
+    tau = ctx.tau_raw[:, j]
     step = int(round(ctx.fine.rate / ctx.data.rate))
     offset = int(round((ctx.data.t[0] - ctx.fine.t[0]) * ctx.fine.rate))
     take = slice(offset, offset + step * ctx.n, step)
 
     def fitter(r, ctx):
-        mag = np.abs(ctx.data.tau[ctx.train, j])
+        mag = np.abs(tau[take][ctx.train])
         best = None
-        for qtl in np.linspace(0.6, 0.995, 60):
+        for qtl in np.linspace(0.02, 0.995, 90):
             s = float(np.quantile(mag, qtl))
             pred = np.zeros_like(r)
             excess = tau - np.clip(tau, -s, s)

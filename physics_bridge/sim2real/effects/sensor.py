@@ -3,7 +3,9 @@
 With the link at q_l and the encoder at q_m = q_l + theta·u(t), the torque that moved the link
 is ID(q_m - theta·u), so the residual is r ≈ theta·Phi with
 Phi = [ID(q_m - delta·u) - ID(q_m)] / delta, where u, du, ddu are filtered and differentiated
-exactly like q (the filter is linear). One inverse-dynamics pass per hypothesis.
+exactly like q (the filter is linear). To first order
+Phi = -(dID/dq_j·u + dID/ddq_j·du + M[:, j]·ddu), so two inverse-dynamics passes per joint
+and one mass-matrix pass serve every u.
   encoder_offset    u = 1                       theta = offset [rad]
   joint_elasticity  u = tau_j                   theta = 1/k [rad/(N·m)]
   backlash          u = tanh(tau_j / band)      theta = width/2 [rad]
@@ -16,19 +18,34 @@ import numpy as np
 from ..signals import differentiate, lowpass
 from .base import Candidate, Fit, linear_candidate, linear_fit
 
-BANDS = (0.03, 0.06, 0.12)  # backlash bands tried, as fractions of the joint's RMS torque
+BANDS = (0.03, 0.06, 0.12, 0.25, 0.5, 1.0)  # backlash bands tried, x the joint's RMS torque
 
 
-def _phi_shift(ctx, j, u, du, ddu, size):
-    """Regressor of a position correction along u on logged joint j (numerical derivative)."""
-    jj = ctx.idx[j]
-    delta = size / max(np.abs(u).max(), 1e-12)
-    Q, DQ, DDQ = ctx.Q.copy(), ctx.DQ.copy(), ctx.DDQ.copy()
-    Q[:, jj] -= delta * u
-    DQ[:, jj] -= delta * du
-    DDQ[:, jj] -= delta * ddu
-    phi = (ctx.inverse_dynamics(Q, DQ, DDQ) - ctx.base_id()) / delta
-    return phi[:, :, None]
+def _partials(ctx, j):
+    """(dID/dq_j, dID/ddq_j, dID/dddq_j) at every sample, each (N, n_logged); numerical in q
+    and dq, exact (the mass matrix column) in ddq."""
+    key = ("partials", j)
+    if key not in ctx._cache:
+        jj = ctx.idx[j]
+        base = ctx.base_id()
+        Q = ctx.Q.copy()
+        Q[:, jj] += 1e-4
+        dq_ = (ctx.inverse_dynamics(Q=Q) - base) / 1e-4
+        DQ = ctx.DQ.copy()
+        DQ[:, jj] += 1e-3
+        ddq_ = (ctx.inverse_dynamics(DQ=DQ) - base) / 1e-3
+        if "mass" not in ctx._cache:
+            ctx._cache["mass"] = np.array([ctx.engine.mass_matrix(q) for q in ctx.Q])
+        m_col = ctx._cache["mass"][:, ctx.idx, jj]
+        ctx._cache[key] = (dq_, ddq_, m_col)
+    return ctx._cache[key]
+
+
+def _phi_shift(ctx, j, u, du, ddu):
+    """Regressor of the position correction q_l = q_m - theta·u on logged joint j:
+    ID(q_m - theta·u) - ID(q_m) ≈ theta·Phi (first order)."""
+    a, b, c = _partials(ctx, j)
+    return -(a * u[:, None] + b * du[:, None] + c * ddu[:, None])[:, :, None]
 
 
 def _derived(ctx, u_fine):
@@ -49,12 +66,12 @@ def candidates(ctx):
         zeros = np.zeros(ctx.n)
         out.append(linear_candidate(
             "encoder_offset", name, None,
-            lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros, 1e-3),
+            lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros),
             lambda th: {"offset": float(th[0])}))
         tau_f = ctx.tau_light[:, j]
         out.append(linear_candidate(
             "joint_elasticity", name, None,
-            lambda j=j, tau_f=tau_f: _phi_shift(ctx, j, *_derived(ctx, tau_f), 1e-3),
+            lambda j=j, tau_f=tau_f: _phi_shift(ctx, j, *_derived(ctx, tau_f)),
             lambda th: {"stiffness": float(1.0 / th[0]) if th[0] > 0 else float("inf"),
                         "compliance": float(th[0])}, lower=[0.0]))
         out.append(_backlash(ctx, j, name, tau_f))
@@ -70,7 +87,7 @@ def _backlash(ctx, j, name, tau_f):
             for frac in BANDS:
                 band = frac * ctx.scale[j]
                 u = np.tanh(tau_f / band)
-                holder["phis"].append((band, _phi_shift(ctx, j, *_derived(ctx, u), 1e-3)))
+                holder["phis"].append((band, _phi_shift(ctx, j, *_derived(ctx, u))))
         best = None
         for band, phi in holder["phis"]:
             theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, [0.0], None)
