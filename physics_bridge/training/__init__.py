@@ -7,7 +7,11 @@ inside the functions that need them (install them with `pip install physics-brid
 
 from __future__ import annotations
 
+import logging
+
 from ..errors import BackendNotAvailable, InvalidArgument
+
+log = logging.getLogger(__name__)
 
 TASKS = ("Reach", "Pick", "ReachAvoid")
 RL_EXTRA_HINT = 'install the training extra: pip install "physics-bridge[rl]"'
@@ -32,9 +36,11 @@ def is_bridge_env(name: str) -> bool:
     return env_id(name).startswith("physics_bridge/")
 
 
-def make_env(name: str, backend: str, **kwargs):
+def make_env(name: str, backend: str, guard: bool = True, **kwargs):
     """Create the gymnasium env `name` in `backend`.
 
+    With `guard`, a step that raises SimulationDiverged ends the episode (truncated, with
+    `info["diverged"] = True`) instead of ending the whole training or validation run.
     Ids outside physics_bridge (e.g. `Pendulum-v1`) ignore the backend; they exist so that
     the training machinery can be checked on a cheap stand-in task.
     """
@@ -49,9 +55,42 @@ def make_env(name: str, backend: str, **kwargs):
                 f"the envs package is needed for {full}: {exc}") from None
         kwargs["backend"] = backend
     try:
-        return gym.make(full, **kwargs)
+        env = gym.make(full, **kwargs)
     except gym.error.Error as exc:
         raise InvalidArgument(f"cannot make env {full!r}: {exc}") from None
+    return _divergence_guard(env) if guard else env
+
+
+def _divergence_guard(env):
+    import gymnasium as gym
+
+    from ..errors import SimulationDiverged
+
+    class DivergenceGuard(gym.Wrapper):
+        """End the episode when the physics blows up; count how often it happened."""
+
+        def __init__(self, env):
+            super().__init__(env)
+            self.divergences = 0
+            self._last_obs = None
+
+        def reset(self, **kwargs):
+            obs, info = self.env.reset(**kwargs)
+            self._last_obs = obs
+            return obs, info
+
+        def step(self, action):
+            try:
+                obs, reward, terminated, truncated, info = self.env.step(action)
+            except SimulationDiverged as exc:
+                self.divergences += 1
+                log.warning("episode ended early: %s", exc)
+                return self._last_obs, 0.0, False, True, {"is_success": False, "diverged": True,
+                                                          "divergence": str(exc)}
+            self._last_obs = obs
+            return obs, reward, terminated, truncated, info
+
+    return DivergenceGuard(env)
 
 
 def require_rl() -> None:

@@ -140,6 +140,10 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
                     tb_log_name=f"{full.split('/')[-1]}_{backend}_s{seed}")
     finally:
         wall = time.perf_counter() - t0
+        try:
+            divergences = int(sum(venv.get_attr("divergences")))
+        except (AttributeError, EOFError, BrokenPipeError):
+            divergences = None
         venv.close()
     policy_path, norm_path = out / POLICY_FILE, out / NORM_FILE
     model.save(policy_path)
@@ -147,6 +151,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
     meta = {
         "env": full, "backend": backend, "steps": int(model.num_timesteps), "requested_steps": steps,
         "seed": seed, "n_envs": n_envs, "vec": vec, "wall_time_s": round(wall, 1),
+        "episodes_cut_by_divergence": divergences,
         "env_kwargs": kwargs, "ppo": asdict(cfg),
         "training_reset_seeds": f"{seed}..{seed + n_envs - 1} (first reset of each env; later "
                                 "resets continue those generators)",

@@ -40,6 +40,7 @@ class Episode:
     actions: np.ndarray
     q: np.ndarray | None = None
     ee: np.ndarray | None = None
+    diverged: bool = False  # the physics blew up and the episode was cut (counted as failure)
 
 
 @dataclass
@@ -61,7 +62,8 @@ class EngineReport:
         return {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
                 "successes": int(s.sum()), "episodes": len(s),
                 "mean_return": float(returns.mean()), "std_return": float(returns.std()),
-                "mean_length": float(lengths.mean()), "std_length": float(lengths.std())}
+                "mean_length": float(lengths.mean()), "std_length": float(lengths.std()),
+                "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -93,12 +95,11 @@ def _engine(env):
 
 
 def _ee_link(env) -> str | None:
+    """The end-effector link name: `env.ee_link`, or the env's robot spec's `ee_link`."""
     u = env.unwrapped
-    for attr in ("ee_link",):
-        if isinstance(getattr(u, attr, None), str):
-            return getattr(u, attr)
-    robot = getattr(u, "robot", None) or getattr(u, "robot_spec", None)
-    return getattr(robot, "ee_link", None)
+    if isinstance(getattr(u, "ee_link", None), str):
+        return u.ee_link
+    return getattr(getattr(u, "robot", None), "ee_link", None)
 
 
 def _probe(env) -> tuple[np.ndarray, np.ndarray] | None:
@@ -129,8 +130,9 @@ def run_episode(env, policy, seed: int, actions: np.ndarray | None = None,
     if record:
         p = _probe(env)
         if p is not None:
-            qs.append(p[0]), ees.append(p[1])
-    ret, t, success, done = 0.0, 0, False, False
+            qs.append(p[0])
+            ees.append(p[1])
+    ret, t, success, done, diverged = 0.0, 0, False, False, False
     horizon = len(actions) if actions is not None else None
     while not done and (horizon is None or t < horizon):
         a = policy.act(obs) if actions is None else actions[t]
@@ -140,11 +142,13 @@ def run_episode(env, policy, seed: int, actions: np.ndarray | None = None,
         t += 1
         done = terminated or truncated
         success = bool(info.get("is_success", False))
-        if qs:
+        diverged = diverged or bool(info.get("diverged", False))
+        if qs and not diverged:
             q, ee = _probe(env)
-            qs.append(q), ees.append(ee)
+            qs.append(q)
+            ees.append(ee)
     return Episode(int(seed), success, ret, t, np.array(acts),
-                   np.array(qs) if qs else None, np.array(ees) if ees else None)
+                   np.array(qs) if qs else None, np.array(ees) if ees else None, diverged)
 
 
 def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: dict | None = None,
@@ -321,7 +325,9 @@ def format_report(result: dict) -> str:
         lines.append(f"  {b:9s} success {100 * s['success_rate']:5.1f}% "
                      f"[{100 * lo:.1f}, {100 * hi:.1f}]  return {s['mean_return']:8.2f}  "
                      f"length {s['mean_length']:5.1f}" + (f"  (perturbed: {', '.join(pert)})"
-                                                          if pert else ""))
+                                                          if pert else "")
+                     + (f"  [{s['diverged_episodes']} episodes cut: simulation diverged]"
+                        if s["diverged_episodes"] else ""))
     for d in result["differences"]:
         lo, hi = d["success_gap_ci95"]
         verdict = ("TRANSFER FAILURE" if d["transfer_failure"] else
