@@ -19,13 +19,15 @@ TARGETS = {
 
 
 def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 20,
-              progress=None) -> dict:
-    """The full battery on `robot` (a bundled name or a URDF path); returns a JSON-ready dict."""
+              progress=None, home=None, keep_traces: bool = False) -> dict:
+    """The full battery on `robot` (a bundled name or a URDF path); returns a JSON-ready dict.
+    With keep_traces, `_traces` holds each engine's PD-tracking trajectory (for plots)."""
     backends = available_backends()
     if len(backends) < 2:
         raise BackendNotAvailable(
             f"check compares two engines; installed: {backends}. pip install mujoco pybullet")
-    path, home = resolve_robot(robot)
+    path, bundled_home = resolve_robot(robot)
+    home = bundled_home if home is None else home
     say = progress or (lambda msg: None)
     say("loading the robot in both engines")
     engines = [make_engine(b, path, dt=dt, home=home, ground=False) for b in backends[:2]]
@@ -35,7 +37,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         say(f"dynamics at {n_configs} random configurations")
         dyn = agreement.compare_dynamics(engines[0], engines[1], n_configs)
         say(f"PD tracking of a {duration:g} s multi-sine at dt = {dt * 1e3:g} ms")
-        pd, _ = agreement.pd_tracking(engines, duration=duration)
+        pd, traces = agreement.pd_tracking(engines, duration=duration)
         say("zero-torque fall")
         fall = agreement.zero_torque_fall(engines)
         say("resting box")
@@ -50,7 +52,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
     }
     passed = {k: measured[k] <= TARGETS[k] for k in TARGETS}
     box_ok = {b: abs(f - 19.62) <= 0.01 * 19.62 and n[2] > 0.99 for b, (f, n) in boxes.items()}
-    return {
+    result = {
         "robot": str(path), "backends": backends[:2], "dt": dt,
         "links": inertials, "measured": measured, "targets": TARGETS, "passed": passed,
         "pd_per_joint_rms": dict(zip(engines[0].joint_names, pd.per_joint_rms.tolist())),
@@ -59,6 +61,10 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "all_passed": all(passed.values()) and all(box_ok.values()),
         "seconds": time.perf_counter() - started,
     }
+    if keep_traces:
+        result["_traces"] = traces
+        result["joint_names"] = list(engines[0].joint_names)
+    return result
 
 
 def print_report(result: dict, console) -> None:

@@ -1,0 +1,219 @@
+"""`physics-bridge demo`: the whole product on pybullet_data's Franka Panda, in one command.
+
+1. repair the URDF with urdf-fix and print the findings and changes;
+2. load the fixed model in both engines and print the agreement battery;
+3. evaluate the bundled Reach policy in both engines (success, open-loop divergence);
+4. record a log on the hardware proxy with an effect hidden by the seed, diagnose it, and only
+   then reveal the truth next to the finding;
+5. write report.md with PNG plots of the agreement, the validation and the diagnosis.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PhysicsBridgeError
+from .robots import bundled_robot
+
+POLICY = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
+STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
+
+
+class StageFailed(PhysicsBridgeError):
+    """A demo stage failed; the message names it."""
+
+
+def _repair(panda, out: Path, console) -> dict:
+    from urdf_tools.cli import main as urdf_fix
+
+    outdir = out / "panda_fixed"
+    # urdf-fix prints its own summary table; keep it, it is the stage's output
+    code = urdf_fix([str(panda.path), "-o", str(outdir)])
+    if code != 0:
+        raise StageFailed(f"urdf-fix exited with {code}")
+    s = json.loads((outdir / "report.json").read_text())["summary"]
+    summary = (f"{s['findings']} findings ({s.get('error', 0)} errors, {s.get('warning', 0)} "
+               f"warnings, {s.get('info', 0)} info), {s['fixed']} fixed, {s['changes']} changes")
+    return {"urdf": str(outdir / "panda.urdf"), "summary": summary}
+
+
+def _agreement(urdf: str, panda, console) -> dict:
+    from .check_command import print_report, run_check
+
+    result = run_check(urdf, home=panda.home, keep_traces=True)
+    print_report(result, console)
+    if not result["all_passed"]:
+        raise StageFailed("the engines disagree on the repaired Panda (see the table)")
+    return result
+
+
+def _validation(episodes: int, seed: int, console) -> dict:
+    from .training.validate import format_report, validate
+
+    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
+        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
+    policy = POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
+    result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
+                      seed=seed, divergence_episodes=min(episodes, 10))
+    console.print(format_report(result))
+    return result
+
+
+def _diagnosis(seed: int, out: Path, console) -> tuple[dict, object]:
+    import physics_bridge as pb
+    from .sim2real.benchmark import draw_case, robot_path
+    from .sim2real.diagnose import diagnose_log
+    from .sim2real.log_io import write_log
+    from .sim2real.proxy import MultiSine, run_proxy
+    from .sim2real.report import summary_lines
+
+    urdf = robot_path("panda")
+    excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(seed))
+    case = draw_case(np.random.default_rng(seed), "panda", seed, 0.0, excitation, 12.0)
+    log = run_proxy(urdf, [case.effect], duration=12.0, seed=seed, excitation=excitation)
+    write_log(out / "proxy_log.csv", log, comments=("hardware proxy log; the effect is hidden",))
+    diagnosis = diagnose_log(urdf, log)  # the truth is not passed in
+    for line in summary_lines(diagnosis):
+        console.print(line)
+    e = case.effect
+    truth_where = e.link if e.name == "link_mass_error" else (e.joint or "all joints")
+    params = ", ".join(f"{k}={v:.4g}" for k, v in e.params.items())
+    console.print(f"[bold]truth (revealed now):[/] {e.name} at {truth_where}: {params}")
+    top = diagnosis.findings[0] if diagnosis.findings else None
+    found_where = None if top is None else (top["link"] if top["effect"] == "link_mass_error"
+                                            else top["joint"])
+    hit = top is not None and top["effect"] == e.name and (
+        e.name in ("base_tilt", "payload_mass") or found_where == truth_where)
+    console.print("[green]diagnosis names the hidden effect[/]" if hit
+                  else "[red]diagnosis missed the hidden effect[/]")
+    return {"truth": {"effect": e.name, "where": truth_where, "params": e.params},
+            "found": top, "correct": bool(hit), "json": diagnosis.to_json()}, diagnosis
+
+
+def _agreement_plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = result["backends"]
+    qa, qb = result["_traces"][a], result["_traces"][b]
+    t = np.arange(len(qa)) * result["dt"]
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for j, name in enumerate(result["joint_names"]):
+        ax.semilogy(t, np.abs(qa[:, j] - qb[:, j]) + 1e-12, lw=0.8, label=name)
+    ax.axhline(5e-3, color="r", ls="--", lw=0.8, label="max target 5e-3")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"|q_{a} - q_{b}| [rad]")
+    ax.set_title("PD tracking of a multi-sine: joint difference between engines")
+    ax.legend(fontsize=6, ncol=5, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _write_report(out: Path, results: dict, agreement: dict, validation: dict, diagnosis) -> Path:
+    from .sim2real.report import write_report
+    from .training.validate import plot as validation_plot
+
+    _agreement_plot(agreement, out / "agreement.png")
+    validation_plot(validation, out / "validation.png")
+    write_report(diagnosis, out / "diagnosis.md")
+    m = agreement["measured"]
+    rates = validation["success_rate"]
+    found = results["diagnosis"]["found"]
+    truth = results["diagnosis"]["truth"]
+    lines = [
+        "# physics_bridge demo: Franka Panda (pybullet_data)", "",
+        "## 1. Repair", "", f"urdf-fix: {results['repair']['summary']}", "",
+        "## 2. Agreement of the repaired model", "",
+        "| check | measured | target |", "|---|---|---|",
+        *[f"| {k} | {m[k]:.2e} | ≤ {agreement['targets'][k]:.0e} |" for k in m], "",
+        "![agreement](agreement.png)", "",
+        "## 3. Bundled Reach policy (trained in PyBullet) in both engines", "",
+        *[f"- {b}: success {r:.0%}" for b, r in rates.items()],
+        f"- transfer failure flagged: {validation['transfer_failure']}", "",
+        "![validation](validation.png)", "",
+        "## 4. Sim-to-real diagnosis on the hardware proxy", "",
+        f"- truth (hidden from the diagnosis): {truth['effect']} at {truth['where']}, "
+        f"{truth['params']}",
+        f"- found: {found['effect'] + ' at ' + str(found['link'] or found['joint']) if found else 'nothing'}"
+        + (f", params {found['params']}, held-out gap reduction {found['reduction']:.0%}"
+           if found else ""),
+        "- details and residual plots: [diagnosis.md](diagnosis.md)", "",
+        f"Total time {results['seconds']:.0f} s.",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict:
+    from rich.console import Console
+
+    console = console or Console()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    panda = bundled_robot("panda")
+    started = time.perf_counter()
+    results: dict = {}
+    stage = STAGES[0]
+    try:
+        console.rule("1/5 repair the Panda URDF with urdf-fix")
+        results["repair"] = _repair(panda, out, console)
+        stage = STAGES[1]
+        console.rule("2/5 the repaired Panda in MuJoCo and PyBullet")
+        with console.status("running the agreement battery"):
+            agreement = _agreement(results["repair"]["urdf"], panda, console)
+        results["agreement"] = {k: v for k, v in agreement.items() if not k.startswith("_")}
+        stage = STAGES[2]
+        console.rule(f"3/5 bundled Reach policy, {episodes} held-out seeds per engine")
+        with console.status("evaluating the policy in both engines"):
+            validation = _validation(episodes, 1000 + seed, console)
+        from .training.validate import public
+        results["validation"] = public(validation)
+        stage = STAGES[3]
+        console.rule("4/5 sim-to-real diagnosis on a hardware-proxy log with a hidden effect")
+        with console.status("recording the proxy log and diagnosing it"):
+            results["diagnosis"], diagnosis = _diagnosis(seed, out, console)
+        stage = STAGES[4]
+        results["seconds"] = time.perf_counter() - started
+        report = _write_report(out, results, agreement, validation, diagnosis)
+        (out / "demo.json").write_text(json.dumps(results, indent=2, default=_jsonable))
+    except StageFailed as exc:
+        raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
+    except PhysicsBridgeError as exc:
+        raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
+    except Exception as exc:  # a stage's bug must still name the stage, not dump a traceback
+        raise StageFailed(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
+    console.rule("5/5 report")
+    console.print(f"wrote {report} (with agreement.png, validation.png, diagnosis.md) "
+                  f"in {results['seconds']:.0f} s")
+    return results
+
+
+def _jsonable(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return str(obj)
+
+
+def _run(args) -> int:
+    run_demo(Path(args.out), seed=args.seed, episodes=args.episodes)
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="repair, agreement, policy validation and sim-to-real diagnosis on the Panda",
+        description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="physics_bridge_demo", help="report folder")
+    parser.add_argument("--seed", type=int, default=3, help="draws the hidden effect")
+    parser.add_argument("--episodes", type=int, default=50, help="policy episodes per engine")
+    parser.set_defaults(func=_run)
