@@ -284,6 +284,8 @@ def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
         "differences": diffs,
         "open_loop": divergence,
         "transfer_failure": any(d["transfer_failure"] for d in diffs),
+        "transfer_failure_rule": (f"paired bootstrap 95% CI of the success-rate gap entirely "
+                                  f"beyond ±{100 * TRANSFER_GAP:.0f} points"),
     }
 
 
