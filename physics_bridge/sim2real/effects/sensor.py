@@ -7,18 +7,20 @@ exactly like q (the filter is linear). To first order
 Phi = -(dID/dq_j·u + dID/ddq_j·du + M[:, j]·ddu), so two inverse-dynamics passes per joint
 and one mass-matrix pass serve every u.
   encoder_offset    u = 1                       theta = offset [rad]
-  joint_elasticity  u = tau_j                   theta = 1/k [rad/(N·m)]
-  backlash          u = tanh(tau_j / band)      theta = width/2 [rad]
+  joint_elasticity  u = lag_T(tau_j)            theta = 1/k [rad/(N·m)]
+  backlash          u = lag_T(tanh(tau_j / band))  theta = width/2 [rad], T take-up time
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy import signal
 
 from ..signals import differentiate, lowpass
 from .base import Candidate, Fit, linear_candidate, linear_fit
 
 BANDS = (0.03, 0.06, 0.12, 0.25, 0.5, 1.0)  # backlash bands tried, x the joint's RMS torque
+TAKE_UP = (0.0, 0.005, 0.01, 0.02)          # [s] time constants of taking up the play
 
 
 def _partials(ctx, j):
@@ -69,13 +71,42 @@ def candidates(ctx):
             lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros),
             lambda th: {"offset": float(th[0])}))
         tau_f = ctx.tau_light[:, j]
-        out.append(linear_candidate(
-            "joint_elasticity", name, None,
-            lambda j=j, tau_f=tau_f: _phi_shift(ctx, j, *_derived(ctx, tau_f)),
-            lambda th: {"stiffness": float(1.0 / th[0]) if th[0] > 0 else float("inf"),
-                        "compliance": float(th[0])}, lower=[0.0]))
+        out.append(_elasticity(ctx, j, name, tau_f))
         out.append(_backlash(ctx, j, name, tau_f))
     return out
+
+
+def _lagged(u, lag, rate):
+    """First-order lag with time constant `lag` [s], started at rest on u[0]."""
+    if lag <= 0:
+        return u
+    a = np.exp(-1.0 / (lag * rate))
+    return signal.lfilter([1 - a], [1, -a], u, zi=[a * u[0]])[0]
+
+
+def _best_of(phis, r, ctx):
+    best = None
+    for key, phi in phis:
+        theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, [0.0], None)
+        sse = float((((r - pred)[ctx.train] ** 2) * ctx.weights).sum())
+        if best is None or sse < best[0]:
+            best = (sse, key, theta, pred)
+    return best[1:]
+
+
+def _elasticity(ctx, j, name, tau_f):
+    holder = {}
+
+    def fitter(r, ctx):
+        if "phis" not in holder:
+            holder["phis"] = [(lag, _phi_shift(ctx, j, *_derived(
+                ctx, _lagged(tau_f, lag, ctx.fine.rate)))) for lag in TAKE_UP]
+        lag, theta, pred = _best_of(holder["phis"], r, ctx)
+        c = float(theta[0])
+        return Fit({"stiffness": 1.0 / c if c > 0 else float("inf"), "compliance": c,
+                    "take_up_time": float(lag)}, pred, 2)
+
+    return Candidate("joint_elasticity", name, None, fitter)
 
 
 def _backlash(ctx, j, name, tau_f):
@@ -87,14 +118,11 @@ def _backlash(ctx, j, name, tau_f):
             for frac in BANDS:
                 band = frac * ctx.scale[j]
                 u = np.tanh(tau_f / band)
-                holder["phis"].append((band, _phi_shift(ctx, j, *_derived(ctx, u))))
-        best = None
-        for band, phi in holder["phis"]:
-            theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, [0.0], None)
-            sse = float((((r - pred)[ctx.train] ** 2) * ctx.weights).sum())
-            if best is None or sse < best[0]:
-                best = (sse, band, theta, pred)
-        _, band, theta, pred = best
-        return Fit({"width": float(2 * theta[0]), "band": float(band)}, pred, 2)
+                for lag in TAKE_UP:  # the motor side needs time to cross the play
+                    v = _lagged(u, lag, ctx.fine.rate)
+                    holder["phis"].append(((band, lag), _phi_shift(ctx, j, *_derived(ctx, v))))
+        (band, lag), theta, pred = _best_of(holder["phis"], r, ctx)
+        return Fit({"width": float(2 * theta[0]), "band": float(band),
+                    "take_up_time": float(lag)}, pred, 3)
 
     return Candidate("backlash", name, None, fitter)
