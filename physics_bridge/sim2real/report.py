@@ -97,7 +97,10 @@ def write_report(d: Diagnosis, path) -> Path:
                         f"<th>link</th><th>params</th><th>before</th><th>after</th>"
                         f"<th>reduction</th></tr>{rows}</table>{imgs}</body></html>")
     else:
-        md = ["# Sim-to-real gap diagnosis", "", *[f"- {x}" for x in lines], "", *table, "",
+        md = ["# Sim-to-real gap diagnosis", "", *[f"- {x.strip()}" for x in lines], "",
+              "Phases: near_torque_limit (|tau| within 15% of its peak or 10% of the effort "
+              "limit), velocity_reversal, high_acceleration and high_speed (above 60% of the "
+              "joint's peak), static (every joint still), cruise (the rest).", "", *table, "",
               *[f"![{p.stem}]({p.name})" for p in plots], ""]
         path.write_text("\n".join(md))
     return path
