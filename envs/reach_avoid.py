@@ -16,6 +16,11 @@ SPEED_RANGE = (0.15, 0.35)  # [m/s]
 CROSSING_TIME_RANGE = (0.4, 1.4)  # [s] when the ball passes its crossing point
 MIN_HEIGHT = OBSTACLE_RADIUS + 0.03  # [m] the ball never touches the ground
 COLLISION_PENALTY = -10.0
+# [m] from the ball's surface to every link origin of the robot over the first START_STEPS
+# steps: link origins sit up to ~12 cm from the surfaces of the Panda's links
+START_CLEARANCE = 0.15
+START_STEPS = 3
+MAX_PATH_DRAWS = 50
 
 
 class ReachAvoidTask(ReachTask):
@@ -54,12 +59,21 @@ class ReachAvoidTask(ReachTask):
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
         super().reset(env, rng)
         start, _ = env.ee_pose()
-        frac = rng.uniform(0.3, 0.7)
-        self.crossing = start + frac * (self.goal - start) + rng.uniform(-0.03, 0.03, size=3)
-        angle = rng.uniform(0.0, 2.0 * np.pi)
-        speed = rng.uniform(*SPEED_RANGE)
-        self.velocity = speed * np.array([np.cos(angle), np.sin(angle), 0.0])
-        self.crossing_time = rng.uniform(*CROSSING_TIME_RANGE)
+        links = [env.engine.link_pose(n).position for n in env.engine.link_names]
+        # A path whose start lies inside the arm would drop the static ball into a link at the
+        # first step: the contact solver then throws the arm away (and the run diverges). Draw
+        # again until the ball starts clear; the draws stay on the seeded stream.
+        for _ in range(MAX_PATH_DRAWS):
+            frac = rng.uniform(0.3, 0.7)
+            self.crossing = start + frac * (self.goal - start) + rng.uniform(-0.03, 0.03, size=3)
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            speed = rng.uniform(*SPEED_RANGE)
+            self.velocity = speed * np.array([np.cos(angle), np.sin(angle), 0.0])
+            self.crossing_time = rng.uniform(*CROSSING_TIME_RANGE)
+            early = [self.obstacle_position(k * env.dt_control) for k in range(START_STEPS + 1)]
+            if min(np.linalg.norm(p - b) for p in links for b in early) - OBSTACLE_RADIUS \
+                    > START_CLEARANCE:
+                break
         self.collided = False
         env.engine.set_object_pose(OBSTACLE, self.obstacle_position(0.0))
 
