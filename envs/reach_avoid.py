@@ -7,7 +7,7 @@ import numpy as np
 import physics_bridge as pb
 
 from . import observation as ob
-from .core import BridgeEnv, StepResult, Task
+from .core import BridgeEnv, StepResult
 from .reach import ReachTask, SUCCESS_DISTANCE
 
 OBSTACLE = "obstacle"

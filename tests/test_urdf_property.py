@@ -2,7 +2,6 @@
 and whatever it writes loads in both raw engines."""
 
 import hashlib
-import random
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path

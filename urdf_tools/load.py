@@ -138,6 +138,21 @@ def _expand_xacro(path: Path, args: Mapping[str, str]) -> str:
     return doc.toxml()
 
 
+def mesh_refs(root, resolver: PackageResolver, base_dir: Path, lines: dict) -> tuple:
+    """Every <mesh> of every link's visuals and collisions, with its resolved path (a path
+    that does not exist when the filename is empty)."""
+    meshes = []
+    for link in root.findall("link"):
+        for role in ("visual", "collision"):
+            for index, item in enumerate(link.findall(role)):
+                for mesh in item.iter("mesh"):
+                    ref = mesh.get("filename") or ""
+                    resolved = resolver.resolve(ref) if ref.strip() else base_dir / "<none>"
+                    meshes.append(MeshRef(mesh, link.get("name") or "", role, index, ref,
+                                          resolved, lines.get(id(mesh), 0)))
+    return tuple(meshes)
+
+
 def load(path, packages: Mapping[str, str] | None = None,
          xacro_args: Mapping[str, str] | None = None) -> LoadedURDF:
     """Read a URDF or xacro file; raises ModelLoadError naming file, line and what to do."""
@@ -164,15 +179,7 @@ def load(path, packages: Mapping[str, str] | None = None,
         raise ModelLoadError(path, f"root element is <{root.tag}>, expected <robot>",
                              f"line {lines.get(id(root))}", "Pass a URDF file")
     resolver = PackageResolver(path.parent, packages)
-    meshes = []
-    for link in root.findall("link"):
-        for role in ("visual", "collision"):
-            for index, item in enumerate(link.findall(role)):
-                for mesh in item.iter("mesh"):
-                    ref = mesh.get("filename") or ""
-                    resolved = resolver.resolve(ref) if ref.strip() else path.parent / "<none>"
-                    meshes.append(MeshRef(mesh, link.get("name") or "", role, index, ref,
-                                          resolved, lines.get(id(mesh), 0)))
+    meshes = mesh_refs(root, resolver, path.parent, lines)
     name = root.get("name") or path.stem
     log.debug("loaded %s: %d links, %d meshes", path, len(root.findall("link")), len(meshes))
     return LoadedURDF(path.resolve(), name, root, lines, tuple(meshes), resolver, is_xacro)

@@ -167,7 +167,7 @@ def _tree(root):
 
 
 def _ee_link(root, parent_of) -> str | None:
-    links = [l.get("name") for l in root.findall("link")]
+    links = [el.get("name") for el in root.findall("link")]
 
     def depth(n):
         d = 0
@@ -189,8 +189,8 @@ def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) ->
     urdf_path, xml_path = Path(urdf_path), Path(xml_path)
     root = ET.parse(urdf_path).getroot()
     parent_of, jtype, mimic = _tree(root)
-    geometric = {l.get("name") for l in root.findall("link")
-                 if l.find("collision") is not None}
+    geometric = {el.get("name") for el in root.findall("link")
+                 if el.find("collision") is not None}
     spec = mujoco.MjSpec.from_file(str(urdf_path))
     spec.modelname = root.get("name") or urdf_path.stem
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .checks import CheckResult, Finding, _jsonable, check
 from .inertia import geometry_inertial, geometry_solids, nearest_valid_inertia, principal_moments
-from .load import LoadedURDF, MeshRef
+from .load import LoadedURDF, mesh_refs
 
 log = logging.getLogger(__name__)
 
@@ -67,16 +67,8 @@ def _fmt(x: float) -> str:
 
 def _relocate(loaded: LoadedURDF, root) -> LoadedURDF:
     """A LoadedURDF for an edited tree: mesh list rebuilt, known lines kept."""
-    meshes = []
-    for link in root.findall("link"):
-        for role in ("visual", "collision"):
-            for index, item in enumerate(link.findall(role)):
-                for mesh in item.iter("mesh"):
-                    ref = mesh.get("filename") or ""
-                    path = loaded.resolver.resolve(ref) if ref.strip() else loaded.path.parent
-                    meshes.append(MeshRef(mesh, link.get("name") or "", role, index, ref, path,
-                                          loaded.lines.get(id(mesh), 0)))
-    return replace(loaded, root=root, meshes=tuple(meshes))
+    meshes = mesh_refs(root, loaded.resolver, loaded.path.parent, loaded.lines)
+    return replace(loaded, root=root, meshes=meshes)
 
 
 def _copy(loaded: LoadedURDF) -> LoadedURDF:

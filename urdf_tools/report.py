@@ -7,8 +7,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .checks import Finding
-from .repairs import Change
 
 __all__ = ["Report", "build_report", "print_summary"]
 

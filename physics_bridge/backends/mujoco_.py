@@ -20,7 +20,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from ..engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
+from ..engine import (NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
                       JointState, Pose)
 from ..errors import CapabilityMissing, InvalidArgument, ModelLoadError
 from ..objects import Box, SceneObject, Sphere

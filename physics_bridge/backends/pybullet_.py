@@ -407,9 +407,12 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.asarray(tau)[self._dof_of_joint]
 
     # ----- parameters -----------------------------------------------------------------------
+    def _urdf_link(self, name: str):
+        return next(el for el in self._urdf.findall("link") if el.get("name") == name)
+
     def _urdf_inertial(self, link: str):
         """The inertial of the URDF behind this engine (it follows set_link_mass)."""
-        elem = next(l for l in self._urdf.findall("link") if l.get("name") == link).find("inertial")
+        elem = self._urdf_link(link).find("inertial")
         origin = elem.find("origin")
         xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
                                   else "0 0 0").split()]
@@ -451,8 +454,7 @@ class PyBulletEngine(BasePhysicsEngine):
                              localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
                              physicsClientId=self.cid)
         # the same change in the URDF behind the dynamics copy, scaling the inertia with it
-        inertial = next(l for l in self._urdf.findall("link") if l.get("name") == link).find(
-            "inertial")
+        inertial = self._urdf_link(link).find("inertial")
         inertial.find("mass").set("value", repr(float(mass)))
         tensor = inertial.find("inertia")
         for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
