@@ -217,7 +217,15 @@ class BridgeEnv(gym.Env):
             rz.apply(self.engine, self.params, self.nominal)
             self._randomized_last = False
         self.state = self._reset_engine()
-        self._hold(self.home)
+        start = self.home
+        spread = float((options or {}).get("joint_spread", 0.0))
+        if spread > 0:
+            # drawn from the parameter stream so the goal is the one the seed gives anyway
+            start = self.home.copy()
+            start[:self.n_arm] += param_rng.uniform(-spread, spread, size=self.n_arm)
+            start = np.clip(start, self.lower, self.upper)
+            self.state = self.engine.reset(start, None)
+        self._hold(start)
         self._queue = deque([np.zeros(self.action_space.shape, dtype=float)] * self.params.latency)
         self.steps = 0
         self._contacts = None

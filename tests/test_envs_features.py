@@ -138,3 +138,16 @@ def test_sync_vector_env_runs_both_engines_side_by_side():
         obs, *_ = vec.step(np.full((2, 7), 0.5, dtype=np.float32))
     assert float(np.abs(obs[0] - obs[1]).max()) < 1e-3
     vec.close()
+
+
+def test_joint_spread_reset_option_moves_the_start_not_the_goal():
+    env = envs.ReachEnv(backend="mujoco")
+    plain, info_plain = env.reset(seed=11)
+    spread, info_spread = env.reset(seed=11, options={"joint_spread": 0.15})
+    again, _ = env.reset(seed=11, options={"joint_spread": 0.15})
+    start = env.unwrapped.engine.sync_state().q[:7]
+    home = env.unwrapped.home[:7]
+    assert np.array_equal(spread, again)  # seeded
+    assert 0.01 < np.abs(start - home).max() <= 0.15 + 1e-12
+    np.testing.assert_array_equal(info_plain["goal"], info_spread["goal"])
+    env.close()

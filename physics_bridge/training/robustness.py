@@ -139,25 +139,17 @@ class PositionNoise(_SeededWrapper):
         return self._noisy(obs), r, term, trunc, info
 
 
-class InitialStateSpread(_SeededWrapper):
-    """Start the arm joints at home + U(-spread, spread) [rad] (clipped to the limits)."""
+class InitialStateSpread(gym.Wrapper):
+    """Start the arm joints at home + U(-spread, spread) [rad] (clipped to the limits), through
+    the envs' `joint_spread` reset option."""
 
     def __init__(self, env, spread: float = 0.15):
         super().__init__(env)
         self.spread = float(spread)
         self.label = f"init spread ±{spread:g} rad"
 
-    def _after_reset(self, obs, info):
-        u = self._bridge()
-        q = u.home.copy()
-        q[:u.n_arm] += self.rng.uniform(-self.spread, self.spread, size=u.n_arm)
-        q = np.clip(q, u.lower, u.upper)
-        # the env has no public hook to start from a given state: restart the engine there,
-        # re-issue the env's PD hold at q and observe again
-        u.state = u.engine.reset(q, None)
-        u._hold(q)
-        u._contacts = None
-        return u._observe(), info
+    def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=seed, options={**(options or {}), "joint_spread": self.spread})
 
 
 @dataclass(frozen=True)
