@@ -19,6 +19,8 @@ class docstring. The whole vector is clipped to +-OBS_LIMIT and stored as float3
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 VELOCITY_SCALE = 2.0  # [rad/s]
@@ -30,7 +32,10 @@ OBS_LIMIT = 10.0
 
 def quat_to_matrix(quat) -> np.ndarray:
     """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    # plain floats: arithmetic on numpy scalars costs several times more, on every step
+    w, x, y, z = np.asarray(quat, dtype=float).tolist()
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

@@ -179,6 +179,9 @@ class BasePhysicsEngine(abc.ABC):
     def _step(self, n: int) -> None: ...
 
     def _check_finite(self, state: JointState) -> None:
+        # NaN fails every comparison, so one bound check per array covers NaN, inf and speed
+        if np.abs(state.dq).max() < DIVERGENCE_SPEED and np.isfinite(state.q).all():
+            return
         bad = ~np.isfinite(state.q) | ~(np.abs(state.dq) < DIVERGENCE_SPEED)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
@@ -283,8 +286,8 @@ class BasePhysicsEngine(abc.ABC):
     def _gain(self, value, what: str) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
         arr = np.full(self.n_joints, float(arr)) if arr.ndim == 0 else arr.reshape(-1)
-        if arr.shape[0] != self.n_joints or not np.isfinite(arr).all() or (arr < 0).any() \
-                or (arr > MAX_GAIN).any():
+        # min/max comparisons are False for NaN, so they also reject NaN and inf
+        if arr.shape[0] != self.n_joints or not (arr.min() >= 0.0 and arr.max() <= MAX_GAIN):
             raise InvalidArgument(
                 f"{what} must be a scalar or one value per joint in [0, {MAX_GAIN:g}], got {value}")
         return arr

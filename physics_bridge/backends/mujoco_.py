@@ -50,6 +50,7 @@ def _urdf_for_mujoco(text: str) -> str:
 
 _INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
+_INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
 
 
 def _fast_index(idx: np.ndarray):
@@ -285,14 +286,16 @@ class MujocoEngine(BasePhysicsEngine):
             self._gravcomp_on = on
 
     def _step(self, n: int) -> None:
-        before = [self.d.warning[w].number for w in _INSTABILITY_WARNINGS]
+        warnings = self.d.warning
+        before = warnings.number[_INSTABILITY_INDEX]
         mujoco.mj_step(self.m, self.d, nstep=n)
         self._kinematics_stale = self._forward_stale = True
         # On NaN or huge values MuJoCo logs a warning and silently resets the state to qpos0;
         # that reset must surface as divergence, not pass for a valid state.
-        for w, count in zip(_INSTABILITY_WARNINGS, before):
-            if self.d.warning[w].number != count:
-                self._raise_unstable(w, int(self.d.warning[w].lastinfo))
+        changed = warnings.number[_INSTABILITY_INDEX] != before
+        if changed.any():
+            w = _INSTABILITY_WARNINGS[int(np.flatnonzero(changed)[0])]
+            self._raise_unstable(w, int(warnings[w].lastinfo))
 
     def _raise_unstable(self, warning, info: int) -> None:
         from ..errors import SimulationDiverged
