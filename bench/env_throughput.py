@@ -4,7 +4,7 @@ The raw cost is the same engine, model and scene stepped with `apply_pd_control`
 per control step and nothing else; the overhead ratio is raw steps/s over env steps/s. If
 panda-gym is importable, PandaReach-v3 is measured in the same run.
 
-    PYTHONPATH=. python bench/env_throughput.py [--steps 2000] [--json]
+    PYTHONPATH=. python bench/env_throughput.py [--steps 2000] [--repeats 3] [--json]
 """
 
 from __future__ import annotations
@@ -78,15 +78,22 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000, help="control steps per measurement")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="alternating env/raw/panda-gym rounds; the best of each is kept")
     args = parser.parse_args(argv)
     rows = []
+    # Alternate the measurements and keep each one's best round: on a shared machine the
+    # speed drifts over seconds, and interleaving keeps the ratios comparable.
     for name in envs.registration.TASKS:
         for backend in pb.available_backends():
-            e = env_rate(name, backend, args.steps)
-            r = raw_rate(name, backend, args.steps)
+            e = r = 0.0
+            for _ in range(args.repeats):
+                e = max(e, env_rate(name, backend, args.steps))
+                r = max(r, raw_rate(name, backend, args.steps))
             rows.append({"task": name, "backend": backend, "env_steps_per_s": e,
                          "raw_steps_per_s": r, "overhead": r / e})
-    pg = panda_gym_rate(args.steps)
+    rates = [panda_gym_rate(args.steps) for _ in range(args.repeats)]
+    pg = None if rates[0] is None else max(rates)
     if args.json:
         print(json.dumps({"rows": rows, "panda_gym_reach_v3": pg}, indent=2))
         return 0
