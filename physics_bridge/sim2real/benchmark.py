@@ -70,7 +70,9 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: fl
     model = pb.load_robot_model(robot_path(robot))
     idx = logged_joints(model)
     names = [model.joint_names[i] for i in idx]
-    pick = lambda pool: int(rng.choice(pool))
+    def pick(pool) -> int:
+        return int(rng.choice(pool))
+
     if name == "joint_friction":
         j = pick(range(len(idx)))
         big = j < 4
@@ -175,7 +177,9 @@ def score(results: list) -> dict:
     for r in results:
         confusion[r["truth"]][r["found"]] += 1
     reds = [r["reduction"] for r in correct if r["reduction"] is not None]
-    frac = lambda a, b: (len(a) / len(b)) if b else None
+    def frac(part, whole):
+        return len(part) / len(whole) if whole else None
+
     return {
         "cases": len(results), "effect_cases": len(effect_cases), "null_cases": len(null_cases),
         "top1_accuracy": frac(correct, effect_cases),
@@ -190,7 +194,9 @@ def score(results: list) -> dict:
 
 
 def format_scores(s: dict) -> str:
-    pct = lambda v: "n/a" if v is None else f"{100 * v:.1f}%"
+    def pct(v) -> str:
+        return "n/a" if v is None else f"{100 * v:.1f}%"
+
     lines = [
         f"cases: {s['cases']} ({s['effect_cases']} with an effect, {s['null_cases']} null)",
         f"top-1 effect accuracy: {pct(s['top1_accuracy'])}",

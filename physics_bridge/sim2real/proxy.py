@@ -137,7 +137,7 @@ def _modified_urdf(model: RobotModel, effects, last_link: str) -> Path | None:
     if not body:
         return None
     root = ET.fromstring(model.source_text)
-    links = {l.get("name"): l for l in root.findall("link")}
+    links = {el.get("name"): el for el in root.findall("link")}
     for e in body:
         if e.name == "link_mass_error":
             link = links.get(e.link)
