@@ -8,7 +8,6 @@ import pytest
 
 pytest.importorskip("torch", reason="the bundled policies need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="the bundled policies need the rl extra (sb3)")
-pytest.importorskip("envs", reason="the envs package provides the tasks")
 
 from physics_bridge.training.policy import load_policy
 from physics_bridge.training.robustness import perturbation
@@ -24,8 +23,7 @@ THRESHOLD = 0.90
 @pytest.fixture(params=["reach_pybullet", "reach_mujoco"])
 def bundled(request):
     path = POLICIES / request.param
-    if not (path / "policy.zip").exists():
-        pytest.skip(f"{path} is not bundled")
+    assert (path / "policy.zip").is_file(), f"{path} must be bundled"
     return load_policy(path)
 
 
@@ -43,8 +41,6 @@ def test_bundled_reach_policy_succeeds_in_both_engines(bundled):
 def test_mismatched_engine_is_flagged_as_transfer_failure():
     need_two_backends()
     path = POLICIES / "reach_pybullet"
-    if not (path / "policy.zip").exists():
-        pytest.skip(f"{path} is not bundled")
     r = validate(path, "Reach", ("pybullet", "mujoco"), episodes=30, seed=HELD_OUT_SEED,
                  wrappers={"mujoco": [perturbation("damping_x10")]}, divergence_episodes=3)
     assert r["transfer_failure"], r["differences"]
@@ -57,8 +53,6 @@ def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
     from physics_bridge.cli import main
 
     path = POLICIES / "reach_pybullet"
-    if not (path / "policy.zip").exists():
-        pytest.skip(f"{path} is not bundled")
     out_json, out_png = tmp_path / "v.json", tmp_path / "v.png"
     assert main(["validate", str(path), "--env", "Reach", "--episodes", "5", "--no-progress",
                  "--json", str(out_json), "--plot", str(out_png)]) == 0

@@ -9,7 +9,6 @@ import pytest
 pytest.importorskip("torch", reason="training tests need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="training tests need the rl extra (sb3)")
 pytest.importorskip("onnxruntime", reason="export tests need the rl extra (onnxruntime)")
-pytest.importorskip("envs", reason="the envs package provides the tasks")
 
 from physics_bridge.training.export import PARITY_TOLERANCE, export
 from physics_bridge.training.policy import load_policy
