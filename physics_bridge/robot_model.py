@@ -55,9 +55,22 @@ class RobotModel:
     root_link: str
     home: np.ndarray
     fixed_links: tuple[str, ...] = ()
+    fixed_joints: tuple[tuple[str, str], ...] = ()  # (parent, child) of every fixed joint
     mesh_files: tuple[Path, ...] = field(default=())
     # link name -> (mass [kg], inertia (3, 3) about the COM [kg·m²]) for links with <inertial>
     inertials: dict = field(default_factory=dict)
+
+    def weld_groups(self) -> dict[str, str]:
+        """Each link -> the link at the root of the rigid group it is welded into by fixed
+        joints (the Panda's link7, link8, hand and grasp frame form one group)."""
+        parent = {child: par for par, child in self.fixed_joints}
+        groups = {}
+        for link in self.link_names:
+            root = link
+            while root in parent:
+                root = parent[root]
+            groups[link] = root
+        return groups
 
     def invalid_inertias(self) -> list[str]:
         """Links whose inertia tensor is not physical: not positive semi-definite, or principal
@@ -186,7 +199,7 @@ def _from_urdf(path: Path, root, packages, home) -> RobotModel:
         dup = sorted({n for n in links if links.count(n) > 1})
         raise ModelLoadError(path, f"duplicate link names {dup}", "link")
 
-    joints, fixed_children, children = [], [], set()
+    joints, fixed_children, fixed_pairs, children = [], [], [], set()
     for elem in root.findall("joint"):
         name = elem.get("name")
         jtype = elem.get("type")
@@ -202,6 +215,7 @@ def _from_urdf(path: Path, root, packages, home) -> RobotModel:
         children.add(child)
         if jtype == "fixed":
             fixed_children.append(child)
+            fixed_pairs.append((parent, child))
             continue
         if jtype not in MOVABLE_TYPES:
             raise ModelLoadError(path, f"joint type {jtype!r} is not supported; expected one of "
@@ -254,4 +268,5 @@ def _from_urdf(path: Path, root, packages, home) -> RobotModel:
         name=root.get("name") or path.stem, path=path.resolve(), format="urdf",
         source_text=ET.tostring(root, encoding="unicode"), joints=tuple(joints),
         link_names=tuple(links), root_link=roots[0], home=home_q,
-        fixed_links=tuple(fixed_children), mesh_files=tuple(mesh_files), inertials=inertials)
+        fixed_links=tuple(fixed_children), fixed_joints=tuple(fixed_pairs),
+        mesh_files=tuple(mesh_files), inertials=inertials)

@@ -112,6 +112,8 @@ class MujocoEngine(BasePhysicsEngine):
             root = next(b for b in robot_bodies if b.name == model.root_link)
             root.add_freejoint(name="__base_free")
         affinity = _WORLD_TYPE | (_ROBOT_TYPE if self.self_collision else 0)
+        if self.self_collision:
+            self._exclude_adjacent_pairs(spec)
         for body in robot_bodies:
             for geom in body.geoms:
                 if geom.contype or geom.conaffinity:  # collision geom (visuals are 0/0)
@@ -160,6 +162,20 @@ class MujocoEngine(BasePhysicsEngine):
         for obj in self.objects.values():
             self._add_object(spec, obj)
         return spec
+
+    def _exclude_adjacent_pairs(self, spec) -> None:
+        """MuJoCo skips parent-child contacts except when the parent is welded to the world
+        (the iiwa's base and first link would then touch for ever); exclude the link groups on
+        either side of every movable joint explicitly, as the PyBullet adapter does."""
+        groups = self.model.weld_groups()
+        members: dict[str, list[str]] = {}
+        for link, group in groups.items():
+            members.setdefault(group, []).append(link)
+        for joint in self.model.joints:
+            for a in members[groups[joint.parent]]:
+                for b in members[groups[joint.child]]:
+                    exclude = spec.add_exclude()
+                    exclude.bodyname1, exclude.bodyname2 = a, b
 
     def _add_object(self, spec, obj: SceneObject) -> None:
         body = spec.worldbody.add_body()

@@ -115,6 +115,8 @@ class PyBulletEngine(BasePhysicsEngine):
                              lateralFriction=1.0, physicsClientId=cid)
         for joint, idx in zip(self.model.joints, self._jidx):
             p.changeDynamics(body, idx, jointDamping=joint.damping, physicsClientId=cid)
+        if self.self_collision:
+            self._exclude_welded_and_adjacent_pairs()
         self._friction = self.model.friction.copy()
         self._apply_friction_motors()
         self._add_mimic_constraints(by_name)
@@ -134,6 +136,22 @@ class PyBulletEngine(BasePhysicsEngine):
         self._owner = {self.body: None, self._ground: GROUND}
         self._owner.update({b: name for name, b in self._obj_body.items()})
         self._index_to_link = {v: k for k, v in self._link_index.items()}
+
+    def _exclude_welded_and_adjacent_pairs(self) -> None:
+        """Self-collision filtering as MuJoCo does it: no contacts inside a group of links
+        welded by fixed joints, nor between the groups on either side of a movable joint.
+        PyBullet alone only skips a link and its direct parent, so the Panda's hand (welded
+        to link7 through link8) would collide with link7 permanently."""
+        groups = self.model.weld_groups()
+        adjacent = {(groups[j.parent], groups[j.child]) for j in self.model.joints}
+        adjacent |= {(b, a) for a, b in adjacent}
+        names = list(self._link_index)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                ga, gb = groups[a], groups[b]
+                if ga == gb or (ga, gb) in adjacent:
+                    p.setCollisionFilterPair(self.body, self.body, self._link_index[a],
+                                             self._link_index[b], 0, physicsClientId=self.cid)
 
     def _load_urdf(self, text: str, cid: int, flags: int) -> int:
         # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
@@ -352,6 +370,8 @@ class PyBulletEngine(BasePhysicsEngine):
             raise UnknownNameError("body", body, valid)
         out = []
         for c in p.getContactPoints(physicsClientId=self.cid):
+            if c[8] > 0.0:
+                continue  # a point inside the collision margin, not touching (MuJoCo omits it)
             a = self._body_name(c[1], c[3])
             b = self._body_name(c[2], c[4])
             if body is not None and body not in (a, b):
