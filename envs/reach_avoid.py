@@ -89,8 +89,8 @@ class ReachAvoidTask(ReachTask):
     def _clearance(self, env: BridgeEnv) -> float:
         centre = env.engine.object_pose(OBSTACLE).position
         links = env.robot.clearance_links or (env.robot.ee_link,)
-        return min(float(np.linalg.norm(env.engine.link_pose(n).position - centre))
-                   for n in links) - OBSTACLE_RADIUS
+        positions = np.array([env.engine.link_pose(n).position for n in links])
+        return float(np.sqrt(((positions - centre) ** 2).sum(axis=1).min())) - OBSTACLE_RADIUS
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
