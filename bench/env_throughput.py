@@ -1,8 +1,9 @@
 """Env steps per second for every task and backend, against the raw engine cost in one run.
 
-The raw cost is the same engine, model and scene stepped with `apply_pd_control` + `step(20)`
-per control step and nothing else; the overhead ratio is raw steps/s over env steps/s. If
-panda-gym is importable, PandaReach-v3 is measured in the same run.
+The raw cost is the same engine, model and scene replaying the engine calls the env made
+(PD targets, steps, resets, object moves), with no env code in between; the overhead ratio is
+raw steps/s over env steps/s. If panda-gym is importable, PandaReach-v3 is measured in the
+same run.
 
     PYTHONPATH=. python bench/env_throughput.py [--steps 2000] [--repeats 3] [--json]
 """
@@ -10,6 +11,7 @@ panda-gym is importable, PandaReach-v3 is measured in the same run.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -20,40 +22,63 @@ import envs
 import physics_bridge as pb
 
 
-def env_rate(name: str, backend: str, steps: int) -> float:
-    env = envs.make(name, backend=backend)
-    env.reset(seed=0)
-    acts = np.random.default_rng(0).uniform(-0.3, 0.3, (steps,) + env.action_space.shape)
-    acts = acts.astype(np.float32)
-    t0 = time.perf_counter()
-    for a in acts:
+# The engine calls that change the simulation; recording them lets the raw measurement redo
+# exactly the physics the env did (same targets, resets, object moves and contacts).
+RECORDED = ("reset", "apply_pd_control", "apply_torque", "step", "set_object_pose",
+            "set_link_mass", "set_friction", "set_joint_dynamics", "set_gravity")
+
+
+def _record(engine) -> list:
+    calls = []
+    for name in RECORDED:
+        original = getattr(engine, name)
+
+        def call(*args, _name=name, _original=original, **kwargs):
+            calls.append((_name, copy.deepcopy(args), copy.deepcopy(kwargs)))
+            return _original(*args, **kwargs)
+        setattr(engine, name, call)
+    return calls
+
+
+def _run_env(env, actions) -> None:
+    for a in actions:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
-    rate = steps / (time.perf_counter() - t0)
+
+
+def measure(name: str, backend: str, steps: int) -> tuple[float, float]:
+    """(env steps/s, raw steps/s) for the same episodes.
+
+    The env runs a fixed random action sequence twice: once recording every engine call, once
+    timed. The raw figure replays the recorded calls on a fresh engine of the same model and
+    scene: the engine's own cost for that work, with no env code in between.
+    """
+    actions = np.random.default_rng(0).uniform(-0.3, 0.3, (steps,) + envs.make(
+        name, backend=backend).action_space.shape).astype(np.float32)
+    env = envs.make(name, backend=backend)
+    env.reset(seed=0)
+    calls = _record(env.unwrapped.engine)
+    env.reset(seed=0)
+    _run_env(env, actions)
     env.close()
-    return rate
 
-
-def raw_rate(name: str, backend: str, steps: int) -> float:
-    """The same engine and scene, driven by a PD hold and 20 substeps per control step."""
-    core = envs.make(name, backend=backend).unwrapped
-    spec, objects = core.robot, list(core.engine.objects.values())
-    core.close()
-    eng = pb.make_engine(backend, spec.urdf, objects=objects, dt=0.002, home=list(spec.home))
-    kp, kd = spec.gains()
-    home = np.array(spec.home)
-    wiggle = np.random.default_rng(0).uniform(-0.01, 0.01, (steps, len(home)))
-    eng.reset()
+    env = envs.make(name, backend=backend)
+    env.reset(seed=0)
     t0 = time.perf_counter()
-    for k in range(steps):
-        if k % 50 == 0:
-            eng.reset()
-        eng.apply_pd_control(home + wiggle[k], None, kp, kd, gravity_compensation=True)
-        eng.step(20)
-    rate = steps / (time.perf_counter() - t0)
+    _run_env(env, actions)
+    env_rate = steps / (time.perf_counter() - t0)
+    core = env.unwrapped
+    spec, objects = core.robot, list(core.engine.objects.values())
+    env.close()
+
+    eng = pb.make_engine(backend, spec.urdf, objects=objects, dt=0.002, home=list(spec.home))
+    t0 = time.perf_counter()
+    for method, args, kwargs in calls:
+        getattr(eng, method)(*args, **kwargs)
+    raw_rate = steps / (time.perf_counter() - t0)
     eng.close()
-    return rate
+    return env_rate, raw_rate
 
 
 def panda_gym_rate(steps: int):
@@ -88,8 +113,8 @@ def main(argv=None) -> int:
         for backend in pb.available_backends():
             e = r = 0.0
             for _ in range(args.repeats):
-                e = max(e, env_rate(name, backend, args.steps))
-                r = max(r, raw_rate(name, backend, args.steps))
+                env_rate, raw_rate = measure(name, backend, args.steps)
+                e, r = max(e, env_rate), max(r, raw_rate)
             rows.append({"task": name, "backend": backend, "env_steps_per_s": e,
                          "raw_steps_per_s": r, "overhead": r / e})
     rates = [panda_gym_rate(args.steps) for _ in range(args.repeats)]
