@@ -1,27 +1,18 @@
 """The arms the tasks can use: URDF, home pose, end-effector link, gripper joints and PD gains.
 
-Every entry is a pybullet_data model, referenced in place (never copied into the repository).
+Every entry is one of physics_bridge's bundled pybullet_data models, referenced in place (never
+copied into the repository); the home pose here is the task's starting pose.
 Gains are per joint in the model's joint order; the PD law runs with gravity compensation.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from physics_bridge import InvalidArgument
-
-
-def _pybullet_data(relative: str) -> str:
-    try:
-        import pybullet_data
-    except ImportError:
-        raise InvalidArgument(
-            "the robot models come from pybullet_data; install it with: pip install pybullet"
-        ) from None
-    return os.path.join(pybullet_data.getDataPath(), relative)
+from physics_bridge.robots import bundled_robot
 
 
 @dataclass(frozen=True)
@@ -31,7 +22,7 @@ class RobotSpec:
     gripper_joints are the finger joints (driven together by one action), empty for none."""
 
     name: str
-    urdf_relative: str
+    bundled: str  # the physics_bridge.robots entry that holds the URDF
     home: tuple
     ee_link: str
     arm_joints: int
@@ -45,7 +36,7 @@ class RobotSpec:
 
     @property
     def urdf(self) -> str:
-        return _pybullet_data(self.urdf_relative)
+        return str(bundled_robot(self.bundled).path)
 
     @property
     def has_gripper(self) -> bool:
@@ -58,7 +49,7 @@ class RobotSpec:
 ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec(
         name="panda",
-        urdf_relative="franka_panda/panda.urdf",
+        bundled="panda",
         home=(0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.04, 0.04),
         ee_link="panda_grasptarget",
         arm_joints=7,
@@ -71,7 +62,7 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "kuka_iiwa": RobotSpec(
         name="kuka_iiwa",
-        urdf_relative="kuka_iiwa/model.urdf",
+        bundled="iiwa",
         home=(0.0, 0.6, 0.0, -1.6, 0.0, 0.9, 0.0),
         ee_link="lbr_iiwa_link_7",
         arm_joints=7,
