@@ -10,9 +10,9 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet_data
 
 from ..errors import InvalidArgument
+from ..robots import bundled_robot
 from .diagnose import Settings, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
 from .proxy import (
@@ -27,7 +27,7 @@ from .proxy import (
 
 log = logging.getLogger(__name__)
 
-ROBOTS = {"panda": "franka_panda/panda.urdf", "iiwa": "kuka_iiwa/model.urdf"}
+ROBOTS = ("panda", "iiwa")  # the bundled arms the benchmark was validated on
 NULL = "none"
 
 # Joints (0-based, among the logged ones) where an effect is observable from joint torques and
@@ -46,7 +46,7 @@ MASS_LINKS = (1, 2, 3, 4)   # child links of these logged joints get a mass erro
 def robot_path(name: str) -> str:
     if name not in ROBOTS:
         raise InvalidArgument(f"unknown robot {name!r}; choose from {', '.join(ROBOTS)}")
-    return f"{pybullet_data.getDataPath()}/{ROBOTS[name]}"
+    return str(bundled_robot(name).path)
 
 
 @dataclass
