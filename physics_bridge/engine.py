@@ -62,9 +62,6 @@ class Capabilities:
     def __getitem__(self, feature: str) -> str:
         return self.features[feature]
 
-    def as_table(self) -> list[tuple[str, str, str]]:
-        return [(k, v, self.notes.get(k, "")) for k, v in self.features.items()]
-
 
 # Any joint faster than this [rad/s or m/s] is treated as a blown-up simulation, not physics.
 # Real arms move below 10 rad/s. It sits below PyBullet's silent joint-speed clamp (100 rad/s),
