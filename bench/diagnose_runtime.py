@@ -8,9 +8,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from physics_bridge.sim2real.benchmark import robot_path
-from physics_bridge.sim2real.diagnose import diagnose
-from physics_bridge.sim2real.proxy import HiddenEffect, run_proxy
+from sim2real.benchmark import robot_path
+from sim2real.diagnose import diagnose
+from sim2real.proxy import HiddenEffect, run_proxy
 
 
 def main():

@@ -14,11 +14,11 @@ import json
 import tempfile
 from pathlib import Path
 
-from physics_bridge.training.export import export
-from physics_bridge.training.policy import load_policy
-from physics_bridge.training.robustness import format_table, perturbation, robustness
-from physics_bridge.training.train import train
-from physics_bridge.training.validate import format_report, plot, public, validate
+from training.export import export
+from training.policy import load_policy
+from training.robustness import format_table, perturbation, robustness
+from training.train import train
+from training.validate import format_report, plot, public, validate
 
 BUNDLED = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
 

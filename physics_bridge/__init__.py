@@ -17,7 +17,7 @@ from .engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilit
 from .errors import (BackendNotAvailable, CapabilityMissing, InvalidArgument, ModelLoadError,
                      PhysicsBridgeError, SimulationDiverged, UnknownNameError)
 from .objects import Box, SceneObject, Sphere
-from .robot_model import JointSpec, RobotModel, load_robot_model
+from .model import JointSpec, RobotModel, load_robot_model
 
 __version__ = "0.1.0"
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import InvalidArgument, SimulationDiverged, UnknownNameError
 from .objects import SceneObject
-from .robot_model import RobotModel
+from .model import RobotModel
 
 
 class JointState(NamedTuple):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from physics_bridge.cli import main
+from commands.cli import main
 from tests.conftest import need_two_backends
 
 

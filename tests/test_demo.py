@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from physics_bridge import demo
-from physics_bridge.cli import main
+from commands import demo
+from commands.cli import main
 from tests.conftest import need_two_backends
 
 

@@ -5,11 +5,11 @@ import json
 
 import pytest
 
-from physics_bridge.cli import main
-from physics_bridge.sim2real.benchmark import robot_path, run_benchmark
-from physics_bridge.sim2real.diagnose import diagnose, diagnose_log
-from physics_bridge.sim2real.log_io import write_log
-from physics_bridge.sim2real.proxy import HiddenEffect, run_proxy
+from commands.cli import main
+from sim2real.benchmark import robot_path, run_benchmark
+from sim2real.diagnose import diagnose, diagnose_log
+from sim2real.log_io import write_log
+from sim2real.proxy import HiddenEffect, run_proxy
 
 PANDA = robot_path("panda")
 IIWA = robot_path("iiwa")
@@ -108,6 +108,6 @@ def test_pybullet_backend_names_friction_on_the_iiwa():
 def test_a_log_without_motion_is_rejected_as_not_exciting():
     traj = run_proxy(PANDA, [], duration=3.0, seed=1)
     traj.q[:] = traj.q[0]
-    from physics_bridge.sim2real.log_io import LogError
+    from sim2real.log_io import LogError
     with pytest.raises(LogError, match="not exciting enough"):
         diagnose_log(PANDA, traj)

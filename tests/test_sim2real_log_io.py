@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from physics_bridge.sim2real.log_io import LogError, TrajectoryLog, read_log, write_log
-from physics_bridge.sim2real.signals import condition
+from sim2real.log_io import LogError, TrajectoryLog, read_log, write_log
+from sim2real.signals import condition
 
 JOINTS = ["j1", "j2", "j3"]
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from physics_bridge.sim2real.benchmark import robot_path
-from physics_bridge.sim2real.diagnose import diagnose_log
-from physics_bridge.sim2real.effects.simulate import EffectSimulator, rollout_error
-from physics_bridge.sim2real.proxy import HiddenEffect, run_proxy
-from physics_bridge.sim2real.signals import condition
+from sim2real.benchmark import robot_path
+from sim2real.diagnose import diagnose_log
+from sim2real.effects.simulate import EffectSimulator, rollout_error
+from sim2real.proxy import HiddenEffect, run_proxy
+from sim2real.signals import condition
 
 PANDA = robot_path("panda")
 

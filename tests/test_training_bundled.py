@@ -9,9 +9,9 @@ import pytest
 pytest.importorskip("torch", reason="the bundled policies need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="the bundled policies need the rl extra (sb3)")
 
-from physics_bridge.training.policy import load_policy
-from physics_bridge.training.robustness import perturbation
-from physics_bridge.training.validate import HELD_OUT_SEED, validate
+from training.policy import load_policy
+from training.robustness import perturbation
+from training.validate import HELD_OUT_SEED, validate
 
 from .conftest import need_two_backends
 
@@ -50,7 +50,7 @@ def test_mismatched_engine_is_flagged_as_transfer_failure():
 
 
 def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
-    from physics_bridge.cli import main
+    from commands.cli import main
 
     path = POLICIES / "reach_pybullet"
     out_json, out_png = tmp_path / "v.json", tmp_path / "v.png"

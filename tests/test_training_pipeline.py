@@ -10,10 +10,10 @@ pytest.importorskip("torch", reason="training tests need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="training tests need the rl extra (sb3)")
 pytest.importorskip("onnxruntime", reason="export tests need the rl extra (onnxruntime)")
 
-from physics_bridge.training.export import PARITY_TOLERANCE, export
-from physics_bridge.training.policy import load_policy
-from physics_bridge.training.train import config_for, train
-from physics_bridge.training.validate import validate
+from training.export import PARITY_TOLERANCE, export
+from training.policy import load_policy
+from training.train import config_for, train
+from training.validate import validate
 
 from .conftest import BACKENDS
 

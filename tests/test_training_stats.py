@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from physics_bridge.errors import InvalidArgument, PhysicsBridgeError
-from physics_bridge.training import env_id
-from physics_bridge.training.validate import (
+from training import env_id
+from training.validate import (
     TRANSFER_GAP,
     EngineReport,
     Episode,
@@ -62,15 +62,15 @@ def test_transfer_failure_needs_the_interval_beyond_10_points():
 
 
 def test_importing_the_training_package_does_not_import_torch():
-    code = ("import sys, physics_bridge.training, physics_bridge.training.cli, "
-            "physics_bridge.training.validate, physics_bridge.training.policy; "
+    code = ("import sys, training, training.cli, "
+            "training.validate, training.policy; "
             "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
 
 
 def test_cli_bad_input_exits_2_without_traceback(tmp_path):
-    from physics_bridge.cli import main
+    from commands.cli import main
 
     assert main(["validate", str(tmp_path / "missing.zip"), "--env", "Reach"]) == 2
     assert main(["validate", str(tmp_path), "--env", "Reach", "--backends", "bullet"]) == 2

@@ -11,7 +11,7 @@ import pybullet_data
 import pytest
 
 from urdf_tools.cli import main
-from urdf_tools.inertia import nearest_valid_inertia, principal_moments, triangle_margin
+from physics_bridge.model.inertia import nearest_valid_inertia, principal_moments, triangle_margin
 
 DATA = Path(pybullet_data.getDataPath())
 ARMS = {"panda": "franka_panda/panda.urdf", "lbr_iiwa": "kuka_iiwa/model.urdf",

@@ -11,7 +11,7 @@ import pytest
 
 from urdf_tools import check, load
 from urdf_tools.cli import main
-from urdf_tools.inertia import triangle_margin
+from physics_bridge.model.inertia import triangle_margin
 
 FIX = Path(__file__).parent / "fixtures" / "urdf"
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .inertia import geometry_inertial, geometry_solids, principal_moments, triangle_margin
+from physics_bridge.model.inertia import geometry_inertial, geometry_solids, principal_moments, triangle_margin
 from .load import LoadedURDF
 
 log = logging.getLogger(__name__)
@@ -349,7 +349,7 @@ def _check_meshes(loaded: LoadedURDF, add):
 
 
 def _mesh_units(info: LinkInfo, loaded, add):
-    from .inertia import load_mesh
+    from physics_bridge.model.inertia import load_mesh
     # Visual meshes are often large; only read them when they stand in for collision.
     for role in ("collision",) if info.collision else ("visual",):
         for i, (kind, data, _t) in enumerate(getattr(info, role)):
@@ -445,7 +445,7 @@ def _check_collision(info: LinkInfo, add):
     if info.visual and not info.collision:
         add("COLLISION_MISSING", "warning", where, "link has a <visual> but no <collision>; "
             "the visual geometry will be used for collision", None, info.element, info.name)
-    from .inertia import load_mesh
+    from physics_bridge.model.inertia import load_mesh
     for i, (kind, data, _t) in enumerate(info.collision):
         if kind != "mesh":
             continue

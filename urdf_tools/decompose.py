@@ -43,7 +43,7 @@ def decompose_mesh(path) -> list[Path]:
     import coacd
     import numpy as np
     import trimesh
-    from .inertia import load_mesh
+    from physics_bridge.model.inertia import load_mesh
     mesh = load_mesh(path)
     coacd.set_log_level("error")
     parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),

@@ -14,7 +14,7 @@ from typing import Mapping
 from xml.parsers import expat
 
 from physics_bridge.errors import ModelLoadError
-from physics_bridge.resources import PackageResolver
+from physics_bridge.model.resources import PackageResolver
 
 log = logging.getLogger(__name__)
 

@@ -102,7 +102,7 @@ def _strip_texcoords(src: Path, dst: Path):
 
 def _export_mesh(src: Path, dst: Path, mode: str):
     if mode == "convert":
-        from .inertia import load_mesh
+        from physics_bridge.model.inertia import load_mesh
         load_mesh(src).export(dst)
         return
     if mode == "strip_texcoords":

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .checks import CheckResult, Finding, _jsonable, check
-from .inertia import geometry_inertial, geometry_solids, nearest_valid_inertia, principal_moments
+from physics_bridge.model.inertia import geometry_inertial, geometry_solids, nearest_valid_inertia, principal_moments
 from .load import LoadedURDF, mesh_refs
 
 log = logging.getLogger(__name__)

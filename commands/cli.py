@@ -7,17 +7,17 @@ import importlib
 import logging
 import sys
 
-from .errors import PhysicsBridgeError
+from physics_bridge.errors import PhysicsBridgeError
 
 # Modules that contribute subcommands. Each has `add_commands(subparsers)`, which registers its
 # subparsers and sets `func(args) -> int` on them. Imported lazily so that a missing optional
 # dependency (torch for training) only disables its own commands.
 COMMAND_MODULES = (
-    "physics_bridge.check_command",
+    "commands.check",
     "urdf_tools.cli",
-    "physics_bridge.training.cli",
-    "physics_bridge.sim2real.cli",
-    "physics_bridge.demo",
+    "training.cli",
+    "sim2real.cli",
+    "commands.demo",
 )
 
 

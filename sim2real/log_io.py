@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PhysicsBridgeError
+from physics_bridge.errors import PhysicsBridgeError
 
 log = logging.getLogger(__name__)
 

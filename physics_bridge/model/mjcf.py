@@ -7,8 +7,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .errors import ModelLoadError
-from .robot_model import JointSpec, RobotModel, default_home
+from ..errors import ModelLoadError
+from .robot import JointSpec, RobotModel, default_home
 
 _TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from ..errors import CapabilityMissing, InvalidArgument
+from physics_bridge.errors import CapabilityMissing, InvalidArgument
 from .validate import HELD_OUT_SEED, evaluate, wilson_interval
 
 # Offsets keep the wrappers' draws independent of the env's own generator.

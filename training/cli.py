@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument
 
 BACKENDS = ("pybullet", "mujoco")
 

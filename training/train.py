@@ -16,7 +16,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ..errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument
 from . import env_id, make_env, require_rl
 from .policy import META_FILE, NORM_FILE, POLICY_FILE
 
@@ -155,7 +155,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
         "env_kwargs": kwargs, "ppo": asdict(cfg),
         "training_reset_seeds": f"{seed}..{seed + n_envs - 1} (first reset of each env; later "
                                 "resets continue those generators)",
-        "command": command or "physics_bridge.training.train.train(...)",
+        "command": command or "training.train.train(...)",
         "versions": _versions(), "cpu": platform.processor() or platform.machine(),
     }
     (out / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
@@ -175,8 +175,8 @@ class _EnvFactory:
 def command_line() -> str:
     """The command that started this process, for the record in train.json."""
     argv = list(sys.argv)
-    if argv and Path(argv[0]).as_posix().endswith("physics_bridge/cli.py"):
-        argv[0:1] = ["-m", "physics_bridge.cli"]  # how `python -m` shows up in sys.argv
+    if argv and Path(argv[0]).as_posix().endswith("commands/cli.py"):
+        argv[0:1] = ["-m", "commands.cli"]  # how `python -m` shows up in sys.argv
     elif argv and Path(argv[0]).name == "physics-bridge":
         return " ".join(shlex.quote(a) for a in ["physics-bridge", *argv[1:]])
     return " ".join(shlex.quote(a) for a in ["python", *argv])

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PhysicsBridgeError
-from .robots import bundled_robot
+from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.robots import bundled_robot
 
 POLICY = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
 STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
@@ -42,7 +42,7 @@ def _repair(panda, out: Path, console) -> dict:
 
 
 def _agreement(urdf: str, panda, console) -> dict:
-    from .check_command import print_report, run_check
+    from .check import print_report, run_check
 
     result = run_check(urdf, home=panda.home, keep_traces=True)
     print_report(result, console)
@@ -52,7 +52,7 @@ def _agreement(urdf: str, panda, console) -> dict:
 
 
 def _validation(episodes: int, seed: int, console) -> dict:
-    from .training.validate import format_report, validate
+    from training.validate import format_report, validate
 
     if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
         raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
@@ -65,11 +65,11 @@ def _validation(episodes: int, seed: int, console) -> dict:
 
 def _diagnosis(seed: int, out: Path, console) -> tuple[dict, object]:
     import physics_bridge as pb
-    from .sim2real.benchmark import draw_case, robot_path
-    from .sim2real.diagnose import diagnose_log
-    from .sim2real.log_io import write_log
-    from .sim2real.proxy import MultiSine, run_proxy
-    from .sim2real.report import summary_lines
+    from sim2real.benchmark import draw_case, robot_path
+    from sim2real.diagnose import diagnose_log
+    from sim2real.log_io import write_log
+    from sim2real.proxy import MultiSine, run_proxy
+    from sim2real.report import summary_lines
 
     urdf = robot_path("panda")
     excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(seed))
@@ -117,8 +117,8 @@ def _agreement_plot(result: dict, path: Path) -> None:
 
 
 def _write_report(out: Path, results: dict, agreement: dict, validation: dict, diagnosis) -> Path:
-    from .sim2real.report import write_report
-    from .training.validate import plot as validation_plot
+    from sim2real.report import write_report
+    from training.validate import plot as validation_plot
 
     _agreement_plot(agreement, out / "agreement.png")
     validation_plot(validation, out / "validation.png")
@@ -174,7 +174,7 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         console.rule(f"3/5 bundled Reach policy, {episodes} held-out seeds per engine")
         with console.status("evaluating the policy in both engines"):
             validation = _validation(episodes, 1000 + seed, console)
-        from .training.validate import public
+        from training.validate import public
         results["validation"] = public(validation)
         stage = STAGES[3]
         console.rule("4/5 sim-to-real diagnosis on a hardware-proxy log with a hidden effect")

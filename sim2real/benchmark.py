@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidArgument
-from ..robots import bundled_robot
+from physics_bridge.errors import InvalidArgument
+from physics_bridge.robots import bundled_robot
 from .diagnose import Settings, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
 from .proxy import (

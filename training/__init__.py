@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 
-from ..errors import BackendNotAvailable, InvalidArgument
+from physics_bridge.errors import BackendNotAvailable, InvalidArgument
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +64,7 @@ def make_env(name: str, backend: str, guard: bool = True, **kwargs):
 def _divergence_guard(env):
     import gymnasium as gym
 
-    from ..errors import SimulationDiverged
+    from physics_bridge.errors import SimulationDiverged
 
     class DivergenceGuard(gym.Wrapper):
         """End the episode when the physics blows up; count how often it happened."""

@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from . import agreement, available_backends, make_engine
-from .errors import BackendNotAvailable
-from .robots import resolve_robot
+from physics_bridge import agreement, available_backends, make_engine
+from physics_bridge.errors import BackendNotAvailable
+from physics_bridge.robots import resolve_robot
 
 # The targets the agreement battery is held to (the same numbers the tests assert).
 TARGETS = {

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument
 from . import env_id, make_env
 
 log = logging.getLogger(__name__)

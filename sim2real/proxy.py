@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import load_robot_model, make_engine
-from ..errors import InvalidArgument
-from ..robot_model import RobotModel
+from physics_bridge import load_robot_model, make_engine
+from physics_bridge.errors import InvalidArgument
+from physics_bridge.model import RobotModel
 from .log_io import TrajectoryLog, write_log
 
 log = logging.getLogger(__name__)

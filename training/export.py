@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument
 from . import require_rl
 
 log = logging.getLogger(__name__)

@@ -15,7 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import ModelLoadError
+from ..errors import ModelLoadError
 from .resources import PackageResolver
 
 log = logging.getLogger(__name__)
@@ -156,7 +156,7 @@ def load_robot_model(path, packages: Mapping[str, str] | None = None,
         raise ModelLoadError(path, f"malformed XML at line {line}, column {col}: {exc}",
                              hint="Fix the XML syntax") from None
     if root.tag == "mujoco":
-        from .mjcf_model import robot_model_from_mjcf
+        from .mjcf import robot_model_from_mjcf
         return robot_model_from_mjcf(path, home)
     if root.tag != "robot":
         raise ModelLoadError(path, f"root element is <{root.tag}>, expected <robot> or <mujoco>")

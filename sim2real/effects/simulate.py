@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ... import load_robot_model, make_engine
+from physics_bridge import load_robot_model, make_engine
 from ..effects import INFO
 
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import load_robot_model, make_engine
-from ..errors import InvalidArgument
+from physics_bridge import load_robot_model, make_engine
+from physics_bridge.errors import InvalidArgument
 from .effects import INFO, build_candidates
 from .effects.base import Context, weighted_sse
 from .log_io import LogError, TrajectoryLog, read_log

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument
 
 POLICY_FILE = "policy.zip"
 NORM_FILE = "vecnormalize.pkl"
@@ -145,7 +145,7 @@ class OnnxPolicy(Policy):
         try:
             import onnxruntime as ort
         except ModuleNotFoundError:
-            from ..errors import BackendNotAvailable
+            from physics_bridge.errors import BackendNotAvailable
             from . import RL_EXTRA_HINT
             raise BackendNotAvailable(f"onnxruntime not installed; {RL_EXTRA_HINT}") from None
         opts = ort.SessionOptions()
