@@ -1,15 +1,21 @@
 """Trajectory logs in CSV: `time`, then per joint `<joint>.q`, optional `<joint>.dq`,
 `<joint>.tau`, optional `<joint>.q_des` / `<joint>.dq_des`. Lines starting with `#` are comments.
 
-Reading validates against the robot model and collects every problem: fatal ones raise
-`LogError` (listing all of them), the others become warnings that the report carries.
+Reading validates the table and collects every problem: fatal ones raise `LogError` (listing
+all of them, with the row and column where one is known), the others become warnings that the
+report carries. Spreadsheet exports are accepted as they come: a UTF-8 byte-order mark, `;`
+separators with decimal commas, a truncated last row, and time stamps in milliseconds,
+microseconds or nanoseconds (detected from the column name or the sample rate).
+
+Large logs are parsed in blocks of lines by numpy's C reader, keeping only the columns the
+diagnosis uses, so that memory stays near the size of those float arrays.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import logging
+import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,8 +26,12 @@ from physics_bridge.errors import PhysicsBridgeError
 log = logging.getLogger(__name__)
 
 FIELDS = ("q", "dq", "tau", "q_des", "dq_des")
+READ_FIELDS = ("q", "dq", "tau")   # what the diagnosis uses; the desired values are skipped
 MIN_DURATION = 2.0      # [s] below this no effect can be separated from noise
 MIN_SAMPLES = 200
+MIN_RATE = 50.0         # [Hz] the analysis filter passes 8 Hz; below this nothing is left
+BLOCK_LINES = 50_000
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
 class LogError(PhysicsBridgeError):
@@ -70,86 +80,226 @@ def write_log(path, trajectory: TrajectoryLog, comments=()) -> Path:
     return path
 
 
-def _read_table(path: Path):
+class _Progress:
+    """Progress of a long read on stderr: a line every 10% when stderr is not a terminal (a
+    CI log or a pipe), nothing for short files; terminals get the CLI's own progress bar."""
+
+    def __init__(self, path: Path, total: int, callback=None):
+        self.path, self.total, self.callback = path, max(total, 1), callback
+        self.plain = callback is None and total > 20e6 and not sys.stderr.isatty()
+        self.next = 0.1
+
+    def __call__(self, done: int, rows: int) -> None:
+        frac = done / self.total
+        if self.callback is not None:
+            self.callback(frac, rows)
+        elif self.plain and frac >= self.next:
+            print(f"reading {self.path.name}: {frac:.0%} ({rows} rows)", file=sys.stderr,
+                  flush=True)
+            self.next = np.floor(frac * 10) / 10 + 0.1
+
+
+def _open_text(path: Path):
+    """The file as text, with the encoding problems spreadsheets cause turned into errors."""
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
+        head = path.open("rb").read(4)
+    except OSError as exc:
         raise LogError(f"{path}: cannot read log: {exc}") from None
-    comments, body = [], []
-    for line in text.splitlines():
+    if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise LogError(f"{path}: the file is UTF-16 text (Excel's 'Unicode text'); save it as "
+                       "'CSV UTF-8' or plain CSV")
+    # utf-8-sig drops the byte-order mark Excel writes before the first header name
+    return path.open("r", encoding="utf-8-sig", errors="strict", newline="")
+
+
+def _header(fh, path: Path):
+    """(comments, header names, delimiter, decimal comma, line number of the header)."""
+    comments, lineno = [], 0
+    for line in fh:
+        lineno += 1
         s = line.strip()
         if not s:
             continue
         if s.startswith("#"):
             comments.append(s.lstrip("#").strip())
-        else:
-            body.append(line)
-    if not body:
-        raise LogError(f"{path}: the log has no header line and no data")
-    reader = csv.reader(io.StringIO("\n".join(body)))
-    header = [h.strip() for h in next(reader)]
-    rows = list(reader)
-    return comments, header, rows
+            continue
+        counts = {d: s.count(d) for d in (",", ";", "\t")}
+        delim = max(counts, key=counts.get)
+        if counts[delim] == 0:
+            raise LogError(f"{path}: line {lineno}: the header {s[:60]!r} has a single column; "
+                           "columns must be separated by ',' (or ';' / tab)")
+        return comments, [h.strip().strip('"') for h in s.split(delim)], delim, lineno
+    raise LogError(f"{path}: the log has no header line and no data")
 
 
-def read_log(path, joint_names, effort_limits=None) -> TrajectoryLog:
+def _time_column(header) -> tuple[int | None, float | None]:
+    """Index of the time column and its unit scale from the name (None: unit not stated)."""
+    for i, h in enumerate(header):
+        m = re.fullmatch(r"(?i)(time|t|timestamp)(?:\s*[\[(_ ]\s*(s|ms|us|µs|ns)\s*[\])]?)?", h)
+        if m:
+            unit = (m.group(2) or "").lower().replace("µ", "u")
+            return i, TIME_UNITS.get(unit) if unit else None
+    return None, None
+
+
+def _parse_block(lines, delim, decimal_comma, ncols, usecols, first_row, path, header,
+                 last_block):
+    """Parse a block of data lines with numpy's C reader; on failure, find the line and field
+    that broke it. Returns (array, warning or None)."""
+    if decimal_comma:
+        lines = [s.replace(",", ".") for s in lines]
+    try:
+        arr = np.loadtxt(lines, delimiter=delim, usecols=usecols, ndmin=2, comments="#",
+                         dtype=float, quotechar='"')
+        widths = {s.count(delim) for s in lines if s.strip() and not s.lstrip().startswith("#")}
+        if widths and widths != {ncols - 1}:
+            raise ValueError("field count")
+        return arr, None
+    except ValueError:
+        pass
+    rows, warning = [], None
+    data_row = first_row
+    for k, line in enumerate(lines):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        data_row += 1
+        parts = s.split(delim)
+        if len(parts) != ncols:
+            is_last = last_block and all(not x.strip() or x.lstrip().startswith("#")
+                                         for x in lines[k + 1:])
+            if is_last and len(parts) < ncols:
+                warning = (f"data row {data_row} (the last) has {len(parts)} of {ncols} fields: "
+                           "the file looks truncated; that row was dropped")
+                break
+            raise LogError(f"{path}: data row {data_row} has {len(parts)} fields, the header "
+                           f"has {ncols}" + (" (a truncated row in the middle of the file?)"
+                                             if len(parts) < ncols else
+                                             " (a separator inside a value?)"))
+        values = []
+        for c in usecols:
+            v = parts[c].strip().strip('"')
+            if not v:
+                values.append(np.nan)
+                continue
+            try:
+                values.append(float(v))
+            except ValueError:
+                hint = (" (a decimal comma? the separator is ',')" if re.fullmatch(
+                    r"-?\d+,\d+", v) else "")
+                raise LogError(f"{path}: data row {data_row}, column {header[c]!r}: "
+                               f"{v[:30]!r} is not a number{hint}") from None
+        rows.append(values)
+    return np.array(rows, dtype=float).reshape(-1, len(usecols)), warning
+
+
+def _read_table(path: Path, wanted, progress=None):
+    """(comments, header, {column name: values}, warnings) for the `wanted(header)` columns."""
+    total = path.stat().st_size
+    warnings = []
+    with _open_text(path) as fh:
+        try:
+            comments, header, delim, header_line = _header(fh, path)
+            first = fh.readline()
+            while first and (not first.strip() or first.lstrip().startswith("#")):
+                first = fh.readline()
+            decimal_comma = delim == ";" and bool(re.search(r"\d,\d", first))
+            if delim != ",":
+                warnings.append(f"columns are separated by {delim!r}" + (
+                    " with decimal commas" if decimal_comma else "") + "; read as such")
+            cols = wanted(header)
+            usecols = sorted(set(cols.values()))
+            report = _Progress(path, total, progress)
+            blocks, row, done = [], 0, 0
+            chunk = ([first] if first else []) + fh.readlines(BLOCK_LINES * 200)
+            while chunk:
+                following = fh.readlines(BLOCK_LINES * 200)  # read ahead: is this the last?
+                done += sum(len(s) for s in chunk)
+                arr, warning = _parse_block(chunk, delim, decimal_comma, len(header), usecols,
+                                            row, path, header, not following)
+                if warning:
+                    warnings.append(warning)
+                blocks.append(arr)
+                row += len(arr)
+                report(done, row)
+                chunk = following
+        except UnicodeDecodeError as exc:
+            raise LogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); save "
+                           "the log as CSV UTF-8") from None
+    data = np.concatenate(blocks) if blocks else np.zeros((0, len(usecols)))
+    position = {c: k for k, c in enumerate(usecols)}
+    return comments, header, {name: data[:, position[i]] for name, i in cols.items()}, warnings
+
+
+def read_log(path, joint_names, effort_limits=None, progress=None) -> TrajectoryLog:
     """Read and validate a CSV log for a model with movable joints `joint_names`.
 
     Raises LogError listing every fatal problem: missing `time`, unknown joint names, a joint
-    with q but no tau, NaN or non-numeric values, non-monotonic time, too few samples.
+    with q but no tau, NaN or non-numeric values (with their row and column), non-monotonic
+    time, too few samples, a sample rate that cannot be used. `progress(fraction, rows)` is
+    called while a large file is read.
     """
     path = Path(path)
     if not path.is_file():
         raise LogError(f"{path}: log file not found")
-    if path.suffix.lower() == ".parquet":
-        raise LogError(f"{path}: Parquet logs are not supported; export the log to CSV")
-    comments, header, rows = _read_table(path)
-    problems, warnings = [], []
-    if "time" not in header:
-        problems.append(f"no 'time' column (header: {', '.join(header[:8])}...)")
-    if len(set(header)) != len(header):
-        dup = sorted({h for h in header if header.count(h) > 1})
-        problems.append(f"duplicate columns {dup}")
-    logged: dict[str, dict[str, int]] = {}
-    for i, col in enumerate(header):
-        if col == "time":
-            continue
-        joint, dot, fld = col.rpartition(".")
-        if not dot or fld not in FIELDS:
-            problems.append(f"column {col!r} is not '<joint>.<{'|'.join(FIELDS)}>'")
-            continue
-        if joint not in joint_names:
-            problems.append(f"unknown joint {joint!r} in column {col!r}; the model's joints "
-                            f"are: {', '.join(joint_names)}")
-            continue
-        logged.setdefault(joint, {})[fld] = i
-    for joint, cols in logged.items():
-        for need in ("q", "tau"):
-            if need not in cols:
-                problems.append(f"joint {joint!r} has no '{joint}.{need}' column; "
-                                f"the diagnosis needs q and tau for every logged joint")
-    if not logged and not problems:
-        problems.append("no joint columns found")
-    try:
-        data = np.array([[float(v) if v.strip() else np.nan for v in r] for r in rows],
-                        dtype=float) if rows else np.zeros((0, len(header)))
-    except ValueError as exc:
-        raise LogError(f"{path}: non-numeric value in the data: {exc}") from None
-    if data.ndim != 2 or (len(rows) and data.shape[1] != len(header)):
-        raise LogError(f"{path}: rows have a different number of fields than the header "
-                       f"({len(header)})")
-    if problems:
-        raise LogError(f"{path}: " + "; ".join(problems))
+    if path.suffix.lower() in (".parquet", ".xlsx", ".xls"):
+        raise LogError(f"{path}: {path.suffix} logs are not supported; export the log to CSV")
+    joint_names = list(joint_names)
+    problems: list[str] = []
+    layout: dict = {}
 
+    def wanted(header):
+        if len(set(header)) != len(header):
+            dup = sorted({h for h in header if header.count(h) > 1})
+            problems.append(f"duplicate columns {dup}")
+        ti, unit = _time_column(header)
+        layout["unit"] = unit
+        if ti is None:
+            problems.append(f"no 'time' column (header: {', '.join(header[:8])}...)")
+        logged: dict[str, dict[str, int]] = {}
+        for i, col in enumerate(header):
+            if i == ti:
+                continue
+            joint, dot, fld = col.rpartition(".")
+            if not dot or fld not in FIELDS:
+                problems.append(f"column {col!r} is not '<joint>.<{'|'.join(FIELDS)}>'")
+                continue
+            if joint not in joint_names:
+                problems.append(f"unknown joint {joint!r} in column {col!r}; the model's "
+                                f"joints are: {', '.join(joint_names)}")
+                continue
+            logged.setdefault(joint, {})[fld] = i
+        for joint, cols in logged.items():
+            for need in ("q", "tau"):
+                if need not in cols:
+                    problems.append(f"joint {joint!r} has no '{joint}.{need}' column; "
+                                    f"the diagnosis needs q and tau for every logged joint")
+        if not logged and not problems:
+            problems.append("no joint columns found")
+        if problems:
+            raise LogError(f"{path}: " + "; ".join(problems))
+        layout["logged"] = logged
+        out = {"time": ti}
+        for joint, cols in logged.items():
+            for fld, i in cols.items():
+                if fld in READ_FIELDS:
+                    out[f"{joint}.{fld}"] = i
+        return out
+
+    comments, header, columns, warnings = _read_table(path, wanted, progress)
+    logged = layout["logged"]
     names = tuple(n for n in joint_names if n in logged)
-    t = data[:, header.index("time")]
-    bad = ~np.isfinite(data)
+    t = columns["time"]
+    table = np.column_stack(list(columns.values())) if len(t) else np.zeros((0, len(columns)))
+    bad = ~np.isfinite(table)
     if bad.any():
-        cols = sorted({header[j] for j in np.flatnonzero(bad.any(axis=0))})
+        keys = list(columns)
+        cols = sorted({keys[j] for j in np.flatnonzero(bad.any(axis=0))})
         rows_bad = np.flatnonzero(bad.any(axis=1))
         raise LogError(f"{path}: NaN or empty values in {len(rows_bad)} rows (first at data "
                        f"row {rows_bad[0] + 1}) in columns {', '.join(cols)}; "
                        "drop or interpolate those rows")
+    del table, bad
     if len(t) < MIN_SAMPLES:
         raise LogError(f"{path}: only {len(t)} samples; at least {MIN_SAMPLES} are needed")
     dt = np.diff(t)
@@ -158,6 +308,10 @@ def read_log(path, joint_names, effort_limits=None) -> TrajectoryLog:
         raise LogError(f"{path}: time is not strictly increasing at data row {k + 2} "
                        f"(t={t[k]:.6f} then {t[k + 1]:.6f}); sort the log and remove "
                        "duplicate samples")
+    t, note = _seconds(t, layout["unit"], path, header)
+    if note:
+        warnings.append(note)
+    dt = np.diff(t)
     if t[-1] - t[0] < MIN_DURATION:
         raise LogError(f"{path}: the log lasts {t[-1] - t[0]:.2f} s; at least "
                        f"{MIN_DURATION} s are needed to identify an effect")
@@ -172,11 +326,10 @@ def read_log(path, joint_names, effort_limits=None) -> TrajectoryLog:
     def block(fld):
         if not all(fld in logged[n] for n in names):
             return None
-        return np.column_stack([data[:, logged[n][fld]] for n in names])
+        return np.column_stack([columns[f"{n}.{fld}"] for n in names])
 
     traj = TrajectoryLog(time=t, joint_names=names, q=block("q"), tau=block("tau"),
-                         dq=block("dq"), q_des=block("q_des"), dq_des=block("dq_des"),
-                         comments=comments, warnings=warnings)
+                         dq=block("dq"), comments=comments, warnings=warnings)
     absent = [n for n in joint_names if n not in logged]
     if absent:
         warnings.append(f"joints absent from the log are held at zero: {', '.join(absent)}")
@@ -197,3 +350,21 @@ def read_log(path, joint_names, effort_limits=None) -> TrajectoryLog:
     for w in warnings:
         log.warning("%s: %s", path.name, w)
     return traj
+
+
+def _seconds(t: np.ndarray, unit: float | None, path: Path, header) -> tuple[np.ndarray, str]:
+    """Time in seconds, from a stated unit or, failing that, from a plausible sample rate."""
+    med = float(np.median(np.diff(t)))
+    if unit is not None:
+        return t * unit, ""
+    if 1.0 / med >= MIN_RATE:
+        return t, ""
+    for name, scale in (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9)):
+        rate = 1.0 / (med * scale)
+        if MIN_RATE <= rate <= 100_000:
+            return ((t - t[0]) * scale,
+                    f"time steps of {med:g} give {1 / med:.3g} Hz if read as seconds; read as "
+                    f"{name} ({rate:.0f} Hz). Name the column 'time_{name}' to say so")
+    raise LogError(f"{path}: the median time step is {med:g} (a {1 / med:.3g} Hz log if the "
+                   f"time column is in seconds); the diagnosis needs at least {MIN_RATE:.0f} Hz. "
+                   "Give the time in seconds (or name the column time_ms / time_us)")
