@@ -1,13 +1,17 @@
 """Sim-to-real gap diagnosis by inverse-dynamics residuals.
 
-1. Condition the log: resample to a uniform grid, zero-phase low-pass q and tau alike,
-   differentiate q twice (logged dq is not trusted).
-2. Residual r = tau_log - (ID(q, dq, ddq) + the model's own joint damping, friction, armature).
-3. Where: share of the squared residual by joint and by phase of motion.
-4. Which: greedy forward selection over every (effect, location) hypothesis of the catalogue.
-   Each is fitted on the first part of the log and scored on the held-out tail; the one that
-   removes most held-out residual is kept if it is significant, its prediction is subtracted,
-   and the search repeats.
+1. Check the log against the model (units, wrap-arounds, dead torque channels).
+2. Condition it: resample to a uniform grid, zero-phase low-pass q and tau alike, differentiate
+   q twice (logged dq is not trusted), decimate to the analysis grid.
+3. Residual r = tau_log(t - d0) - (ID(q, dq, ddq) + the model's own joint damping, friction,
+   armature). d0, at most half a sample, aligns the torque with the positions: a drive holds
+   each command over the next sample period, and whether the log stamps a command at the start
+   of that period or in its middle depends on the logger, not on the robot.
+4. Where: share of the squared residual by joint and by phase of motion.
+5. Which: forward selection over every (effect, location) hypothesis of the catalogue
+   (`search`), with a significance gate whose noise floor comes from the residual itself
+   (`significance`). As many findings as pass; the JSON keeps one entry per (effect, joint)
+   and the report groups them.
 """
 
 from __future__ import annotations
@@ -20,34 +24,42 @@ import numpy as np
 
 from physics_bridge import load_robot_model, make_engine
 from physics_bridge.errors import InvalidArgument
+from . import search
 from .effects import INFO, build_candidates
-from .effects.base import Context, weighted_sse
+from .effects.base import Context, bounded_search, weighted_sse
+from .effects.delay import shifted
+from .log_checks import check_against_model
 from .log_io import LogError, TrajectoryLog, read_log
-from .signals import condition, lowpass, velocity_lag
+from .significance import Gate, noise_floor
+from .signals import condition, velocity_lag
 
 log = logging.getLogger(__name__)
 
 METRIC = "rms_torque_residual_Nm (held-out tail)"
 PHASES = ("near_torque_limit", "velocity_reversal", "high_acceleration", "high_speed", "static",
           "cruise")
+UNEXPLAINED_SHARE = 0.2   # a residual above this share of a joint's torque RMS is a misfit
 
 
 @dataclass(frozen=True)
 class Settings:
-    """Diagnosis knobs. cutoff [Hz] of the zero-phase filter; rate [Hz] of the analysis grid;
-    holdout: fraction of the log (its tail) kept for scoring; the significance thresholds."""
+    """Diagnosis knobs. cutoff [Hz] of the zero-phase filter; rate [Hz] of the analysis grid,
+    lowered for long logs so that it holds at most `max_samples`; holdout: fraction of the log
+    (its tail) kept for scoring; the significance gate; max_findings (None: as many as are
+    significant)."""
 
     holdout: float = 0.3
     cutoff: float = 8.0
     rate: float = 200.0
-    max_findings: int = 3
-    min_reduction: float = 0.15      # on the joints the effect touches (held-out)
-    min_gain: float = 0.04           # share of the total weighted held-out residual removed
-    min_snr: float = 1.0             # removed held-out RMS over the noise floor
+    max_samples: int = 12000
+    gate: Gate = Gate()
+    max_findings: int | None = None
 
     def __post_init__(self):
         if not 0.05 <= self.holdout <= 0.7:
             raise InvalidArgument(f"holdout must be in [0.05, 0.7], got {self.holdout}")
+        if self.max_findings is not None and self.max_findings < 1:
+            raise InvalidArgument(f"max_findings must be >= 1 or None, got {self.max_findings}")
 
 
 @dataclass
@@ -61,10 +73,15 @@ class Diagnosis:
     warnings: list = field(default_factory=list)
     series: dict = field(default_factory=dict)
     runtime: float = 0.0
+    groups: list = field(default_factory=list)
+    noise_floor: dict = field(default_factory=dict)
+    misfit: bool = False      # a gap no physical effect of the catalogue explains
 
     def to_json(self) -> dict:
         return {"gap": self.gap, "where": self.where, "findings": self.findings,
-                "unexplained": self.unexplained, "warnings": self.warnings}
+                "groups": self.groups, "noise_floor": self.noise_floor,
+                "unexplained": self.unexplained, "misfit": self.misfit,
+                "warnings": self.warnings}
 
 
 def _rms(x, mask=None) -> float:
@@ -73,7 +90,7 @@ def _rms(x, mask=None) -> float:
 
 
 def phase_labels(ctx_data, tau, effort):
-    """(N, n_logged) phase index into PHASES for every sample and joint."""
+    """(N, n_fitted) phase index into PHASES for every sample and joint."""
     dq, ddq = ctx_data.dq, ctx_data.ddq
     vmax = np.abs(dq).max(axis=0) + 1e-9
     amax = np.abs(ddq).max(axis=0) + 1e-9
@@ -92,52 +109,125 @@ def phase_labels(ctx_data, tau, effort):
     return lab
 
 
-def _noise_floor(trajectory_tau_fine, cutoff, rate):
-    """Std of torque noise per joint after the analysis filter [N·m]."""
-    hf = trajectory_tau_fine - lowpass(trajectory_tau_fine, min(40.0, 0.4 * rate), rate)
-    sigma = 1.4826 * np.median(np.abs(hf - np.median(hf, axis=0)), axis=0)
-    return sigma * np.sqrt(2.0 * cutoff / rate)
+def _last_arm_link(robot) -> str:
+    revolute = [j for j in robot.joints if j.type in ("revolute", "continuous")]
+    return (revolute or list(robot.joints))[-1].child
 
 
-def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings):
-    """Engine, context and nominal residual for a validated log."""
+def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings,
+            exclude=()):
+    """Engine, context and nominal residual for a validated log. Joints in `exclude` (a dead
+    torque channel) keep their positions in the dynamics but are not fitted."""
     robot = load_robot_model(model_path)
     engine = make_engine(backend, robot, dt=1e-3, ground=False)
-    names = list(trajectory.joint_names)
-    idx = [robot.joint_names.index(n) for n in names]
+    logged = list(trajectory.joint_names)
+    fitted = [n for n in logged if n not in exclude]
+    all_idx = [robot.joint_names.index(n) for n in logged]
+    idx = [robot.joint_names.index(n) for n in fitted]
     fine = condition(trajectory, settings.cutoff)
-    step = max(1, int(round(fine.rate / settings.rate)))
-    data = fine.decimate(step)
-    # drop the filter's edge transients
-    edge = int(0.25 * data.rate)
-    keep = slice(edge, len(data.t) - edge)
-    data = type(data)(data.t[keep], data.q[keep], data.dq[keep], data.ddq[keep],
-                      data.tau[keep], data.rate, data.cutoff)
-    n, nj = len(data.t), robot.joint_names
-    Q, DQ, DDQ = (np.zeros((n, len(nj))) for _ in range(3))
-    Q[:, idx], DQ[:, idx], DDQ[:, idx] = data.q, data.dq, data.ddq
+    duration = fine.t[-1] - fine.t[0]
+    rate = min(settings.rate, max(2.5 * settings.cutoff, settings.max_samples / duration))
+    step = max(1, int(round(fine.rate / rate)))
+    edge = int(0.25 * fine.rate)  # the zero-phase filter's edge transients
+    data = fine.decimate(step, edge, len(fine.t) - edge)
+    n = len(data.t)
+    Q, DQ, DDQ = (np.zeros((n, len(robot.joint_names))) for _ in range(3))
+    Q[:, all_idx], DQ[:, all_idx], DDQ[:, all_idx] = data.q, data.dq, data.ddq
     split = data.t[0] + (1 - settings.holdout) * (data.t[-1] - data.t[0])
     train = data.t < split
-    from .signals import resample
-    _, _, tau_rs, _ = resample(trajectory, fine.rate)
-    tau_light = lowpass(tau_rs, 40.0, fine.rate)
-    sigma = _noise_floor(tau_rs, settings.cutoff, fine.rate)
+    cols = [logged.index(n) for n in fitted]
+    data = data.columns(cols)
     scale = np.sqrt(np.mean(data.tau ** 2, axis=0)) + 1e-6
-    floor = np.maximum(sigma, 3e-4 * scale + 3e-3)
-    weights = 1.0 / floor ** 2
     links = [(robot.joints[i].child, robot.joints[i].name) for i in idx]
-    ctx = Context(engine, idx, names, data, fine, Q, DQ, DDQ, train, weights, scale, links,
-                  robot.joints[idx[-1]].child, tau_light, tau_rs)
-    nominal = (ctx.base_id() + robot.damping[idx] * data.dq
-               + robot.friction[idx] * np.tanh(data.dq / 0.02) + robot.armature[idx] * data.ddq)
-    residual = data.tau - nominal
-    return robot, engine, ctx, residual, floor
+    ctx = Context(engine, idx, fitted, data, fine, Q, DQ, DDQ, train,
+                  np.ones(len(idx)), scale, links, _last_arm_link(robot), cols)
+    nominal = (ctx.base_id() + robot.damping[idx] * DQ[:, idx]
+               + robot.friction[idx] * np.tanh(DQ[:, idx] / 0.02) + robot.armature[idx] * DDQ[:, idx])
+    r0 = align(ctx, nominal, 0.5 / fine.rate)
+    return robot, engine, ctx, r0
 
 
-def _affected(pred, ctx) -> np.ndarray:
-    """Logged joints on which a prediction is material (at least 10% of its largest)."""
-    size = np.sqrt(np.mean(pred ** 2, axis=0) * ctx.weights)
-    return size >= 0.1 * size.max() if size.max() > 0 else np.zeros(len(size), bool)
+def align(ctx, nominal, max_shift):
+    """Residual with the torque shifted by the d0 in [0, max_shift] that fits best (stored as
+    ctx.cache['alignment'])."""
+    def residual(d0):
+        return shifted(ctx.fine, ctx.data.t, d0, ctx.fine_cols) - nominal
+    ctx.weights = 1.0 / noise_floor(residual(0.0), ctx) ** 2
+    cost = lambda d: weighted_sse(residual(d), ctx.weights, ctx.train)  # noqa: E731
+    d0 = bounded_search(cost, 0.0, max_shift, grid=6, log_scale=False)
+    d0 = d0 if cost(d0) < cost(0.0) else 0.0
+    ctx.cache["alignment"] = d0
+    return residual(d0)
+
+
+def _round_params(p: dict) -> dict:
+    out = {}
+    for k, v in p.items():
+        if isinstance(v, str):
+            out[k] = v
+        elif isinstance(v, (list, tuple)):
+            out[k] = [round(float(x), 6) for x in v]
+        else:
+            out[k] = float(f"{v:.6g}") if np.isfinite(v) else None
+    return out
+
+
+def _finding(s, r_final, ctx, test):
+    """One JSON entry: the final (backfitted) params and this effect's own share of the gap:
+    the held-out RMS on its joints with every other finding modelled, without and with it."""
+    aff = s.verdict.affected
+    before = _rms((r_final + s.fit.pred)[test][:, aff])
+    after = _rms(r_final[test][:, aff])
+    c = s.cand
+    evidence = (f"removes {s.gain_share:.0%} of the weighted held-out residual, "
+                f"{s.verdict.snr:.1f}x the noise floor, consistent over the held-out segments "
+                f"(t = {s.verdict.consistency:.1f}); {INFO[c.effect].signature}")
+    if s.runner_up is not None:
+        evidence += f"; next best other effect {s.runner_up[0]} removes {s.runner_up[1]:.0%}"
+    return {
+        "effect": c.effect, "joint": c.joint, "link": c.link,
+        "params": _round_params(s.fit.params),
+        "gap_before": round(before, 5), "gap_after": round(after, 5),
+        "reduction": round(float(1 - after / before) if before > 0 else 0.0, 4),
+        "snr": round(s.verdict.snr, 2), "consistency": round(s.verdict.consistency, 2),
+        "evidence": evidence,
+        "joints_affected": [n for n, a in zip(ctx.names, aff) if a],
+        "competing": [{"effect": rc.effect, "joint": rc.joint, "link": rc.link,
+                       "params": _round_params(rf.params),
+                       "reduction": round(rv.reduction, 4), "snr": round(rv.snr, 2),
+                       "gain_ratio": round(ratio, 3)} for rc, rf, rv, ratio in s.rivals],
+    }
+
+
+def group_findings(findings: list, joint_order) -> list:
+    """Findings of one effect on several joints, as one labelled group each."""
+    order = list(joint_order)
+    out = []
+    for effect in dict.fromkeys(f["effect"] for f in findings):
+        items = [f for f in findings if f["effect"] == effect and f["joint"]]
+        if len(items) < 2:
+            continue
+        items.sort(key=lambda f: order.index(f["joint"]))
+        joints = [f["joint"] for f in items]
+        pos = [order.index(j) for j in joints]
+        if pos == list(range(pos[0], pos[0] + len(pos))):
+            common = _common_prefix(joints[0], joints[-1])
+            where = f"{joints[0]}–{joints[-1][len(common):]}"
+        else:
+            where = ", ".join(joints)
+        out.append({"effect": effect, "joints": joints, "label": f"{effect} on {where}",
+                    "params": {f["joint"]: f["params"] for f in items}})
+    return out
+
+
+def _common_prefix(a: str, b: str) -> str:
+    """The shared stem of two joint names up to where their indices differ."""
+    k = 0
+    while k < min(len(a), len(b)) and a[k] == b[k]:
+        k += 1
+    while k and a[k - 1].isdigit():
+        k -= 1
+    return a[:k]
 
 
 def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
@@ -145,8 +235,10 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     """Diagnose a validated log against the model at `model_path`."""
     start = _time.perf_counter()
     settings = settings or Settings()
-    robot, engine, ctx, r0, floor = prepare(model_path, trajectory, backend, settings)
-    warnings = list(trajectory.warnings)
+    model = load_robot_model(model_path)
+    notes, stuck = check_against_model(trajectory, model.joint_names, model.lower, model.upper)
+    warnings = list(trajectory.warnings) + notes
+    robot, engine, ctx, r0 = prepare(model_path, trajectory, backend, settings, stuck)
     lag = velocity_lag(trajectory, ctx.fine)
     if lag is not None and lag > 0.002:
         warnings.append(f"logged dq lags the derivative of q by {lag * 1e3:.0f} ms; "
@@ -155,6 +247,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     names = ctx.names
     moving = np.ptp(ctx.data.q, axis=0) > 0.05
     if not moving.any():
+        engine.close()
         raise LogError("no logged joint moves more than 0.05 rad: the log is not exciting "
                        "enough to identify any effect")
     if np.abs(ctx.data.ddq).max() < 0.2:
@@ -165,7 +258,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     total_before = _rms(r0, test)
     labels = phase_labels(ctx.data, ctx.data.tau, robot.effort_limits[ctx.idx])
     where = []
-    energy = (r0 ** 2)
+    energy = r0 ** 2
     tot = energy.sum() + 1e-300
     for j, n in enumerate(names):
         for p, phase in enumerate(PHASES):
@@ -175,91 +268,52 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     where.sort(key=lambda w: -w["share"])
 
     cands = build_candidates(ctx)
-    findings, selected = [], []
-    r = r0.copy()
-    used = set()
-    w = ctx.weights
-    for round_ in range(settings.max_findings):
-        base_sse = weighted_sse(r, w, test)
-        scored = []
-        iterator = progress(cands, f"round {round_ + 1}") if progress else cands
-        for cand in iterator:
-            if cand.label in used:
-                continue
-            fit = cand.fit(r, ctx)
-            if fit is None:
-                continue
-            gain = base_sse - weighted_sse(r - fit.pred, w, test)
-            scored.append((gain, cand, fit))
-        if not scored:
-            break
-        scored.sort(key=lambda s: -s[0])
-        gain, cand, fit = scored[0]
-        aff = _affected(fit.pred, ctx)
-        before = _rms(r[:, aff], test)
-        after = _rms((r - fit.pred)[:, aff], test)
-        reduction = 1 - after / before if before > 0 else 0.0
-        snr = (before - after) / (np.sqrt(np.mean(floor[aff] ** 2)) + 1e-12)
-        share = gain / (base_sse + 1e-300)
-        log.info("best %s: gain share %.3f, reduction %.3f, snr %.1f", cand.label, share,
-                 reduction, snr)
-        if share < settings.min_gain or reduction < settings.min_reduction or snr < settings.min_snr:
-            break
-        runner_up = next((s for s in scored[1:] if s[1].effect != cand.effect), None)
-        evidence = (f"removes {share:.0%} of the weighted held-out residual; "
-                    f"{INFO[cand.effect].signature}")
-        if runner_up is not None and gain > 0:
-            evidence += (f"; next best other effect {runner_up[1].label} removes "
-                         f"{runner_up[0] / (base_sse + 1e-300):.0%}")
-        findings.append({
-            "effect": cand.effect, "joint": cand.joint, "link": cand.link,
-            "params": _round_params(fit.params),
-            "gap_before": round(before, 5), "gap_after": round(after, 5),
-            "reduction": round(float(reduction), 4), "evidence": evidence,
-            "joints_affected": [n for n, a in zip(names, aff) if a]})
-        selected.append([cand, fit])
-        used.add(cand.label)
-        r = _backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
+    rounds = settings.max_findings or (3 * len(names) + 6)
+    outcome = search.run(cands, r0, ctx, settings.gate, rounds, progress)
+    r = outcome.residual
+    labels_found = {s.cand.label for s in outcome.selected}
+    for s in outcome.selected:
+        s.rivals = [x for x in s.rivals if x[0].label not in labels_found]
+    findings = [_finding(s, r, ctx, test) for s in outcome.selected]
+    for f in findings:
+        for rival in f["competing"]:
+            where_ = rival["link"] or rival["joint"] or "all joints"
+            warnings.append(f"{f['effect']} at {f['link'] or f['joint'] or 'all joints'} and "
+                            f"{rival['effect']} at {where_} explain the same residual "
+                            f"(held-out reduction {f['reduction']:.0%} and "
+                            f"{rival['reduction']:.0%}); the log cannot tell them apart: "
+                            "excite faster or slower motions to separate them")
     total_after = _rms(r, test)
     engine.close()
     gap = {"metric": METRIC, "total": round(total_before, 5),
            "per_joint": {k: round(v, 5) for k, v in per_joint.items()},
            "total_after": round(total_after, 5),
-           "per_joint_after": {n: round(_rms(r[:, j], test), 5) for j, n in enumerate(names)}}
+           "per_joint_after": {n: round(_rms(r[:, j], test), 5) for j, n in enumerate(names)},
+           "alignment": round(float(ctx.cache.get("alignment", 0.0)), 6)}
+    floor = {n: round(float(v), 6) for n, v in zip(names, outcome.floor)}
+    misfit_joints = [n for j, n in enumerate(names)
+                     if gap["per_joint_after"][n] > max(UNEXPLAINED_SHARE * ctx.scale[j], 0.1)]
+    if misfit_joints:
+        bound = [lab for lab, reasons in outcome.rejected if any("bound" in x for x in reasons)]
+        hint = (f"; the closest hypotheses ({', '.join(bound[:3])}) need unphysical values"
+                if bound else "")
+        warnings.append(
+            f"no physical effect of the catalogue explains the gap on {', '.join(misfit_joints)}"
+            f" (held-out residual up to {max(gap['per_joint_after'][n] for n in misfit_joints):.3g}"
+            f" N·m, above {UNEXPLAINED_SHARE:.0%} of the joint's torque){hint}; check the "
+            "log's units, signs and joint order, and the model")
     unexplained = total_after / total_before if total_before > 0 else 0.0
     series = {"t": ctx.data.t, "residual": r0, "residual_after": r, "labels": labels,
               "names": names, "split": float(ctx.data.t[ctx.train].max())}
     return Diagnosis(gap, where[:10], findings, round(float(unexplained), 4), warnings, series,
-                     _time.perf_counter() - start)
-
-
-def _backfit(selected, r0, ctx, sweeps: int = 2):
-    """Refit each selected effect on the residual left by the others (coordinate descent), so
-    that an effect found early does not keep absorbing the signature of one found later.
-    Updates the fits in place (params are not changed in the findings: those report the
-    sequential fit whose held-out gap they state); returns the residual."""
-    for _ in range(sweeps):
-        for item in selected:
-            others = sum(f.pred for c, f in selected if c is not item[0])
-            refit = item[0].fit(r0 - others, ctx)
-            if refit is not None:
-                item[1] = refit
-    return r0 - sum(f.pred for _, f in selected)
-
-
-def _round_params(p: dict) -> dict:
-    out = {}
-    for k, v in p.items():
-        if isinstance(v, list):
-            out[k] = [round(float(x), 6) for x in v]
-        else:
-            out[k] = float(f"{v:.6g}") if np.isfinite(v) else None
-    return out
+                     _time.perf_counter() - start, group_findings(findings, robot.joint_names),
+                     floor, bool(misfit_joints))
 
 
 def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings | None = None,
-             progress=None) -> Diagnosis:
+             progress=None, read_progress=None) -> Diagnosis:
     """Read, validate and diagnose a log file; raises LogError on a log that cannot be used."""
     robot = load_robot_model(model_path)
-    trajectory = read_log(log_path, list(robot.joint_names), robot.effort_limits)
+    trajectory = read_log(log_path, list(robot.joint_names), robot.effort_limits,
+                          progress=read_progress)
     return diagnose_log(model_path, trajectory, backend, settings, progress)

@@ -1,25 +1,33 @@
-"""Signal conditioning for identification: resampling jittered logs onto a uniform grid and
+"""Signal conditioning for identification: resampling jittered logs onto a uniform grid,
 zero-phase low-pass filtering and differentiation.
 
 The same zero-phase filter is applied to positions and torques so that the dynamics equation
 tau = f(q, dq, ddq) stays consistent after filtering; logged velocities are never used for the
-dynamics because real drives filter them with lag.
+dynamics because real drives filter them with lag. Regressors that are nonlinear in the signals
+(friction, clipping, backlash) are computed at the log rate on lightly filtered signals and then
+go through the same analysis filter (`Conditioned.like_data`), because a nonlinearity and a
+filter do not commute.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import signal
 
 from .log_io import LogError, TrajectoryLog
 
+MAX_RATE = 1000.0     # [Hz] faster logs are averaged down to this rate first
+LIGHT_CUTOFF = 40.0   # [Hz] light filter for the log-rate signals the regressors start from
+
 
 @dataclass(frozen=True)
 class Conditioned:
-    """Uniformly sampled, filtered signals. t (N,) [s]; q, dq, ddq, tau (N, n_logged);
-    rate [Hz]; tau_raw is the resampled torque before filtering (for delay shifts)."""
+    """Uniformly sampled signals at `rate` [Hz]. t (N,) [s]; q, dq, ddq, tau (N, n_logged)
+    after the zero-phase low-pass at `cutoff` [Hz]; tau_raw: resampled torque before any
+    filter; tau_light, dq_light: torque and velocity after the light (40 Hz) filter."""
 
     t: np.ndarray
     q: np.ndarray
@@ -28,33 +36,87 @@ class Conditioned:
     tau: np.ndarray
     rate: float
     cutoff: float
+    tau_raw: np.ndarray | None = None
+    tau_light: np.ndarray | None = None
+    dq_light: np.ndarray | None = None
 
-    def decimate(self, factor: int) -> Conditioned:
-        s = slice(None, None, max(1, int(factor)))
-        return Conditioned(self.t[s], self.q[s], self.dq[s], self.ddq[s], self.tau[s],
-                           self.rate / max(1, int(factor)), self.cutoff)
+    def decimate(self, factor: int, start: int = 0, stop: int | None = None) -> Analysis:
+        """The analysis grid: every `factor`-th sample from `start` to `stop`."""
+        factor = max(1, int(factor))
+        s = slice(start, stop, factor)
+        return Analysis(self.t[s], self.q[s], self.dq[s], self.ddq[s], self.tau[s],
+                        self.rate / factor, self.cutoff, s)
+
+    def like_data(self, x: np.ndarray, grid: Analysis, derivatives: bool = False):
+        """A log-rate signal filtered like q and tau and sampled on the analysis grid; with
+        `derivatives`, (x, dx, ddx) differentiated like q."""
+        xf = lowpass(x, self.cutoff, self.rate)
+        if not derivatives:
+            return xf[grid.take]
+        dx, ddx = differentiate(xf, self.rate)
+        return xf[grid.take], dx[grid.take], ddx[grid.take]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """The analysis grid: conditioned signals at `rate` [Hz]; `take` selects them from the log
+    rate arrays of the `Conditioned` they came from."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    tau: np.ndarray
+    rate: float
+    cutoff: float
+    take: slice
+
+    def columns(self, cols) -> Analysis:
+        """The same grid with only the joints `cols` (indices into the logged joints)."""
+        return Analysis(self.t, self.q[:, cols], self.dq[:, cols], self.ddq[:, cols],
+                        self.tau[:, cols], self.rate, self.cutoff, self.take)
+
+
+def _bin_average(t, x, rate):
+    """Average samples into bins of 1/rate: the anti-alias step before resampling fast logs."""
+    edges = np.arange(t[0], t[-1] + 1.0 / rate, 1.0 / rate)
+    idx = np.searchsorted(t, edges)
+    idx = idx[idx < len(t)]
+    sums = np.add.reduceat(x, idx, axis=0)
+    counts = np.diff(np.append(idx, len(t)))[:, None]
+    return np.add.reduceat(t, idx) / counts[:, 0], sums / counts
 
 
 def resample(trajectory: TrajectoryLog, rate: float | None = None):
-    """(t, q, tau) on a uniform grid at `rate` [Hz] (default: 1 / median step), by linear
-    interpolation; jittered and dropped samples are absorbed here."""
-    t = trajectory.time
+    """(t, q, tau, rate) on a uniform grid at `rate` [Hz] (default: 1 / median step, at most
+    MAX_RATE), by linear interpolation; jittered and dropped samples are absorbed here."""
+    t, q, tau = trajectory.time, trajectory.q, trajectory.tau
     med = float(np.median(np.diff(t)))
-    rate = rate or round(1.0 / med)
+    native = 1.0 / med
+    if native > 1.2 * MAX_RATE:
+        t, both = _bin_average(t, np.hstack([q, tau]), MAX_RATE)
+        q, tau = both[:, :q.shape[1]], both[:, q.shape[1]:]
+        native = MAX_RATE
+    rate = float(rate or round(native))
     grid = np.arange(t[0], t[-1], 1.0 / rate)
-    q = np.column_stack([np.interp(grid, t, trajectory.q[:, i]) for i in range(trajectory.q.shape[1])])
-    tau = np.column_stack([np.interp(grid, t, trajectory.tau[:, i])
-                           for i in range(trajectory.tau.shape[1])])
-    return grid, q, tau, float(rate)
+    qi = np.column_stack([np.interp(grid, t, q[:, i]) for i in range(q.shape[1])])
+    ti = np.column_stack([np.interp(grid, t, tau[:, i]) for i in range(tau.shape[1])])
+    return grid, qi, ti, rate
+
+
+@lru_cache(maxsize=32)
+def _butter(order: int, wn: float) -> np.ndarray:
+    return signal.butter(order, wn, output="sos")
 
 
 def lowpass(x: np.ndarray, cutoff: float, rate: float, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth low-pass along axis 0."""
+    """Zero-phase Butterworth low-pass along axis 0 (second-order sections)."""
     nyq = 0.5 * rate
     if cutoff >= nyq:
-        return x.copy()
-    b, a = signal.butter(order, cutoff / nyq)
-    return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=min(3 * max(len(a), len(b)) * 20, len(x) - 1))
+        return np.array(x, dtype=float, copy=True)
+    sos = _butter(order, float(cutoff / nyq))
+    return signal.sosfiltfilt(sos, x, axis=0, padtype="odd",
+                              padlen=min(int(3 * rate / cutoff), len(x) - 1))
 
 
 def differentiate(q: np.ndarray, rate: float):
@@ -65,21 +127,21 @@ def differentiate(q: np.ndarray, rate: float):
 
 
 def condition(trajectory: TrajectoryLog, cutoff: float = 8.0, rate: float | None = None) -> Conditioned:
-    """Resample, low-pass q and tau identically, and differentiate q twice."""
+    """Resample, low-pass q and tau identically, differentiate q twice; keep the raw and the
+    lightly filtered log-rate torque and velocity for nonlinear regressors."""
     t, q, tau, rate = resample(trajectory, rate)
     if len(t) < 50:
         raise LogError(f"only {len(t)} samples after resampling; the log is too short")
+    if rate < 2.5 * cutoff:
+        raise LogError(f"the log's rate ({rate:.0f} Hz) is below 2.5x the analysis cut-off "
+                       f"({cutoff} Hz); log at least {2.5 * cutoff:.0f} Hz")
     qf = lowpass(q, cutoff, rate)
     tf = lowpass(tau, cutoff, rate)
     dq, ddq = differentiate(qf, rate)
-    return Conditioned(t, qf, dq, ddq, tf, rate, cutoff)
-
-
-def condition_like(q: np.ndarray, c: Conditioned):
-    """Filter and differentiate a modified position signal exactly as `condition` did."""
-    qf = lowpass(q, c.cutoff, c.rate)
-    dq, ddq = differentiate(qf, c.rate)
-    return qf, dq, ddq
+    light = min(LIGHT_CUTOFF, 0.4 * rate)
+    dq_light = np.gradient(lowpass(q, light, rate), 1.0 / rate, axis=0)
+    return Conditioned(t, qf, dq, ddq, tf, rate, cutoff, tau, lowpass(tau, light, rate),
+                       dq_light)
 
 
 def velocity_lag(trajectory: TrajectoryLog, c: Conditioned) -> float | None:

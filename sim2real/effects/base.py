@@ -14,9 +14,10 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class Context:
-    """What the candidates need: the engine (nominal model), conditioned data at the analysis
-    rate (`data`) and at the log rate (`fine`), full joint arrays, the train mask and the
-    per-joint residual weights."""
+    """What the candidates need: the engine (nominal model), conditioned signals at the log
+    rate (`fine`) and on the analysis grid (`data`), full joint arrays Q, DQ, DDQ (model joint
+    order), the train mask and the per-joint residual weights. `idx` are the model indices of
+    the fitted joints (`names`); `moving_idx` those of every logged joint."""
 
     engine: object
     idx: list
@@ -28,19 +29,24 @@ class Context:
     DDQ: np.ndarray
     train: np.ndarray
     weights: np.ndarray
-    scale: np.ndarray            # per logged joint: RMS torque [N·m]
+    scale: np.ndarray            # per fitted joint: RMS torque [N·m]
     links: list                  # (link, parent joint) of the moving links
     last_link: str
-    tau_light: np.ndarray        # log-rate torque, lightly filtered, (N_fine, n_logged)
-    tau_raw: np.ndarray          # log-rate torque, resampled only, (N_fine, n_logged)
-    _cache: dict = field(default_factory=dict)
+    fine_cols: list              # column of each fitted joint in the log-rate arrays
+    cache: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:
         return self.Q.shape[0]
 
+    def cached(self, key, compute: Callable):
+        """compute() once per key; shared by the candidates that need the same quantity."""
+        if key not in self.cache:
+            self.cache[key] = compute()
+        return self.cache[key]
+
     def inverse_dynamics(self, Q=None, DQ=None, DDQ=None) -> np.ndarray:
-        """Rigid-body torques at every sample, (N, n_logged)."""
+        """Rigid-body torques at every sample, (N, n_fitted)."""
         Q = self.Q if Q is None else Q
         DQ = self.DQ if DQ is None else DQ
         DDQ = self.DDQ if DDQ is None else DDQ
@@ -49,58 +55,108 @@ class Context:
                          for k in range(Q.shape[0])])
 
     def base_id(self) -> np.ndarray:
-        if "id" not in self._cache:
-            self._cache["id"] = self.inverse_dynamics()
-        return self._cache["id"]
+        return self.cached("id", self.inverse_dynamics)
+
+    def mass_matrices(self) -> np.ndarray:
+        return self.cached("mass", lambda: np.array([self.engine.mass_matrix(q) for q in self.Q]))
 
     def joint_column(self, j: int, values: np.ndarray) -> np.ndarray:
-        """(N, n_logged, 1) regressor that is `values` on logged joint j and zero elsewhere."""
+        """(N, n_fitted, 1) regressor that is `values` on fitted joint j and zero elsewhere."""
         phi = np.zeros((self.n, len(self.idx), 1))
         phi[:, j, 0] = values
         return phi
 
+    def fine_signal(self, name: str, j: int) -> np.ndarray:
+        """Log-rate signal `name` (tau_raw, tau_light, dq_light) of fitted joint j."""
+        return getattr(self.fine, name)[:, self.fine_cols[j]]
+
+    def like_data(self, x_fine: np.ndarray, derivatives: bool = False):
+        """A log-rate signal filtered like the data, on the analysis grid."""
+        return self.fine.like_data(x_fine, self.data, derivatives)
+
 
 @dataclass
 class Fit:
-    """A fitted hypothesis: physical params, its predicted residual (N, n_logged), and how
-    many parameters it used."""
+    """A fitted hypothesis: physical params, its predicted residual (N, n_fitted), how many
+    parameters it used, and `state`: the nonlinear parameters, to warm-start a later refit."""
 
     params: dict
     pred: np.ndarray
     k: int
+    state: tuple = ()
+    bound: str | None = None     # set when the fit rests on a physical bound it cannot cross
 
 
 def weighted_sse(r: np.ndarray, w: np.ndarray, mask: np.ndarray) -> float:
     return float(((r[mask] ** 2) * w).sum())
 
 
+def _box_qp(gram, c, lo, hi):
+    """argmin θ'Gθ - 2c'θ over lo <= θ <= hi for a few parameters: the optimum of a convex QP
+    on a box is the unconstrained optimum on one of its faces, so every face (each parameter
+    free, at its lower or at its upper bound) is solved and the best feasible one kept."""
+    import itertools
+    p = len(c)
+    choices = [[None] + [b for b in (lo[i], hi[i]) if np.isfinite(b)] for i in range(p)]
+    best, best_val = None, np.inf
+    ridge = 1e-12 * max(float(np.trace(gram)), 1e-300)
+    for combo in itertools.product(*choices):
+        theta = np.array([0.0 if v is None else v for v in combo])
+        free = [i for i, v in enumerate(combo) if v is None]
+        if free:
+            fixed = [i for i in range(p) if i not in free]
+            rhs = c[free] - gram[np.ix_(free, fixed)] @ theta[fixed]
+            sub = gram[np.ix_(free, free)] + ridge * np.eye(len(free))
+            theta[free] = np.linalg.solve(sub, rhs)
+            if np.any(theta[free] < lo[free] - 1e-12) or np.any(theta[free] > hi[free] + 1e-12):
+                continue
+        val = theta @ gram @ theta - 2 * c @ theta
+        if val < best_val:
+            best, best_val = theta, val
+    return best
+
+
+def solve_normal(gram, c, lo, hi) -> np.ndarray:
+    """Bounded least squares from its normal equations (gram θ = c), columns rescaled."""
+    scale = np.sqrt(np.maximum(np.diag(gram), 1e-300))
+    return _box_qp(gram / np.outer(scale, scale), c / scale, lo * scale, hi * scale) / scale
+
+
 def linear_fit(phi: np.ndarray, r: np.ndarray, w: np.ndarray, mask: np.ndarray,
                lower=None, upper=None):
     """Weighted least squares r ≈ phi·theta over `mask`, with optional bounds; (theta, pred)."""
     p = phi.shape[2]
-    sw = np.sqrt(w)[None, :, None]
-    a = (phi[mask] * sw).reshape(-1, p)
-    b = (r[mask] * sw[..., 0]).reshape(-1)
-    norm = np.linalg.norm(a, axis=0)
-    norm[norm == 0] = 1.0
-    lo = -np.inf * np.ones(p) if lower is None else np.asarray(lower, float) * norm
-    hi = np.inf * np.ones(p) if upper is None else np.asarray(upper, float) * norm
-    res = lsq_linear(a / norm, b, bounds=(lo, hi), method="bvls" if p <= 8 else "trf")
-    theta = res.x / norm
+    lo = -np.inf * np.ones(p) if lower is None else np.asarray(lower, float)
+    hi = np.inf * np.ones(p) if upper is None else np.asarray(upper, float)
+    pm, rm = phi[mask], r[mask]
+    if p <= 4:
+        gram = np.einsum("njp,j,njq->pq", pm, w, pm)
+        c = np.einsum("njp,j,nj->p", pm, w, rm)
+        theta = solve_normal(gram, c, lo, hi)
+    else:
+        sw = np.sqrt(w)[None, :, None]
+        a = (pm * sw).reshape(-1, p)
+        b = (rm * sw[..., 0]).reshape(-1)
+        norm = np.linalg.norm(a, axis=0)
+        norm[norm == 0] = 1.0
+        res = lsq_linear(a / norm, b, bounds=(lo * norm, hi * norm), method="trf")
+        theta = res.x / norm
     return theta, np.einsum("njp,p->nj", phi, theta)
 
 
 @dataclass
 class Candidate:
-    """One hypothesis: an effect at a joint or link. `fitter(r, ctx)` returns a Fit or None."""
+    """One hypothesis: an effect at a joint or link. `fitter(r, ctx, warm)` returns a Fit or
+    None; `warm` is the state of an earlier fit (then only a cheap refit is needed) or None."""
 
     effect: str
     joint: str | None
     link: str | None
     fitter: Callable
+    nests: str | None = None     # a simpler effect this one contains (backlash: elasticity)
 
-    def fit(self, r, ctx) -> Fit | None:
-        return self.fitter(r, ctx)
+    def fit(self, r, ctx, warm=None) -> Fit | None:
+        return self.fitter(r, ctx, warm)
 
     @property
     def label(self) -> str:
@@ -108,17 +164,54 @@ class Candidate:
         return f"{self.effect}@{where}" if where else self.effect
 
 
+def at_bound(theta, lower, upper, what: str) -> str | None:
+    """Which nonzero finite bound `theta` rests on, if any (a zero bound only says the effect
+    is absent; a nonzero one that the data push against says no physical value fits)."""
+    for bounds in (lower, upper):
+        if bounds is None:
+            continue
+        for x, b in zip(theta, bounds):
+            if np.isfinite(b) and b != 0 and abs(x - b) <= 1e-6 * max(1.0, abs(b)):
+                return f"{what} = {b:.4g}"
+    return None
+
+
 def linear_candidate(effect, joint, link, phi_fn, to_params, lower=None, upper=None):
     """A hypothesis whose residual is linear in its parameters; phi is built lazily."""
     holder = {}
 
-    def fitter(r, ctx):
+    def fitter(r, ctx, warm=None):
         if "phi" not in holder:
             holder["phi"] = phi_fn()
         phi = holder["phi"]
         if not np.any(phi):
             return None
         theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, lower, upper)
-        return Fit(to_params(theta), pred, phi.shape[2])
+        return Fit(to_params(theta), pred, phi.shape[2],
+                   bound=at_bound(theta, lower, upper, f"{effect} parameter"))
 
     return Candidate(effect, joint, link, fitter)
+
+
+def bounded_search(objective, lo: float, hi: float, grid: int = 12, log_scale: bool = True,
+                   warm: float | None = None) -> float:
+    """Minimise a 1-D objective on [lo, hi]: a coarse grid (or the warm start's neighbourhood)
+    brackets the minimum, then Brent's method refines it to a continuous value."""
+    from scipy.optimize import minimize_scalar
+    f = (lambda u: objective(float(np.exp(u)))) if log_scale else (lambda u: objective(float(u)))
+    a, b = (np.log(lo), np.log(hi)) if log_scale else (lo, hi)
+    if warm is not None:
+        c = np.log(warm) if log_scale else warm
+        width = 0.15 * (b - a)
+        xs = np.clip([c - width, c, c + width], a, b)
+    else:
+        xs = np.linspace(a, b, grid)
+    vals = [f(x) for x in xs]
+    k = int(np.argmin(vals))
+    left, right = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
+    if right - left <= 0:
+        return float(np.exp(xs[k]) if log_scale else xs[k])
+    res = minimize_scalar(f, bounds=(left, right), method="bounded",
+                          options={"xatol": 5e-3 * (b - a)})
+    best = res.x if res.fun <= vals[k] else xs[k]
+    return float(np.exp(best) if log_scale else best)

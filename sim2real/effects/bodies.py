@@ -4,8 +4,8 @@
                    r = J_v^T m (a_o - g) + J_w^T ((R·m c) × (a_o - g)), linear in (m, m c)
                    + J_v^T (alpha × R m c + omega × (omega × R m c))
                    + J_w^T (R c × (alpha × R c + omega × (omega × R c))) m
-                   (a_o: link origin acceleration; the last term, quadratic in c, is
-                   handled by a fixed-point iteration on c)
+                   (a_o: link origin acceleration); fitted in (m, c) with m >= 0 and c
+                   bounded, since the last term is quadratic in c
   link_mass_error  r = dm · d ID / d m_link (numerical, through engine.set_link_mass)
   base_tilt        r = dg_x · G_x(q) + dg_y · G_y(q), G_* gravity torques for unit gravity
                    along x and y (through engine.set_gravity)
@@ -14,24 +14,23 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 from .base import Candidate, Fit, linear_candidate, linear_fit
 
 G = np.array([0.0, 0.0, -9.81])
-
-
-def _quat_to_matrix(qw, qx, qy, qz):
-    return np.array([
-        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
-
-
-def _skew(v):
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+MAX_MASS = 50.0     # [kg]
+MAX_COM = 0.4       # [m] from the last link's origin, per axis
+MIN_RATIO = 0.05    # a link keeps at least 5% of its nominal mass
+MAX_TILT_G = 9.81 * np.sin(np.deg2rad(20))   # [m/s²] a mounting tilted by at most 20°
 
 
 def payload_phi(ctx):
+    return ctx.cached("payload", lambda: _payload_phi(ctx))
+
+
+def _payload_phi(ctx):
     e, link = ctx.engine, ctx.last_link
     n = ctx.n
     jac = np.empty((n, 6, e.n_joints))
@@ -39,7 +38,7 @@ def payload_phi(ctx):
     for k in range(n):
         jac[k] = e.jacobian(link, ctx.Q[k])
         e.reset(ctx.Q[k])
-        rot[k] = _quat_to_matrix(*e.link_pose(link).quaternion)
+        rot[k] = Rotation.from_quat(e.link_pose(link).quaternion, scalar_first=True).as_matrix()
     v = np.einsum("nij,nj->ni", jac[:, :3], ctx.DQ)
     w = np.einsum("nij,nj->ni", jac[:, 3:], ctx.DQ)
     acc = np.gradient(v, 1.0 / ctx.data.rate, axis=0)
@@ -67,33 +66,47 @@ def payload_rotational(kin, com, idx):
 
 
 def _payload_candidate(ctx):
-    """Linear in (m, m c) except the rotational-inertia term: fixed-point on c (3 passes)."""
+    """Fitted in (m, c) directly, with m >= 0 and the COM within MAX_COM of the flange: the
+    linear form in (m, m·c) alone lets a vanishing mass carry a finite moment, which is no
+    payload at all. The linear fit starts the bounded nonlinear one."""
     holder = {}
 
-    def fitter(r, ctx):
+    def predict(x):
+        m, com = x[0], x[1:]
+        phi = holder["phi"]
+        base = phi[:, :, 0] + payload_rotational(holder["kin"], com, ctx.idx)
+        return m * (base + np.einsum("nja,a->nj", phi[:, :, 1:], com))
+
+    def fitter(r, ctx, warm=None):
         if "phi" not in holder:
             holder["phi"], holder["kin"] = payload_phi(ctx)
-        phi = holder["phi"].copy()
-        base0 = phi[:, :, 0].copy()
-        com = np.zeros(3)
-        for _ in range(3):
-            phi[:, :, 0] = base0 + payload_rotational(holder["kin"], com, ctx.idx)
-            theta, pred = linear_fit(phi, r, ctx.weights, ctx.train,
-                                     [0.0, -np.inf, -np.inf, -np.inf])
-            params = _payload_params(theta)
-            com = np.asarray(params["com"])
-        return Fit(params, pred, 4)
+        sw = np.sqrt(ctx.weights)[None, :]
+        mask = ctx.train
+        if warm:
+            x0 = np.asarray(warm)
+        else:
+            theta, _ = linear_fit(holder["phi"], r, ctx.weights, mask,
+                                  [0.0, -np.inf, -np.inf, -np.inf])
+            m0 = max(float(theta[0]), 1e-3)
+            x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM)])
+        res = least_squares(lambda x: ((r - predict(x))[mask] * sw).ravel(), x0,
+                            bounds=([0.0] + [-MAX_COM] * 3, [MAX_MASS] + [MAX_COM] * 3),
+                            x_scale=[1.0, 0.05, 0.05, 0.05], max_nfev=60)
+        x = res.x
+        bound = None
+        if x[0] >= 0.999 * MAX_MASS or np.any(np.abs(x[1:]) >= 0.999 * MAX_COM):
+            bound = f"payload mass <= {MAX_MASS} kg, COM within {MAX_COM} m"
+        return Fit({"mass": float(x[0]), "com": [float(c) for c in x[1:]]}, predict(x), 4,
+                   tuple(x), bound)
 
     return Candidate("payload_mass", None, ctx.last_link, fitter)
 
 
-def _payload_params(th):
-    m = float(th[0])
-    com = (th[1:] / m).tolist() if m > 1e-6 else [0.0, 0.0, 0.0]
-    return {"mass": m, "com": [float(c) for c in com]}
-
-
 def link_mass_phi(ctx, link):
+    return ctx.cached(("link_mass", link), lambda: _link_mass_phi(ctx, link))
+
+
+def _link_mass_phi(ctx, link):
     """d ID / d m_link, or zeros when the link's mass has no gravity effect here: then only its
     inertia about the joint axes is seen, which is the armature's signature, not a mass's
     (the first link of an arm with a vertical first axis)."""
@@ -114,6 +127,10 @@ def link_mass_phi(ctx, link):
 
 
 def tilt_phi(ctx):
+    return ctx.cached("tilt", lambda: _tilt_phi(ctx))
+
+
+def _tilt_phi(ctx):
     e = ctx.engine
     g0 = np.array(e.gravity, dtype=float)
     cols = []
@@ -135,12 +152,14 @@ def _tilt_params(th):
 
 def candidates(ctx):
     out = [_payload_candidate(ctx),
-           linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params)]
+           linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params,
+                            lower=[-MAX_TILT_G] * 2, upper=[MAX_TILT_G] * 2)]
     for link, joint in ctx.links:
         m0 = ctx.engine.link_mass(link)
         if m0 <= 0:
             continue
         out.append(linear_candidate(
             "link_mass_error", joint, link, lambda link=link: link_mass_phi(ctx, link),
-            lambda th, m0=m0: {"delta_mass": float(th[0]), "ratio": float(1 + th[0] / m0)}))
+            lambda th, m0=m0: {"delta_mass": float(th[0]), "ratio": float(1 + th[0] / m0)},
+            lower=[-(1 - MIN_RATIO) * m0], upper=[20 * m0]))
     return out

@@ -1,35 +1,38 @@
 """Actuation delay: the drives apply the commanded torque d seconds late, on every joint.
 
-r(t) = tau(t) - tau(t - d); the delay is found by a search over d on the log-rate torque.
+r(t) = tau(t - d0) - tau(t - d0 - d), with tau the filtered log-rate torque and d0 the
+sub-sample alignment the nominal residual already uses (see `diagnose.align`); d is searched
+continuously (grid, then Brent). The reported delay is the total, d0 + d.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .base import Candidate, Fit, weighted_sse
+from .base import Candidate, Fit, bounded_search, weighted_sse
 
 MAX_DELAY = 0.04  # [s]
 
 
-def shifted(fine, t, delay):
-    """The log-rate torque `fine.tau` delayed by `delay` [s], sampled at times t."""
-    return np.column_stack([np.interp(t - delay, fine.t, fine.tau[:, j])
-                            for j in range(fine.tau.shape[1])])
+def shifted(fine, t, delay, cols=None):
+    """The filtered log-rate torque `fine.tau` delayed by `delay` [s], sampled at times t."""
+    cols = range(fine.tau.shape[1]) if cols is None else cols
+    return np.column_stack([np.interp(t - delay, fine.t, fine.tau[:, j]) for j in cols])
 
 
 def candidates(ctx):
     t = ctx.data.t
-    tau = ctx.data.tau
+    d0 = ctx.cache.get("alignment", 0.0)
+    base = shifted(ctx.fine, t, d0, ctx.fine_cols)
 
-    def fitter(r, ctx):
-        best = None
+    def predict(d):
+        return base - shifted(ctx.fine, t, d0 + d, ctx.fine_cols)
+
+    def fitter(r, ctx, warm=None):
         step = 1.0 / ctx.fine.rate
-        for d in np.arange(step, MAX_DELAY + 1e-12, step):
-            pred = tau - shifted(ctx.fine, t, d)
-            sse = weighted_sse(r - pred, ctx.weights, ctx.train)
-            if best is None or sse < best[0]:
-                best = (sse, d, pred)
-        return Fit({"delay": float(best[1])}, best[2], 1)
+        d = bounded_search(lambda d: weighted_sse(r - predict(d), ctx.weights, ctx.train),
+                           0.25 * step, MAX_DELAY, grid=int(MAX_DELAY / step) // 2 + 2,
+                           log_scale=True, warm=warm[0] if warm else None)
+        return Fit({"delay": float(d0 + d), "beyond_alignment": float(d)}, predict(d), 1, (d,))
 
     return [Candidate("actuation_delay", None, None, fitter)]

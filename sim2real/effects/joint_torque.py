@@ -1,38 +1,59 @@
 """Joint-local torque effects: friction, armature (reflected rotor inertia), torque saturation.
 
 Their residual lives on one joint only:
-  joint_friction     r_j = Fc·tanh(dq_j/v0) + Fv·dq_j
+  joint_friction     r_j = Fc+·max(s, 0) + Fc-·min(s, 0) + Fv·dq_j,  s = tanh(dq_j / v0)
+                     (Coulomb levels per direction, since real friction is rarely symmetric,
+                     and the transition velocity v0 fitted)
   armature           r_j = Ia·ddq_j
   torque_saturation  r_j = tau_j - clip(tau_j, ±tau_max)   (tau is the commanded torque)
+The nonlinear regressors are computed at the log rate from lightly filtered signals and then
+filtered like the residual.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..signals import lowpass
-from .base import Candidate, Fit, linear_candidate, weighted_sse
+from .base import Candidate, Fit, bounded_search, linear_candidate, linear_fit, weighted_sse
 
-V0 = 0.02  # [rad/s] smoothing velocity of the Coulomb term
+V0_RANGE = (0.002, 0.3)   # [rad/s] transition velocities of the Coulomb term tried
 
 
-def friction_torque(dq, coulomb, viscous):
+def friction_torque(dq, coulomb, viscous, v0=0.02, coulomb_neg=None):
     """Friction torque [N·m] opposing motion, for the simulation and the regressor alike."""
-    return coulomb * np.tanh(np.asarray(dq) / V0) + viscous * np.asarray(dq)
+    s = np.tanh(np.asarray(dq) / v0)
+    neg = coulomb if coulomb_neg is None else coulomb_neg
+    return coulomb * np.maximum(s, 0) + neg * np.minimum(s, 0) + viscous * np.asarray(dq)
 
 
 def _friction(ctx, j, name):
+    v_fine = ctx.fine_signal("dq_light", j)
     dq = ctx.data.dq[:, j]
+    lower = [0.0, 0.0, 0.0]
 
-    def phi():
-        out = np.zeros((ctx.n, len(ctx.idx), 2))
-        out[:, j, 0] = np.tanh(dq / V0)
-        out[:, j, 1] = dq
+    def phi_for(v0):
+        s = np.tanh(v_fine / v0)
+        out = np.zeros((ctx.n, len(ctx.idx), 3))
+        out[:, j, 0] = ctx.like_data(np.maximum(s, 0.0))
+        out[:, j, 1] = ctx.like_data(np.minimum(s, 0.0))
+        out[:, j, 2] = dq
         return out
 
-    return linear_candidate("joint_friction", name, None, phi,
-                            lambda th: {"coulomb": float(th[0]), "viscous": float(th[1])},
-                            lower=[0.0, 0.0])
+    def fitter(r, ctx, warm=None):
+        def sse(v0):
+            _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
+            return weighted_sse(r - pred, ctx.weights, ctx.train)
+        if warm:
+            v0 = warm[0]
+        else:
+            v0 = bounded_search(sse, *V0_RANGE, grid=8)
+        theta, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
+        params = {"coulomb": float(0.5 * (theta[0] + theta[1])), "coulomb_pos": float(theta[0]),
+                  "coulomb_neg": float(theta[1]), "viscous": float(theta[2]),
+                  "transition_velocity": float(v0)}
+        return Fit(params, pred, 4, (v0,))
+
+    return Candidate("joint_friction", name, None, fitter)
 
 
 def _armature(ctx, j, name):
@@ -45,23 +66,24 @@ def _saturation(ctx, j, name):
     # clip the raw log-rate torque, then filter like the residual: the drive clips the raw
     # command (which chatters once the joint saturates), and clipping does not commute with
     # the filter
-    tau = ctx.tau_raw[:, j]
-    step = int(round(ctx.fine.rate / ctx.data.rate))
-    offset = int(round((ctx.data.t[0] - ctx.fine.t[0]) * ctx.fine.rate))
-    take = slice(offset, offset + step * ctx.n, step)
+    tau = ctx.fine_signal("tau_raw", j)
+    mag = np.abs(tau)
+    top = float(np.quantile(mag, 0.9995))
 
-    def fitter(r, ctx):
-        mag = np.abs(tau[take][ctx.train])
-        best = None
-        for qtl in np.linspace(0.02, 0.995, 90):
-            s = float(np.quantile(mag, qtl))
-            pred = np.zeros_like(r)
-            excess = tau - np.clip(tau, -s, s)
-            pred[:, j] = lowpass(excess, ctx.fine.cutoff, ctx.fine.rate)[take]
-            sse = weighted_sse(r - pred, ctx.weights, ctx.train)
-            if best is None or sse < best[0]:
-                best = (sse, s, pred)
-        return Fit({"limit": best[1]}, best[2], 1)
+    def predict(limit):
+        pred = np.zeros((ctx.n, len(ctx.idx)))
+        pred[:, j] = ctx.like_data(tau - np.clip(tau, -limit, limit))
+        return pred
+
+    def fitter(r, ctx, warm=None):
+        def sse(limit):
+            return weighted_sse(r - predict(limit), ctx.weights, ctx.train)
+        lo = max(float(np.quantile(mag, 0.05)), 1e-3)
+        if top <= lo:
+            return None
+        limit = bounded_search(sse, lo, top, grid=16, log_scale=False,
+                               warm=warm[0] if warm else None)
+        return Fit({"limit": limit}, predict(limit), 1, (limit,))
 
     return Candidate("torque_saturation", name, None, fitter)
 

@@ -6,28 +6,39 @@ Phi = [ID(q_m - delta·u) - ID(q_m)] / delta, where u, du, ddu are filtered and 
 exactly like q (the filter is linear). To first order
 Phi = -(dID/dq_j·u + dID/ddq_j·du + M[:, j]·ddu), so two inverse-dynamics passes per joint
 and one mass-matrix pass serve every u.
-  encoder_offset    u = 1                       theta = offset [rad]
-  joint_elasticity  u = lag_T(tau_j)            theta = 1/k [rad/(N·m)]
-  backlash          u = lag_T(tanh(tau_j / band))  theta = width/2 [rad], T take-up time
+  encoder_offset    u = 1                                     theta = offset [rad]
+  joint_elasticity  u = lag_T(tau_j)                          theta = 1/k [rad/(N·m)]
+  backlash          a family, by what carries the reading across the play:
+    torque          u = S(play(∫tau_j dt)) (+ tau_j for a compliant contact): a motor-side
+                    encoder ahead of the link by half the play in the direction of the
+                    transmitted torque, until the torque's impulse reverses enough to carry
+                    the motor across (motor-side dead band with free play, link-side play seen
+                    through a motor encoder)
+    motion          u = -S(play(q_j)): a reading behind the shaft by half the play in the
+                    direction of motion, until the shaft travels back far enough (hysteresis
+                    in the measurement)
+  play() switches between -1 and +1 once its input moves a threshold past its last turning
+  point; S() places the switch in time (a shift) and gives it a duration (a Gaussian width).
+  Threshold, shift and duration, the take-up dynamics, are fitted continuously (from a coarse
+  grid); theta = width/2 [rad].
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy import signal
+from scipy.ndimage import gaussian_filter1d
 
-from ..signals import differentiate, lowpass
-from .base import Candidate, Fit, linear_candidate, linear_fit
+from .base import Candidate, Fit, bounded_search, linear_candidate, solve_normal
 
-BANDS = (0.03, 0.06, 0.12, 0.25, 0.5, 1.0)  # backlash bands tried, x the joint's RMS torque
-TAKE_UP = (0.0, 0.005, 0.01, 0.02)          # [s] time constants of taking up the play
+TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
+SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
 
 
 def _partials(ctx, j):
-    """(dID/dq_j, dID/ddq_j, dID/dddq_j) at every sample, each (N, n_logged); numerical in q
-    and dq, exact (the mass matrix column) in ddq."""
-    key = ("partials", j)
-    if key not in ctx._cache:
+    """(dID/dq_j, dID/ddq_j, M[:, j]) at every sample, each (N, n_fitted); numerical in q and
+    dq, exact (the mass matrix column) in ddq."""
+    def compute():
         jj = ctx.idx[j]
         base = ctx.base_id()
         Q = ctx.Q.copy()
@@ -36,47 +47,18 @@ def _partials(ctx, j):
         DQ = ctx.DQ.copy()
         DQ[:, jj] += 1e-3
         ddq_ = (ctx.inverse_dynamics(DQ=DQ) - base) / 1e-3
-        if "mass" not in ctx._cache:
-            ctx._cache["mass"] = np.array([ctx.engine.mass_matrix(q) for q in ctx.Q])
-        m_col = ctx._cache["mass"][:, ctx.idx, jj]
-        ctx._cache[key] = (dq_, ddq_, m_col)
-    return ctx._cache[key]
+        return dq_, ddq_, ctx.mass_matrices()[:, ctx.idx, jj]
+    return ctx.cached(("partials", j), compute)
 
 
-def _phi_shift(ctx, j, u, du, ddu):
-    """Regressor of the position correction q_l = q_m - theta·u on logged joint j:
-    ID(q_m - theta·u) - ID(q_m) ≈ theta·Phi (first order)."""
+def shift_regressor(ctx, j, u, du, ddu):
+    """Regressor of the position correction q_l = q_m - theta·u on fitted joint j:
+    ID(q_m - theta·u) - ID(q_m) ≈ theta·Phi (first order), (N, n_fitted)."""
     a, b, c = _partials(ctx, j)
-    return -(a * u[:, None] + b * du[:, None] + c * ddu[:, None])[:, :, None]
+    return -(a * u[:, None] + b * du[:, None] + c * ddu[:, None])
 
 
-def _derived(ctx, u_fine):
-    """u filtered and differentiated like q, then taken at the analysis rate."""
-    f = ctx.fine
-    uf = lowpass(u_fine, f.cutoff, f.rate)
-    du, ddu = differentiate(uf, f.rate)
-    step = int(round(f.rate / ctx.data.rate))
-    offset = int(round((ctx.data.t[0] - f.t[0]) * f.rate))
-    take = slice(offset, offset + step * ctx.n, step)
-    return uf[take], du[take], ddu[take]
-
-
-def candidates(ctx):
-    out = []
-    for j, name in enumerate(ctx.names):
-        ones = np.ones(ctx.n)
-        zeros = np.zeros(ctx.n)
-        out.append(linear_candidate(
-            "encoder_offset", name, None,
-            lambda j=j, ones=ones, zeros=zeros: _phi_shift(ctx, j, ones, zeros, zeros),
-            lambda th: {"offset": float(th[0])}))
-        tau_f = ctx.tau_light[:, j]
-        out.append(_elasticity(ctx, j, name, tau_f))
-        out.append(_backlash(ctx, j, name, tau_f))
-    return out
-
-
-def _lagged(u, lag, rate):
+def lagged(u, lag, rate):
     """First-order lag with time constant `lag` [s], started at rest on u[0]."""
     if lag <= 0:
         return u
@@ -84,45 +66,166 @@ def _lagged(u, lag, rate):
     return signal.lfilter([1 - a], [1, -a], u, zi=[a * u[0]])[0]
 
 
-def _best_of(phis, r, ctx):
-    best = None
-    for key, phi in phis:
-        theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, [0.0], None)
-        sse = float((((r - pred)[ctx.train] ** 2) * ctx.weights).sum())
-        if best is None or sse < best[0]:
-            best = (sse, key, theta, pred)
-    return best[1:]
+class ShiftFit:
+    """Fast non-negative least squares of a residual on position-correction regressors of one
+    joint. A regressor is a triplet (u, du, ddu) on the analysis grid; since
+    Phi = -(a·u + b·du + c·ddu) with fixed sensitivities a, b, c, the normal equations reduce
+    to per-sample 3 x 3 forms computed once per residual, and each trial triplet costs O(N)
+    instead of O(N x joints)."""
+
+    def __init__(self, ctx, j, r):
+        a, b, c = _partials(ctx, j)
+        m, w = ctx.train, ctx.weights
+        sens = np.stack([a[m], b[m], c[m]], axis=2)                   # (N_train, n, 3)
+        self.ctx, self.j, self.mask = ctx, j, m
+        self.form = np.einsum("tjp,j,tjq->tpq", sens, w, sens)         # (N_train, 3, 3)
+        self.proj = np.einsum("tjp,j,tj->tp", sens, w, r[m])           # (N_train, 3)
+        self.energy = float((r[m] ** 2 * w).sum())
+
+    def fit(self, triplets):
+        """(theta >= 0, weighted train SSE) for regressors `triplets`."""
+        us = [np.stack([x[self.mask] for x in tr], axis=1) for tr in triplets]
+        p = len(us)
+        gram = np.empty((p, p))
+        for i in range(p):
+            for k in range(i, p):
+                gram[i, k] = gram[k, i] = np.einsum("tp,tpq,tq->", us[i], self.form, us[k])
+        c = -np.array([np.einsum("tp,tp->", u, self.proj) for u in us])
+        theta = solve_normal(gram, c, np.zeros(p), np.full(p, np.inf))
+        return theta, self.energy - 2 * theta @ c + theta @ gram @ theta
+
+    def predict(self, triplets, theta) -> np.ndarray:
+        return sum(t * shift_regressor(self.ctx, self.j, *tr) for t, tr in zip(theta, triplets))
 
 
-def _elasticity(ctx, j, name, tau_f):
-    holder = {}
+def _elasticity(ctx, j, name):
+    tau = ctx.fine_signal("tau_light", j)
+    rate = ctx.fine.rate
 
-    def fitter(r, ctx):
-        if "phis" not in holder:
-            holder["phis"] = [(lag, _phi_shift(ctx, j, *_derived(
-                ctx, _lagged(tau_f, lag, ctx.fine.rate)))) for lag in TAKE_UP]
-        lag, theta, pred = _best_of(holder["phis"], r, ctx)
+    def triplet(lag):
+        return ctx.like_data(lagged(tau, lag, rate), derivatives=True)
+
+    def fitter(r, ctx, warm=None):
+        model = ShiftFit(ctx, j, r)
+        lag = warm[0] if warm else bounded_search(lambda x: model.fit([triplet(x)])[1],
+                                                  *TAKE_UP_RANGE, grid=8)
+        cols = [triplet(lag)]
+        theta, _ = model.fit(cols)
         c = float(theta[0])
         return Fit({"stiffness": 1.0 / c if c > 0 else float("inf"), "compliance": c,
-                    "take_up_time": float(lag)}, pred, 2)
+                    "take_up_time": float(lag)}, model.predict(cols, theta), 2, (lag,))
 
     return Candidate("joint_elasticity", name, None, fitter)
 
 
-def _backlash(ctx, j, name, tau_f):
-    holder = {}
+def play(x: np.ndarray, width: float) -> np.ndarray:
+    """The backlash (play) operator's state in [-1, 1]: +1 once x has risen `width` above
+    the point where it last turned, -1 once it has fallen that far below it."""
+    out = np.empty(len(x))
+    y = float(x[0])
+    for k, v in enumerate(x.tolist()):
+        if v - y > width:
+            y = v - width
+        elif y - v > width:
+            y = v + width
+        out[k] = (v - y) / width
+    return out
 
-    def fitter(r, ctx):
-        if "phis" not in holder:
-            holder["phis"] = []
-            for frac in BANDS:
-                band = frac * ctx.scale[j]
-                u = np.tanh(tau_f / band)
-                for lag in TAKE_UP:  # the motor side needs time to cross the play
-                    v = _lagged(u, lag, ctx.fine.rate)
-                    holder["phis"].append(((band, lag), _phi_shift(ctx, j, *_derived(ctx, v))))
-        (band, lag), theta, pred = _best_of(holder["phis"], r, ctx)
-        return Fit({"width": float(2 * theta[0]), "band": float(band),
-                    "take_up_time": float(lag)}, pred, 3)
 
-    return Candidate("backlash", name, None, fitter)
+def _shift_smooth(x, shift, width, rate):
+    """x advanced by `shift` [s] (a negative shift delays it) and smoothed by a Gaussian of
+    standard deviation `width` [s]; on the analysis grid, which is band-limited, so that both
+    commute with the analysis filter."""
+    n = len(x)
+    k = np.arange(n, dtype=float)
+    moved = np.interp(k + shift * rate, k, x)
+    return gaussian_filter1d(moved, max(width * rate, 1e-3), mode="nearest")
+
+
+def _backlash(ctx, j, name):
+    """Which side of the play the encoder is on follows a play operator on the integral of the
+    driver: the torque (its impulse must reverse to carry the motor across: motor-side dead
+    band, link-side play behind a motor encoder) or the velocity (the shaft must travel back
+    to drag the reading along: hysteresis in the measurement). The switch is then placed in
+    time (shift) and given a duration (width), both fitted, as is the play threshold."""
+    col = ctx.fine_cols[j]
+    rate = ctx.data.rate
+    take = ctx.data.take
+    step = take.step or 1
+    drivers = {"torque": ctx.fine.tau[take, col], "motion": ctx.fine.dq[take, col]}
+    sign = {"torque": 1.0, "motion": -1.0}
+    compliance = ctx.like_data(ctx.fine_signal("tau_light", j), derivatives=True)
+    states = {}
+
+    def state(form, threshold):
+        """u0 filtered and differentiated like q, on the analysis grid, for one threshold."""
+        key = (form, round(float(np.log(threshold)), 4))
+        if key not in states:
+            if len(states) > 64:
+                states.clear()
+            d = drivers[form]
+            u0 = sign[form] * play(np.cumsum(d) / rate, threshold)
+            fine = np.interp(np.arange(len(ctx.fine.t)), np.arange(take.start,
+                             take.start + step * len(u0), step)[:len(u0)], u0)
+            states[key] = ctx.like_data(fine, derivatives=True)
+        return states[key]
+
+    def triplets(form, threshold, shift, width):
+        cols = [tuple(_shift_smooth(x, shift, width, rate) for x in state(form, threshold))]
+        return cols + [compliance] if form == "torque" else cols
+
+    def fitter(r, ctx, warm=None):
+        model = ShiftFit(ctx, j, r)
+        best = None
+        for form, d in drivers.items():
+            if warm and warm[0] != form:
+                continue
+            scale = float(np.sqrt(np.mean(d ** 2))) or 1.0  # x 1 s: units of the integral
+            ranges = [(1e-4 * scale, 0.05 * scale), SHIFT_RANGE, TAKE_UP_RANGE]
+            x = _search_play(lambda y: model.fit(triplets(form, *y))[1], ranges,
+                             warm[1] if warm else None)
+            theta, sse = model.fit(triplets(form, *x))
+            if best is None or sse < best[0]:
+                best = (sse, form, x, theta)
+        _, form, x, theta = best
+        params = {"width": float(2 * theta[0]), "form": form, "threshold": float(x[0]),
+                  "lead": float(x[1]), "take_up_time": float(x[2])}
+        if form == "torque":
+            params["compliance"] = float(theta[1])
+        return Fit(params, model.predict(triplets(form, *x), theta),
+                   5 if form == "torque" else 4, (form, tuple(x)))
+
+    return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
+
+
+def _search_play(objective, ranges, warm):
+    """Threshold (log-spaced), shift (linear) and width (log-spaced) on a grid, then refined
+    one at a time by continuous searches; a warm start refines only."""
+    import itertools
+    if warm:
+        x = list(warm)
+    else:
+        axes = [np.geomspace(*ranges[0], 4), np.linspace(*ranges[1], 9),
+                np.geomspace(*ranges[2], 4)]
+        x = list(min(itertools.product(*axes), key=lambda y: objective(list(y))))
+    for _ in range(1 if warm else 2):
+        for i, (lo, hi) in enumerate(ranges):
+            def f(v, i=i):
+                y = list(x)
+                y[i] = v
+                return objective(y)
+            x[i] = bounded_search(f, lo, hi, warm=x[i], log_scale=(i != 1))
+    return x
+
+
+def candidates(ctx):
+    out = []
+    for j, name in enumerate(ctx.names):
+        ones, zeros = np.ones(ctx.n), np.zeros(ctx.n)
+        out.append(linear_candidate(
+            "encoder_offset", name, None,
+            lambda j=j, ones=ones, zeros=zeros: shift_regressor(ctx, j, ones, zeros, zeros)[:, :, None],
+            lambda th: {"offset": float(th[0])}, lower=[-np.pi], upper=[np.pi]))
+        out.append(_elasticity(ctx, j, name))
+        out.append(_backlash(ctx, j, name))
+    return out

@@ -1,0 +1,171 @@
+"""Forward selection over the effect catalogue, as many findings as are significant.
+
+Each round fits every (effect, location) hypothesis on the train part of the residual and ranks
+them by the weighted held-out residual they remove. The best is judged by the significance gate
+(`significance.judge`); when it fails, the next ones are tried (another effect, another joint)
+before the search concludes that nothing more is there. An accepted effect is subtracted, the
+selected effects are refitted together (backfitting), the noise floor and the weights are
+re-estimated from what is left, and the search repeats.
+
+Two refinements keep close calls honest:
+  nesting     backlash with a compliant contact contains elasticity; it is kept only when the
+              play adds held-out gain over elasticity alone that generalises
+  competing   another effect that passes the gate on the same residual and joints, removing at
+              least `COMPETE` of the winner's gain, is reported beside the finding with its own
+              numbers: the log cannot tell the two apart
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .effects.base import Candidate, Fit, weighted_sse
+from .significance import Gate, Verdict, generalisation, judge, noise_floor
+
+log = logging.getLogger(__name__)
+
+TRIES = 8          # candidates judged per round before concluding that none is significant
+COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
+NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
+
+
+@dataclass
+class Selected:
+    """An accepted finding: the candidate, its (back)fitted state, and its test results."""
+
+    cand: Candidate
+    fit: Fit
+    verdict: Verdict
+    gain_share: float
+    rivals: list = field(default_factory=list)   # (Candidate, Fit, Verdict, gain ratio)
+    runner_up: tuple | None = None               # (label, share) of the best other effect
+
+
+@dataclass
+class Outcome:
+    selected: list
+    residual: np.ndarray
+    floor: np.ndarray
+    rejected: list        # (label, reasons) of candidates judged and turned down
+
+
+def _weights(floor: np.ndarray) -> np.ndarray:
+    return 1.0 / floor ** 2
+
+
+def _score(cands, r, ctx, warm, skip, progress, label):
+    base = weighted_sse(r, ctx.weights, ~ctx.train)
+    scored = []
+    items = progress(cands, label) if progress else cands
+    for cand in items:
+        if cand.label in skip:
+            continue
+        fit = cand.fit(r, ctx, warm.get(cand.label))
+        if fit is None:
+            continue
+        if fit.state:
+            warm[cand.label] = fit.state
+        scored.append((base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train), cand, fit))
+    scored.sort(key=lambda s: -s[0])
+    return scored, base
+
+
+def _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label):
+    """Backlash with a compliant contact versus elasticity alone at the same joint: keep the
+    simpler one unless the play removes at least NESTED_GAIN of what elasticity leaves on the
+    tail, and that extra gain generalises."""
+    other = by_label.get(f"{cand.nests}@{cand.joint}")
+    if other is None or fit.params.get("form") != "torque":
+        return cand, fit, verdict
+    simple = other.fit(r, ctx)
+    if simple is None:
+        return cand, fit, verdict
+    rest = r - simple.pred
+    left = weighted_sse(rest, ctx.weights, ~ctx.train)
+    extra = (left - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)) / (left + 1e-300)
+    diff = fit.pred - simple.pred
+    if extra >= NESTED_GAIN and generalisation(rest, diff, ctx.weights, ctx.train) >= \
+            gate.min_consistency:
+        return cand, fit, verdict
+    v = judge(r, simple, ctx, gate)
+    return (other, simple, v) if v.passed else (cand, fit, verdict)
+
+
+def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):
+    """Other effects that explain the winner's residual about as well and pass the gate."""
+    out = []
+    aff = winner[2].affected
+    for g, cand, fit in scored:
+        if g < COMPETE * gain or cand.effect == winner[0].effect:
+            continue
+        nested = (cand.nests == winner[0].effect or winner[0].nests == cand.effect) and \
+            cand.joint == winner[0].joint
+        if nested:  # the same explanation with or without a play, not a rival
+            continue
+        if cand.label in selected_labels:
+            continue
+        v = judge(r, fit, ctx, gate)
+        if v.passed and (v.affected & aff).any():
+            out.append((cand, fit, v, g / gain))
+        if len(out) >= 2:
+            break
+    return out
+
+
+def backfit(selected, r0, ctx, sweeps: int = 2):
+    """Refit each selected effect on the residual left by the others (coordinate descent), so
+    that an effect found early does not keep absorbing the signature of one found later."""
+    for _ in range(sweeps):
+        for s in selected:
+            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
+            refit = s.cand.fit(r0 - others, ctx, s.fit.state or None)
+            if refit is not None:
+                s.fit = refit
+    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+
+
+def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
+    """The search; `ctx.weights` is updated in place from the floor at every round."""
+    by_label = {c.label: c for c in cands}
+    r, selected, rejected, warm = r0.copy(), [], [], {}
+    floor = noise_floor(r, ctx)
+    for round_ in range(max_rounds):
+        ctx.weights = _weights(floor)
+        skip = {s.cand.label for s in selected}
+        scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
+        accepted = None
+        for gain, cand, fit in scored[:TRIES]:
+            if gain <= 0:
+                break
+            if round_ > 0 and fit.state:  # a full search, not the warm start, before judging
+                full = cand.fit(r, ctx)
+                if full is not None:
+                    fit = full
+                    gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
+            verdict = judge(r, fit, ctx, gate)
+            log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
+                     cand.label, verdict.share, verdict.reduction, verdict.snr,
+                     verdict.consistency, "" if verdict.passed else " rejected")
+            if not verdict.passed:
+                rejected.append((cand.label, verdict.reasons))
+                continue
+            if cand.nests:
+                cand, fit, verdict = _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label)
+                gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
+            accepted = (cand, fit, verdict, gain)
+            break
+        if accepted is None:
+            break
+        cand, fit, verdict, gain = accepted
+        runner = next(((c.label, g / base) for g, c, _ in scored if c.effect != cand.effect),
+                      None)
+        rivals = _rivals((cand, fit, verdict), gain, scored, r, ctx, gate,
+                         skip | {cand.label})
+        selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
+        r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
+        floor = noise_floor(r, ctx)
+    ctx.weights = _weights(floor)
+    return Outcome(selected, r, floor, rejected)

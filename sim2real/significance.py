@@ -1,0 +1,171 @@
+"""Is a fitted effect real? The noise floor and the tests a finding must pass.
+
+Noise floor. What is left of the residual after a generously flexible nuisance model, scored by
+cross-validation over contiguous folds of the log. The nuisance model regresses each joint's
+residual on a wide basis of smooth, physically shaped signals: a constant, Coulomb-like and
+viscous terms, its acceleration, the rate of its rigid-body torque, the position sensitivities
+of the rigid-body torques for every joint, gravity along x and y, and the mass sensitivities of
+every link and of a payload. Whatever none of these can predict on data it was not fitted on
+is noise: the encoder noise differentiated twice, torque-sensor noise, jitter. This is taken
+from the residual itself, so a closed loop whose logged torque is full of controller noise (the
+command reacts to every encoder tick) does not inflate it.
+
+Tests, on the held-out tail of the log:
+  gain share    the candidate removes at least `min_gain` of the weighted residual
+  reduction     and at least `min_reduction` of the RMS on the joints it touches
+  snr           the RMS it explains is at least `min_snr` x the noise floor left after it
+  consistency   what it removes on the tail is at least `min_consistency` of what it removes on
+                the part it was fitted on: a fit to noise removes some of the train part and
+                nothing (or less than nothing) of the tail
+A fit whose parameters rest on a physical bound (a mass at its floor) explains nothing
+physical and is rejected too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from .effects import bodies, sensor
+from .effects.base import Fit, weighted_sse
+
+FOLDS = 5
+
+
+@dataclass(frozen=True)
+class Gate:
+    """Thresholds a candidate must pass to become a finding."""
+
+    min_gain: float = 0.02
+    min_reduction: float = 0.12
+    min_snr: float = 1.0
+    min_consistency: float = 0.5
+
+
+@dataclass
+class Verdict:
+    """How a fitted candidate fared against the gate, with the numbers behind it."""
+
+    passed: bool
+    share: float
+    reduction: float
+    snr: float
+    consistency: float
+    before: float
+    after: float
+    affected: np.ndarray
+    floor: np.ndarray
+    reasons: list = field(default_factory=list)
+
+
+def nuisance_basis(ctx) -> list[np.ndarray]:
+    """Per fitted joint, the (N, p) regressors of the flexible nuisance model."""
+    def build():
+        n = ctx.n
+        rate_of_id = np.gradient(ctx.base_id(), 1.0 / ctx.data.rate, axis=0)  # delay-shaped
+        shared = [bodies.tilt_phi(ctx)[:, :, k] for k in range(2)]
+        shared += [bodies.link_mass_phi(ctx, link)[:, :, 0] for link, _ in ctx.links]
+        payload, _ = bodies.payload_phi(ctx)
+        shared += [payload[:, :, k] for k in range(payload.shape[2])]
+        shared += [sensor.shift_regressor(ctx, i, np.ones(n), np.zeros(n), np.zeros(n))
+                   for i in range(len(ctx.idx))]
+        out = []
+        for j in range(len(ctx.idx)):
+            v = ctx.fine_signal("dq_light", j)
+            # no column of the logged torque itself: r = tau - ID, so tau and the ID-shaped
+            # columns together would rebuild the torque noise and hide it
+            own = [np.ones(n), ctx.like_data(np.tanh(v / 0.01)), ctx.like_data(np.tanh(v / 0.05)),
+                   ctx.data.dq[:, j], ctx.data.ddq[:, j], rate_of_id[:, j]]
+            cols = np.column_stack(own + [s[:, j] for s in shared])
+            scale = np.linalg.norm(cols, axis=0)
+            out.append(cols[:, scale > 1e-12 * max(scale.max(), 1e-300)])
+        return out
+    return ctx.cached("nuisance_basis", build)
+
+
+def _fold_operators(ctx):
+    """Per joint: the normalised basis and, per fold, the samples outside it and the Cholesky
+    factor of their (ridge-stabilised) normal equations, computed once."""
+    def build():
+        n = ctx.n
+        edges = np.linspace(0, n, FOLDS + 1).astype(int)
+        out = []
+        for a in nuisance_basis(ctx):
+            a = a / np.linalg.norm(a, axis=0)
+            per_fold = []
+            for f in range(FOLDS):
+                keep = np.ones(n, bool)
+                keep[edges[f]:edges[f + 1]] = False
+                gram = a[keep].T @ a[keep]
+                gram[np.diag_indices_from(gram)] += 1e-8 * np.trace(gram) / len(gram)
+                per_fold.append((keep, cho_factor(gram)))
+            out.append((a, per_fold))
+        return out
+    return ctx.cached("nuisance_folds", build)
+
+
+def noise_floor(r: np.ndarray, ctx) -> np.ndarray:
+    """Per fitted joint, the RMS [N·m] of `r` that the nuisance model cannot predict out of
+    fold (contiguous folds, each predicted by a fit on the others)."""
+    out = np.empty(r.shape[1])
+    for j, (a, per_fold) in enumerate(_fold_operators(ctx)):
+        sq = 0.0
+        for keep, factor in per_fold:
+            coef = cho_solve(factor, a[keep].T @ r[keep, j])
+            sq += float(((r[~keep, j] - a[~keep] @ coef) ** 2).sum())
+        out[j] = np.sqrt(sq / r.shape[0])
+    return np.maximum(out, 1e-9)
+
+
+def affected_joints(pred: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Fitted joints on which a prediction is material (at least 10% of its largest, in units
+    of each joint's noise floor)."""
+    size = np.sqrt(np.mean(pred ** 2, axis=0) * w)
+    return size >= 0.1 * size.max() if size.max() > 0 else np.zeros(len(size), bool)
+
+
+def generalisation(r, pred, w, train) -> float:
+    """Share of the held-out residual removed over the share of the train residual removed."""
+    def share(mask):
+        base = weighted_sse(r, w, mask)
+        return (base - weighted_sse(r - pred, w, mask)) / (base + 1e-300)
+    fitted = share(train)
+    return float(share(~train) / fitted) if fitted > 0 else 0.0
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else 0.0
+
+
+def judge(r: np.ndarray, fit: Fit, ctx, gate: Gate) -> Verdict:
+    """Test a fitted candidate on the held-out tail."""
+    test = ~ctx.train
+    w = ctx.weights
+    pred = fit.pred
+    base = weighted_sse(r, w, test)
+    share = (base - weighted_sse(r - pred, w, test)) / (base + 1e-300)
+    aff = affected_joints(pred, w)
+    before = _rms(r[test][:, aff])
+    after = _rms((r - pred)[test][:, aff])
+    reduction = 1 - after / before if before > 0 else 0.0
+    floor = noise_floor(r - pred, ctx)
+    norm_before = np.mean((r[test][:, aff] / floor[aff]) ** 2) if aff.any() else 0.0
+    norm_after = np.mean(((r - pred)[test][:, aff] / floor[aff]) ** 2) if aff.any() else 0.0
+    snr = float(np.sqrt(max(norm_before - norm_after, 0.0)))
+    z = generalisation(r, pred, w, ctx.train)
+    reasons = []
+    if share < gate.min_gain:
+        reasons.append(f"removes {share:.1%} of the residual (< {gate.min_gain:.0%})")
+    if reduction < gate.min_reduction:
+        reasons.append(f"reduction {reduction:.0%} on its joints (< {gate.min_reduction:.0%})")
+    if snr < gate.min_snr:
+        reasons.append(f"explains {snr:.2g}x the noise floor (< {gate.min_snr:g})")
+    if z < gate.min_consistency:
+        reasons.append(f"does not generalise: removes {z:.0%} as much of the held-out tail as "
+                       f"of the part it was fitted on (< {gate.min_consistency:.0%})")
+    if fit.bound:
+        reasons.append(f"the best physical fit sits at a bound ({fit.bound})")
+    return Verdict(not reasons, float(share), float(reduction), snr, z, before, after, aff,
+                   floor, reasons)
