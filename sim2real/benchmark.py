@@ -1,218 +1,243 @@
-"""s2r-benchmark: blind check of the diagnosis on hardware-proxy logs with hidden effects.
+"""s2r-benchmark: blind check of the diagnosis on logs from two independent plants.
 
-Each case draws a robot, an effect (or none: a null case), a location and a realistic
-magnitude, runs the proxy, and diagnoses the log without the label.
+  proxy     the hardware proxy (`proxy.py`): physics_bridge's own engine with hidden effects
+  mjplant   the second plant (`mjplant/`): MuJoCo used directly, sharing no code with the
+            diagnosis or the proxy, closed-loop on measured signals, with randomised nuisances
+
+Each case draws an arm, a kind (null, single effect, or friction on every joint plus one or two
+others), the effects' locations and magnitudes, runs the plant, and diagnoses its log without the
+labels. The two plants are scored separately; every rate comes with a 95% Wilson interval and
+the mean reduction with a bootstrap interval.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
+import physics_bridge as pb
 from physics_bridge.errors import InvalidArgument
-from physics_bridge.robots import bundled_robot
-from .diagnose import Settings, diagnose_log
+from .arms import ARMS, arm_path
+from .diagnose import Settings, diagnose, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
-from .proxy import (
-    HiddenEffect,
-    MultiSine,
-    controller_gains,
-    logged_joints,
-    reference_torques,
-    run_proxy,
-    work_pose,
-)
 
 log = logging.getLogger(__name__)
 
-ROBOTS = ("panda", "iiwa")  # the bundled arms the benchmark was validated on
+PLANTS = ("proxy", "mjplant")
 NULL = "none"
-
-# Joints (0-based, among the logged ones) where an effect is observable from joint torques and
-# positions. A vertical first axis makes an encoder offset invisible to gravity, and the wrist
-# joints carry so little load that a realistic offset moves gravity torques by < 0.02 N·m.
-# Elasticity needs a joint with a large torque; backlash one whose torque changes sign and
-# that carries enough inertia for the take-up of the play to show (the light wrists do not).
-OBSERVABLE = {
-    "encoder_offset": (1, 2, 3),
-    "joint_elasticity": (1, 3),
-    "backlash": (0, 2),
-}
-MASS_LINKS = (1, 2, 3, 4)   # child links of these logged joints get a mass error
+GLOBAL = ("actuation_delay", "payload_mass", "base_tilt")   # located by their name alone
 
 
 def robot_path(name: str) -> str:
-    if name not in ROBOTS:
-        raise InvalidArgument(f"unknown robot {name!r}; choose from {', '.join(ROBOTS)}")
-    return str(bundled_robot(name).path)
+    """Model file of a benchmark arm (the repaired one for the xArm6)."""
+    return arm_path(name)
 
 
-@dataclass
-class Case:
-    robot: str
-    effect: HiddenEffect | None
-    seed: int
-
-    @property
-    def label(self) -> str:
-        return self.effect.name if self.effect else NULL
+def _location(effect: str, joint, link):
+    if effect in GLOBAL:
+        return None
+    return link if effect == "link_mass_error" else joint
 
 
-def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: float,
-              excitation: MultiSine, duration: float) -> Case:
-    """One random case: a hidden effect with a realistic magnitude, or a null case."""
-    import physics_bridge as pb
-    if rng.random() < null_fraction:
-        return Case(robot, None, seed)
-    name = str(rng.choice(EFFECT_NAMES))
-    model = pb.load_robot_model(robot_path(robot))
-    idx = logged_joints(model)
-    names = [model.joint_names[i] for i in idx]
-    def pick(pool) -> int:
-        return int(rng.choice(pool))
-
-    if name == "joint_friction":
-        j = pick(range(len(idx)))
-        big = j < 4
-        e = HiddenEffect(name, names[j], params={
-            "coulomb": rng.uniform(0.8, 2.5) if big else rng.uniform(0.2, 0.6),
-            "viscous": rng.uniform(0.3, 1.5) if big else rng.uniform(0.05, 0.3)})
-    elif name == "armature":
-        j = pick(range(len(idx)))
-        e = HiddenEffect(name, names[j], params={
-            "inertia": rng.uniform(0.1, 0.3) if j < 4 else rng.uniform(0.03, 0.1)})
-    elif name == "actuation_delay":
-        e = HiddenEffect(name, params={"delay": float(rng.integers(2, 5)) * 1e-3})
-    elif name == "torque_saturation":
-        j = pick(range(len(idx)))
-        e = HiddenEffect(name, names[j], params={"fraction": rng.uniform(0.75, 0.9)})
-    elif name == "backlash":
-        j = pick(OBSERVABLE["backlash"])
-        nominal = pb.make_engine("mujoco", model, dt=1e-3, ground=False)
-        kp = controller_gains(nominal, work_pose(model))[0][idx[j]]
-        nominal.close()
-        width = rng.uniform(0.004, 0.01)
-        # a play taken up over a torque band narrower than kp·width would make the encoder
-        # feedback loop unstable (a limit cycle the PD controller cannot damp)
-        e = HiddenEffect(name, names[j], params={"width": width,
-                                                 "band": kp * width * rng.uniform(1.0, 1.6)})
-    elif name == "encoder_offset":
-        j = pick(OBSERVABLE["encoder_offset"])
-        e = HiddenEffect(name, names[j], params={
-            "offset": float(rng.choice([-1, 1]) * rng.uniform(0.015, 0.04))})
-    elif name == "payload_mass":
-        e = HiddenEffect(name, params={"mass": rng.uniform(0.5, 2.0), "com": [
-            rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(0.1, 0.2)]})
-    elif name == "link_mass_error":
-        j = pick(MASS_LINKS)
-        e = HiddenEffect(name, link=model.joints[idx[j]].child, params={
-            "ratio": float(1 + rng.choice([-1, 1]) * rng.uniform(0.15, 0.35))})
-    elif name == "joint_elasticity":
-        j = pick(OBSERVABLE["joint_elasticity"])
-        # the magnitude is a deflection at the trajectory's peak torque, 0.2-0.6 degrees
-        # (harmonic drives), rather than a stiffness that a lightly loaded joint would hide
-        nominal = pb.make_engine("mujoco", model, dt=1e-3, ground=False)
-        peak = np.abs(reference_torques(nominal, excitation, idx, duration)[:, j]).max()
-        nominal.close()
-        e = HiddenEffect(name, names[j], params={
-            "stiffness": peak / np.deg2rad(rng.uniform(0.2, 0.6))})
-    else:  # base_tilt
-        angle, axis = np.deg2rad(rng.uniform(1.0, 3.0)), rng.uniform(0, 2 * np.pi)
-        e = HiddenEffect(name, params={"angle_x": angle * np.cos(axis),
-                                       "angle_y": angle * np.sin(axis)})
-    return Case(robot, e, seed)
+def _kinds(rng, n: int, null_fraction: float, multi_fraction: float) -> list[tuple]:
+    """(kind, effect) per case: kinds in a shuffled but exact proportion, and the single-effect
+    cases cycling through the catalogue in shuffled rounds, so that every effect is drawn about
+    equally often and small runs still hold every kind."""
+    n_null = int(round(null_fraction * n))
+    n_multi = int(round(multi_fraction * n))
+    kinds = ["null"] * n_null + ["multi"] * n_multi + ["single"] * (n - n_null - n_multi)
+    rng.shuffle(kinds)
+    effects: list = []
+    out = []
+    for kind in kinds:
+        if kind == "single":
+            if not effects:
+                effects = list(rng.permutation(EFFECT_NAMES))
+            out.append((kind, str(effects.pop())))
+        else:
+            out.append((kind, None))
+    return out
 
 
-def run_benchmark(cases: int = 50, seed: int = 0, robots=("panda", "iiwa"),
-                  duration: float = 12.0, null_fraction: float = 0.2, backend: str = "mujoco",
+def _run_proxy_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
+    from .cases_proxy import draw_case
+    from .proxy import MultiSine, run_proxy
+    urdf = robot_path(robot)
+    excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
+    case = draw_case(rng, robot, case_seed, kind, excitation, duration, effect)
+    traj = run_proxy(urdf, list(case.effects), duration=duration, seed=case_seed,
+                     backend=backend, excitation=excitation)
+    diag = diagnose_log(urdf, traj, backend=backend, settings=settings)
+    truth = [(e.name, _location(e.name, e.joint, e.link), e.params) for e in case.effects]
+    return truth, diag, {}
+
+
+def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
+    from .cases_mjplant import draw_case
+    from .mjplant import run_plant
+    urdf = robot_path(robot)
+    case = draw_case(rng, robot, urdf, case_seed, kind, duration, effect)
+    with tempfile.TemporaryDirectory(prefix="s2r_mjplant_") as tmp:
+        path = Path(tmp) / "log.csv"
+        run_plant(urdf, case.planted, case.settings, seed=case_seed, out=path)
+        diag = diagnose(urdf, path, backend=backend, settings=settings)
+    truth = [(p.name, _location(p.name, p.joint, p.link), p.params) for p in case.planted]
+    s = case.settings
+    nuisances = {"encoder_noise": s.encoder_noise, "velocity_cutoff": s.velocity_cutoff,
+                 "torque_noise": s.torque_noise, "jitter": s.jitter, "drop": s.drop,
+                 "bandwidth": s.bandwidth, "feedforward": s.feedforward,
+                 "harmonics": s.harmonics, "band": s.band}
+    return truth, diag, nuisances
+
+
+def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjplant",
+                  duration: float = 12.0, null_fraction: float = 0.2,
+                  multi_fraction: float = 0.15, backend: str = "mujoco",
                   settings: Settings | None = None, progress=None) -> dict:
-    """Run `cases` blind cases and return the scores and the per-case results."""
-    import physics_bridge as pb
+    """Run `cases` blind cases on `plant` and return the scores and the per-case results.
+    Case i uses seed `seed * 100003 + i` for its plant; the draws are reproducible."""
     if cases < 1:
         raise InvalidArgument(f"--cases must be >= 1, got {cases}")
+    if plant not in PLANTS:
+        raise InvalidArgument(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
+    for r in robots:
+        if r not in ARMS:
+            raise InvalidArgument(f"unknown robot {r!r}; choose from {', '.join(ARMS)}")
+    run_case = _run_proxy_case if plant == "proxy" else _run_mjplant_case
     rng = np.random.default_rng(seed)
+    kinds = _kinds(rng, cases, null_fraction, multi_fraction)
     results = []
     iterator = range(cases)
     if progress is not None:
         iterator = progress(iterator)
     for i in iterator:
         robot = robots[i % len(robots)]
-        urdf = robot_path(robot)
         case_seed = seed * 100003 + i
-        excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
-        case = draw_case(rng, robot, case_seed, null_fraction, excitation, duration)
-        effects = [case.effect] if case.effect else []
-        traj = run_proxy(urdf, effects, duration=duration, seed=case.seed, backend=backend,
-                         excitation=excitation)
-        diag = diagnose_log(urdf, traj, backend=backend, settings=settings or Settings())
-        top = diag.findings[0] if diag.findings else None
-        e = case.effect
-        where_true = None if e is None else (e.link if e.name == "link_mass_error" else e.joint)
-        where_found = None if top is None else (top["link"] if top["effect"] == "link_mass_error"
-                                                else top["joint"])
+        # each case draws from its own stream: it can be rerun alone from its seed
+        case_rng = np.random.default_rng([case_seed, 0])
+        kind, effect = kinds[i]
+        truth, diag, nuisances = run_case(i, robot, kind, effect, case_rng, case_seed, duration,
+                                          backend, settings or Settings())
+        found = [(f["effect"], _location(f["effect"], f["joint"], f["link"]), f["reduction"])
+                 for f in diag.findings]
         results.append({
-            "robot": robot, "truth": case.label, "truth_location": where_true,
-            "truth_params": e.params if e else {},
-            "found": top["effect"] if top else NULL, "found_location": where_found,
-            "found_params": top["params"] if top else {},
-            "reduction": top["reduction"] if top else None, "n_findings": len(diag.findings),
-            "runtime": round(diag.runtime, 2)})
-        log.info("case %d %s: truth %s@%s found %s@%s", i, robot, case.label, where_true,
-                 results[-1]["found"], where_found)
+            "plant": plant, "robot": robot, "kind": kind, "seed": case_seed,
+            "truth": [(e, loc) for e, loc, _ in truth],
+            "truth_params": [p for _, _, p in truth],
+            "found": [(e, loc) for e, loc, _ in found],
+            "found_params": [f["params"] for f in diag.findings],
+            "reductions": [red for _, _, red in found],
+            "warnings": len(diag.warnings), "runtime": round(diag.runtime, 2),
+            "nuisances": nuisances})
+        log.info("case %d %s %s: truth %s found %s", i, robot, kind, results[-1]["truth"],
+                 results[-1]["found"])
     return score(results)
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
+    """95% Wilson score interval of a proportion k/n."""
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (float(max(0.0, mid - half)), float(min(1.0, mid + half)))
+
+
+def _rate(flags) -> dict:
+    flags = list(flags)
+    k = int(sum(flags))
+    return {"value": k / len(flags) if flags else None, "k": k, "n": len(flags),
+            "ci95": wilson(k, len(flags))}
+
+
+def _mean(values, seed: int = 0) -> dict:
+    values = np.asarray(list(values), float)
+    if not len(values):
+        return {"value": None, "n": 0, "ci95": None}
+    rng = np.random.default_rng(seed)
+    boot = [rng.choice(values, len(values)).mean() for _ in range(2000)]
+    return {"value": float(values.mean()), "n": int(len(values)),
+            "ci95": (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))}
+
+
 def score(results: list) -> dict:
-    """Top-1 effect accuracy, joint accuracy, null false positives, reductions, confusion."""
-    effect_cases = [r for r in results if r["truth"] != NULL]
-    null_cases = [r for r in results if r["truth"] == NULL]
-    correct = [r for r in effect_cases if r["found"] == r["truth"]]
-    local = [r for r in effect_cases if r["truth"] in JOINT_LOCAL_EFFECTS]
-    local_ok = [r for r in local if r["found_location"] == r["truth_location"]]
-    links = [r for r in effect_cases if r["truth"] == "link_mass_error"]
+    """Top-1 effect and location accuracy (single effect), clean null logs, reductions,
+    multi-effect recall and spurious findings, runtime, and the confusion matrix."""
+    single = [r for r in results if r["kind"] == "single"]
+    nulls = [r for r in results if r["kind"] == "null"]
+    multi = [r for r in results if r["kind"] == "multi"]
+
+    def top(r):
+        return r["found"][0] if r["found"] else (NULL, None)
+
+    correct = [r for r in single if top(r)[0] == r["truth"][0][0]]
+    local = [r for r in single if r["truth"][0][0] in JOINT_LOCAL_EFFECTS
+             and r["truth"][0][0] != "link_mass_error"]
+    links = [r for r in single if r["truth"][0][0] == "link_mass_error"]
     labels = [NULL, *EFFECT_NAMES]
     confusion = {t: {f: 0 for f in labels} for t in labels}
-    for r in results:
-        confusion[r["truth"]][r["found"]] += 1
-    reds = [r["reduction"] for r in correct if r["reduction"] is not None]
-    def frac(part, whole):
-        return len(part) / len(whole) if whole else None
+    for r in single + nulls:
+        confusion[r["truth"][0][0] if r["truth"] else NULL][top(r)[0]] += 1
 
+    def spurious(r):
+        truth = {tuple(t) for t in r["truth"]}
+        return sum(1 for f in r["found"] if tuple(f) not in truth)
+
+    def recalled(r):
+        found = {tuple(f) for f in r["found"]}
+        return all(tuple(t) in found for t in r["truth"])
+
+    runtimes = [r["runtime"] for r in results]
     return {
-        "cases": len(results), "effect_cases": len(effect_cases), "null_cases": len(null_cases),
-        "top1_accuracy": frac(correct, effect_cases),
-        "joint_accuracy": frac(local_ok, local),
-        "link_accuracy": frac([r for r in links if r["found_location"] == r["truth_location"]],
-                              links),
-        "null_clean_rate": frac([r for r in null_cases if r["n_findings"] == 0], null_cases),
-        "null_false_positives": sum(1 for r in null_cases if r["n_findings"] > 0),
-        "mean_reduction_correct": float(np.mean(reds)) if reds else None,
+        "cases": len(results), "single_cases": len(single), "null_cases": len(nulls),
+        "multi_cases": len(multi),
+        "top1_accuracy": _rate(top(r)[0] == r["truth"][0][0] for r in single),
+        "joint_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in local),
+        "link_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in links),
+        "null_clean_rate": _rate(not r["found"] for r in nulls),
+        "mean_reduction_correct": _mean(r["reductions"][0] for r in correct),
+        "multi_all_found": _rate(recalled(r) for r in multi),
+        "multi_at_most_one_spurious": _rate(spurious(r) <= 1 for r in multi),
+        "multi_mean_spurious": float(np.mean([spurious(r) for r in multi])) if multi else None,
+        "runtime_mean": float(np.mean(runtimes)) if runtimes else None,
+        "runtime_max": float(np.max(runtimes)) if runtimes else None,
         "confusion": confusion, "results": results,
     }
 
 
-def format_scores(s: dict) -> str:
-    def pct(v) -> str:
-        return "n/a" if v is None else f"{100 * v:.1f}%"
+def format_scores(s: dict, title: str = "") -> str:
+    def rate(m) -> str:
+        if m["value"] is None:
+            return "n/a"
+        lo, hi = m["ci95"]
+        k = f"{m['k']}/{m['n']}, " if "k" in m else f"n={m['n']}, "
+        return f"{100 * m['value']:.1f}% ({k}95% CI {100 * lo:.1f}-{100 * hi:.1f}%)"
 
-    lines = [
-        f"cases: {s['cases']} ({s['effect_cases']} with an effect, {s['null_cases']} null)",
-        f"top-1 effect accuracy: {pct(s['top1_accuracy'])}",
-        f"joint accuracy (joint-local effects): {pct(s['joint_accuracy'])}",
-        f"link accuracy (link_mass_error): {pct(s['link_accuracy'])}",
-        (f"null cases with no finding: {pct(s['null_clean_rate'])} "
-         f"({s['null_false_positives']} false positives)"),
-        f"mean held-out reduction, correctly named: {pct(s['mean_reduction_correct'])}",
-        "confusion matrix (rows: hidden effect, columns: top finding):",
+    lines = [title] if title else []
+    lines += [
+        f"cases: {s['cases']} ({s['single_cases']} single-effect, {s['multi_cases']} "
+        f"multi-effect, {s['null_cases']} null)",
+        f"top-1 effect accuracy: {rate(s['top1_accuracy'])}",
+        f"joint accuracy (joint-local effects): {rate(s['joint_accuracy'])}",
+        f"link accuracy (link_mass_error): {rate(s['link_accuracy'])}",
+        f"null logs with no finding: {rate(s['null_clean_rate'])}",
+        f"mean held-out reduction, correctly named: {rate(s['mean_reduction_correct'])}",
+        f"multi-effect, every planted effect found: {rate(s['multi_all_found'])}",
+        f"multi-effect, at most one spurious finding: {rate(s['multi_at_most_one_spurious'])}",
     ]
+    if s["runtime_mean"] is not None:
+        lines.append(f"diagnosis time per log: mean {s['runtime_mean']:.1f} s, "
+                     f"max {s['runtime_max']:.1f} s")
+    lines.append("confusion matrix (rows: hidden effect, columns: top finding; single and null):")
     labels = list(s["confusion"])
-    short = {n: n[:6] for n in labels}
-    lines.append(" " * 18 + " ".join(f"{short[c]:>6}" for c in labels))
+    lines.append(" " * 18 + " ".join(f"{c[:6]:>6}" for c in labels))
     for t in labels:
         row = s["confusion"][t]
-        if sum(row.values()) == 0:
-            continue
-        lines.append(f"{t:>18}" + " ".join(f"{row[c]:>6}" for c in labels))
+        if sum(row.values()):
+            lines.append(f"{t:>18}" + " ".join(f"{row[c]:>6}" for c in labels))
     return "\n".join(lines)

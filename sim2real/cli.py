@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 from pathlib import Path
@@ -10,6 +11,14 @@ log = logging.getLogger(__name__)
 
 
 def _progress(description):
+    """A progress bar on a terminal; plain lines on stderr otherwise (CI logs, pipes)."""
+    import sys
+    if not sys.stderr.isatty():
+        def lines(iterable, label=None):
+            items = list(iterable)
+            print(f"{label or description}: {len(items)} items", file=sys.stderr, flush=True)
+            return items
+        return lines
     from rich.progress import track
 
     def wrap(iterable, label=None):
@@ -23,26 +32,73 @@ def _diagnose(args) -> int:
     from .report import summary_lines, write_report
     settings = Settings(holdout=args.holdout)
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
-                 progress=_progress("fitting effects"))
+                 progress=_progress("fitting effects"), read_progress=_read_progress(args.log))
     for line in summary_lines(d):
         print(line)
     print(f"diagnosed in {d.runtime:.1f} s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(d.to_json(), indent=2))
-        print(f"wrote {args.json}")
-    if args.report:
-        print(f"wrote {write_report(d, args.report)}")
-    return 0
+    with _writing():
+        if args.json:
+            _write(args.json, json.dumps(d.to_json(), indent=2))
+            print(f"wrote {args.json}")
+        if args.report:
+            print(f"wrote {write_report(d, args.report)}")
+        if args.write_model:
+            from .write_model import write_model
+            model, profile = write_model(args.model, d, args.write_model)
+            print(f"wrote {model} and its drive profile {profile}")
+    # exit 0: the model explains the log; 1: it does not (findings, or a gap nothing explains)
+    return 1 if d.findings or d.misfit else 0
+
+
+def _write(path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+
+
+@contextlib.contextmanager
+def _writing():
+    """An output that cannot be written is a bad argument (exit 2), not a traceback."""
+    from physics_bridge.errors import InvalidArgument
+    try:
+        yield
+    except OSError as exc:
+        raise InvalidArgument(f"cannot write {exc.filename}: {exc.strerror}") from None
+
+
+def _read_progress(path):
+    """A progress bar while a large log is read, when stderr is a terminal (otherwise the
+    reader prints plain lines itself)."""
+    import sys
+    if not sys.stderr.isatty() or not Path(path).is_file() or Path(path).stat().st_size < 20e6:
+        return None
+    from rich.progress import Progress
+    bar = Progress(transient=True)
+    task = bar.add_task("reading log", total=1.0)
+    bar.start()
+
+    def update(fraction, rows):
+        bar.update(task, completed=fraction)
+        if fraction >= 1.0:
+            bar.stop()
+    return update
 
 
 def _benchmark(args) -> int:
-    from .benchmark import format_scores, run_benchmark
+    from .benchmark import PLANTS, format_scores, run_benchmark
     robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
-    s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, duration=args.duration,
-                      backend=args.backend, progress=_progress("s2r cases"))
-    print(format_scores(s))
+    plants = PLANTS if args.plant == "both" else (args.plant,)
+    out = {}
+    for plant in plants:
+        s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, plant=plant,
+                          duration=args.duration, null_fraction=args.null_fraction,
+                          multi_fraction=args.multi_fraction, backend=args.backend,
+                          progress=_progress(f"{plant} cases"))
+        print(format_scores(s, f"== plant {plant} (seed {args.seed}, {', '.join(robots)}) =="))
+        out[plant] = s
     if args.json:
-        Path(args.json).write_text(json.dumps(s, indent=2, default=float))
+        with _writing():
+            _write(args.json, json.dumps(out, indent=2, default=float))
         print(f"wrote {args.json}")
     return 0
 
@@ -59,14 +115,21 @@ def add_commands(subparsers) -> None:
     p.add_argument("--report", help="write a report (.md or .html) with PNG plots")
     p.add_argument("--holdout", type=float, default=0.3,
                    help="fraction of the log (its tail) used only for scoring (default 0.3)")
+    p.add_argument("--write-model", metavar="OUT",
+                   help="write the model with the findings added (same format as MODEL) and "
+                   "its drive profile OUT-stem.drive.json beside it")
     p.set_defaults(func=_diagnose)
 
-    b = subparsers.add_parser("s2r-benchmark", help="blind check of diagnose on proxy logs",
+    b = subparsers.add_parser("s2r-benchmark", help="blind check of diagnose on plant logs",
                               description="Draw cases with hidden effects on the hardware proxy "
-                              "and score the diagnosis.")
-    b.add_argument("--cases", type=int, default=50)
+                              "and on the independent MuJoCo plant, and score the diagnosis on "
+                              "each plant separately.")
+    b.add_argument("--plant", default="both", choices=("both", "proxy", "mjplant"))
+    b.add_argument("--cases", type=int, default=50, help="cases per plant")
     b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--robots", default="panda,iiwa")
+    b.add_argument("--robots", default="panda,iiwa,xarm6")
+    b.add_argument("--null-fraction", type=float, default=0.2)
+    b.add_argument("--multi-fraction", type=float, default=0.15)
     b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
     b.add_argument("--backend", default="mujoco", choices=("mujoco", "pybullet"))
     b.add_argument("--json", help="write the scores and per-case results here")

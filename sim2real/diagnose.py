@@ -19,10 +19,12 @@ from __future__ import annotations
 import logging
 import time as _time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from physics_bridge import load_robot_model, make_engine
+from physics_bridge.drive_profile import find_profile
 from physics_bridge.errors import InvalidArgument
 from . import search
 from .effects import INFO, build_candidates
@@ -30,6 +32,7 @@ from .effects.base import Context, bounded_search, weighted_sse
 from .effects.delay import shifted
 from .log_checks import check_against_model
 from .log_io import LogError, TrajectoryLog, read_log
+from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
 from .significance import Gate, noise_floor
 from .signals import condition, velocity_lag
 
@@ -39,6 +42,7 @@ METRIC = "rms_torque_residual_Nm (held-out tail)"
 PHASES = ("near_torque_limit", "velocity_reversal", "high_acceleration", "high_speed", "static",
           "cruise")
 UNEXPLAINED_SHARE = 0.2   # a residual above this share of a joint's torque RMS is a misfit
+STICK_VELOCITY = 0.02     # [rad/s] below this a joint with dry friction may be stuck
 
 
 @dataclass(frozen=True)
@@ -116,15 +120,23 @@ def _last_arm_link(robot) -> str:
 
 def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings,
             exclude=()):
-    """Engine, context and nominal residual for a validated log. Joints in `exclude` (a dead
-    torque channel) keep their positions in the dynamics but are not fitted."""
+    """Engine, context and nominal residual for a validated log. The model is its file plus
+    the drive profile beside it, if any. Joints in `exclude` (a dead torque channel) keep their
+    positions in the dynamics but are not fitted."""
     robot = load_robot_model(model_path)
+    profile = find_profile(model_path) if Path(model_path).is_file() else None
+    # the profile is applied to the log below, so the engine is the model file's alone
     engine = make_engine(backend, robot, dt=1e-3, ground=False)
+    if profile is not None and profile.gravity is not None:
+        engine.set_gravity(profile.gravity)
     logged = list(trajectory.joint_names)
     fitted = [n for n in logged if n not in exclude]
     all_idx = [robot.joint_names.index(n) for n in logged]
     idx = [robot.joint_names.index(n) for n in fitted]
-    fine = condition(trajectory, settings.cutoff)
+    fine = applied_torque(profile, logged, condition(trajectory, settings.cutoff))
+    deflection = reading_minus_link(profile, logged, fine)
+    if deflection is not None:
+        fine = link_side(fine, deflection)
     duration = fine.t[-1] - fine.t[0]
     rate = min(settings.rate, max(2.5 * settings.cutoff, settings.max_samples / duration))
     step = max(1, int(round(fine.rate / rate)))
@@ -141,22 +153,51 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     links = [(robot.joints[i].child, robot.joints[i].name) for i in idx]
     ctx = Context(engine, idx, fitted, data, fine, Q, DQ, DDQ, train,
                   np.ones(len(idx)), scale, links, _last_arm_link(robot), cols)
+    law, counted = profile_friction(profile, fitted, ctx)
     nominal = (ctx.base_id() + robot.damping[idx] * DQ[:, idx]
-               + robot.friction[idx] * np.tanh(DQ[:, idx] / 0.02) + robot.armature[idx] * DDQ[:, idx])
-    r0 = align(ctx, nominal, 0.5 / fine.rate)
+               + robot.armature[idx] * DDQ[:, idx] + law)
+    dry = dry_friction(ctx, np.maximum(robot.friction[idx] - counted, 0.0))
+    delay = profile.delay if profile is not None else 0.0
+    r0 = align(ctx, dry, nominal, delay, 0.0 if delay else 0.5 / fine.rate)
     return robot, engine, ctx, r0
 
 
-def align(ctx, nominal, max_shift):
-    """Residual with the torque shifted by the d0 in [0, max_shift] that fits best (stored as
-    ctx.cache['alignment'])."""
+def dry_friction(ctx, coulomb, v_stick: float = STICK_VELOCITY):
+    """The model's own dry friction as an engine simulates it, as a function that completes a
+    residual: opposing motion at its Coulomb level while the joint slides, and while it is
+    stuck, whatever part of the remaining torque it can hold (a stuck joint's friction balances
+    the load, up to its Coulomb level). Sliding and sticking are told apart at the log rate,
+    then filtered like the data."""
+    if not np.any(coulomb):
+        return lambda r: r
+    slide, stuck = [], []
+    for j in range(len(coulomb)):
+        v = ctx.fine_signal("dq_light", j)
+        share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
+        slide.append(ctx.like_data(share * np.sign(v)))
+        stuck.append(ctx.like_data(1.0 - share))
+    slide = np.column_stack(slide) * coulomb
+    hold = np.clip(np.column_stack(stuck), 0.0, 1.0) * coulomb
+
+    def finish(r):
+        rest = r - slide
+        return rest - np.clip(rest, -hold, hold)
+    return finish
+
+
+def align(ctx, finish, nominal, delay, max_shift):
+    """Residual with the torque delayed by `delay` (the profile's) plus the d0 in
+    [0, max_shift] that fits best; the total is stored as ctx.cache['alignment'].
+    `finish` completes a residual (the model's dry friction)."""
     def residual(d0):
-        return shifted(ctx.fine, ctx.data.t, d0, ctx.fine_cols) - nominal
+        return finish(shifted(ctx.fine, ctx.data.t, delay + d0, ctx.fine_cols) - nominal)
     ctx.weights = 1.0 / noise_floor(residual(0.0), ctx) ** 2
-    cost = lambda d: weighted_sse(residual(d), ctx.weights, ctx.train)  # noqa: E731
-    d0 = bounded_search(cost, 0.0, max_shift, grid=6, log_scale=False)
-    d0 = d0 if cost(d0) < cost(0.0) else 0.0
-    ctx.cache["alignment"] = d0
+    d0 = 0.0
+    if max_shift > 0:
+        cost = lambda d: weighted_sse(residual(d), ctx.weights, ctx.train)  # noqa: E731
+        d0 = bounded_search(cost, 0.0, max_shift, grid=6, log_scale=False)
+        d0 = d0 if cost(d0) < cost(0.0) else 0.0
+    ctx.cache["alignment"] = delay + d0
     return residual(d0)
 
 

@@ -30,7 +30,8 @@ READ_FIELDS = ("q", "dq", "tau")   # what the diagnosis uses; the desired values
 MIN_DURATION = 2.0      # [s] below this no effect can be separated from noise
 MIN_SAMPLES = 200
 MIN_RATE = 50.0         # [Hz] the analysis filter passes 8 Hz; below this nothing is left
-BLOCK_LINES = 50_000
+BLOCK_BYTES = 4_000_000  # text parsed per block
+MAX_RATE = 20_000.0     # [Hz] above this a unit guess is not a robot log
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
@@ -211,9 +212,9 @@ def _read_table(path: Path, wanted, progress=None):
             usecols = sorted(set(cols.values()))
             report = _Progress(path, total, progress)
             blocks, row, done = [], 0, 0
-            chunk = ([first] if first else []) + fh.readlines(BLOCK_LINES * 200)
+            chunk = ([first] if first else []) + fh.readlines(BLOCK_BYTES)
             while chunk:
-                following = fh.readlines(BLOCK_LINES * 200)  # read ahead: is this the last?
+                following = fh.readlines(BLOCK_BYTES)  # read ahead: is this the last?
                 done += sum(len(s) for s in chunk)
                 arr, warning = _parse_block(chunk, delim, decimal_comma, len(header), usecols,
                                             row, path, header, not following)
@@ -361,7 +362,7 @@ def _seconds(t: np.ndarray, unit: float | None, path: Path, header) -> tuple[np.
         return t, ""
     for name, scale in (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9)):
         rate = 1.0 / (med * scale)
-        if MIN_RATE <= rate <= 100_000:
+        if MIN_RATE <= rate <= MAX_RATE:
             return ((t - t[0]) * scale,
                     f"time steps of {med:g} give {1 / med:.3g} Hz if read as seconds; read as "
                     f"{name} ({rate:.0f} Hz). Name the column 'time_{name}' to say so")

@@ -167,5 +167,27 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
         r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
         floor = noise_floor(r, ctx)
+    r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
     ctx.weights = _weights(floor)
     return Outcome(selected, r, floor, rejected)
+
+
+def _prune(selected, r0, r, floor, ctx, gate, rejected):
+    """Backward elimination: once the others are refitted around it, a finding that no longer
+    passes the gate on its own share of the residual (it was absorbing another effect's
+    signature) is dropped, the weakest first, and the rest refitted."""
+    while len(selected) > 1:
+        ctx.weights = _weights(floor)
+        verdicts = [judge(r + s.fit.pred, s.fit, ctx, gate) for s in selected]
+        failing = [(v.share, k) for k, v in enumerate(verdicts) if not v.passed]
+        if not failing:
+            for s, v in zip(selected, verdicts):
+                s.verdict = v
+            break
+        _, k = min(failing)
+        gone = selected.pop(k)
+        rejected.append((gone.cand.label, ["dropped once the other findings were refitted: "
+                                           + "; ".join(verdicts[k].reasons)]))
+        r = backfit(selected, r0, ctx)
+        floor = noise_floor(r, ctx)
+    return r, floor

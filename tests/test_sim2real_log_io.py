@@ -72,3 +72,101 @@ def test_jitter_and_missing_dq_are_warnings_and_resampling_recovers_derivatives(
     inner = slice(300, -300)
     np.testing.assert_allclose(c.dq[inner, 0], 0.4 * w * np.cos(w * c.t[inner]), atol=2e-3)
     np.testing.assert_allclose(c.ddq[inner, 0], -0.4 * w * w * np.sin(w * c.t[inner]), atol=1e-2)
+
+
+def _write_text(tmp_path, text, name="log.csv", encoding="utf-8"):
+    p = tmp_path / name
+    p.write_bytes(text.encode(encoding))
+    return p
+
+
+def _csv_lines(n=3000, dt=1e-3, sep=",", decimal="."):
+    rows = []
+    for k in range(n):
+        vals = [f"{k * dt:.6f}", f"{0.1 * np.sin(k * dt):.6f}", "0.5"]
+        rows.append(sep.join(v.replace(".", decimal) for v in vals))
+    return rows
+
+
+def test_excel_byte_order_mark_is_accepted(tmp_path):
+    text = "time,j1.q,j1.tau\n" + "\n".join(_csv_lines())
+    traj = read_log(_write_text(tmp_path, text, encoding="utf-8-sig"), JOINTS)
+    assert traj.joint_names == ("j1",)
+    assert traj.time[1] == pytest.approx(1e-3)
+
+
+def test_semicolon_separators_with_decimal_commas_are_read_and_noted(tmp_path):
+    text = "time;j1.q;j1.tau\n" + "\n".join(_csv_lines(sep=";", decimal=","))
+    traj = read_log(_write_text(tmp_path, text), JOINTS)
+    assert traj.tau[0, 0] == pytest.approx(0.5)
+    assert traj.q[1000, 0] == pytest.approx(0.1 * np.sin(1.0), abs=1e-6)
+    assert any("';'" in w and "decimal commas" in w for w in traj.warnings)
+
+
+def test_a_truncated_last_row_is_dropped_with_a_warning_naming_it(tmp_path):
+    lines = _csv_lines()
+    lines[-1] = lines[-1][:5]          # the logger was killed while writing
+    traj = read_log(_write_text(tmp_path, "time,j1.q,j1.tau\n" + "\n".join(lines)), JOINTS)
+    assert len(traj) == 2999
+    assert any("data row 3000 (the last)" in w and "truncated" in w for w in traj.warnings)
+
+
+def test_a_short_row_inside_the_file_is_an_error_naming_it(tmp_path):
+    lines = _csv_lines()
+    lines[1234] = "1.234,0.1"
+    with pytest.raises(LogError, match=r"data row 1235 has 2 fields, the header has 3"):
+        read_log(_write_text(tmp_path, "time,j1.q,j1.tau\n" + "\n".join(lines)), JOINTS)
+
+
+def test_a_non_numeric_value_is_located_by_row_and_column(tmp_path):
+    lines = _csv_lines()
+    lines[99] = "0.099000,abc,0.5"
+    with pytest.raises(LogError, match=r"data row 100, column 'j1.q': 'abc' is not a number"):
+        read_log(_write_text(tmp_path, "time,j1.q,j1.tau\n" + "\n".join(lines)), JOINTS)
+
+
+def test_utf16_export_is_refused_with_what_to_do(tmp_path):
+    text = "time,j1.q,j1.tau\n" + "\n".join(_csv_lines(300))
+    with pytest.raises(LogError, match="UTF-16.*CSV UTF-8"):
+        read_log(_write_text(tmp_path, "\ufeff" + text, encoding="utf-16-le"), JOINTS)
+
+
+@pytest.mark.parametrize("header,scale,unit", [
+    ("time", 1e3, "ms"),        # no unit in the name: detected from the 1000 Hz rate
+    ("time_ms", 1e3, None),     # stated in the name
+    ("time", 1e6, "us"),
+])
+def test_time_units_are_detected_or_read_from_the_name(tmp_path, header, scale, unit):
+    rows = [f"{k * 1e-3 * scale:.3f},{0.1 * np.sin(k * 1e-3):.6f},0.5" for k in range(3000)]
+    traj = read_log(_write_text(tmp_path, f"{header},j1.q,j1.tau\n" + "\n".join(rows)), JOINTS)
+    assert np.median(np.diff(traj.time)) == pytest.approx(1e-3, rel=1e-6)
+    assert traj.duration == pytest.approx(2.999, rel=1e-6)
+    if unit:
+        assert any(f"read as {unit}" in w for w in traj.warnings)
+
+
+def test_a_sample_rate_that_fits_no_unit_is_an_error(tmp_path):
+    # 33 Hz in seconds, 33 kHz in milliseconds: neither is a robot log the filter can use
+    rows = [f"{k * 0.03:.3f},{0.1 * np.sin(k * 0.03):.6f},0.5" for k in range(300)]
+    with pytest.raises(LogError, match="needs at least 50 Hz"):
+        read_log(_write_text(tmp_path, "time,j1.q,j1.tau\n" + "\n".join(rows)), JOINTS)
+
+
+def test_reading_keeps_memory_near_the_used_columns(tmp_path):
+    """100k rows x 16 columns, of which the diagnosis uses 10: the peak allocation while reading
+    stays within the float arrays it keeps (twice, while the blocks are joined) plus one block of
+    text. Reading the whole file into Python rows, as before, takes over 100 MB here."""
+    import tracemalloc
+    n = 100_000
+    t = np.arange(n) * 1e-3
+    q = np.column_stack([0.3 * np.sin(2 * np.pi * 0.5 * t + k) for k in range(3)])
+    traj = TrajectoryLog(time=t, joint_names=("j1", "j2", "j3"), q=q, tau=2 * q, dq=q,
+                         q_des=q, dq_des=q)
+    path = write_log(tmp_path / "big.csv", traj)
+    tracemalloc.start()
+    back = read_log(path, JOINTS)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    kept = 8 * n * 10          # time + q, dq, tau of 3 joints
+    assert back.q.shape == (n, 3) and back.q_des is None
+    assert peak < 2.5 * kept + 25e6, f"peak {peak / 1e6:.1f} MB for {kept / 1e6:.1f} MB of data"

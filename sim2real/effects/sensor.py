@@ -132,10 +132,10 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
     return out
 
 
-def _shift_smooth(x, shift, width, rate):
+def shift_smooth(x, shift, width, rate):
     """x advanced by `shift` [s] (a negative shift delays it) and smoothed by a Gaussian of
-    standard deviation `width` [s]; on the analysis grid, which is band-limited, so that both
-    commute with the analysis filter."""
+    standard deviation `width` [s]. Both are linear and time-invariant, so they commute with the
+    analysis filter: the fit applies them on the analysis grid, a profile on the log rate."""
     n = len(x)
     k = np.arange(n, dtype=float)
     moved = np.interp(k + shift * rate, k, x)
@@ -171,7 +171,7 @@ def _backlash(ctx, j, name):
         return states[key]
 
     def triplets(form, threshold, shift, width):
-        cols = [tuple(_shift_smooth(x, shift, width, rate) for x in state(form, threshold))]
+        cols = [tuple(shift_smooth(x, shift, width, rate) for x in state(form, threshold))]
         return cols + [compliance] if form == "torque" else cols
 
     def fitter(r, ctx, warm=None):

@@ -100,6 +100,12 @@ def build_arm(urdf, hidden: Hidden = Hidden(), dt: float = 2.5e-4) -> Arm:
             spec.delete(eq)
     for name in other:  # grippers are held closed: their joints are welded
         spec.delete(spec.joint(name))
+    for name in revolute:
+        # the file's dry friction as a near-hard friction constraint: with MuJoCo's default
+        # soft one (20 ms, impedance 0.9) a light wrist creeps through a 1 N·m friction
+        joint = spec.joint(name)
+        joint.solref_friction = [2 * dt, 1.0]
+        joint.solimp_friction = [0.999, 0.999, 0.001, 0.5, 2.0]
     for name, ratio in hidden.mass_scale.items():
         body = spec.body(name)
         body.mass = body.mass * ratio
@@ -154,5 +160,14 @@ def gravity_and_inertia(arm: Arm, data: mujoco.MjData, q: np.ndarray, ddq: np.nd
     data.qacc[:] = 0.0
     if ddq is not None:
         data.qacc[arm.dadr] = ddq
+    mujoco.mj_inverse(arm.model, data)
+    return data.qfrc_inverse[arm.dadr].copy()
+
+
+def inverse_dynamics(arm: Arm, data: mujoco.MjData, q, dq, ddq) -> np.ndarray:
+    """Joint torques M(q)·ddq + c(q, dq) + g(q) on the arm joints, plus the joint damping the
+    file states (MuJoCo's inverse dynamics includes passive forces)."""
+    data.qpos[arm.qadr], data.qvel[:], data.qacc[:] = q, 0.0, 0.0
+    data.qvel[arm.dadr], data.qacc[arm.dadr] = dq, ddq
     mujoco.mj_inverse(arm.model, data)
     return data.qfrc_inverse[arm.dadr].copy()

@@ -19,7 +19,8 @@ import numpy as np
 from .csvlog import write_csv
 from .drive import DelayLine, Friction
 from .excitation import Fourier
-from .model import Hidden, Rotor, build_arm, effective_inertia, gravity_and_inertia
+from .model import (Hidden, Rotor, build_arm, effective_inertia, gravity_and_inertia,
+                    inverse_dynamics)
 from .sensing import Encoders, VelocityFilter, time_stamps
 
 log = logging.getLogger(__name__)
@@ -94,7 +95,7 @@ def default_center(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     return np.clip(mid + sign * np.minimum(half, 3.0) / 3, lower + 0.2, upper - 0.2)
 
 
-def _hidden(planted, arm_nominal, center) -> tuple[Hidden, dict]:
+def _hidden(planted, arm_nominal) -> tuple[Hidden, dict]:
     """Model-level parts of the planted effects, and the drive/sensor ones as a dict."""
     joints = arm_nominal.joints
     n = len(joints)
@@ -145,10 +146,51 @@ def _hidden(planted, arm_nominal, center) -> tuple[Hidden, dict]:
 
 
 def controller_gains(arm, center, bandwidth: float, zeta: float):
-    """PD gains for a `bandwidth` [Hz] loop on each joint's effective inertia at `center`."""
+    """PD gains for a `bandwidth` [Hz] loop on each joint: stiffness and damping for its
+    effective inertia at `center`, plus the stiffness that a joint dominated by its own viscous
+    damping needs to reach that bandwidth, plus enough to break away from its dry friction
+    within 20 mrad. A light wrist (the xArm6's weighs 1e-4 kg·m² about its axis) then still
+    tracks, while its derivative gain stays small enough for a filtered velocity."""
     w = 2 * np.pi * bandwidth
-    m = np.maximum(effective_inertia(arm, center), 1e-3)
-    return w * w * m, 2 * zeta * w * m
+    m = np.maximum(effective_inertia(arm, center), 1e-5)
+    damping = arm.model.dof_damping[arm.dadr]
+    friction = arm.model.dof_frictionloss[arm.dadr]
+    return w * w * m + w * damping + friction / 0.02, 2 * zeta * w * m
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """What a case's seed fixes before any effect is chosen: the nominal plant, its joint
+    limits and efforts, and the excitation."""
+
+    nominal: object          # model.Arm
+    lower: np.ndarray
+    upper: np.ndarray
+    effort: np.ndarray
+    reference: Fourier
+
+    def along_reference(self, duration: float, rate: float = 100.0):
+        """(t, q, dq, ddq, nominal rigid-body torques) sampled along the reference."""
+        data = mujoco.MjData(self.nominal.model)
+        t = np.arange(0.0, duration, 1.0 / rate)
+        q, dq, ddq = (np.array(x) for x in zip(*(self.reference(tk) for tk in t)))
+        tau = np.array([inverse_dynamics(self.nominal, data, *s) for s in zip(q, dq, ddq)])
+        return t, q, dq, ddq, tau
+
+
+def experiment(urdf, settings: PlantSettings, seed: int) -> Experiment:
+    """The nominal plant and the excitation of case `seed` (its own random stream, so that
+    drawing an effect's magnitude from them does not change them)."""
+    s = settings
+    nominal = build_arm(urdf, Hidden(), dt=s.dt / s.substeps)
+    ids = [nominal.model.joint(j).id for j in nominal.joints]
+    limited = nominal.model.jnt_limited[ids].astype(bool)
+    lower = np.where(limited, nominal.model.jnt_range[ids, 0], -np.pi)
+    upper = np.where(limited, nominal.model.jnt_range[ids, 1], np.pi)
+    center = default_center(lower, upper) if s.center is None else np.asarray(s.center, float)
+    rng = np.random.default_rng([seed, 1])
+    ref = Fourier.draw(rng, center, lower, upper, s.harmonics, s.band, s.amplitude)
+    return Experiment(nominal, lower, upper, _urdf_efforts(urdf, nominal.joints), ref)
 
 
 def run_plant(urdf, planted=(), settings: PlantSettings = PlantSettings(), seed: int = 0,
@@ -156,25 +198,17 @@ def run_plant(urdf, planted=(), settings: PlantSettings = PlantSettings(), seed:
     """Run the experiment; returns the logged arrays (and writes the CSV to `out` if given):
     {"time", "joints", "q", "dq", "tau", "q_des", "dq_des", "q_link"} (q_link: the true link
     angles, for checks only; the CSV does not carry them)."""
-    rng = np.random.default_rng(seed)
     s = settings
-    nominal = build_arm(urdf, Hidden(), dt=s.dt / s.substeps)
+    exp = experiment(urdf, s, seed)
+    rng = np.random.default_rng([seed, 2])
+    nominal, ref, effort = exp.nominal, exp.reference, exp.effort
     joints = nominal.joints
     n = len(joints)
-    lower = nominal.model.jnt_range[[nominal.model.joint(j).id for j in joints], 0]
-    upper = nominal.model.jnt_range[[nominal.model.joint(j).id for j in joints], 1]
-    limited = nominal.model.jnt_limited[[nominal.model.joint(j).id for j in joints]].astype(bool)
-    lower = np.where(limited, lower, -np.pi)
-    upper = np.where(limited, upper, np.pi)
-    center = default_center(lower, upper) if s.center is None else np.asarray(s.center, float)
-    ref = Fourier.draw(rng, center, lower, upper, s.harmonics, s.band, s.amplitude)
-    hidden, rest = _hidden(planted, nominal, center)
+    hidden, rest = _hidden(planted, nominal)
     arm = build_arm(urdf, hidden, dt=s.dt / s.substeps)
     m, d = arm.model, mujoco.MjData(arm.model)
     nominal_data = mujoco.MjData(nominal.model)
     kp, kd = controller_gains(nominal, ref.start, s.bandwidth, s.damping_ratio)
-    effort = _urdf_efforts(urdf, joints)
-
     drive_dof = arm.dadr.copy()             # where the motor torque acts
     shaft_q = arm.qadr.copy()               # what the encoder's shaft is
     for jn in arm.rotor_dadr:

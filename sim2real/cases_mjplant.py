@@ -1,0 +1,192 @@
+"""Random cases for the second plant (`mjplant`): nuisances, effects and their magnitudes.
+
+Everything is drawn from ranges a robot team would meet, relative to the arm where physics
+says so (a reflected rotor inertia is a fraction of the link inertia it drives; a saturation
+limit a fraction of the torque the trajectory needs). Where an effect cannot show in joint
+torques at all, the location is not drawn: an encoder offset on a joint whose gravity load
+does not depend on it, a play on a joint whose torque never reverses. These rules use the
+plant's own MuJoCo model, not the diagnosis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .mjplant import Planted, PlantSettings
+from .mjplant.model import effective_inertia, gravity_and_inertia
+from .mjplant.plant import BACKLASH_FORMS, EFFECTS, experiment
+
+RATED_PAYLOAD = {"panda": 3.0, "iiwa": 7.0, "xarm6": 5.0}   # [kg], the vendors' figures
+MULTI_OTHERS = tuple(e for e in EFFECTS if e != "joint_friction")
+
+
+@dataclass(frozen=True)
+class PlantCase:
+    """One benchmark case: the arm, the kind (null, single or multi), the planted effects, the
+    experiment's nuisances and its seed."""
+
+    robot: str
+    kind: str
+    planted: tuple
+    settings: PlantSettings
+    seed: int
+
+
+def draw_settings(rng: np.random.Generator, duration: float) -> PlantSettings:
+    """The nuisances of one log, from soft to stiff control and poor to rich excitation."""
+    return PlantSettings(
+        duration=duration,
+        encoder_noise=float(rng.uniform(0.0, 5e-5)),
+        decimals=4,                                         # 1e-4 rad in the CSV export
+        velocity_cutoff=float(rng.uniform(15.0, 150.0)),
+        torque_noise=float(rng.uniform(0.0, 0.05)) if rng.random() < 0.5 else 0.0,
+        jitter=float(rng.uniform(0.0, 50e-6)),
+        drop=float(rng.uniform(0.0, 0.01)),
+        bandwidth=float(rng.uniform(1.5, 6.0)),
+        damping_ratio=float(rng.uniform(0.6, 1.0)),
+        feedforward=bool(rng.random() < 0.5),
+        harmonics=int(rng.integers(2, 8)),
+        band=float(rng.uniform(0.4, 1.2)),
+        amplitude=float(rng.uniform(0.25, 0.5)),
+    )
+
+
+class _Arm:
+    """What the drawing needs to know about the nominal plant along this case's reference."""
+
+    def __init__(self, urdf, settings: PlantSettings, seed: int):
+        self.exp = exp = experiment(urdf, settings, seed)
+        self.joints = exp.nominal.joints
+        self.t, self.q, self.dq, self.ddq, self.tau = exp.along_reference(settings.duration)
+        self.meff = effective_inertia(exp.nominal, exp.reference.start)
+        self.peak = np.abs(self.tau).max(axis=0)
+        data = mujoco.MjData(exp.nominal.model)
+        g0 = np.array([gravity_and_inertia(exp.nominal, data, q, None) for q in self.q[::10]])
+        sens = []
+        for j in range(len(self.joints)):
+            dq = np.zeros(len(self.joints))
+            dq[j] = 1e-3
+            g1 = np.array([gravity_and_inertia(exp.nominal, data, q + dq, None)
+                           for q in self.q[::10]])
+            sens.append(np.sqrt(np.mean(((g1 - g0) / 1e-3) ** 2)))
+        self.gravity_sensitivity = np.array(sens)       # [N·m/rad], RMS over the joints
+        self.reversals = np.array([np.sum(np.diff(np.sign(self.tau[:, j])) != 0)
+                                   for j in range(len(self.joints))])
+
+    def bodies(self):
+        m = self.exp.nominal.model
+        return [m.body(m.jnt_bodyid[m.joint(j).id]).name for j in self.joints]
+
+
+def _friction(rng, arm: _Arm, j: int, strength: float = 1.0) -> Planted:
+    scale = float(np.clip(np.sqrt(arm.exp.effort[j] / 87.0), 0.4, 1.0))
+    return Planted("joint_friction", arm.joints[j], params={
+        "phi1": strength * scale * float(rng.uniform(0.3, 1.5)),
+        "phi2": float(rng.uniform(15.0, 70.0)),
+        "phi3": float(rng.uniform(-0.03, 0.03)),
+        "viscous": strength * scale * float(rng.uniform(0.05, 0.6))})
+
+
+def _rotor(rng, arm: _Arm, j: int, contact_hz: tuple[float, float]) -> dict:
+    inertia = float(rng.uniform(0.01, 0.03) * arm.meff[j])
+    k = (2 * np.pi * rng.uniform(*contact_hz)) ** 2 * inertia
+    return {"rotor_inertia": inertia, "contact_stiffness": float(k),
+            "contact_damping": float(2 * rng.uniform(0.3, 0.7) * np.sqrt(k * inertia))}
+
+
+def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | None:
+    """One effect of kind `name` at an observable location not in `avoid` (None if none)."""
+    n = len(arm.joints)
+    free = [j for j in range(n) if arm.joints[j] not in avoid]
+
+    def pick(pool):
+        pool = [j for j in pool if j in free]
+        return int(rng.choice(pool)) if pool else None
+
+    if name == "joint_friction":
+        j = pick(range(n))
+        return None if j is None else _friction(rng, arm, j)
+    if name == "armature":
+        # a geared motor's reflected rotor inertia: a fraction of the link inertia it drives,
+        # but never less than a small motor's behind a 1:100 gear (the xArm6's wrist links
+        # weigh 1e-4 kg·m² about their axes; their motors do not)
+        j = pick(range(n))
+        return None if j is None else Planted(name, arm.joints[j], params={
+            "inertia": float(max(rng.uniform(0.15, 0.6) * arm.meff[j],
+                                 rng.uniform(0.003, 0.015)))})
+    if name == "actuation_delay":
+        return Planted(name, params={"delay": float(rng.uniform(1.5e-3, 6e-3))})
+    if name == "torque_saturation":
+        j = pick([j for j in range(n) if arm.peak[j] > 1.0])
+        return None if j is None else Planted(name, arm.joints[j], params={
+            "limit": float(rng.uniform(0.65, 0.9) * arm.peak[j])})
+    if name == "backlash":
+        form = str(rng.choice(BACKLASH_FORMS))
+        pool = range(n) if form == "measurement" else [j for j in range(n)
+                                                        if arm.reversals[j] >= 4]
+        j = pick(pool)
+        if j is None:
+            return None
+        params = {"width": float(rng.uniform(0.004, 0.015)), "form": form}
+        if form == "rotor_gap":
+            params.update(_rotor(rng, arm, j, (100.0, 200.0)))
+        elif form == "compliant_gap":
+            params.update(_rotor(rng, arm, j, (25.0, 50.0)))
+        return Planted(name, arm.joints[j], params=params)
+    if name == "encoder_offset":
+        # observable where a 0.02 rad error moves the gravity torques by 0.05 N·m or more
+        j = pick([j for j in range(n) if 0.02 * arm.gravity_sensitivity[j] >= 0.05])
+        return None if j is None else Planted(name, arm.joints[j], params={
+            "offset": float(rng.choice([-1, 1]) * rng.uniform(0.01, 0.04))})
+    if name == "payload_mass":
+        return Planted(name, params={
+            "mass": float(rng.uniform(0.1, 0.5) * RATED_PAYLOAD[robot]),
+            "com": [float(rng.uniform(-0.03, 0.03)), float(rng.uniform(-0.03, 0.03)),
+                    float(rng.uniform(0.03, 0.15))]})
+    if name == "link_mass_error":
+        # the links whose weight the joints carry: children of the 2nd to 5th joints
+        j = pick(range(1, min(5, n)))
+        return None if j is None else Planted(name, arm.joints[j], arm.bodies()[j], params={
+            "ratio": float(1 + rng.choice([-1, 1]) * rng.uniform(0.15, 0.35))})
+    if name == "joint_elasticity":
+        j = pick([j for j in range(n) if arm.peak[j] > 0.5])
+        if j is None:
+            return None
+        k = arm.peak[j] / np.deg2rad(rng.uniform(0.15, 0.5))   # deflection at the peak torque
+        return Planted(name, arm.joints[j], params={
+            "stiffness": float(k), "damping": float(k * rng.uniform(0.5e-3, 4e-3)),
+            "rotor_inertia": float(rng.uniform(0.005, 0.02) * arm.meff[j])})
+    if name == "base_tilt":
+        angle, axis = np.deg2rad(rng.uniform(1.0, 3.0)), rng.uniform(0, 2 * np.pi)
+        return Planted(name, params={"angle_x": float(angle * np.cos(axis)),
+                                     "angle_y": float(angle * np.sin(axis))})
+    raise ValueError(f"unknown effect {name!r}")
+
+
+def draw_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str,
+              duration: float, effect: str | None = None) -> PlantCase:
+    """A case of `kind`: "null", "single" (one effect: `effect`, or drawn uniformly from the
+    catalogue) or "multi" (friction on every joint plus one or two other effects)."""
+    settings = draw_settings(rng, duration)
+    if kind == "null":
+        return PlantCase(robot, kind, (), settings, seed)
+    arm = _Arm(urdf, settings, seed)
+    if kind == "single":
+        while True:
+            planted = draw_effect(rng, effect or str(rng.choice(EFFECTS)), arm, robot)
+            if planted is not None:
+                return PlantCase(robot, kind, (planted,), settings, seed)
+            effect = None  # not observable on this arm and trajectory: another effect
+    planted = [_friction(rng, arm, j) for j in range(len(arm.joints))]
+    others = rng.choice(MULTI_OTHERS, size=int(rng.integers(1, 3)), replace=False)
+    taken: set = set()
+    for name in others:
+        effect = draw_effect(rng, str(name), arm, robot, avoid=taken)
+        if effect is not None:
+            planted.append(effect)
+            if effect.joint:
+                taken.add(effect.joint)
+    return PlantCase(robot, kind, tuple(planted), settings, seed)

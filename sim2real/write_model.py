@@ -1,0 +1,192 @@
+"""Write the calibrated model: the input model with a diagnosis's findings added.
+
+  into the model file   joint_friction (its mean Coulomb level and viscous term into the joint's
+                        friction and damping), armature, payload_mass (a link of its own, welded
+                        to the flange), link_mass_error (the link's mass and inertia scaled)
+                        URDF: <dynamics friction damping armature>; MJCF: joint attributes
+  into the profile      actuation_delay (with the sub-sample alignment), torque_saturation,
+                        encoder_offset, joint_elasticity, backlash, base_tilt (gravity in the
+                        base frame), and the shape of a fitted friction law (its Coulomb level
+                        per direction and transition velocity); `<stem>.drive.json` beside
+                        the model, which make_engine and the diagnosis apply
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from physics_bridge import load_robot_model
+from physics_bridge.drive_profile import DriveProfile, JointDrive, find_profile, profile_path
+from physics_bridge.errors import InvalidArgument
+from .log_io import LogError
+
+PAYLOAD_RADIUS = 0.005   # [m] the fitted payload is a point mass: a 5 mm sphere's inertia
+
+
+def _fmt(x: float) -> str:
+    return f"{float(x):.9g}"
+
+
+def _tilted_gravity(angle_x: float, angle_y: float) -> tuple:
+    cx, sx, cy, sy = np.cos(angle_x), np.sin(angle_x), np.cos(angle_y), np.sin(angle_y)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    return tuple(float(g) for g in (ry @ rx).T @ np.array([0.0, 0.0, -9.81]))
+
+
+def _profile(findings, base: DriveProfile | None, alignment: float) -> DriveProfile:
+    joints = dict(base.joints) if base else {}
+    delay = base.delay if base else 0.0
+    gravity = base.gravity if base else None
+
+    def update(name, **changes):
+        joints[name] = dataclasses.replace(joints.get(name, JointDrive()), **changes)
+
+    delay_found = False
+    for f in findings:
+        p, j = f["params"], f["joint"]
+        if f["effect"] == "actuation_delay":
+            delay, delay_found = float(p["delay"]), True
+        elif f["effect"] == "torque_saturation":
+            update(j, torque_limit=float(p["limit"]))
+        elif f["effect"] == "encoder_offset":
+            update(j, encoder_offset=joints.get(j, JointDrive()).encoder_offset + p["offset"])
+        elif f["effect"] == "joint_elasticity":
+            update(j, compliance=float(p["compliance"]), compliance_lag=float(p["take_up_time"]))
+        elif f["effect"] == "backlash":
+            update(j, backlash=float(p["width"]), backlash_form=p["form"],
+                   backlash_threshold=float(p["threshold"]), backlash_lead=float(p["lead"]),
+                   backlash_take_up=float(p["take_up_time"]),
+                   compliance=float(p.get("compliance", 0.0)))
+        elif f["effect"] == "base_tilt":
+            gravity = _tilted_gravity(p["angle_x"], p["angle_y"])
+        elif f["effect"] == "joint_friction":
+            update(j, friction_coulomb_pos=float(p["coulomb_pos"]),
+                   friction_coulomb_neg=float(p["coulomb_neg"]),
+                   friction_velocity=float(p["transition_velocity"]))
+    if not delay_found:
+        # the sub-sample alignment the residual used is part of how this robot's log lines up
+        delay = max(delay, float(alignment))
+    return DriveProfile(delay, gravity, joints)
+
+
+def _urdf(model, findings) -> str:
+    root = ET.fromstring(model.source_text)
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    links = {lk.get("name"): lk for lk in root.findall("link")}
+    spec = {j.name: j for j in model.joints}
+
+    def dynamics(name):
+        el = joints[name].find("dynamics")
+        if el is None:
+            el = ET.SubElement(joints[name], "dynamics")
+        return el
+
+    for f in findings:
+        p, name = f["params"], f["joint"]
+        if f["effect"] == "joint_friction":
+            el = dynamics(name)
+            el.set("friction", _fmt(spec[name].friction + p["coulomb"]))
+            el.set("damping", _fmt(spec[name].damping + p["viscous"]))
+            spec[name] = dataclasses.replace(spec[name], friction=spec[name].friction
+                                             + p["coulomb"], damping=spec[name].damping
+                                             + p["viscous"])
+        elif f["effect"] == "armature":
+            el = dynamics(name)
+            el.set("armature", _fmt(spec[name].armature + p["inertia"]))
+            spec[name] = dataclasses.replace(spec[name], armature=spec[name].armature
+                                             + p["inertia"])
+        elif f["effect"] == "link_mass_error":
+            inertial = links[f["link"]].find("inertial")
+            if inertial is None:
+                raise InvalidArgument(f"link {f['link']!r} has no <inertial> to scale")
+            mass = inertial.find("mass")
+            mass.set("value", _fmt(float(mass.get("value")) * p["ratio"]))
+            inertia = inertial.find("inertia")
+            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                if inertia is not None and inertia.get(k) is not None:
+                    inertia.set(k, _fmt(float(inertia.get(k)) * p["ratio"]))
+        elif f["effect"] == "payload_mass":
+            mass, com = float(p["mass"]), [float(c) for c in p["com"]]
+            i = 0.4 * mass * PAYLOAD_RADIUS ** 2
+            link = ET.SubElement(root, "link", name="fitted_payload")
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+            ET.SubElement(inertial, "mass", value=_fmt(mass))
+            ET.SubElement(inertial, "inertia", ixx=_fmt(i), iyy=_fmt(i), izz=_fmt(i),
+                          ixy="0", ixz="0", iyz="0")
+            joint = ET.SubElement(root, "joint", name="fitted_payload_mount", type="fixed")
+            ET.SubElement(joint, "parent", link=f["link"])
+            ET.SubElement(joint, "child", link="fitted_payload")
+            ET.SubElement(joint, "origin", xyz=" ".join(_fmt(c) for c in com), rpy="0 0 0")
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" ?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _mjcf(model, findings, out_dir: Path) -> str:
+    root = ET.fromstring(model.source_text)
+    if out_dir.resolve() != model.path.parent:
+        # asset folders stay where they are: point the copy at them
+        compiler = root.find("compiler")
+        if compiler is None:
+            compiler = ET.Element("compiler")
+            root.insert(0, compiler)
+        for key in ("meshdir", "texturedir", "assetdir"):
+            folder = compiler.get(key)
+            if folder is not None and not Path(folder).is_absolute():
+                compiler.set(key, str((model.path.parent / folder).resolve()))
+        if compiler.get("meshdir") is None and compiler.get("assetdir") is None:
+            compiler.set("meshdir", str(model.path.parent))
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    bodies = {b.get("name"): b for b in root.iter("body")}
+    spec = {j.name: j for j in model.joints}
+    for f in findings:
+        p, name = f["params"], f["joint"]
+        if f["effect"] == "joint_friction":
+            joints[name].set("frictionloss", _fmt(spec[name].friction + p["coulomb"]))
+            joints[name].set("damping", _fmt(spec[name].damping + p["viscous"]))
+        elif f["effect"] == "armature":
+            joints[name].set("armature", _fmt(spec[name].armature + p["inertia"]))
+        elif f["effect"] == "link_mass_error":
+            inertial = bodies[f["link"]].find("inertial")
+            if inertial is None:
+                raise InvalidArgument(f"body {f['link']!r} has no <inertial> to scale (its "
+                                      "inertia comes from its geoms)")
+            inertial.set("mass", _fmt(float(inertial.get("mass")) * p["ratio"]))
+            for key in ("diaginertia", "fullinertia"):
+                if inertial.get(key):
+                    values = [float(v) * p["ratio"] for v in inertial.get(key).split()]
+                    inertial.set(key, " ".join(_fmt(v) for v in values))
+        elif f["effect"] == "payload_mass":
+            mass = float(p["mass"])
+            i = 0.4 * mass * PAYLOAD_RADIUS ** 2
+            body = ET.SubElement(bodies[f["link"]], "body", name="fitted_payload",
+                                 pos=" ".join(_fmt(c) for c in p["com"]))
+            ET.SubElement(body, "inertial", pos="0 0 0", mass=_fmt(mass),
+                          diaginertia=" ".join([_fmt(i)] * 3))
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def write_model(model_path, diagnosis, out) -> tuple[Path, Path]:
+    """Write the model with `diagnosis`'s findings to `out` (same format as the input) and its
+    drive profile beside it; returns (model file, profile file)."""
+    model = load_robot_model(model_path)
+    out = Path(out)
+    suffix = ".urdf" if model.format == "urdf" else ".xml"
+    if out.suffix.lower() not in (suffix, ".urdf" if suffix == ".urdf" else ".mjcf"):
+        raise LogError(f"{out}: the calibrated model keeps the input's format; name it "
+                       f"*{suffix}")
+    if out.resolve() == Path(model_path).resolve():
+        raise LogError(f"{out}: refusing to overwrite the input model; choose another name")
+    findings = diagnosis.findings
+    text = _urdf(model, findings) if model.format == "urdf" else _mjcf(model, findings,
+                                                                      out.parent)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    base = find_profile(model_path) if Path(model_path).is_file() else None
+    profile = _profile(findings, base, diagnosis.gap.get("alignment", 0.0))
+    return out, profile.save(profile_path(out))
