@@ -23,6 +23,7 @@ from physics_bridge.errors import InvalidArgument
 from .arms import ARMS, arm_path
 from .diagnose import Settings, diagnose, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
+from .log_io import LogError
 
 log = logging.getLogger(__name__)
 
@@ -77,12 +78,19 @@ def _run_proxy_case(i, robot, kind, effect, rng, case_seed, duration, backend, s
 
 def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
     from .cases_mjplant import draw_case
-    from .mjplant import run_plant
+    from .mjplant import PlantUnstable, run_plant
     urdf = robot_path(robot)
-    case = draw_case(rng, robot, urdf, case_seed, kind, duration, effect)
     with tempfile.TemporaryDirectory(prefix="s2r_mjplant_") as tmp:
         path = Path(tmp) / "log.csv"
-        run_plant(urdf, case.planted, case.settings, seed=case_seed, out=path)
+        for attempt in range(5):  # a drawn plant that cannot be simulated is drawn again
+            case = draw_case(rng, robot, urdf, case_seed, kind, duration, effect)
+            try:
+                run_plant(urdf, case.planted, case.settings, seed=case_seed, out=path)
+                break
+            except PlantUnstable as exc:
+                log.warning("case %d: %s; drawing it again", i, exc)
+        else:
+            raise RuntimeError(f"case {i}: no stable plant in 5 draws")
         diag = diagnose(urdf, path, backend=backend, settings=settings)
     truth = [(p.name, _location(p.name, p.joint, p.link), p.params) for p in case.planted]
     s = case.settings
@@ -119,8 +127,16 @@ def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjp
         # each case draws from its own stream: it can be rerun alone from its seed
         case_rng = np.random.default_rng([case_seed, 0])
         kind, effect = kinds[i]
-        truth, diag, nuisances = run_case(i, robot, kind, effect, case_rng, case_seed, duration,
-                                          backend, settings or Settings())
+        try:
+            truth, diag, nuisances = run_case(i, robot, kind, effect, case_rng, case_seed,
+                                              duration, backend, settings or Settings())
+        except LogError as exc:  # kept as a miss: the plant wrote a log the reader refused
+            log.error("case %d: %s", i, exc)
+            results.append({"plant": plant, "robot": robot, "kind": "error", "seed": case_seed,
+                            "truth": [], "truth_params": [], "found": [],
+                            "found_params": [], "reductions": [None], "warnings": 1,
+                            "runtime": 0.0, "nuisances": {}, "error": str(exc)})
+            continue
         found = [(f["effect"], _location(f["effect"], f["joint"], f["link"]), f["reduction"])
                  for f in diag.findings]
         results.append({
@@ -192,10 +208,10 @@ def score(results: list) -> dict:
         found = {tuple(f) for f in r["found"]}
         return all(tuple(t) in found for t in r["truth"])
 
-    runtimes = [r["runtime"] for r in results]
+    runtimes = [r["runtime"] for r in results if r["kind"] != "error"]
     return {
         "cases": len(results), "single_cases": len(single), "null_cases": len(nulls),
-        "multi_cases": len(multi),
+        "multi_cases": len(multi), "failed_cases": sum(r["kind"] == "error" for r in results),
         "top1_accuracy": _rate(top(r)[0] == r["truth"][0][0] for r in single),
         "joint_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in local),
         "link_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in links),
@@ -221,7 +237,7 @@ def format_scores(s: dict, title: str = "") -> str:
     lines = [title] if title else []
     lines += [
         f"cases: {s['cases']} ({s['single_cases']} single-effect, {s['multi_cases']} "
-        f"multi-effect, {s['null_cases']} null)",
+        f"multi-effect, {s['null_cases']} null, {s['failed_cases']} failed to run)",
         f"top-1 effect accuracy: {rate(s['top1_accuracy'])}",
         f"joint accuracy (joint-local effects): {rate(s['joint_accuracy'])}",
         f"link accuracy (link_mass_error): {rate(s['link_accuracy'])}",

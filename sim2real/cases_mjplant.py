@@ -17,7 +17,7 @@ import numpy as np
 
 from .mjplant import Planted, PlantSettings
 from .mjplant.model import effective_inertia, gravity_and_inertia
-from .mjplant.plant import BACKLASH_FORMS, EFFECTS, experiment
+from .mjplant.plant import BACKLASH_FORMS, EFFECTS, controller_gains, experiment
 
 RATED_PAYLOAD = {"panda": 3.0, "iiwa": 7.0, "xarm6": 5.0}   # [kg], the vendors' figures
 MULTI_OTHERS = tuple(e for e in EFFECTS if e != "joint_friction")
@@ -62,6 +62,8 @@ class _Arm:
         self.joints = exp.nominal.joints
         self.t, self.q, self.dq, self.ddq, self.tau = exp.along_reference(settings.duration)
         self.meff = effective_inertia(exp.nominal, exp.reference.start)
+        self.kp = controller_gains(exp.nominal, exp.reference.start, settings.bandwidth,
+                                   settings.damping_ratio)[0]
         self.peak = np.abs(self.tau).max(axis=0)
         data = mujoco.MjData(exp.nominal.model)
         g0 = np.array([gravity_and_inertia(exp.nominal, data, q, None) for q in self.q[::10]])
@@ -90,11 +92,22 @@ def _friction(rng, arm: _Arm, j: int, strength: float = 1.0) -> Planted:
         "viscous": strength * scale * float(rng.uniform(0.05, 0.6))})
 
 
-def _rotor(rng, arm: _Arm, j: int, contact_hz: tuple[float, float]) -> dict:
-    inertia = float(rng.uniform(0.01, 0.03) * arm.meff[j])
+def _rotor(rng, arm: _Arm, j: int, contact_hz: tuple[float, float]) -> dict | None:
+    """A motor rotor behind a play: light beside the link, but heavy enough that the position
+    loop alone (while the play is open) stays below 80 Hz at a 1 kHz control rate; None where
+    no such rotor exists (a light wrist under a stiff loop)."""
+    loop_min = arm.kp[j] / (2 * np.pi * 80.0) ** 2
+    inertia = float(max(rng.uniform(0.01, 0.03) * arm.meff[j], loop_min))
+    if inertia > 0.05 * arm.meff[j]:
+        return None
     k = (2 * np.pi * rng.uniform(*contact_hz)) ** 2 * inertia
     return {"rotor_inertia": inertia, "contact_stiffness": float(k),
             "contact_damping": float(2 * rng.uniform(0.3, 0.7) * np.sqrt(k * inertia))}
+
+
+def settings_dt(arm: _Arm) -> float:
+    """The plant's physics step [s]."""
+    return float(arm.exp.nominal.model.opt.timestep)
 
 
 def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | None:
@@ -131,10 +144,11 @@ def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | No
         if j is None:
             return None
         params = {"width": float(rng.uniform(0.004, 0.015)), "form": form}
-        if form == "rotor_gap":
-            params.update(_rotor(rng, arm, j, (100.0, 200.0)))
-        elif form == "compliant_gap":
-            params.update(_rotor(rng, arm, j, (25.0, 50.0)))
+        if form != "measurement":
+            rotor = _rotor(rng, arm, j, (100.0, 200.0) if form == "rotor_gap" else (25.0, 50.0))
+            if rotor is None:
+                return None
+            params.update(rotor)
         return Planted(name, arm.joints[j], params=params)
     if name == "encoder_offset":
         # observable where a 0.02 rad error moves the gravity torques by 0.05 N·m or more
@@ -152,13 +166,19 @@ def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | No
         return None if j is None else Planted(name, arm.joints[j], arm.bodies()[j], params={
             "ratio": float(1 + rng.choice([-1, 1]) * rng.uniform(0.15, 0.35))})
     if name == "joint_elasticity":
-        j = pick([j for j in range(n) if arm.peak[j] > 0.5])
+        # the deflection at the trajectory's peak torque, 0.15-0.5 degrees (harmonic drives);
+        # the rotor must be heavy enough for the spring at the plant's time step, and light
+        # beside the link, or the case would carry a large armature as well
+        dt = settings_dt(arm)
+        stiffness = arm.peak / np.deg2rad(rng.uniform(0.15, 0.5))
+        rotor = np.maximum(rng.uniform(0.005, 0.02) * arm.meff, 16 * stiffness * dt * dt)
+        j = pick([j for j in range(n) if arm.peak[j] > 0.5 and rotor[j] <= 0.05 * arm.meff[j]])
         if j is None:
             return None
-        k = arm.peak[j] / np.deg2rad(rng.uniform(0.15, 0.5))   # deflection at the peak torque
         return Planted(name, arm.joints[j], params={
-            "stiffness": float(k), "damping": float(k * rng.uniform(0.5e-3, 4e-3)),
-            "rotor_inertia": float(rng.uniform(0.005, 0.02) * arm.meff[j])})
+            "stiffness": float(stiffness[j]),
+            "damping": float(stiffness[j] * rng.uniform(0.5e-3, 4e-3)),
+            "rotor_inertia": float(rotor[j])})
     if name == "base_tilt":
         angle, axis = np.deg2rad(rng.uniform(1.0, 3.0)), rng.uniform(0, 2 * np.pi)
         return Planted(name, params={"angle_x": float(angle * np.cos(axis)),

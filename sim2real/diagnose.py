@@ -30,6 +30,7 @@ from . import search
 from .effects import INFO, build_candidates
 from .effects.base import Context, bounded_search, weighted_sse
 from .effects.delay import shifted
+from .effects.joint_torque import dry_torque, stick_slip
 from .log_checks import check_against_model
 from .log_io import LogError, TrajectoryLog, read_log
 from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
@@ -42,7 +43,6 @@ METRIC = "rms_torque_residual_Nm (held-out tail)"
 PHASES = ("near_torque_limit", "velocity_reversal", "high_acceleration", "high_speed", "static",
           "cruise")
 UNEXPLAINED_SHARE = 0.2   # a residual above this share of a joint's torque RMS is a misfit
-STICK_VELOCITY = 0.02     # [rad/s] below this a joint with dry friction may be stuck
 
 
 @dataclass(frozen=True)
@@ -162,26 +162,19 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     return robot, engine, ctx, r0
 
 
-def dry_friction(ctx, coulomb, v_stick: float = STICK_VELOCITY):
-    """The model's own dry friction as an engine simulates it, as a function that completes a
-    residual: opposing motion at its Coulomb level while the joint slides, and while it is
-    stuck, whatever part of the remaining torque it can hold (a stuck joint's friction balances
-    the load, up to its Coulomb level). Sliding and sticking are told apart at the log rate,
-    then filtered like the data."""
+def dry_friction(ctx, coulomb):
+    """The model's own dry friction as an engine simulates it (`joint_torque.dry_torque`), as a
+    function that completes a residual."""
     if not np.any(coulomb):
         return lambda r: r
-    slide, stuck = [], []
-    for j in range(len(coulomb)):
-        v = ctx.fine_signal("dq_light", j)
-        share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
-        slide.append(ctx.like_data(share * np.sign(v)))
-        stuck.append(ctx.like_data(1.0 - share))
-    slide = np.column_stack(slide) * coulomb
-    hold = np.clip(np.column_stack(stuck), 0.0, 1.0) * coulomb
+    parts = [stick_slip(ctx, j) for j in range(len(coulomb))]
 
     def finish(r):
-        rest = r - slide
-        return rest - np.clip(rest, -hold, hold)
+        out = r.copy()
+        for j, (slide, hold) in enumerate(parts):
+            if coulomb[j]:
+                out[:, j] -= dry_torque(r[:, j], coulomb[j], 0.0, slide, hold, 0.0)
+        return out
     return finish
 
 

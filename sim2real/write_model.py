@@ -64,7 +64,8 @@ def _profile(findings, base: DriveProfile | None, alignment: float) -> DriveProf
                    compliance=float(p.get("compliance", 0.0)))
         elif f["effect"] == "base_tilt":
             gravity = _tilted_gravity(p["angle_x"], p["angle_y"])
-        elif f["effect"] == "joint_friction":
+        elif f["effect"] == "joint_friction" and p.get("form") == "smooth":
+            # a dry friction is the model file's own kind; a smooth law needs its shape here
             update(j, friction_coulomb_pos=float(p["coulomb_pos"]),
                    friction_coulomb_neg=float(p["coulomb_neg"]),
                    friction_velocity=float(p["transition_velocity"]))

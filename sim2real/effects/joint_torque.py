@@ -26,10 +26,39 @@ def friction_torque(dq, coulomb, viscous, v0=0.02, coulomb_neg=None):
     return coulomb * np.maximum(s, 0) + neg * np.minimum(s, 0) + viscous * np.asarray(dq)
 
 
+STICK_VELOCITY = 0.02   # [rad/s] below this a joint with dry friction may be stuck
+
+
+def stick_slip(ctx, j, v_stick: float = STICK_VELOCITY):
+    """(slide, hold) of fitted joint j on the analysis grid: the direction a dry friction
+    opposes while the joint slides (in [-1, 1]) and the share of the time it is stuck (in
+    [0, 1]); told apart at the log rate from the lightly filtered velocity, then filtered like
+    the data."""
+    def compute():
+        v = ctx.fine_signal("dq_light", j)
+        share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
+        return (ctx.like_data(share * np.sign(v)),
+                np.clip(ctx.like_data(1.0 - share), 0.0, 1.0))
+    return ctx.cached(("stick_slip", j, v_stick), compute)
+
+
+def dry_torque(r_j, coulomb, viscous, slide, hold, dq):
+    """Torque of a dry friction on one joint: `coulomb` against the sliding motion plus
+    viscous drag, and while stuck whatever part of the rest of the residual `r_j` it can hold
+    (a stuck joint's friction balances its load, up to its Coulomb level)."""
+    moving = coulomb * slide + viscous * dq
+    held = coulomb * hold
+    return moving + np.clip(r_j - moving, -held, held)
+
+
 def _friction(ctx, j, name):
+    """Two forms, the better one kept: a smooth law (Coulomb level per direction through
+    tanh(dq/v0), v0 fitted, as identified on a Panda) and a dry friction that sticks (as an
+    engine simulates a joint's friction, and as a harmonic drive at rest behaves)."""
     v_fine = ctx.fine_signal("dq_light", j)
     dq = ctx.data.dq[:, j]
     lower = [0.0, 0.0, 0.0]
+    scale = float(ctx.scale[j])
 
     def phi_for(v0):
         s = np.tanh(v_fine / v0)
@@ -39,19 +68,45 @@ def _friction(ctx, j, name):
         out[:, j, 2] = dq
         return out
 
-    def fitter(r, ctx, warm=None):
+    def smooth(r, warm):
         def sse(v0):
             _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
             return weighted_sse(r - pred, ctx.weights, ctx.train)
-        if warm:
-            v0 = warm[0]
-        else:
-            v0 = bounded_search(sse, *V0_RANGE, grid=8)
+        v0 = warm[0] if warm else bounded_search(sse, *V0_RANGE, grid=8)
         theta, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
-        params = {"coulomb": float(0.5 * (theta[0] + theta[1])), "coulomb_pos": float(theta[0]),
-                  "coulomb_neg": float(theta[1]), "viscous": float(theta[2]),
-                  "transition_velocity": float(v0)}
-        return Fit(params, pred, 4, (v0,))
+        params = {"form": "smooth", "coulomb": float(0.5 * (theta[0] + theta[1])),
+                  "coulomb_pos": float(theta[0]), "coulomb_neg": float(theta[1]),
+                  "viscous": float(theta[2]), "transition_velocity": float(v0)}
+        return Fit(params, pred, 4, ("smooth", v0)), weighted_sse(r - pred, ctx.weights,
+                                                                  ctx.train)
+
+    def dry(r, warm):
+        slide, hold = stick_slip(ctx, j)
+        m = ctx.train
+        sliding = m & (hold < 0.05)
+        a = np.column_stack([slide[sliding], dq[sliding]])
+
+        def predict(coulomb):
+            rest = r[sliding, j] - coulomb * slide[sliding]
+            viscous = max(float(np.linalg.lstsq(a[:, 1:], rest, rcond=None)[0][0]), 0.0) \
+                if sliding.sum() > 10 else 0.0
+            out = np.zeros_like(r)
+            out[:, j] = dry_torque(r[:, j], coulomb, viscous, slide, hold, dq)
+            return out, viscous
+
+        def sse(coulomb):
+            return weighted_sse(r - predict(coulomb)[0], ctx.weights, ctx.train)
+        coulomb = warm[0] if warm else bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8)
+        pred, viscous = predict(coulomb)
+        params = {"form": "dry", "coulomb": float(coulomb), "coulomb_pos": float(coulomb),
+                  "coulomb_neg": float(coulomb), "viscous": viscous,
+                  "transition_velocity": STICK_VELOCITY}
+        return Fit(params, pred, 3, ("dry", coulomb)), sse(coulomb)
+
+    def fitter(r, ctx, warm=None):
+        forms = [f for f in (smooth, dry) if not warm or warm[0] == f.__name__]
+        fits = [f(r, warm[1:] if warm else None) for f in forms]
+        return min(fits, key=lambda x: x[1])[0]
 
     return Candidate("joint_friction", name, None, fitter)
 

@@ -13,6 +13,6 @@ velocity; the log records the commanded torque.
 Entry point: `run_plant(urdf, planted, settings, seed, out)` -> the path of a CSV log.
 """
 
-from .plant import Planted, PlantSettings, run_plant
+from .plant import Planted, PlantSettings, PlantUnstable, run_plant
 
-__all__ = ["Planted", "PlantSettings", "run_plant"]
+__all__ = ["Planted", "PlantSettings", "PlantUnstable", "run_plant"]

@@ -30,6 +30,10 @@ EFFECTS = ("joint_friction", "armature", "actuation_delay", "torque_saturation",
 BACKLASH_FORMS = ("rotor_gap", "compliant_gap", "measurement")
 
 
+class PlantUnstable(RuntimeError):
+    """The drawn plant cannot be simulated (a hidden transmission too stiff for its rotor)."""
+
+
 @dataclass(frozen=True)
 class Planted:
     """An effect the plant carries. params (SI units):
@@ -267,8 +271,9 @@ def run_plant(urdf, planted=(), settings: PlantSettings = PlantSettings(), seed:
                     d.qfrc_applied[da] -= f
                     d.qfrc_applied[arm.dadr[i]] += f
             mujoco.mj_step(m, d)
-        if not np.all(np.isfinite(d.qpos)):
-            raise FloatingPointError(f"plant diverged at t={t:.3f} s")
+        # MuJoCo resets an unstable simulation and only counts a warning: check the counter
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number or not np.all(np.isfinite(d.qpos)):
+            raise PlantUnstable(f"the plant diverged at t={t:.3f} s with {list(planted)}")
     stamps, keep = time_stamps(steps, s.dt, rng, s.jitter, s.drop)
     if s.torque_noise > 0:
         rows["tau"] += rng.normal(0.0, s.torque_noise, rows["tau"].shape)
