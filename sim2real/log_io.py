@@ -258,6 +258,7 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
         if ti is None:
             problems.append(f"no 'time' column (header: {', '.join(header[:8])}...)")
         logged: dict[str, dict[str, int]] = {}
+        unknown: dict[str, str] = {}
         for i, col in enumerate(header):
             if i == ti:
                 continue
@@ -266,10 +267,16 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
                 problems.append(f"column {col!r} is not '<joint>.<{'|'.join(FIELDS)}>'")
                 continue
             if joint not in joint_names:
-                problems.append(f"unknown joint {joint!r} in column {col!r}; the model's "
-                                f"joints are: {', '.join(joint_names)}")
+                unknown.setdefault(joint, col)
                 continue
             logged.setdefault(joint, {})[fld] = i
+        if unknown:
+            names = list(unknown)
+            shown = ", ".join(f"{j!r} (column {unknown[j]!r})" for j in names[:4])
+            more = f" and {len(names) - 4} more" if len(names) > 4 else ""
+            hint = "; is the log from another robot?" if not logged else ""
+            problems.append(f"unknown joint{'s' if len(names) > 1 else ''} {shown}{more}; the "
+                            f"model's joints are: {', '.join(joint_names)}{hint}")
         for joint, cols in logged.items():
             for need in ("q", "tau"):
                 if need not in cols:

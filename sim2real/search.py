@@ -132,11 +132,12 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     by_label = {c.label: c for c in cands}
     r, selected, rejected, warm = r0.copy(), [], [], {}
     floor = noise_floor(r, ctx)
-    for round_ in range(max_rounds):
+    round_, redo = 0, 0
+    while round_ < max_rounds:
         ctx.weights = _weights(floor)
         skip = {s.cand.label for s in selected}
         scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
-        accepted = None
+        accepted, lower = None, floor
         for gain, cand, fit in scored[:TRIES]:
             if gain <= 0:
                 break
@@ -146,6 +147,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                     fit = full
                     gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
             verdict = judge(r, fit, ctx, gate)
+            lower = np.minimum(lower, verdict.floor)
             log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
                      cand.label, verdict.share, verdict.reduction, verdict.snr,
                      verdict.consistency, "" if verdict.passed else " rejected")
@@ -157,6 +159,13 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
             accepted = (cand, fit, verdict, gain)
             break
+        if accepted is None and redo < 2 and np.any(lower < 0.5 * floor):
+            # a candidate showed that some joint's floor was inflated by the effect it
+            # explains: rank this round again with that joint weighted by the lower floor
+            floor, redo = lower, redo + 1
+            continue
+        redo = 0
+        round_ += 1
         if accepted is None:
             break
         cand, fit, verdict, gain = accepted

@@ -32,6 +32,8 @@ from .effects import bodies, sensor
 from .effects.base import Fit, weighted_sse
 
 FOLDS = 5
+BLOCKS = 20      # contiguous blocks, dealt to the folds in turn
+RIDGE = 1e-4     # relative ridge of the nuisance regressions
 
 
 @dataclass(frozen=True)
@@ -87,19 +89,20 @@ def nuisance_basis(ctx) -> list[np.ndarray]:
 
 def _fold_operators(ctx):
     """Per joint: the normalised basis and, per fold, the samples outside it and the Cholesky
-    factor of their (ridge-stabilised) normal equations, computed once."""
+    factor of their ridge-regularised normal equations, computed once. A fold is every
+    FOLDS-th of BLOCKS contiguous blocks, so that each fit spans the whole log and predicts
+    its fold by interpolation, not by extrapolating a poorly excited trajectory."""
     def build():
         n = ctx.n
-        edges = np.linspace(0, n, FOLDS + 1).astype(int)
+        block = np.minimum((np.arange(n) * BLOCKS) // n, BLOCKS - 1)
         out = []
         for a in nuisance_basis(ctx):
             a = a / np.linalg.norm(a, axis=0)
             per_fold = []
             for f in range(FOLDS):
-                keep = np.ones(n, bool)
-                keep[edges[f]:edges[f + 1]] = False
+                keep = block % FOLDS != f
                 gram = a[keep].T @ a[keep]
-                gram[np.diag_indices_from(gram)] += 1e-8 * np.trace(gram) / len(gram)
+                gram[np.diag_indices_from(gram)] += RIDGE * np.trace(gram) / len(gram)
                 per_fold.append((keep, cho_factor(gram)))
             out.append((a, per_fold))
         return out
@@ -115,7 +118,10 @@ def noise_floor(r: np.ndarray, ctx) -> np.ndarray:
         for keep, factor in per_fold:
             coef = cho_solve(factor, a[keep].T @ r[keep, j])
             sq += float(((r[~keep, j] - a[~keep] @ coef) ** 2).sum())
-        out[j] = np.sqrt(sq / r.shape[0])
+        # a nuisance model can only remove residual: where its out-of-fold predictions are
+        # worse than none (a collinear basis on a poor excitation), the residual itself bounds
+        # the floor
+        out[j] = min(np.sqrt(sq / r.shape[0]), np.sqrt(np.mean(r[:, j] ** 2)))
     return np.maximum(out, 1e-9)
 
 
@@ -140,17 +146,20 @@ def _rms(x) -> float:
 
 
 def judge(r: np.ndarray, fit: Fit, ctx, gate: Gate) -> Verdict:
-    """Test a fitted candidate on the held-out tail."""
+    """Test a fitted candidate on the held-out tail. Its shares are weighted by the noise
+    floor left after it, where that is lower than the search's: a joint whose residual no
+    nuisance regressor could predict (a clipped torque) had its floor, and so its weight,
+    inflated by the very effect this candidate explains."""
     test = ~ctx.train
-    w = ctx.weights
     pred = fit.pred
+    floor = noise_floor(r - pred, ctx)
+    w = 1.0 / np.minimum(1.0 / np.sqrt(ctx.weights), floor) ** 2
     base = weighted_sse(r, w, test)
     share = (base - weighted_sse(r - pred, w, test)) / (base + 1e-300)
     aff = affected_joints(pred, w)
     before = _rms(r[test][:, aff])
     after = _rms((r - pred)[test][:, aff])
     reduction = 1 - after / before if before > 0 else 0.0
-    floor = noise_floor(r - pred, ctx)
     norm_before = np.mean((r[test][:, aff] / floor[aff]) ** 2) if aff.any() else 0.0
     norm_after = np.mean(((r - pred)[test][:, aff] / floor[aff]) ** 2) if aff.any() else 0.0
     snr = float(np.sqrt(max(norm_before - norm_after, 0.0)))

@@ -136,10 +136,10 @@ def shift_smooth(x, shift, width, rate):
     """x advanced by `shift` [s] (a negative shift delays it) and smoothed by a Gaussian of
     standard deviation `width` [s]. Both are linear and time-invariant, so they commute with the
     analysis filter: the fit applies them on the analysis grid, a profile on the log rate."""
-    n = len(x)
-    k = np.arange(n, dtype=float)
-    moved = np.interp(k + shift * rate, k, x)
-    return gaussian_filter1d(moved, max(width * rate, 1e-3), mode="nearest")
+    if shift:
+        k = np.arange(len(x), dtype=float)
+        x = np.interp(k + shift * rate, k, x)
+    return gaussian_filter1d(x, width * rate, mode="nearest") if width > 0 else x
 
 
 def _backlash(ctx, j, name):
@@ -170,8 +170,16 @@ def _backlash(ctx, j, name):
             states[key] = ctx.like_data(fine, derivatives=True)
         return states[key]
 
+    smoothed = {}
+
     def triplets(form, threshold, shift, width):
-        cols = [tuple(shift_smooth(x, shift, width, rate) for x in state(form, threshold))]
+        # smooth once per (threshold, width): the grid then only shifts
+        key = (form, round(float(np.log(threshold)), 4), round(float(np.log(width)), 4))
+        if key not in smoothed:
+            if len(smoothed) > 32:
+                smoothed.clear()
+            smoothed[key] = [shift_smooth(x, 0.0, width, rate) for x in state(form, threshold)]
+        cols = [tuple(shift_smooth(x, shift, 0.0, rate) for x in smoothed[key])]
         return cols + [compliance] if form == "torque" else cols
 
     def fitter(r, ctx, warm=None):
@@ -205,9 +213,9 @@ def _search_play(objective, ranges, warm):
     if warm:
         x = list(warm)
     else:
-        axes = [np.geomspace(*ranges[0], 4), np.linspace(*ranges[1], 9),
-                np.geomspace(*ranges[2], 4)]
-        x = list(min(itertools.product(*axes), key=lambda y: objective(list(y))))
+        grid = itertools.product(np.geomspace(*ranges[0], 4), np.geomspace(*ranges[2], 4),
+                                 np.linspace(*ranges[1], 9))   # shift innermost: see triplets
+        x = list(min(((a, c, b) for a, b, c in grid), key=lambda y: objective(list(y))))
     for _ in range(1 if warm else 2):
         for i, (lo, hi) in enumerate(ranges):
             def f(v, i=i):
