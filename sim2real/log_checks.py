@@ -2,6 +2,7 @@
 
 Each check names the likely cause so that a wrong unit or a broken sensor is not mistaken for a
 physical effect:
+  arm joints missing from the log             their angles shape every joint's dynamics
   positions far outside the joint limits     degrees instead of radians, or an offset
   jumps of about 2π between samples          an encoder wrap-around (unwrapped, with a warning)
   a torque column stuck at one value         a dead sensor or an unfilled column (the joint is
@@ -18,8 +19,9 @@ SLACK = 0.05          # [rad] outside a limit by less than this is the controlle
 FAR = 0.5             # [rad] outside by more than this is not a physical position
 
 
-def unwrap_jumps(traj: TrajectoryLog) -> list[str]:
-    """Undo 2π wrap-arounds in q in place; warnings naming the joints and first rows."""
+def unwrap_jumps(traj: TrajectoryLog, limits: dict) -> list[str]:
+    """Undo 2π wrap-arounds in q in place, the whole turn chosen to fit the joint's limits
+    (`limits`: name -> (lower, upper)); warnings naming the joints and first rows."""
     notes = []
     for i, name in enumerate(traj.joint_names):
         q = traj.q[:, i]
@@ -27,7 +29,13 @@ def unwrap_jumps(traj: TrajectoryLog) -> list[str]:
         if not len(jumps):
             continue
         size = float(np.abs(np.diff(q))[jumps].mean())
-        traj.q[:, i] = np.unwrap(q)
+        q = np.unwrap(q)
+        lo, hi = limits.get(name, (-np.inf, np.inf))
+        if np.isfinite(lo) and np.isfinite(hi):
+            # the unwrapped angle keeps the first sample's turn: take the turn that fits
+            turns = np.round((0.5 * (lo + hi) - 0.5 * (q.min() + q.max())) / (2 * np.pi))
+            q = q + 2 * np.pi * turns
+        traj.q[:, i] = q
         notes.append(f"q of {name} jumps by {size:.3g} rad at data row {jumps[0] + 2} "
                      f"({len(jumps)} jumps): an encoder wrap-around at ±π; the column was "
                      "unwrapped")
@@ -46,11 +54,22 @@ def _cause(q: np.ndarray, lo: float, hi: float) -> str:
     return "the range is wider than the joint allows: a unit, a sign or a mapping error"
 
 
-def check_against_model(traj: TrajectoryLog, joint_names, lower, upper) -> tuple[list, list]:
-    """(warnings, joints whose torque cannot be used). Raises LogError for positions far
-    outside the limits or a torque channel that is constant on every joint."""
-    joint_names = list(joint_names)
-    warnings = unwrap_jumps(traj)
+def check_against_model(traj: TrajectoryLog, model) -> tuple[list, list]:
+    """(warnings, joints whose torque cannot be used) for a log of `model` (a RobotModel).
+    Raises LogError for arm joints missing from the log, positions far outside the limits or
+    a torque channel that is constant on every joint."""
+    joint_names = list(model.joint_names)
+    lower, upper = model.lower, model.upper
+    missing = [j.name for j in model.joints if j.type in ("revolute", "continuous")
+               and j.name not in traj.joint_names]
+    if missing:
+        # their angles set the inertia and gravity every logged joint sees: holding them at
+        # zero in the model while the robot moved them explains nothing and fits anything
+        raise LogError(f"the log has no positions for the arm joints {', '.join(missing)}; "
+                       "the dynamics of every logged joint depend on them. Log q (and tau) "
+                       "for every arm joint; a joint held still still needs its q")
+    warnings = unwrap_jumps(traj, {n: (float(lower[k]), float(upper[k]))
+                                   for k, n in enumerate(joint_names)})
     problems = []
     for i, name in enumerate(traj.joint_names):
         k = joint_names.index(name)

@@ -1,0 +1,128 @@
+"""Hostile logs: each way a log can be wrong gives a clear error or warning, never a confident
+wrong finding. Real MuJoCo engine, logs from the hardware proxy."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from commands.cli import main
+from sim2real.benchmark import robot_path
+from sim2real.diagnose import diagnose_log
+from sim2real.log_io import LogError, write_log
+from sim2real.proxy import HiddenEffect, run_proxy
+
+PANDA = robot_path("panda")
+
+PHYSICAL = {  # parameter: (lowest, highest) a physical finding may report
+    "mass": (1e-3, 50.0), "ratio": (0.05, 21.0), "coulomb": (0.0, np.inf),
+    "viscous": (0.0, np.inf), "delay": (0.0, 0.05), "inertia": (0.0, np.inf),
+    "width": (0.0, 0.5), "limit": (0.0, np.inf), "compliance": (0.0, np.inf),
+}
+
+
+def assert_physical(findings):
+    for f in findings:
+        for key, (lo, hi) in PHYSICAL.items():
+            if key in f["params"]:
+                assert lo <= f["params"][key] <= hi, (f["effect"], key, f["params"][key])
+        if f["effect"] == "payload_mass":
+            assert max(abs(c) for c in f["params"]["com"]) <= 0.4
+
+
+@pytest.fixture(scope="module")
+def clean():
+    return run_proxy(PANDA, [], duration=6.0, seed=21)
+
+
+@pytest.fixture(scope="module")
+def payload():
+    return run_proxy(PANDA, [HiddenEffect("payload_mass", params={"mass": 1.0,
+                                                                   "com": [0.0, 0.0, 0.12]})],
+                     duration=6.0, seed=22)
+
+
+def test_a_dead_torque_sensor_is_an_error_not_a_negative_mass(clean, tmp_path, capsys):
+    dead = copy.deepcopy(clean)
+    dead.tau[:] = 0.0
+    with pytest.raises(LogError, match="tau is constant on every logged joint.*dead torque"):
+        diagnose_log(PANDA, dead)
+    assert main(["diagnose", PANDA, str(write_log(tmp_path / "dead.csv", dead))]) == 2
+    err = capsys.readouterr().err
+    assert "dead torque sensor" in err and "Traceback" not in err
+
+
+def test_a_torque_channel_stuck_at_a_constant_is_warned_and_left_out(payload):
+    stuck = copy.deepcopy(payload)
+    stuck.tau[:, 3] = 1.25
+    d = diagnose_log(PANDA, stuck)
+    assert any("panda_joint4.tau is constant (1.25 N·m" in w for w in d.warnings)
+    assert "panda_joint4" not in d.gap["per_joint"]
+    assert all(f["joint"] != "panda_joint4" for f in d.findings)
+    assert_physical(d.findings)
+    # the payload still shows on the six other joints
+    assert [f["effect"] for f in d.findings][:1] == ["payload_mass"]
+
+
+def test_a_one_joint_log_is_an_error_not_an_empty_finding(payload, tmp_path, capsys):
+    """Only panda_joint2 logged: where the other six joints were decides every torque it saw,
+    so the log cannot be diagnosed (it used to give a zero-mass payload 'removing 81%', and an
+    encoder offset of -0.75 rad once the payload fit was bounded)."""
+    one = copy.deepcopy(payload)
+    one.joint_names = ("panda_joint2",)
+    one.q, one.tau, one.dq = one.q[:, [1]], one.tau[:, [1]], one.dq[:, [1]]
+    with pytest.raises(LogError, match="no positions for the arm joints panda_joint1, "
+                                       "panda_joint3, .*panda_joint7"):
+        diagnose_log(PANDA, one)
+    assert main(["diagnose", PANDA, str(write_log(tmp_path / "one.csv", one))]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_findings_stay_physical_on_a_log_with_a_real_gap(payload):
+    d = diagnose_log(PANDA, payload)
+    assert [f["effect"] for f in d.findings] == ["payload_mass"]
+    assert d.findings[0]["params"]["mass"] == pytest.approx(1.0, rel=0.1)
+    assert_physical(d.findings)
+
+
+def test_positions_in_degrees_are_an_error_that_says_degrees(clean, tmp_path, capsys):
+    deg = copy.deepcopy(clean)
+    deg.q = np.rad2deg(deg.q)
+    with pytest.raises(LogError, match="look like degrees"):
+        diagnose_log(PANDA, deg)
+    assert main(["diagnose", PANDA, str(write_log(tmp_path / "deg.csv", deg))]) == 2
+    err = capsys.readouterr().err
+    assert "panda_joint4.q leaves its limits" in err and "Traceback" not in err
+
+
+def test_an_encoder_wrap_around_is_unwrapped_with_a_warning(clean):
+    """panda_joint6 read by an encoder whose ±π seam falls inside the motion: the log jumps by
+    2π; unwrapped, it diagnoses like the original (no finding on a clean log)."""
+    wrapped = copy.deepcopy(clean)
+    seam = float(np.median(wrapped.q[:, 5]))         # put the seam in the middle of the motion
+    q = wrapped.q[:, 5] - seam + np.pi
+    wrapped.q[:, 5] = (q + np.pi) % (2 * np.pi) - np.pi + seam - np.pi
+    assert np.abs(np.diff(wrapped.q[:, 5])).max() > 6.0
+    d = diagnose_log(PANDA, wrapped)
+    assert any("panda_joint6 jumps by 6.28 rad" in w and "wrap-around" in w for w in d.warnings)
+    assert d.findings == []
+
+
+def test_time_in_milliseconds_is_detected_and_diagnoses_like_seconds(payload, tmp_path, capsys):
+    ms = copy.deepcopy(payload)
+    ms.time = ms.time * 1e3
+    path = write_log(tmp_path / "ms.csv", ms)
+    assert main(["diagnose", PANDA, str(path), "--json", str(tmp_path / "d.json")]) == 1
+    out = capsys.readouterr()
+    assert "read as ms" in out.out and "Traceback" not in out.err
+    assert "1. payload_mass at panda_link7" in out.out
+
+
+def test_an_unexplained_gap_is_reported_and_exits_1(clean, tmp_path, capsys):
+    """Torque logged with the wrong sign on one joint: no physical effect explains it, and the
+    command says so instead of 'no unmodelled effect'."""
+    flipped = copy.deepcopy(clean)
+    flipped.tau[:, 1] *= -1
+    assert main(["diagnose", PANDA, str(write_log(tmp_path / "flip.csv", flipped))]) == 1
+    out = capsys.readouterr().out
+    assert "no physical effect of the catalogue explains the gap on panda_joint2" in out
