@@ -31,6 +31,10 @@ def _diagnose(args) -> int:
     from .diagnose import Settings, diagnose
     from .report import summary_lines, write_report
     settings = Settings(holdout=args.holdout)
+    with _writing():  # fail on an unwritable output before a long diagnosis, not after it
+        for out in (args.json, args.report, args.write_model):
+            if out:
+                Path(out).parent.mkdir(parents=True, exist_ok=True)
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
                  progress=_progress("fitting effects"), read_progress=_read_progress(args.log))
     for line in summary_lines(d):

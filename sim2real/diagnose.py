@@ -32,6 +32,7 @@ from .effects.base import Context, bounded_search, weighted_sse
 from .effects.delay import shifted
 from .effects.joint_torque import dry_torque, stick_slip
 from .log_checks import check_against_model
+from .findings_profile import READING_SIDE, profile_from_findings
 from .log_io import LogError, TrajectoryLog, read_log
 from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
 from .significance import Gate, noise_floor
@@ -119,12 +120,15 @@ def _last_arm_link(robot) -> str:
 
 
 def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings,
-            exclude=()):
+            exclude=(), profile=None):
     """Engine, context and nominal residual for a validated log. The model is its file plus
-    the drive profile beside it, if any. Joints in `exclude` (a dead torque channel) keep their
-    positions in the dynamics but are not fitted."""
+    the drive profile beside it, if any (or `profile`, which then fixes the delay too).
+    Joints in `exclude` (a dead torque channel) keep their positions in the dynamics but are
+    not fitted."""
     robot = load_robot_model(model_path)
-    profile = find_profile(model_path) if Path(model_path).is_file() else None
+    given = profile is not None
+    if not given:
+        profile = find_profile(model_path) if Path(model_path).is_file() else None
     # the profile is applied to the log below, so the engine is the model file's alone
     engine = make_engine(backend, robot, dt=1e-3, ground=False)
     if profile is not None and profile.gravity is not None:
@@ -158,7 +162,7 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
                + robot.armature[idx] * DDQ[:, idx] + law)
     dry = dry_friction(ctx, np.maximum(robot.friction[idx] - counted, 0.0))
     delay = profile.delay if profile is not None else 0.0
-    r0 = align(ctx, dry, nominal, delay, 0.0 if delay else 0.5 / fine.rate)
+    r0 = align(ctx, dry, nominal, delay, 0.0 if (delay or given) else 0.5 / fine.rate)
     return robot, engine, ctx, r0
 
 
@@ -304,11 +308,14 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     cands = build_candidates(ctx)
     rounds = settings.max_findings or (3 * len(names) + 6)
     outcome = search.run(cands, r0, ctx, settings.gate, rounds, progress)
-    r = outcome.residual
+    r, report_ctx = outcome.residual, ctx
+    if any(s.cand.effect in READING_SIDE for s in outcome.selected):
+        r, report_ctx = _refit_on_link_side(model_path, trajectory, backend, settings, stuck,
+                                            outcome, ctx)
     labels_found = {s.cand.label for s in outcome.selected}
     for s in outcome.selected:
         s.rivals = [x for x in s.rivals if x[0].label not in labels_found]
-    findings = [_finding(s, r, ctx, test) for s in outcome.selected]
+    findings = [_finding(s, r, report_ctx, test) for s in outcome.selected]
     for f in findings:
         for rival in f["competing"]:
             where_ = rival["link"] or rival["joint"] or "all joints"
@@ -319,6 +326,8 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
                             "excite faster or slower motions to separate them")
     total_after = _rms(r, test)
     engine.close()
+    if report_ctx is not ctx:
+        report_ctx.engine.close()
     gap = {"metric": METRIC, "total": round(total_before, 5),
            "per_joint": {k: round(v, 5) for k, v in per_joint.items()},
            "total_after": round(total_after, 5),
@@ -342,6 +351,27 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     return Diagnosis(gap, where[:10], findings, round(float(unexplained), 4), warnings, series,
                      _time.perf_counter() - start, group_findings(findings, robot.joint_names),
                      floor, bool(misfit_joints))
+
+
+def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx):
+    """With reading-side findings, the others are refitted on the link side: the log is
+    prepared again with the readings corrected by those findings, exactly (as a written model
+    and its profile will replay it), and the remaining findings refitted there. A payload's
+    torque depends on the arm's pose, so fitting it at the readings of an encoder that is
+    0.02 rad off leaves a residual as large as the noise floor."""
+    prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
+               "params": s.fit.params} for s in outcome.selected]
+    base = find_profile(model_path) if Path(model_path).is_file() else None
+    profile = profile_from_findings(prelim, base, ctx.cache.get("alignment", 0.0),
+                                    effects=READING_SIDE)
+    *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile)
+    ctx2.weights = ctx.weights
+    fresh = {c.label: c for c in build_candidates(ctx2)}
+    others = [s for s in outcome.selected if s.cand.effect not in READING_SIDE]
+    for s in others:
+        s.cand = fresh[s.cand.label]
+    r = search.backfit(others, r0, ctx2) if others else r0
+    return r, ctx2
 
 
 def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings | None = None,

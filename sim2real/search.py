@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .effects.base import Candidate, Fit, weighted_sse
+from .effects.sensor import exact_prediction, shift_regressor
 from .significance import Gate, Verdict, generalisation, judge, noise_floor
 
 log = logging.getLogger(__name__)
@@ -177,8 +178,37 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
         floor = noise_floor(r, ctx)
     r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
+    if any(s.fit.deflection for s in selected):
+        r = _polish(selected, r0, ctx)
+        floor = noise_floor(r, ctx)
     ctx.weights = _weights(floor)
     return Outcome(selected, r, floor, rejected)
+
+
+def _polish(selected, r0, ctx, sweeps: int = 2):
+    """Make the reading-side findings exact: their predictions become the inverse dynamics at
+    the corrected link angles, their size is refined by a Gauss-Newton step on that exact
+    prediction, and the other findings are refitted around them. This is how a written model
+    (and its profile) will replay the log."""
+    for _ in range(sweeps):
+        for s in selected:
+            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
+            target = r0 - others
+            if s.fit.deflection:
+                j, u, du, ddu = s.fit.deflection
+                exact = exact_prediction(ctx, s.fit.deflection)
+                slope = shift_regressor(ctx, j, u, du, ddu)   # d prediction / d scale
+                w, m = ctx.weights, ctx.train
+                den = float((slope[m] ** 2 * w).sum())
+                step = float(((target - exact)[m] * slope[m] * w).sum()) / den if den else 0.0
+                alpha = 1.0 + step
+                scaled = (j, alpha * u, alpha * du, alpha * ddu)
+                s.fit = s.fit.rescaled(alpha, exact_prediction(ctx, scaled))
+            else:
+                refit = s.cand.fit(target, ctx, s.fit.state or None)
+                if refit is not None:
+                    s.fit = refit
+    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
 
 
 def _prune(selected, r0, r, floor, ctx, gate, rejected):

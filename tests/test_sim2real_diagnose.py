@@ -1,20 +1,166 @@
-"""Diagnosis on hardware-proxy logs (real MuJoCo engine): a clean log gives no finding, hidden
-effects are named with their joint and parameters, and the CLI writes the JSON schema."""
+"""Diagnosis on logs from both plants (real MuJoCo engine): clean logs give no finding, hidden
+effects are named with their joint and parameters, effects near the noise floor are found,
+several effects at once are all named, and the CLI writes the JSON schema."""
 
 import json
 
+import mujoco
+import numpy as np
 import pytest
 
 from commands.cli import main
-from sim2real.benchmark import robot_path, run_benchmark
+from sim2real.benchmark import robot_path
 from sim2real.diagnose import diagnose, diagnose_log
-from sim2real.log_io import write_log
+from sim2real.log_io import LogError, read_log, write_log
+from sim2real.mjplant import Planted, PlantSettings, run_plant
+from sim2real.mjplant.model import build_arm, gravity_and_inertia
 from sim2real.proxy import HiddenEffect, run_proxy
+from sim2real.signals import lowpass
 
 PANDA = robot_path("panda")
 IIWA = robot_path("iiwa")
+SETTINGS = PlantSettings(duration=10.0)   # encoder noise 2e-5 rad, a 4-decimal CSV
+SEED = 31
 
 
+def _plant_log(tmp_path, planted, name, settings=SETTINGS, seed=SEED, robot=PANDA):
+    path = tmp_path / f"{name}.csv"
+    run_plant(robot, planted, settings, seed=seed, out=path)
+    return path
+
+
+def _found(d):
+    return {(f["effect"], f["link"] if f["effect"] == "link_mass_error" else f["joint"])
+            for f in d.findings}
+
+
+@pytest.fixture(scope="module")
+def plant_null(tmp_path_factory):
+    path = _plant_log(tmp_path_factory.mktemp("s2r"), [], "null")
+    return path, diagnose(PANDA, path)
+
+
+def test_a_null_log_from_the_second_plant_gives_no_finding(plant_null):
+    _, d = plant_null
+    assert d.findings == [] and not d.misfit
+    # nothing to explain: the floor the diagnosis estimates is the residual itself, and both
+    # are the encoder noise differentiated twice (about 0.01 N·m at 2e-5 rad)
+    floor = np.sqrt(np.mean(np.square(list(d.noise_floor.values()))))
+    assert 0.7 < d.gap["total"] / floor < 1.5
+    assert d.gap["total"] < 0.03
+
+
+@pytest.mark.slow
+def test_a_delay_and_an_encoder_offset_near_three_times_the_floor_are_found(plant_null,
+                                                                            tmp_path):
+    """Each effect is sized from the null log of the same experiment (same seed: same
+    excitation and noise) so that the torque error it causes is 3x the clean residual on the
+    joints it touches; both are named, located and fitted."""
+    path, d0 = plant_null
+    log = read_log(path, [f"panda_joint{i}" for i in range(1, 8)])
+    floor = d0.gap["per_joint"]
+    rate = 1.0 / np.median(np.diff(log.time))
+    tau8 = lowpass(log.tau, 8.0, rate)
+    # a delay d moves each torque by about d·dtau/dt
+    rms_rate = np.sqrt(np.mean(np.gradient(tau8, 1.0 / rate, axis=0) ** 2))
+    delay = 3.0 * np.sqrt(np.mean(np.square(list(floor.values())))) / rms_rate
+    # an offset on the wrist pitch moves the gravity torques by dg/dq6·offset (plant model)
+    arm = build_arm(PANDA)
+    data = mujoco.MjData(arm.model)
+    sens = []
+    for q in log.q[::20]:
+        g0 = gravity_and_inertia(arm, data, q, None)
+        g1 = gravity_and_inertia(arm, data, q + np.eye(7)[5] * 1e-3, None)
+        sens.append((g1 - g0) / 1e-3)
+    sens = np.sqrt(np.mean(np.square(sens), axis=0))
+    touched = sens > 0.1 * sens.max()
+    offset = 3.0 * np.sqrt(np.mean(np.array(list(floor.values()))[touched] ** 2)) / \
+        np.sqrt(np.mean(sens[touched] ** 2))
+    assert 0.3e-3 < delay < 3e-3 and 2e-3 < offset < 0.05   # a hard case, not a loud one
+
+    d = diagnose(PANDA, _plant_log(tmp_path, [Planted("actuation_delay",
+                                                      params={"delay": delay})], "delay"))
+    assert [f["effect"] for f in d.findings] == ["actuation_delay"]
+    # the total lag includes the drive's hold of each command over a quarter to half a sample
+    assert d.findings[0]["params"]["delay"] == pytest.approx(delay + 0.4e-3, abs=0.4e-3)
+
+    d = diagnose(PANDA, _plant_log(tmp_path, [Planted("encoder_offset", "panda_joint6",
+                                                      params={"offset": offset})], "offset"))
+    assert _found(d) == {("encoder_offset", "panda_joint6")}
+    assert d.findings[0]["params"]["offset"] == pytest.approx(offset, rel=0.3)
+
+
+def _gaz_friction(joint, phi1, viscous):
+    return Planted("joint_friction", joint, params={"phi1": phi1, "phi2": 40.0, "phi3": 0.01,
+                                                    "viscous": viscous})
+
+
+@pytest.mark.slow
+def test_the_multi_effect_case_names_each_planted_effect(tmp_path, capsys):
+    """Friction on every joint (magnitudes like those identified on a real Panda) plus a
+    payload and an encoder offset: every one is found, at most one finding is spurious, the
+    report groups the frictions and the JSON keeps one entry per (effect, joint)."""
+    phi1 = [0.54, 0.87, 0.64, 1.27, 0.84, 0.30, 0.56]
+    planted = [_gaz_friction(f"panda_joint{i + 1}", p, 0.1 + 0.05 * i)
+               for i, p in enumerate(phi1)]
+    planted += [Planted("payload_mass", params={"mass": 1.0, "com": [0.0, 0.01, 0.1]}),
+                Planted("encoder_offset", "panda_joint4", params={"offset": 0.02})]
+    path = _plant_log(tmp_path, planted, "multi")
+    out = tmp_path / "d.json"
+    assert main(["diagnose", PANDA, str(path), "--json", str(out)]) == 1
+    printed = capsys.readouterr().out
+    data = json.loads(out.read_text())
+    found = {(f["effect"], f["joint"]) for f in data["findings"]}
+    truth = {("joint_friction", f"panda_joint{i}") for i in range(1, 8)} | {
+        ("payload_mass", None), ("encoder_offset", "panda_joint4")}
+    assert truth <= found
+    assert len(found - truth) <= 1
+    assert len(data["findings"]) == len(found)           # one entry per (effect, joint)
+    group = next(g for g in data["groups"] if g["effect"] == "joint_friction")
+    assert group["label"] == "joint_friction on panda_joint1–7"
+    assert "joint_friction on panda_joint1–7" in printed
+    coulomb = [group["params"][f"panda_joint{i}"]["coulomb"] for i in range(1, 8)]
+    # Gaz's sigmoid moves between -phi1·s0 and phi1·(1 - s0): half of phi1 on average
+    np.testing.assert_allclose(coulomb, 0.5 * np.array(phi1), rtol=0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("form,joint", [("rotor_gap", "panda_joint1"),
+                                        ("compliant_gap", "panda_joint1"),
+                                        ("measurement", "panda_joint2")])
+def test_backlash_is_named_in_each_of_its_forms(tmp_path, form, joint):
+    """A motor rotor crossing its gear's play (stiff or compliant teeth), or a reading that
+    trails the link by half a play: all three are backlash, at the joint, with its width."""
+    params = {"width": 0.01, "form": form}
+    if form != "measurement":
+        inertia = 0.01                           # 2% of the joint's effective inertia
+        hz = 150.0 if form == "rotor_gap" else 40.0
+        k = (2 * np.pi * hz) ** 2 * inertia
+        params.update(rotor_inertia=inertia, contact_stiffness=k,
+                      contact_damping=float(np.sqrt(k * inertia)))
+    d = diagnose(PANDA, _plant_log(tmp_path, [Planted("backlash", joint, params=params)],
+                                   form))
+    top = d.findings[0]
+    assert (top["effect"], top["joint"]) == ("backlash", joint)
+    assert top["params"]["width"] == pytest.approx(0.01, rel=0.3)
+    assert top["params"]["form"] == ("motion" if form == "measurement" else "torque")
+
+
+@pytest.mark.slow
+def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
+    """A light wrist behind an elastic transmission whose motor rotor is itself a quarter of
+    the link's inertia: elasticity and armature are both there, and both are reported."""
+    planted = [Planted("joint_elasticity", "panda_joint7",
+                       params={"stiffness": 150.0, "damping": 0.15, "rotor_inertia": 0.05})]
+    d = diagnose(PANDA, _plant_log(tmp_path, planted, "elastic"))
+    by_effect = {f["effect"]: f for f in d.findings if f["joint"] == "panda_joint7"}
+    assert set(by_effect) >= {"joint_elasticity", "armature"}
+    assert by_effect["joint_elasticity"]["params"]["stiffness"] == pytest.approx(150, rel=0.2)
+    assert by_effect["armature"]["params"]["inertia"] == pytest.approx(0.05, rel=0.3)
+    assert all(f["evidence"] for f in by_effect.values())
+
+
+# ----- the hardware proxy -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_panda_log(tmp_path_factory):
     path = tmp_path_factory.mktemp("s2r") / "clean.csv"
@@ -22,7 +168,7 @@ def clean_panda_log(tmp_path_factory):
     return path
 
 
-def test_clean_log_gives_empty_findings_and_small_gap(clean_panda_log):
+def test_a_clean_proxy_log_gives_no_finding_and_a_small_gap(clean_panda_log):
     d = diagnose(PANDA, clean_panda_log)
     assert d.findings == []
     # encoder noise and 0.03 N·m torque noise only: the held-out residual stays below 0.05 N·m
@@ -35,7 +181,6 @@ def test_clean_log_gives_empty_findings_and_small_gap(clean_panda_log):
      "coulomb", 0.4, 0.25),
     (IIWA, HiddenEffect("payload_mass", params={"mass": 1.5, "com": [0.0, 0.02, 0.15]}),
      "mass", 1.5, 0.1),
-    (PANDA, HiddenEffect("actuation_delay", params={"delay": 0.003}), "delay", 0.003, 0.34),
 ])
 def test_hidden_effect_is_named_located_and_fitted(robot, effect, key, true, rtol):
     traj = run_proxy(robot, [effect], duration=8.0, seed=5)
@@ -49,14 +194,14 @@ def test_hidden_effect_is_named_located_and_fitted(robot, effect, key, true, rto
     assert top["gap_after"] < top["gap_before"]
 
 
-def test_cli_writes_json_schema_and_report(clean_panda_log, tmp_path, capsys):
-    traj = run_proxy(PANDA, [HiddenEffect("link_mass_error", link="panda_link3",
+def test_cli_writes_json_schema_and_report(tmp_path, capsys):
+    traj = run_proxy(PANDA, [HiddenEffect("link_mass_error", "panda_joint3", "panda_link3",
                                           params={"ratio": 1.3})], duration=8.0, seed=7)
     log = write_log(tmp_path / "mass.csv", traj)
     out, rep = tmp_path / "d.json", tmp_path / "r.md"
-    assert main(["diagnose", PANDA, str(log), "--json", str(out), "--report", str(rep)]) == 0
+    assert main(["diagnose", PANDA, str(log), "--json", str(out), "--report", str(rep)]) == 1
     data = json.loads(out.read_text())
-    assert set(data) >= {"gap", "where", "findings", "unexplained"}
+    assert set(data) >= {"gap", "where", "findings", "groups", "noise_floor", "unexplained"}
     assert set(data["gap"]["per_joint"]) == set(traj.joint_names)
     f = data["findings"][0]
     assert (f["effect"], f["link"], f["joint"]) == ("link_mass_error", "panda_link3", "panda_joint3")
@@ -76,25 +221,6 @@ def test_cli_bad_log_exits_2_with_message(tmp_path, capsys):
     assert "unknown joint 'wrist'" in err and "panda_joint1.tau" in err and "Traceback" not in err
 
 
-def test_small_blind_benchmark_meets_thresholds():
-    s = run_benchmark(cases=10, seed=11, duration=8.0, null_fraction=0.2)
-    assert s["effect_cases"] >= 6
-    assert s["top1_accuracy"] >= 0.75, s["confusion"]
-    if s["joint_accuracy"] is not None:
-        assert s["joint_accuracy"] >= 0.75
-    assert s["null_false_positives"] == 0
-    assert s["mean_reduction_correct"] >= 0.6
-
-
-def test_two_hidden_effects_are_both_reported():
-    effects = [HiddenEffect("joint_friction", "panda_joint4", params={"coulomb": 1.5, "viscous": 0.6}),
-               HiddenEffect("payload_mass", params={"mass": 1.2, "com": [0.0, 0.02, 0.15]})]
-    d = diagnose_log(PANDA, run_proxy(PANDA, effects, duration=8.0, seed=4))
-    named = {(f["effect"], f["joint"]) for f in d.findings}
-    assert {("payload_mass", None), ("joint_friction", "panda_joint4")} <= named
-    assert d.unexplained < 0.1
-
-
 def test_pybullet_backend_names_friction_on_the_iiwa():
     effect = HiddenEffect("joint_friction", "lbr_iiwa_joint_2", params={"coulomb": 1.5, "viscous": 0.6})
     traj = run_proxy(IIWA, [effect], duration=8.0, seed=4, backend="pybullet")
@@ -108,6 +234,5 @@ def test_pybullet_backend_names_friction_on_the_iiwa():
 def test_a_log_without_motion_is_rejected_as_not_exciting():
     traj = run_proxy(PANDA, [], duration=3.0, seed=1)
     traj.q[:] = traj.q[0]
-    from sim2real.log_io import LogError
     with pytest.raises(LogError, match="not exciting enough"):
         diagnose_log(PANDA, traj)

@@ -85,6 +85,21 @@ class Fit:
     k: int
     state: tuple = ()
     bound: str | None = None     # set when the fit rests on a physical bound it cannot cross
+    # for an effect on the reading: (fitted joint, u, du, ddu), the reading minus the link
+    # angle on the analysis grid, so that the first-order prediction can be made exact
+    deflection: tuple | None = None
+
+    def rescaled(self, alpha: float, pred: np.ndarray) -> Fit:
+        """This fit with its deflection scaled by `alpha` and prediction `pred`."""
+        params = dict(self.params)
+        for key in ("offset", "width", "compliance"):
+            if key in params:
+                params[key] = params[key] * alpha
+        if "stiffness" in params and alpha > 0:
+            params["stiffness"] = params["stiffness"] / alpha
+        j, *uvw = self.deflection
+        return Fit(params, pred, self.k, self.state, self.bound,
+                   (j, *(alpha * x for x in uvw)))
 
 
 def weighted_sse(r: np.ndarray, w: np.ndarray, mask: np.ndarray) -> float:

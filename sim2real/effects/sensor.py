@@ -29,7 +29,7 @@ import numpy as np
 from scipy import signal
 from scipy.ndimage import gaussian_filter1d
 
-from .base import Candidate, Fit, bounded_search, linear_candidate, solve_normal
+from .base import Candidate, Fit, bounded_search, solve_normal
 
 TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
 SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
@@ -97,6 +97,11 @@ class ShiftFit:
     def predict(self, triplets, theta) -> np.ndarray:
         return sum(t * shift_regressor(self.ctx, self.j, *tr) for t, tr in zip(theta, triplets))
 
+    def deflection(self, triplets, theta) -> tuple:
+        """(joint, u, du, ddu) of the total deflection sum(theta_i · triplet_i)."""
+        parts = [sum(t * tr[k] for t, tr in zip(theta, triplets)) for k in range(3)]
+        return (self.j, *parts)
+
 
 def _elasticity(ctx, j, name):
     tau = ctx.fine_signal("tau_light", j)
@@ -113,7 +118,8 @@ def _elasticity(ctx, j, name):
         theta, _ = model.fit(cols)
         c = float(theta[0])
         return Fit({"stiffness": 1.0 / c if c > 0 else float("inf"), "compliance": c,
-                    "take_up_time": float(lag)}, model.predict(cols, theta), 2, (lag,))
+                    "take_up_time": float(lag)}, model.predict(cols, theta), 2, (lag,),
+                   deflection=model.deflection(cols, theta))
 
     return Candidate("joint_elasticity", name, None, fitter)
 
@@ -200,8 +206,9 @@ def _backlash(ctx, j, name):
                   "lead": float(x[1]), "take_up_time": float(x[2])}
         if form == "torque":
             params["compliance"] = float(theta[1])
-        return Fit(params, model.predict(triplets(form, *x), theta),
-                   5 if form == "torque" else 4, (form, tuple(x)))
+        cols = triplets(form, *x)
+        return Fit(params, model.predict(cols, theta), 5 if form == "torque" else 4,
+                   (form, tuple(x)), deflection=model.deflection(cols, theta))
 
     return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
 
@@ -226,14 +233,44 @@ def _search_play(objective, ranges, warm):
     return x
 
 
+def _offset(ctx, j, name):
+    ones, zeros = np.ones(ctx.n), np.zeros(ctx.n)
+
+    def fitter(r, ctx, warm=None):
+        model = ShiftFit(ctx, j, r)
+        cols = [(ones, zeros, zeros)]
+        # ShiftFit keeps theta >= 0; an offset has either sign, so fit both and keep the better
+        best = None
+        for sign in (1.0, -1.0):
+            trial = [(sign * ones, zeros, zeros)]
+            theta, sse = model.fit(trial)
+            if best is None or sse < best[0]:
+                best = (sse, sign * float(theta[0]))
+        offset = float(np.clip(best[1], -np.pi, np.pi))
+        bound = "offset = ±π" if abs(offset) >= np.pi else None
+        return Fit({"offset": offset}, model.predict(cols, [offset]), 1, bound=bound,
+                   deflection=model.deflection(cols, [offset]))
+
+    return Candidate("encoder_offset", name, None, fitter)
+
+
+def exact_prediction(ctx, deflection) -> np.ndarray:
+    """ID at the link angles the deflection implies minus ID at the readings: the prediction
+    of a reading-side effect without the first-order expansion (which leaves about
+    offset² x d²g/dq² of gravity torque, 0.01 N·m at 0.02 rad: the size of the noise floor)."""
+    j, u, du, ddu = deflection
+    jj = ctx.idx[j]
+    Q, DQ, DDQ = ctx.Q.copy(), ctx.DQ.copy(), ctx.DDQ.copy()
+    Q[:, jj] -= u
+    DQ[:, jj] -= du
+    DDQ[:, jj] -= ddu
+    return ctx.inverse_dynamics(Q, DQ, DDQ) - ctx.base_id()
+
+
 def candidates(ctx):
     out = []
     for j, name in enumerate(ctx.names):
-        ones, zeros = np.ones(ctx.n), np.zeros(ctx.n)
-        out.append(linear_candidate(
-            "encoder_offset", name, None,
-            lambda j=j, ones=ones, zeros=zeros: shift_regressor(ctx, j, ones, zeros, zeros)[:, :, None],
-            lambda th: {"offset": float(th[0])}, lower=[-np.pi], upper=[np.pi]))
+        out.append(_offset(ctx, j, name))
         out.append(_elasticity(ctx, j, name))
         out.append(_backlash(ctx, j, name))
     return out

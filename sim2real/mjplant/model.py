@@ -119,10 +119,13 @@ def build_arm(urdf, hidden: Hidden = Hidden(), dt: float = 2.5e-4) -> Arm:
         body = spec.body(last).add_body(name="hidden_payload", pos=np.asarray(com, float))
         body.mass = mass
         body.explicitinertial = True
+        body.ipos = [0.0, 0.0, 0.0]   # add_body copies pos into the inertial frame otherwise
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
         body.inertia = mass / 12.0 * (box[[1, 0, 0]] ** 2 + box[[2, 2, 1]] ** 2)
     for r in hidden.rotors:
         rotor = spec.worldbody.add_body(name=f"rotor_{r.joint}")
         rotor.mass, rotor.explicitinertial = 1e-3, True
+        rotor.ipos = [0.0, 0.0, 0.0]
         rotor.inertia = [1e-7, 1e-7, 1e-7]
         rj = rotor.add_joint(name=f"rotor_{r.joint}", type=mujoco.mjtJoint.mjJNT_HINGE,
                              axis=[0, 0, 1])
