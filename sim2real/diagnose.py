@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time as _time
 from dataclasses import dataclass, field
@@ -353,25 +354,47 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
                      floor, bool(misfit_joints))
 
 
-def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx):
+def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx,
+                        passes: int = 2):
     """With reading-side findings, the others are refitted on the link side: the log is
     prepared again with the readings corrected by those findings, exactly (as a written model
     and its profile will replay it), and the remaining findings refitted there. A payload's
     torque depends on the arm's pose, so fitting it at the readings of an encoder that is
-    0.02 rad off leaves a residual as large as the noise floor."""
-    prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
-               "params": s.fit.params} for s in outcome.selected]
+    0.02 rad off leaves a residual as large as the noise floor. The reading-side findings are
+    then corrected by what they still explain on that side, and the pass repeated."""
     base = find_profile(model_path) if Path(model_path).is_file() else None
-    profile = profile_from_findings(prelim, base, ctx.cache.get("alignment", 0.0),
-                                    effects=READING_SIDE)
-    *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile)
-    ctx2.weights = ctx.weights
-    fresh = {c.label: c for c in build_candidates(ctx2)}
+    reading = [s for s in outcome.selected if s.cand.effect in READING_SIDE]
     others = [s for s in outcome.selected if s.cand.effect not in READING_SIDE]
-    for s in others:
-        s.cand = fresh[s.cand.label]
-    r = search.backfit(others, r0, ctx2) if others else r0
+    alignment = ctx.cache.get("alignment", 0.0)
+    for k in range(passes):
+        prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
+                   "params": s.fit.params} for s in reading]
+        profile = profile_from_findings(prelim, base, alignment, effects=READING_SIDE)
+        *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile)
+        ctx2.weights = ctx.weights
+        fresh = {c.label: c for c in build_candidates(ctx2)}
+        for s in others:
+            s.cand = fresh[s.cand.label]
+        r = search.backfit(others, r0, ctx2) if others else r0
+        if k == passes - 1:
+            return r, ctx2
+        ctx2.engine.close()
+        for s in reading:  # what each still explains, added to it
+            more = fresh[s.cand.label].fit(r, ctx2, s.fit.state or None)
+            if more is not None:
+                s.fit = _added(s.fit, more)
     return r, ctx2
+
+
+def _added(fit, more):
+    """A reading-side fit corrected by a further fit of the same effect on what is left."""
+    params = dict(fit.params)
+    for key in ("offset", "width", "compliance"):
+        if key in params and key in more.params:
+            params[key] = params[key] + more.params[key]
+    if params.get("compliance"):
+        params["stiffness"] = 1.0 / params["compliance"]
+    return dataclasses.replace(fit, params=params, pred=fit.pred + more.pred)
 
 
 def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings | None = None,
