@@ -31,6 +31,7 @@ log = logging.getLogger(__name__)
 TRIES = 8          # candidates judged per round before concluding that none is significant
 COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
+REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 
 
 @dataclass
@@ -116,16 +117,44 @@ def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):
     return out
 
 
-def backfit(selected, r0, ctx, sweeps: int = 2):
+def backfit(selected, r0, ctx, sweeps: int = 2, full: bool = False):
     """Refit each selected effect on the residual left by the others (coordinate descent), so
-    that an effect found early does not keep absorbing the signature of one found later."""
+    that an effect found early does not keep absorbing the signature of one found later.
+    Nonlinear parameters stay where they were unless `full` (a search from scratch)."""
     for _ in range(sweeps):
         for s in selected:
             others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
-            refit = s.cand.fit(r0 - others, ctx, s.fit.state or None)
+            warm = None if full else (s.fit.state or None)
+            refit = s.cand.fit(r0 - others, ctx, warm)
             if refit is not None:
                 s.fit = refit
     return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+
+
+class _Trial:
+    """A selected effect's fit while a candidate is tried beside it."""
+
+    def __init__(self, cand, fit):
+        self.cand, self.fit = cand, fit
+
+
+def _rerank(scored, selected, r0, r, ctx, base):
+    """The REFIT_TOP best candidates ranked again by what they remove once the effects found
+    so far are refitted beside them: an effect found early absorbs part of a later one's
+    signature (a payload fitted before an encoder offset takes some of its gravity torque),
+    so a candidate's gain on the current residual alone undersells the right one."""
+    if not selected:
+        return [(g, c, f, None) for g, c, f in scored]
+    out = []
+    for gain, cand, fit in scored[:REFIT_TOP]:
+        if gain <= 0:
+            break
+        trial = [_Trial(s.cand, s.fit) for s in selected] + [_Trial(cand, fit)]
+        rest = backfit(trial, r0, ctx, sweeps=1)
+        out.append((base - weighted_sse(rest, ctx.weights, ~ctx.train), cand, trial[-1].fit,
+                    trial))
+    out.sort(key=lambda x: -x[0])
+    return out + [(g, c, f, None) for g, c, f in scored[len(out):]]
 
 
 def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
@@ -139,15 +168,18 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         skip = {s.cand.label for s in selected}
         scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
         accepted, lower = None, floor
-        for gain, cand, fit in scored[:TRIES]:
+        for gain, cand, fit, trial in _rerank(scored, selected, r0, r, ctx, base)[:TRIES]:
             if gain <= 0:
                 break
-            if round_ > 0 and fit.state:  # a full search, not the warm start, before judging
+            here = r
+            if trial is not None:  # judged on what is left once the others are refitted
+                here = r0 - sum((t.fit.pred for t in trial[:-1]), np.zeros_like(r0))
+            elif round_ > 0 and fit.state:  # a full search, not the warm start, before judging
                 full = cand.fit(r, ctx)
                 if full is not None:
                     fit = full
                     gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
-            verdict = judge(r, fit, ctx, gate)
+            verdict = judge(here, fit, ctx, gate)
             lower = np.minimum(lower, verdict.floor)
             log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
                      cand.label, verdict.share, verdict.reduction, verdict.snr,
@@ -156,8 +188,12 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 rejected.append((cand.label, verdict.reasons))
                 continue
             if cand.nests:
-                cand, fit, verdict = _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label)
-                gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
+                cand, fit, verdict = _prefer_nested(cand, fit, verdict, here, ctx, gate,
+                                                    by_label)
+                gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
+            if trial is not None:
+                for s_, t in zip(selected, trial[:-1]):
+                    s_.fit = t.fit
             accepted = (cand, fit, verdict, gain)
             break
         if accepted is None and redo < 2 and np.any(lower < 0.5 * floor):
@@ -176,6 +212,10 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                          skip | {cand.label})
         selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
         r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
+        floor = noise_floor(r, ctx)
+    if len(selected) > 1:  # the nonlinear parameters searched again with everything found
+        backfit(selected, r0, ctx, sweeps=1, full=True)
+        r = backfit(selected, r0, ctx)
         floor = noise_floor(r, ctx)
     r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
     if any(s.fit.deflection for s in selected):
