@@ -56,6 +56,10 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
     return [p1, p2]
 
 
+def _params(p: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in p.items())
+
+
 def summary_lines(d: Diagnosis) -> list[str]:
     g = d.gap
     lines = [(f"gap ({g['metric']}): {g['total']:.4g} N·m -> {g['total_after']:.4g} N·m after "
@@ -64,12 +68,30 @@ def summary_lines(d: Diagnosis) -> list[str]:
         lines.append(f"  where: {w['joint']} during {w['phase']}: {w['share']:.0%} of the residual")
     if not d.findings:
         lines.append("findings: none (no unmodelled effect is significant)")
-    for i, f in enumerate(d.findings, 1):
+    grouped = {(grp["effect"], j): grp for grp in d.groups for j in grp["joints"]}
+    shown, i = set(), 0
+    for f in d.findings:
+        group = grouped.get((f["effect"], f["joint"]))
+        if group is not None and group["label"] in shown:
+            continue
+        i += 1
+        if group is not None:
+            shown.add(group["label"])
+            members = [x for x in d.findings if x["effect"] == f["effect"]
+                       and x["joint"] in group["joints"]]
+            lines.append(f"{i}. {group['label']}: " + "; ".join(
+                f"{x['joint']}: {_params(x['params'])} ({x['reduction']:.0%} less)"
+                for x in members))
+            continue
         loc = f["link"] if f["effect"] in ("link_mass_error", "payload_mass") \
             else (f["joint"] or "all joints")
-        params = ", ".join(f"{k}={v}" for k, v in f["params"].items())
-        lines.append(f"{i}. {f['effect']} at {loc}: {params}; held-out gap {f['gap_before']:.4g}"
-                     f" -> {f['gap_after']:.4g} N·m ({f['reduction']:.0%} less)")
+        lines.append(f"{i}. {f['effect']} at {loc}: {_params(f['params'])}; held-out gap "
+                     f"{f['gap_before']:.4g} -> {f['gap_after']:.4g} N·m "
+                     f"({f['reduction']:.0%} less)")
+        for c in f.get("competing", []):
+            where = c["link"] or c["joint"] or "all joints"
+            lines.append(f"   competing: {c['effect']} at {where}: {_params(c['params'])} "
+                         f"({c['reduction']:.0%} less, {c['gain_ratio']:.0%} of the gain)")
     for w in d.warnings:
         lines.append(f"warning: {w}")
     return lines
