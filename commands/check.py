@@ -8,14 +8,9 @@ import time
 import numpy as np
 
 from physics_bridge import agreement, available_backends, make_engine
+from physics_bridge.agreement import BOX_FORCE_RTOL, TARGETS
 from physics_bridge.errors import BackendNotAvailable
 from physics_bridge.robots import resolve_robot
-
-# The targets the agreement battery is held to (the same numbers the tests assert).
-TARGETS = {
-    "gravity_rel": 1e-6, "mass_matrix_rel": 1e-6, "inverse_dynamics_rel": 1e-6,
-    "pd_rms_rad": 1e-3, "pd_max_rad": 5e-3, "fall_rms_rad": 1e-2,
-}
 
 
 def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 20,
@@ -51,7 +46,9 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "fall_rms_rad": fall.rms,
     }
     passed = {k: measured[k] <= TARGETS[k] for k in TARGETS}
-    box_ok = {b: abs(f - 19.62) <= 0.01 * 19.62 and n[2] > 0.99 for b, (f, n) in boxes.items()}
+    weight = 2.0 * 9.81  # the battery's box is 2 kg
+    box_ok = {b: abs(f - weight) <= BOX_FORCE_RTOL * weight and n[2] > 0.99
+              for b, (f, n) in boxes.items()}
     result = {
         "robot": str(path), "backends": backends[:2], "dt": dt,
         "links": inertials, "measured": measured, "targets": TARGETS, "passed": passed,

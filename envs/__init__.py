@@ -11,10 +11,9 @@ from .randomization import Randomization
 from .pick import PickEnv
 from .reach import ReachEnv
 from .reach_avoid import ReachAvoidEnv
-from .registration import env_id, make, register_all
-from .robots import ROBOTS, RobotSpec
+from .registration import TASKS, env_id, make, register_all
 
 ENV_IDS = register_all()
 
 __all__ = ["ReachEnv", "PickEnv", "ReachAvoidEnv", "make", "env_id", "ENV_IDS", "BridgeEnv",
-           "Task", "StepResult", "Randomization", "RobotSpec", "ROBOTS"]
+           "Task", "StepResult", "Randomization", "TASKS"]

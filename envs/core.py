@@ -23,20 +23,20 @@ import numpy as np
 
 import physics_bridge as pb
 from physics_bridge import InvalidArgument
+from physics_bridge.engine import GROUND
+from physics_bridge.frames import quat_to_matrix
+from physics_bridge.robots import RobotSpec, bundled_robot
 
 from . import observation as ob
 from . import randomization as rz
-from .robots import RobotSpec, get_robot
 
 log = logging.getLogger(__name__)
 
 CONTROLS = ("joint_delta", "ee_delta")
 REWARDS = ("dense", "sparse")
-BACKENDS = ("mujoco", "pybullet")
 EE_STEP = 0.05  # [m] largest end-effector displacement one ee_delta action asks for
 DLS_DAMPING = 0.05  # damped least squares lambda
 ORIENTATION_GAIN = 0.5  # fraction of the orientation error corrected per ee_delta step
-GROUND = "ground"
 # The PD target integrates the actions but may lead the measured joints by at most this much
 # [rad]: without the bound a blocked arm would wind the target up without limit.
 TARGET_LEAD = 0.15
@@ -71,9 +71,8 @@ class Task(abc.ABC):
     name: str = ""
     max_episode_steps: int = 50
     uses_gripper: bool = False
-    obs_size: int = 0
-    # rows of the task part of the observation, for the docs and the README table
-    obs_layout: tuple = ()
+    # the task part of the observation, after the robot part (envs.observation)
+    obs_fields: tuple = ()
 
     def objects(self, robot: RobotSpec) -> list[pb.SceneObject]:
         return []
@@ -100,8 +99,7 @@ class BridgeEnv(gym.Env):
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, dt: float = 0.002,
                  substeps: int = 20, render_size: tuple = (320, 240)):
-        if backend not in BACKENDS:
-            raise InvalidArgument(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
+        pb.engine_class(backend)  # an unknown or missing engine fails here, naming the installed
         if control not in CONTROLS:
             raise InvalidArgument(f"unknown control {control!r}; valid: {', '.join(CONTROLS)}")
         if reward not in REWARDS:
@@ -112,7 +110,7 @@ class BridgeEnv(gym.Env):
         if int(substeps) < 1:
             raise InvalidArgument(f"substeps must be >= 1, got {substeps}")
         self.task = task
-        self.robot = get_robot(robot)
+        self.robot = bundled_robot(robot)
         if task.uses_gripper and not self.robot.has_gripper:
             raise InvalidArgument(f"task {task.name!r} needs a gripper; robot {robot!r} has "
                                   "none (use robot='panda')")
@@ -121,13 +119,13 @@ class BridgeEnv(gym.Env):
         self.render_size = tuple(int(v) for v in render_size)
         self.substeps = int(substeps)
         self.randomization = rz.Randomization.from_arg(randomize)
-        self.engine = pb.make_engine(backend, self.robot.urdf, objects=task.objects(self.robot),
+        self.engine = pb.make_engine(backend, self.robot.path, objects=task.objects(self.robot),
                                      dt=dt, ground=True, self_collision=False,
-                                     home=list(self.robot.home))
+                                     home=list(self.robot.start))
         self.dt_control = dt * self.substeps
         eng = self.engine
         self.n_arm = self.robot.arm_joints
-        self.home = np.array(self.robot.home, dtype=float)
+        self.home = np.array(self.robot.start, dtype=float)
         self.lower = np.array(eng.model.lower, dtype=float)
         self.upper = np.array(eng.model.upper, dtype=float)
         self._gripper_idx = np.array([eng.joint_names.index(j) for j in self.robot.gripper_joints],
@@ -146,13 +144,14 @@ class BridgeEnv(gym.Env):
         self.params = self.nominal.as_sample()
         self._randomized_last = False
         eng.reset()
-        self.home_rot = ob.quat_to_matrix(eng.link_pose(self.robot.ee_link).quaternion)
+        self.home_rot = quat_to_matrix(eng.link_pose(self.robot.ee_link).quaternion)
 
         n_act = (self.n_arm if control == "joint_delta" else 3) + (1 if task.uses_gripper else 0)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        n_obs = ob.robot_observation_size(self.n_arm, task.uses_gripper) + task.obs_size
-        self.observation_space = gym.spaces.Box(-ob.OBS_LIMIT, ob.OBS_LIMIT, (n_obs,),
-                                                dtype=np.float32)
+        self.obs_layout = ob.ObsLayout(ob.robot_fields(self.n_arm, task.uses_gripper)
+                                       + tuple(task.obs_fields))
+        self.observation_space = gym.spaces.Box(-ob.OBS_LIMIT, ob.OBS_LIMIT,
+                                                (self.obs_layout.size,), dtype=np.float32)
         self.max_episode_steps = task.max_episode_steps
         self._queue: deque = deque()
         self._q_ref = self.home.copy()
@@ -172,7 +171,7 @@ class BridgeEnv(gym.Env):
 
     def _read_ee_pose(self):
         pose = self.engine.link_pose(self.robot.ee_link)
-        return pose.position, ob.quat_to_matrix(pose.quaternion)
+        return pose.position, quat_to_matrix(pose.quaternion)
 
     def cached(self, key: str, compute):
         """A value computed once per physics state: the cache is cleared whenever the engine

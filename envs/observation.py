@@ -1,27 +1,24 @@
-"""The observation vector shared by every task: its robot part, scales, and layout bookkeeping.
+"""The observation vector: its layout declared once, as typed fields, and the robot part.
 
-Layout of the robot part, for an arm with n arm joints (gripper joints excluded):
+Every entry of the observation belongs to an `ObsField` (name, size, unit, scale): the value
+stored is the physical quantity divided by `scale`. The env's `obs_layout` is the robot part
+(`robot_fields`) followed by the task's own fields; the observation size, the README table
+(`python -m envs`), the robustness tests' position noise and the tests' slices are
+all derived from it.
 
-| slice            | content                                              | scaling                  |
-|------------------|------------------------------------------------------|--------------------------|
-| [0, n)           | sin(q_i) of the arm joints                           | none (in [-1, 1])        |
-| [n, 2n)          | cos(q_i) of the arm joints                           | none (in [-1, 1])        |
-| [2n, 3n)         | dq_i of the arm joints                               | / VELOCITY_SCALE (2 rad/s) |
-| [3n, 3n+3)       | end-effector position in the base (world) frame      | / POSITION_SCALE (1 m)   |
-| [3n+3, 3n+9)     | end-effector orientation: first two columns of R     | none (in [-1, 1])        |
-| [3n+9]           | gripper opening, only when the task uses the gripper | 0 closed .. 1 fully open |
-
-The rotation-matrix columns are used instead of a quaternion because they are continuous and
-have no sign ambiguity (q and -q are the same orientation, and the Panda's home pose sits at
-w = 0, where engines may pick either sign). Each task appends its own part, documented in its
-class docstring. The whole vector is clipped to +-OBS_LIMIT and stored as float32.
+The end-effector orientation is the first two columns of its rotation matrix rather than a
+quaternion: they are continuous and have no sign ambiguity (q and -q are the same orientation,
+and the Panda's home pose sits at w = 0, where engines may pick either sign). The whole vector
+is clipped to +-OBS_LIMIT and stored as float32.
 """
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 
 import numpy as np
+
+from physics_bridge.errors import InvalidArgument
 
 VELOCITY_SCALE = 2.0  # [rad/s]
 POSITION_SCALE = 1.0  # [m]
@@ -30,30 +27,94 @@ LINEAR_VELOCITY_SCALE = 0.5  # [m/s], for object and obstacle velocities
 OBS_LIMIT = 10.0
 
 
-def quat_to_matrix(quat) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    # plain floats: arithmetic on numpy scalars costs several times more, on every step
-    w, x, y, z = np.asarray(quat, dtype=float).tolist()
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+@dataclass(frozen=True)
+class ObsField:
+    """size consecutive entries holding `name` in `unit`, divided by `scale`."""
+
+    name: str
+    size: int
+    unit: str = ""       # "m", "rad/s", "m/s", "" for dimensionless
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if self.size < 1 or not self.scale > 0:
+            raise InvalidArgument(f"observation field {self.name!r}: size must be >= 1 and "
+                                  f"scale > 0, got {self.size}, {self.scale}")
+
+    @property
+    def scaling(self) -> str:
+        if not self.unit:
+            return "–"
+        return f"/ {self.scale:g} {self.unit}"
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """The fields of an observation, in order."""
+
+    fields: tuple[ObsField, ...]
+
+    def __post_init__(self):
+        names = [f.name for f in self.fields]
+        if len(set(names)) != len(names):
+            raise InvalidArgument(f"observation field names repeat: {names}")
+
+    @property
+    def size(self) -> int:
+        return sum(f.size for f in self.fields)
+
+    def slice(self, name: str) -> slice:
+        """Where field `name` sits in the vector."""
+        start = 0
+        for f in self.fields:
+            if f.name == name:
+                return slice(start, start + f.size)
+            start += f.size
+        raise InvalidArgument(f"no observation field {name!r}; fields: "
+                              f"{', '.join(f.name for f in self.fields)}")
+
+    def indices(self, unit: str) -> tuple[np.ndarray, np.ndarray]:
+        """(indices, scale) of every entry measured in `unit` (e.g. every position, 'm')."""
+        idx, scale, start = [], [], 0
+        for f in self.fields:
+            if f.unit == unit:
+                idx += range(start, start + f.size)
+                scale += [f.scale] * f.size
+            start += f.size
+        return np.array(idx, dtype=int), np.array(scale, dtype=float)
+
+    def markdown(self) -> str:
+        """The layout as a markdown table (the README's)."""
+        rows = ["| slice | content | scaling |", "|---|---|---|"]
+        start = 0
+        for f in self.fields:
+            span = f"{start}" if f.size == 1 else f"{start}-{start + f.size - 1}"
+            rows.append(f"| {span} | {f.name} | {f.scaling} |")
+            start += f.size
+        return "\n".join(rows)
+
+
+def robot_fields(n_arm: int, with_gripper: bool) -> tuple[ObsField, ...]:
+    """The robot part, for an arm with n_arm arm joints (gripper joints excluded)."""
+    fields = (
+        ObsField("sin q (arm joints)", n_arm),
+        ObsField("cos q (arm joints)", n_arm),
+        ObsField("dq (arm joints)", n_arm, "rad/s", VELOCITY_SCALE),
+        ObsField("end-effector position (base frame)", 3, "m", POSITION_SCALE),
+        ObsField("end-effector rotation: first two columns of R", 6),
+    )
+    if with_gripper:
+        fields += (ObsField("gripper opening (0 closed .. 1 open)", 1),)
+    return fields
 
 
 def robot_observation(q_arm, dq_arm, ee_pos, ee_rot, gripper_opening=None) -> np.ndarray:
-    """The robot part of the observation, in the layout of the module docstring."""
+    """The robot part of the observation, in the order of `robot_fields`."""
     parts = [np.sin(q_arm), np.cos(q_arm), np.asarray(dq_arm) / VELOCITY_SCALE,
              np.asarray(ee_pos) / POSITION_SCALE, ee_rot[:, 0], ee_rot[:, 1]]
     if gripper_opening is not None:
         parts.append([gripper_opening])
     return np.concatenate(parts)
-
-
-def robot_observation_size(n_arm: int, with_gripper: bool) -> int:
-    return 3 * n_arm + 9 + (1 if with_gripper else 0)
 
 
 def finalize(obs: np.ndarray) -> np.ndarray:

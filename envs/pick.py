@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import physics_bridge as pb
+from physics_bridge.frames import quat_to_matrix
 
 from . import observation as ob
 from .core import BridgeEnv, StepResult, Task
@@ -26,14 +27,13 @@ class PickTask(Task):
     name = "Pick"
     max_episode_steps = 100  # 4 s at 25 Hz
     uses_gripper = True
-    obs_size = 18
     cube_name = CUBE
-    obs_layout = (
-        ("cube - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
-        ("cube position (base frame)", 3, f"/ {ob.POSITION_SCALE} m"),
-        ("cube orientation: first two columns of R", 6, "none"),
-        ("cube linear velocity", 3, f"/ {ob.LINEAR_VELOCITY_SCALE} m/s"),
-        ("lift goal - cube", 3, f"/ {ob.RELATIVE_SCALE} m"),
+    obs_fields = (
+        ob.ObsField("cube - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("cube position (base frame)", 3, "m", ob.POSITION_SCALE),
+        ob.ObsField("cube rotation: first two columns of R", 6),
+        ob.ObsField("cube linear velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
+        ob.ObsField("lift goal - cube", 3, "m", ob.RELATIVE_SCALE),
     )
 
     def __init__(self):
@@ -59,7 +59,7 @@ class PickTask(Task):
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
         cube = env.engine.object_pose(CUBE)
-        rot = ob.quat_to_matrix(cube.quaternion)
+        rot = quat_to_matrix(cube.quaternion)
         vel, _ = env.engine.object_velocity(CUBE)
         return np.concatenate([(cube.position - pos) / ob.RELATIVE_SCALE,
                                cube.position / ob.POSITION_SCALE, rot[:, 0], rot[:, 1],
@@ -103,8 +103,10 @@ class PickEnv(BridgeEnv):
     0.5 s (13 control steps). Time limit: 100 steps (4 s). Needs a robot with a gripper.
     """
 
+    task_class = PickTask
+
     def __init__(self, backend: str = "mujoco", robot: str = "panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
-        super().__init__(PickTask(), backend=backend, robot=robot, control=control,
+        super().__init__(self.task_class(), backend=backend, robot=robot, control=control,
                          reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)

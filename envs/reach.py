@@ -18,10 +18,9 @@ class ReachTask(Task):
 
     name = "Reach"
     max_episode_steps = 50  # 2 s at 25 Hz
-    obs_size = 6
-    obs_layout = (
-        ("goal - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
-        ("goal position (base frame)", 3, f"/ {ob.POSITION_SCALE} m"),
+    obs_fields = (
+        ob.ObsField("goal - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("goal position (base frame)", 3, "m", ob.POSITION_SCALE),
     )
 
     def __init__(self):
@@ -57,10 +56,12 @@ class ReachEnv(BridgeEnv):
     Reward: dense -distance [m], or sparse -1 until success. Time limit: 50 steps (2 s).
     """
 
+    task_class = ReachTask
+
     def __init__(self, backend: str = "mujoco", robot: str = "panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
-        super().__init__(ReachTask(), backend=backend, robot=robot, control=control,
+        super().__init__(self.task_class(), backend=backend, robot=robot, control=control,
                          reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
 
     @property

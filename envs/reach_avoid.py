@@ -33,11 +33,10 @@ class ReachAvoidTask(ReachTask):
 
     name = "ReachAvoid"
     max_episode_steps = 75  # 3 s at 25 Hz
-    obs_size = 13
-    obs_layout = ReachTask.obs_layout + (
-        ("obstacle - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
-        ("obstacle velocity", 3, f"/ {ob.LINEAR_VELOCITY_SCALE} m/s"),
-        ("obstacle clearance to the arm", 1, f"/ {ob.RELATIVE_SCALE} m"),
+    obs_fields = ReachTask.obs_fields + (
+        ob.ObsField("obstacle - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("obstacle velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
+        ob.ObsField("obstacle clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
     )
 
     def __init__(self):
@@ -124,10 +123,12 @@ class ReachAvoidEnv(BridgeEnv):
     The ball is static (mass 0) and moved kinematically with set_object_pose every step.
     """
 
+    task_class = ReachAvoidTask
+
     def __init__(self, backend: str = "mujoco", robot: str = "panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
-        super().__init__(ReachAvoidTask(), backend=backend, robot=robot, control=control,
+        super().__init__(self.task_class(), backend=backend, robot=robot, control=control,
                          reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
 
     @property

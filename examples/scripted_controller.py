@@ -16,6 +16,7 @@ import sys
 import numpy as np
 
 import envs
+import physics_bridge as pb
 from envs.core import damped_least_squares, orientation_error
 
 POSITION_GAIN = 0.5  # fraction of the remaining EE error asked for per control step
@@ -117,7 +118,7 @@ def run(name: str, backend: str, episodes: int, seed: int = 0, robot: str = "pan
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="Reach", choices=sorted(envs.registration.TASKS))
-    parser.add_argument("--backend", default="mujoco", choices=["mujoco", "pybullet"])
+    parser.add_argument("--backend", default="mujoco", choices=pb.available_backends())
     parser.add_argument("--robot", default="panda")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)

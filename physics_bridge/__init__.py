@@ -12,12 +12,12 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 from typing import Mapping, Sequence
 
 from .backends import available_backends, engine_class
-from .engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
-                     JointState, Pose)
+from .engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
+                     Contact, Feature, JointState, Pose, Support)
 from .errors import (BackendNotAvailable, CapabilityMissing, InvalidArgument, ModelLoadError,
                      PhysicsBridgeError, SimulationDiverged, UnknownNameError)
+from .model import Inertial, JointSpec, RobotModel, load_robot_model
 from .objects import Box, SceneObject, Sphere
-from .model import JointSpec, RobotModel, load_robot_model
 
 __version__ = "0.1.0"
 
@@ -38,8 +38,9 @@ def make_engine(backend: str, robot, objects: Sequence[SceneObject] = (), dt: fl
 
 
 __all__ = [
-    "make_engine", "available_backends", "load_robot_model", "BasePhysicsEngine", "JointState",
-    "Contact", "Pose", "Capabilities", "NATIVE", "EMULATED", "UNSUPPORTED", "RobotModel",
+    "make_engine", "available_backends", "engine_class", "load_robot_model", "BasePhysicsEngine",
+    "JointState", "Contact", "Pose", "Capabilities", "Feature", "Support", "NATIVE", "EMULATED",
+    "UNSUPPORTED", "GROUND", "Inertial", "RobotModel",
     "JointSpec", "Box", "Sphere", "SceneObject", "PhysicsBridgeError", "BackendNotAvailable",
     "ModelLoadError", "SimulationDiverged", "UnknownNameError", "InvalidArgument",
     "CapabilityMissing",

@@ -13,6 +13,13 @@ import numpy as np
 from .engine import BasePhysicsEngine
 from .objects import Box
 
+# The targets the agreement battery is held to, by `physics-bridge check` and by the tests.
+TARGETS = {
+    "gravity_rel": 1e-6, "mass_matrix_rel": 1e-6, "inverse_dynamics_rel": 1e-6,
+    "pd_rms_rad": 1e-3, "pd_max_rad": 5e-3, "fall_rms_rad": 1e-2,
+}
+BOX_FORCE_RTOL = 0.01  # the resting box's normal force against m·g
+
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
     """||a - b|| / ||a||, guarded for tiny references."""
@@ -125,7 +132,10 @@ def zero_torque_fall(engines, duration: float = 0.25, offset: float = 0.3,
     rng = np.random.default_rng(seed)
     first = engines[0]
     q0 = first.model.home + rng.uniform(-offset, offset, first.n_joints)
-    q0 = np.clip(q0, first.model.lower + 0.05, first.model.upper - 0.05)
+    lower, upper = first.model.lower, first.model.upper
+    # 0.05 inside each limit, or a tenth of the travel on short joints (a 4 cm finger)
+    margin = np.minimum(0.05, 0.1 * np.where(np.isfinite(upper - lower), upper - lower, 1.0))
+    q0 = np.clip(q0, lower + margin, upper - margin)
     n_steps = int(round(duration / first.dt))
     out = []
     for eng in engines[:2]:
@@ -163,9 +173,10 @@ def link_inertial_table(engines) -> list[dict]:
         # a fixed base is not simulated (PyBullet gives it zero mass); nothing to compare
         row = {"link": link, "fixed_base": first.fixed_base and link == first.model.root_link}
         values = [eng.link_inertial(link) for eng in engines]
-        for eng, (mass, com, inertia) in zip(engines, values):
-            row[eng.backend] = {"mass": mass, "com": com.tolist(), "inertia": inertia.tolist()}
-        (m0, c0, i0), (m1, c1, i1) = values[0], values[1]
+        for eng, inertial in zip(engines, values):
+            row[eng.backend] = {"mass": inertial.mass, "com": list(inertial.com),
+                                "inertia": inertial.matrix.tolist()}
+        (m0, c0, i0), (m1, c1, i1) = [(v.mass, np.asarray(v.com), v.matrix) for v in values[:2]]
         if row["fixed_base"]:
             m1, c1, i1 = m0, c0, i0
         row["mass_diff"] = abs(m0 - m1)

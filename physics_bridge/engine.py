@@ -2,19 +2,29 @@
 
 Conventions, for every backend: SI units, world frame, quaternions (w, x, y, z), and per-joint
 arrays in `joint_names` order (the URDF order of the movable joints).
+
+Every public method validates its arguments here, once, and then calls an underscored backend
+primitive, so that every backend (a third one included) inherits the whole contract: the same
+errors for the same mistakes, torque clipping, PD laws, divergence detection and name lookup.
 """
 
 from __future__ import annotations
 
 import abc
+import numbers
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from enum import Enum
+from types import MappingProxyType
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
 from .errors import InvalidArgument, SimulationDiverged, UnknownNameError
-from .objects import SceneObject
-from .model import RobotModel
+from .model import Inertial, RobotModel
+from .objects import SHAPES, SceneObject
+
+# The name of the ground plane in contact queries and friction settings, in every backend.
+GROUND = "ground"
 
 
 class JointState(NamedTuple):
@@ -39,6 +49,11 @@ class Contact(NamedTuple):
     normal_force: float
     friction_force: np.ndarray
 
+    def flipped(self) -> "Contact":
+        """The same contact seen from body_b (normal and force reversed)."""
+        return Contact(self.body_b, self.body_a, self.position, -self.normal, self.normal_force,
+                       -self.friction_force)
+
 
 class Pose(NamedTuple):
     """A frame: position (3,) [m] and orientation quaternion (w, x, y, z)."""
@@ -47,20 +62,63 @@ class Pose(NamedTuple):
     quaternion: np.ndarray
 
 
-# How a backend supports a feature of the model or the interface.
-NATIVE, EMULATED, UNSUPPORTED = "native", "emulated", "unsupported"
+class Support(str, Enum):
+    """How a backend handles a feature. A str Enum, so `Support.NATIVE == "native"`."""
+
+    NATIVE = "native"          # the engine does it
+    EMULATED = "emulated"      # the shared layer or the adapter does it on top of the engine
+    UNSUPPORTED = "unsupported"  # not simulated; the user is told when a model needs it
+
+    __hash__ = str.__hash__  # so that plain strings find members in dicts, as they compare
+
+
+NATIVE, EMULATED, UNSUPPORTED = Support.NATIVE, Support.EMULATED, Support.UNSUPPORTED
+
+
+class Feature(str, Enum):
+    """The model and interface features whose support differs between engines."""
+
+    INERTIA_FROM_FILE = "inertia_from_file"
+    JOINT_DAMPING = "joint_damping"
+    JOINT_FRICTION = "joint_friction"
+    ARMATURE = "armature"
+    EFFORT_LIMITS = "effort_limits"
+    VELOCITY_LIMITS = "velocity_limits"
+    POSITION_LIMITS = "position_limits"
+    MIMIC_JOINTS = "mimic_joints"
+    PD_CONTROL = "pd_control"
+    GRAVITY_COMPENSATION = "gravity_compensation"
+    SELF_COLLISION = "self_collision"
+    CONTACTS = "contacts"
+    RENDERING = "rendering"
+
+    __hash__ = str.__hash__
 
 
 @dataclass(frozen=True)
 class Capabilities:
-    """Which features a backend handles natively, emulates in the shared layer, or cannot do.
-    `notes` says how each emulation works so that users can judge its fidelity."""
+    """Which features a backend handles natively, emulates, or cannot do; `notes` says how
+    each one works so that users can judge its fidelity. Class data of each backend."""
 
-    features: dict = field(default_factory=dict)
-    notes: dict = field(default_factory=dict)
+    features: Mapping[Feature, Support]
+    notes: Mapping[Feature, str] = field(default_factory=dict)
 
-    def __getitem__(self, feature: str) -> str:
-        return self.features[feature]
+    def __post_init__(self):
+        missing = set(Feature) - set(self.features)
+        if missing:
+            raise InvalidArgument(f"capabilities must cover every feature; missing "
+                                  f"{sorted(f.value for f in missing)}")
+        object.__setattr__(self, "features", MappingProxyType(
+            {Feature(k): Support(v) for k, v in self.features.items()}))
+        object.__setattr__(self, "notes", MappingProxyType(
+            {Feature(k): str(v) for k, v in self.notes.items()}))
+
+    def __getitem__(self, feature: Feature | str) -> Support:
+        return self.features[Feature(feature)]
+
+    def not_native(self) -> dict[Feature, Support]:
+        """The features this backend emulates or lacks."""
+        return {f: s for f, s in self.features.items() if s is not Support.NATIVE}
 
 
 # Any joint faster than this [rad/s or m/s] is treated as a blown-up simulation, not physics.
@@ -72,37 +130,90 @@ DIVERGENCE_SPEED = 80.0
 # control range check (it resets the state when |ctrl| > 1e10).
 MAX_GAIN = 1.0e7
 
+# A reset state may sit this far outside a joint's limits [rad or m] (rounding in a logged or
+# computed pose); further out, the engines disagree: MuJoCo's soft limit throws the joint back,
+# PyBullet's hard limit holds it.
+LIMIT_TOLERANCE = 1e-6
+
+MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
+
+
+def _real(value, what: str) -> float:
+    """A finite real number; strings, bools and NaN are refused."""
+    if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
+        raise InvalidArgument(f"{what} must be a number, got {value!r} "
+                              f"({type(value).__name__})")
+    value = float(value)
+    if not np.isfinite(value):
+        raise InvalidArgument(f"{what} must be finite, got {value}")
+    return value
+
+
+def vector(value, n: int, what: str) -> np.ndarray:
+    """n finite floats; InvalidArgument (not a numpy error) for anything else."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidArgument(f"{what} must be {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise InvalidArgument(f"{what} must be {n} numbers, got shape {np.shape(value)}")
+    if not np.isfinite(arr).all():
+        raise InvalidArgument(f"{what} contains NaN or inf: {arr}")
+    return arr
+
+
+def unit_quaternion(value, what: str) -> np.ndarray:
+    quat = vector(value, 4, f"{what} (w, x, y, z)")
+    norm = float(np.linalg.norm(quat))
+    if norm < 1e-9:
+        raise InvalidArgument(f"{what} is the zero quaternion; expected a rotation such as "
+                              "(1, 0, 0, 0)")
+    return quat / norm
+
 
 class BasePhysicsEngine(abc.ABC):
     """One robot (plus optional free objects) in one physics engine.
 
-    Subclasses implement the underscored primitives; this class holds everything that must
-    behave identically across engines: argument checks, torque clipping, PD laws, divergence
-    detection and name lookup.
+    Subclasses implement the underscored primitives and set CAPABILITIES; this class holds
+    everything that must behave identically across engines.
     """
 
     backend: str = ""
+    CAPABILITIES: Capabilities
 
     def __init__(self, model: RobotModel, objects: Sequence[SceneObject], dt: float,
                  gravity, fixed_base: bool, ground: bool, self_collision: bool):
-        if not (np.isfinite(dt) and 0 < dt <= 0.1):
-            raise InvalidArgument(f"dt must be in (0, 0.1] s, got {dt}")
+        dt = _real(dt, "dt")
+        if not 0 < dt <= MAX_DT:
+            raise InvalidArgument(f"dt must be in (0, {MAX_DT}] s, got {dt}")
         self.model = model
-        self.dt = float(dt)
-        self.gravity = np.asarray(gravity, dtype=float).reshape(3)
+        self.dt = dt
+        self.gravity = vector(gravity, 3, "gravity [m/s²]")
         self.fixed_base = bool(fixed_base)
         self.ground = bool(ground)
         self.self_collision = bool(self_collision)
+        objects = tuple(objects)
+        for obj in objects:
+            if not isinstance(obj, SceneObject) or obj.kind not in SHAPES:
+                raise InvalidArgument(f"objects must be physics_bridge scene objects "
+                                      f"({', '.join(c.__name__ for c in SHAPES.values())}), "
+                                      f"got {type(obj).__name__}")
         names = [o.name for o in objects]
         if len(set(names)) != len(names):
             raise InvalidArgument(f"object names must be unique, got {names}")
-        clash = set(names) & set(model.link_names)
+        clash = set(names) & (set(model.link_names) | {GROUND})
         if clash:
-            raise InvalidArgument(f"object names {sorted(clash)} clash with robot link names")
+            raise InvalidArgument(f"object names {sorted(clash)} clash with robot link names "
+                                  f"or {GROUND!r}; rename the objects")
         self.objects = {o.name: o for o in objects}
         self.effort_limit = model.effort_limits.copy()
         self.joint_index = {n: i for i, n in enumerate(model.joint_names)}
         self._n_joints = len(model.joint_names)
+        self._links = frozenset(model.link_names)
+        self._bodies = self._links | set(self.objects) | {GROUND}
+        self._lower = model.lower - LIMIT_TOLERANCE
+        self._upper = model.upper + LIMIT_TOLERANCE
+        self._closed = False
 
     # ----- identity -------------------------------------------------------------------------
     @property
@@ -118,20 +229,29 @@ class BasePhysicsEngine(abc.ABC):
         return self._n_joints
 
     @property
-    @abc.abstractmethod
-    def capabilities(self) -> Capabilities: ...
+    def capabilities(self) -> Capabilities:
+        return self.CAPABILITIES
 
     # ----- state ----------------------------------------------------------------------------
     def reset(self, q=None, dq=None) -> JointState:
         """Put the robot at the home pose (or q, dq), objects at their initial poses, time 0,
-        and clear any held torque or PD command."""
+        and clear any held torque or PD command. q must lie inside the joint limits."""
+        self._check_open()
         q = self.model.home.copy() if q is None else self._joint_vector(q, "q")
         dq = np.zeros(self.n_joints) if dq is None else self._joint_vector(dq, "dq")
+        outside = (q < self._lower) | (q > self._upper)
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            raise InvalidArgument(
+                f"reset: joint {self.joint_names[i]!r} at {q[i]:.6g} is outside its limits "
+                f"[{self.model.lower[i]:.6g}, {self.model.upper[i]:.6g}]; the engines would "
+                "disagree on where it goes. Clip the pose to the limits")
         self._reset(q, dq)
         return self.sync_state()
 
     @abc.abstractmethod
-    def sync_state(self) -> JointState: ...
+    def sync_state(self) -> JointState:
+        """The current joint state (copies)."""
 
     @abc.abstractmethod
     def _reset(self, q: np.ndarray, dq: np.ndarray) -> None: ...
@@ -165,8 +285,9 @@ class BasePhysicsEngine(abc.ABC):
 
     def step(self, n: int = 1) -> JointState:
         """Advance n physics steps of dt; raises SimulationDiverged on NaN or runaway speeds."""
-        if n < 1:
-            raise InvalidArgument(f"step(n) needs n >= 1, got {n}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidArgument(f"step(n) needs a whole number n >= 1, got {n!r}")
+        self._check_open()
         self._step(int(n))
         state = self.sync_state()
         self._check_finite(state)
@@ -186,81 +307,191 @@ class BasePhysicsEngine(abc.ABC):
             raise SimulationDiverged(state.time, self.joint_names[i], float(value), self.backend)
 
     # ----- scene queries --------------------------------------------------------------------
-    @abc.abstractmethod
     def contact_forces(self, body: str | None = None) -> list[Contact]:
-        """Contacts in the world frame; with `body`, only those touching it, oriented so that
-        body_a is `body`."""
+        """Contacts in the world frame; with `body` (a link, an object or 'ground'), only those
+        touching it, oriented so that body_a is `body`."""
+        self._check_open()
+        contacts = self._contacts()
+        if body is None:
+            return contacts
+        self._check_name(body, self._bodies, "body")
+        out = []
+        for c in contacts:
+            if c.body_a == body:
+                out.append(c)
+            elif c.body_b == body:
+                out.append(c.flipped())
+        return out
 
     @abc.abstractmethod
-    def link_pose(self, name: str) -> Pose: ...
+    def _contacts(self) -> list[Contact]:
+        """Every contact, body names filled in, normal from body_a to body_b."""
 
-    @abc.abstractmethod
-    def object_pose(self, name: str) -> Pose: ...
+    def link_pose(self, name: str) -> Pose:
+        """The URDF link frame of `name` in the world."""
+        self._check_name(name, self._links, "link")
+        return self._link_pose(name)
 
-    @abc.abstractmethod
+    def object_pose(self, name: str) -> Pose:
+        self._check_name(name, self.objects, "object")
+        return self._object_pose(name)
+
     def object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(linear, angular) velocity of a free object in the world frame."""
+        """(linear [m/s], angular [rad/s]) velocity of a free object in the world frame."""
+        self._check_name(name, self.objects, "object")
+        return self._object_velocity(name)
+
+    def set_object_pose(self, name: str, position, quaternion=None, linear_velocity=None) -> None:
+        """Move an object (and stop it, or give it `linear_velocity` [m/s]); a static object
+        (mass 0) is moved kinematically."""
+        self._check_name(name, self.objects, "object")
+        pos = vector(position, 3, f"object {name!r} position")
+        quat = None if quaternion is None else unit_quaternion(quaternion,
+                                                               f"object {name!r} orientation")
+        vel = None if linear_velocity is None else vector(linear_velocity, 3,
+                                                          f"object {name!r} velocity")
+        self._set_object_pose(name, pos, quat, vel)
 
     @abc.abstractmethod
-    def set_object_pose(self, name: str, position, quaternion=None, linear_velocity=None) -> None: ...
+    def _link_pose(self, name: str) -> Pose: ...
+
+    @abc.abstractmethod
+    def _object_pose(self, name: str) -> Pose: ...
+
+    @abc.abstractmethod
+    def _object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @abc.abstractmethod
+    def _set_object_pose(self, name: str, position: np.ndarray, quaternion: np.ndarray | None,
+                         linear_velocity: np.ndarray | None) -> None: ...
 
     # ----- dynamics queries (at q, or at the current state when q is None) ------------------
-    @abc.abstractmethod
     def jacobian(self, link: str, q=None) -> np.ndarray:
         """(6, n) world-frame Jacobian of the link frame origin: rows 0-2 linear, 3-5 angular."""
+        self._check_name(link, self._links, "link")
+        return self._jacobian(link, self._q_or_current(q))
 
-    @abc.abstractmethod
-    def mass_matrix(self, q=None) -> np.ndarray: ...
+    def mass_matrix(self, q=None) -> np.ndarray:
+        """(n, n) rigid-body joint-space inertia M(q) [kg·m²], without armature."""
+        return self._mass_matrix(self._q_or_current(q))
 
-    @abc.abstractmethod
-    def gravity_torques(self, q=None) -> np.ndarray: ...
+    def gravity_torques(self, q=None) -> np.ndarray:
+        """g(q) [N·m]: the torques that hold the robot still against gravity."""
+        return self._gravity_torques(self._q_or_current(q))
 
-    @abc.abstractmethod
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         """Joint torques that produce ddq at (q, dq): M(q) ddq + C(q, dq) dq + g(q), rigid body
         only (no damping, friction or armature terms, which are the joint's, not the links')."""
+        self._check_open()
+        return self._inverse_dynamics(self._joint_vector(q, "q"), self._joint_vector(dq, "dq"),
+                                      self._joint_vector(ddq, "ddq"))
+
+    def _q_or_current(self, q) -> np.ndarray:
+        self._check_open()
+        return self.sync_state().q if q is None else self._joint_vector(q, "q")
+
+    @abc.abstractmethod
+    def _jacobian(self, link: str, q: np.ndarray) -> np.ndarray: ...
+
+    @abc.abstractmethod
+    def _mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
+
+    @abc.abstractmethod
+    def _gravity_torques(self, q: np.ndarray) -> np.ndarray: ...
+
+    @abc.abstractmethod
+    def _inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray: ...
 
     # ----- model parameters that domain randomisation and sim-to-real change ----------------
-    @abc.abstractmethod
-    def link_inertial(self, link: str) -> tuple[float, np.ndarray, np.ndarray]:
-        """(mass [kg], COM (3,) in the link frame [m], inertia (3, 3) about the COM in the
-        link frame's axes [kg·m²]) as the engine simulates it."""
+    def link_inertial(self, link: str) -> Inertial:
+        """Mass [kg], COM in the link frame [m] and inertia about the COM in the link frame's
+        axes [kg·m²], as the engine simulates them."""
+        self._check_name(link, self._links, "link")
+        return self._link_inertial(link)
 
-    @abc.abstractmethod
-    def set_link_mass(self, link: str, mass: float) -> None: ...
+    def link_mass(self, link: str) -> float:
+        return self.link_inertial(link).mass
 
-    @abc.abstractmethod
-    def link_mass(self, link: str) -> float: ...
+    def set_link_mass(self, link: str, mass: float) -> None:
+        """Change a link's mass [kg]; its inertia scales with it (radius of gyration kept)."""
+        self._check_name(link, self._links, "link")
+        mass = _real(mass, f"link {link!r} mass")
+        if mass <= 0:
+            raise InvalidArgument(f"link {link!r}: mass must be > 0 kg, got {mass}")
+        self._set_link_mass(link, mass)
 
-    @abc.abstractmethod
     def set_joint_dynamics(self, joint: str, damping: float | None = None,
                            friction: float | None = None) -> None:
-        """Viscous damping [N·m·s/rad] and Coulomb friction [N·m] of one joint."""
+        """Viscous damping [N·m·s/rad] and Coulomb friction [N·m] of one joint (>= 0)."""
+        self._check_open()
+        index = self._joint_id(joint)
+        values = {}
+        for what, value in (("damping", damping), ("friction", friction)):
+            if value is not None:
+                value = _real(value, f"joint {joint!r} {what}")
+                if value < 0:
+                    raise InvalidArgument(f"joint {joint!r}: {what} must be >= 0, got {value}")
+            values[what] = value
+        self._set_joint_dynamics(index, values["damping"], values["friction"])
 
-    @abc.abstractmethod
     def set_gravity(self, gravity) -> None:
         """World gravity vector in [m/s²]; a tilted vector models a mis-mounted base."""
+        self._check_open()
+        self.gravity = vector(gravity, 3, "gravity [m/s²]")
+        self._set_gravity(self.gravity)
+
+    def set_friction(self, body: str, friction: float) -> None:
+        """Sliding friction coefficient (>= 0) of a link's, an object's or the ground's shapes."""
+        self._check_name(body, self._bodies, "body")
+        friction = _real(friction, f"{body!r} friction")
+        if friction < 0:
+            raise InvalidArgument(f"{body!r}: friction must be >= 0, got {friction}")
+        self._set_friction(body, friction)
 
     @abc.abstractmethod
-    def set_friction(self, body: str, friction: float) -> None:
-        """Sliding friction coefficient of a link's or object's collision shapes."""
+    def _link_inertial(self, link: str) -> Inertial: ...
+
+    @abc.abstractmethod
+    def _set_link_mass(self, link: str, mass: float) -> None: ...
+
+    @abc.abstractmethod
+    def _set_joint_dynamics(self, index: int, damping: float | None,
+                            friction: float | None) -> None: ...
+
+    @abc.abstractmethod
+    def _set_gravity(self, gravity: np.ndarray) -> None: ...
+
+    @abc.abstractmethod
+    def _set_friction(self, body: str, friction: float) -> None: ...
 
     def render(self, width: int = 320, height: int = 240, eye=(1.3, 1.3, 1.0),
                target=(0.0, 0.0, 0.4), fovy: float = 45.0) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 from a camera at `eye` [m] looking at `target`
         with vertical field of view `fovy` [deg]."""
-        if not (16 <= int(width) <= 2048 and 16 <= int(height) <= 2048):
-            raise InvalidArgument(f"image size must be 16..2048 pixels, got {width}x{height}")
-        eye, target = np.asarray(eye, float).reshape(3), np.asarray(target, float).reshape(3)
+        self._check_open()
+        w, h = _real(width, "width"), _real(height, "height")
+        if not (16 <= w <= 2048 and 16 <= h <= 2048 and w == int(w) and h == int(h)):
+            raise InvalidArgument(f"image size must be whole numbers in 16..2048 pixels, got "
+                                  f"{width}x{height}")
+        eye, target = vector(eye, 3, "camera eye"), vector(target, 3, "camera target")
         if np.linalg.norm(eye - target) < 1e-6:
             raise InvalidArgument("camera eye and target must differ")
-        return self._render(int(width), int(height), eye, target, float(fovy))
+        fovy = _real(fovy, "fovy")
+        if not 1.0 <= fovy <= 170.0:
+            raise InvalidArgument(f"fovy must be in [1, 170] degrees, got {fovy}")
+        return self._render(int(w), int(h), eye, target, fovy)
 
     @abc.abstractmethod
     def _render(self, width, height, eye, target, fovy) -> np.ndarray: ...
 
     def close(self) -> None:
-        """Free the engine's resources; the engine is unusable afterwards."""
+        """Free the engine's resources; every later call raises InvalidArgument."""
+        if not getattr(self, "_closed", True):
+            self._closed = True
+            self._close()
+
+    @abc.abstractmethod
+    def _close(self) -> None: ...
 
     def __enter__(self):
         return self
@@ -269,10 +500,30 @@ class BasePhysicsEngine(abc.ABC):
         self.close()
 
     # ----- helpers shared by the backends ---------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            raise InvalidArgument(f"this {self.backend} engine is closed; make a new one with "
+                                  "physics_bridge.make_engine")
+
+    def _check_name(self, name, valid, kind: str) -> None:
+        if self._closed:
+            self._check_open()
+        try:
+            known = name in valid
+        except TypeError:  # an unhashable name (a list, say) is no name of ours
+            known = False
+        if not known:  # list the valid names in model order: links, objects, the ground
+            names = {"link": self.link_names, "object": list(self.objects),
+                     "body": [*self.link_names, *self.objects, GROUND]}.get(kind, list(valid))
+            raise UnknownNameError(kind, name, names)
+
     def _joint_vector(self, value, what: str) -> np.ndarray:
         # on every control call: kept to a few array operations
-        arr = np.asarray(value, dtype=float).reshape(-1)
-        if arr.shape[0] != self.n_joints:
+        try:
+            arr = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidArgument(f"{what} must be numbers, one per joint, got {value!r}") from None
+        if arr.shape[0] != self._n_joints:
             raise InvalidArgument(
                 f"{what} must have one entry per joint ({self.n_joints}: "
                 f"{', '.join(self.joint_names)}), got shape {np.shape(value)}")
@@ -281,7 +532,11 @@ class BasePhysicsEngine(abc.ABC):
         return arr
 
     def _gain(self, value, what: str) -> np.ndarray:
-        arr = np.asarray(value, dtype=float)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidArgument(f"{what} must be a number or one per joint, got {value!r}") \
+                from None
         arr = np.full(self.n_joints, float(arr)) if arr.ndim == 0 else arr.reshape(-1)
         # min/max comparisons are False for NaN, so they also reject NaN and inf
         if arr.shape[0] != self.n_joints or not (arr.min() >= 0.0 and arr.max() <= MAX_GAIN):
@@ -289,22 +544,10 @@ class BasePhysicsEngine(abc.ABC):
                 f"{what} must be a scalar or one value per joint in [0, {MAX_GAIN:g}], got {value}")
         return arr
 
-    def _link_id(self, name: str, table: dict):
-        try:
-            return table[name]
-        except KeyError:
-            raise UnknownNameError("link", name, self.link_names) from None
-
-    def _object_id(self, name: str, table: dict):
-        try:
-            return table[name]
-        except KeyError:
-            raise UnknownNameError("object", name, self.objects) from None
-
     def _joint_id(self, name: str) -> int:
         try:
             return self.joint_index[name]
-        except KeyError:
+        except (KeyError, TypeError):
             raise UnknownNameError("joint", name, self.joint_names) from None
 
     def __repr__(self) -> str:

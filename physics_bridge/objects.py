@@ -43,11 +43,18 @@ class SceneObject:
         object.__setattr__(self, "orientation", tuple(quat / np.linalg.norm(quat)))
         object.__setattr__(self, "rgba", _vec(self.rgba, 4, f"object {self.name!r} rgba"))
 
+    kind = ""  # the shape, one of SHAPES; each backend maps it to its own geometry type
+
     @property
     def is_static(self) -> bool:
         return self.mass == 0.0
 
     def inertia_diagonal(self) -> np.ndarray:
+        """Principal moments about the COM [kg·m²]."""
+        raise NotImplementedError
+
+    def half_size(self) -> tuple[float, ...]:
+        """Half extents (box) or radius (sphere) [m], the size both engines take."""
         raise NotImplementedError
 
 
@@ -56,6 +63,7 @@ class Box(SceneObject):
     """A box; size is the full edge lengths (x, y, z) in [m]."""
 
     size: tuple = field(default=(0.05, 0.05, 0.05))
+    kind = "box"
 
     def __post_init__(self):
         super().__post_init__()
@@ -68,17 +76,28 @@ class Box(SceneObject):
         x, y, z = self.size
         return self.mass / 12.0 * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
 
+    def half_size(self) -> tuple[float, ...]:
+        return tuple(s / 2 for s in self.size)
+
 
 @dataclass(frozen=True)
 class Sphere(SceneObject):
     """A ball of the given radius in [m]."""
 
     radius: float = 0.03
+    kind = "sphere"
 
     def __post_init__(self):
         super().__post_init__()
-        if not (np.isfinite(self.radius) and self.radius > 0):
+        object.__setattr__(self, "radius", _vec(self.radius, 1, f"sphere {self.name!r} radius")[0])
+        if not self.radius > 0:
             raise InvalidArgument(f"sphere {self.name!r}: radius must be > 0 m, got {self.radius}")
 
     def inertia_diagonal(self) -> np.ndarray:
         return np.full(3, 0.4 * self.mass * self.radius**2)
+
+    def half_size(self) -> tuple[float, ...]:
+        return (float(self.radius),)
+
+
+SHAPES = {cls.kind: cls for cls in (Box, Sphere)}

@@ -6,6 +6,8 @@ import json
 import logging
 from pathlib import Path
 
+from physics_bridge import available_backends
+
 log = logging.getLogger(__name__)
 
 
@@ -54,7 +56,7 @@ def add_commands(subparsers) -> None:
                               "on the held-out tail once it is modelled.")
     p.add_argument("model", help="URDF or MJCF of the robot")
     p.add_argument("log", help="CSV log: time, <joint>.q, <joint>.tau, optional dq/q_des/dq_des")
-    p.add_argument("--backend", default="mujoco", choices=("mujoco", "pybullet"))
+    p.add_argument("--backend", default="mujoco", choices=available_backends())
     p.add_argument("--json", help="write the machine-readable result here")
     p.add_argument("--report", help="write a report (.md or .html) with PNG plots")
     p.add_argument("--holdout", type=float, default=0.3,
@@ -68,6 +70,6 @@ def add_commands(subparsers) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--robots", default="panda,iiwa")
     b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
-    b.add_argument("--backend", default="mujoco", choices=("mujoco", "pybullet"))
+    b.add_argument("--backend", default="mujoco", choices=available_backends())
     b.add_argument("--json", help="write the scores and per-case results here")
     b.set_defaults(func=_benchmark)

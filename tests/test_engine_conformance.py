@@ -28,7 +28,7 @@ def test_reset_to_home_and_to_given_state(panda_engine, panda):
     state = panda_engine.reset()
     assert state.time == 0.0
     np.testing.assert_allclose(state.q, panda.home, atol=1e-12)
-    q = np.array(panda.home) + 0.1
+    q = np.clip(np.array(panda.home) + 0.1, panda_engine.model.lower, panda_engine.model.upper)
     dq = np.linspace(-0.5, 0.5, 9)
     state = panda_engine.reset(q, dq)
     np.testing.assert_allclose(state.q, q, atol=1e-12)
@@ -123,6 +123,7 @@ def test_link_pose_is_link_frame_in_wxyz(backend, panda):
 def test_jacobian_matches_finite_differences(backend, panda):
     with pb.make_engine(backend, panda.path, home=panda.home, ground=False) as eng:
         q = np.array(panda.home) + 0.1
+        q[7:] = 0.02  # fingers mid-travel, so that q ± eps stays inside their limits
         jac = eng.jacobian("panda_hand", q)
         eps = 1e-4  # PyBullet link positions carry single-precision noise
         numeric = np.zeros((3, 9))

@@ -124,7 +124,7 @@ def test_scripted_controller_solves_reach_on_iiwa(backend):
     from scripted_controller import run
 
     # 30 seeds measured 100% in both engines
-    assert run("Reach", backend, episodes=10, seed=200, robot="kuka_iiwa") >= 0.9
+    assert run("Reach", backend, episodes=10, seed=200, robot="iiwa") >= 0.9
 
 
 def test_sparse_reward_and_invalid_arguments():

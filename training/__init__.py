@@ -9,31 +9,12 @@ from __future__ import annotations
 
 import logging
 
+from envs.registration import TASKS, env_id, is_bridge_env
 from physics_bridge.errors import BackendNotAvailable, InvalidArgument
 
 log = logging.getLogger(__name__)
 
-TASKS = ("Reach", "Pick", "ReachAvoid")
 RL_EXTRA_HINT = 'install the training extra: pip install "physics-bridge[rl]"'
-
-
-def env_id(name: str) -> str:
-    """Full gymnasium id for a task name: `Reach` -> `physics_bridge/Reach-v0`; full ids pass."""
-    if name in TASKS:
-        return f"physics_bridge/{name}-v0"
-    lowered = {t.lower(): t for t in TASKS}
-    if name.lower() in lowered:
-        return f"physics_bridge/{lowered[name.lower()]}-v0"
-    if "-v" in name:
-        return name
-    raise InvalidArgument(
-        f"unknown env {name!r}; expected one of {', '.join(TASKS)} or a full gymnasium id "
-        "such as physics_bridge/Reach-v0")
-
-
-def is_bridge_env(name: str) -> bool:
-    """True for the physics_bridge tasks, which take a `backend=` argument."""
-    return env_id(name).startswith("physics_bridge/")
 
 
 def make_env(name: str, backend: str, guard: bool = True, **kwargs):
@@ -47,12 +28,7 @@ def make_env(name: str, backend: str, guard: bool = True, **kwargs):
     import gymnasium as gym
 
     full = env_id(name)
-    if full.startswith("physics_bridge/"):
-        try:
-            import envs  # noqa: F401  (registers the physics_bridge ids)
-        except ModuleNotFoundError as exc:
-            raise BackendNotAvailable(
-                f"the envs package is needed for {full}: {exc}") from None
+    if is_bridge_env(full):
         kwargs["backend"] = backend
     try:
         env = gym.make(full, **kwargs)

@@ -9,17 +9,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
-
-BACKENDS = ("pybullet", "mujoco")
 
 
 def _backends(text: str) -> list[str]:
     names = [b.strip() for b in text.split(",") if b.strip()]
-    bad = [b for b in names if b not in BACKENDS]
+    installed = available_backends()
+    bad = [b for b in names if b not in installed]
     if not names or bad:
-        raise InvalidArgument(f"--backends must be a comma-separated list of "
-                              f"{', '.join(BACKENDS)}; got {text!r}")
+        raise InvalidArgument(f"--backends must be a comma-separated list of the installed "
+                              f"engines ({', '.join(installed)}); got {text!r}")
     if len(set(names)) != len(names):
         raise InvalidArgument(f"--backends lists an engine twice: {text!r}")
     return names
@@ -105,7 +105,7 @@ def add_commands(subparsers) -> None:
                               description="PPO (stable-baselines3) on vector envs; saves "
                               "policy.zip, vecnormalize.pkl, train.json, checkpoints/ and tb/.")
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
-    p.add_argument("--backend", required=True, choices=BACKENDS)
+    p.add_argument("--backend", required=True, choices=available_backends())
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
@@ -125,7 +125,7 @@ def add_commands(subparsers) -> None:
                               "transfer failure.")
     p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")
     p.add_argument("--env", required=True)
-    p.add_argument("--backends", default="pybullet,mujoco",
+    p.add_argument("--backends", default=",".join(available_backends()),
                    help="comma-separated; the first is the open-loop reference")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED,
@@ -144,7 +144,7 @@ def add_commands(subparsers) -> None:
                               "latency perturbations")
     p.add_argument("policy", metavar="POLICY")
     p.add_argument("--env", required=True)
-    p.add_argument("--backend", default="pybullet,mujoco",
+    p.add_argument("--backend", default=",".join(available_backends()),
                    help="engine, or a comma-separated list (default both)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per test and engine")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED)

@@ -20,13 +20,13 @@ Engine parameters are changed only through the physics_bridge interface the env 
 from __future__ import annotations
 
 import dataclasses
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 
+from physics_bridge import available_backends
 from physics_bridge.errors import CapabilityMissing, InvalidArgument
 from .validate import HELD_OUT_SEED, evaluate, wilson_interval
 
@@ -95,26 +95,9 @@ class JointDampingScale(_SeededWrapper):
         return obs, info
 
 
-_POSITION_SCALE = re.compile(r"^/\s*([0-9.eE+-]+)\s*m$")
-
-
 def position_indices(env) -> tuple[np.ndarray, np.ndarray]:
-    """(indices, scale [m per unit]) of every position entry of a BridgeEnv observation: the
-    end-effector position of the robot part and the task rows documented in metres."""
-    from envs import observation as ob
-
-    u = env.unwrapped
-    n = u.n_arm
-    idx = list(range(3 * n, 3 * n + 3))
-    scale = [ob.POSITION_SCALE] * 3
-    start = ob.robot_observation_size(n, u.task.uses_gripper)
-    for _name, size, text in u.task.obs_layout:
-        m = _POSITION_SCALE.match(str(text).strip())
-        if m:
-            idx += range(start, start + size)
-            scale += [float(m.group(1))] * size
-        start += size
-    return np.array(idx), np.array(scale)
+    """(indices, scale [m per unit]) of every position entry of a BridgeEnv observation."""
+    return env.unwrapped.obs_layout.indices("m")
 
 
 class PositionNoise(_SeededWrapper):
@@ -206,19 +189,20 @@ def perturbation(name: str) -> Callable:
     return wrap
 
 
-def robustness(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
+def robustness(policy, env: str, backends: Sequence[str] | None = None,
                episodes: int = 50, seed: int = HELD_OUT_SEED,
                tests: Sequence[RobustnessTest] = TESTS, show_progress: bool = False) -> dict:
     """Success of `policy` under each test, in each backend (seeds seed..seed+episodes-1)."""
     from .policy import Policy, load_policy
-    from .validate import _progress
+    from physics_bridge.progress import progress
 
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
     pol = policy if isinstance(policy, Policy) else load_policy(policy)
+    backends = list(available_backends() if backends is None else backends)
     seeds = list(range(seed, seed + episodes))
     rows = []
-    with _progress(show_progress, episodes * len(backends) * len(tests), "robustness") as tick:
+    with progress(episodes * len(backends) * len(tests), "robustness", show_progress) as tick:
         for test in tests:
             row = {"test": test.name}
             for b in backends:

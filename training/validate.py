@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.progress import progress
 from . import env_id, make_env
 
 log = logging.getLogger(__name__)
@@ -243,7 +245,7 @@ def compare(reports: Sequence[EngineReport], seed: int = 0) -> list[dict]:
     return out
 
 
-def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
+def validate(policy, env: str, backends: Sequence[str] | None = None,
              episodes: int = 100, seed: int = HELD_OUT_SEED, env_kwargs: dict | None = None,
              wrappers: dict | None = None, divergence_episodes: int | None = None,
              show_progress: bool = False) -> dict:
@@ -255,6 +257,7 @@ def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
     """
     from .policy import Policy, load_policy
 
+    backends = list(available_backends() if backends is None else backends)
     if not backends:
         raise InvalidArgument("validate needs at least one backend")
     if episodes < 1:
@@ -267,7 +270,7 @@ def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
     seeds = list(range(seed, seed + episodes))
     n_div = episodes if divergence_episodes is None else min(divergence_episodes, episodes)
     total = episodes * len(backends) + n_div * (len(backends) - 1)
-    with _progress(show_progress, total, "validating") as tick:
+    with progress(total, "validating", show_progress) as tick:
         reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
                             record=(i == 0), progress=tick) for i, b in enumerate(backends)]
         divergence = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
@@ -287,26 +290,6 @@ def validate(policy, env: str, backends: Sequence[str] = ("pybullet", "mujoco"),
         "transfer_failure_rule": (f"paired bootstrap 95% CI of the success-rate gap entirely "
                                   f"beyond ±{100 * TRANSFER_GAP:.0f} points"),
     }
-
-
-class _progress:
-    """A rich progress bar when asked for, else a no-op tick."""
-
-    def __init__(self, enabled: bool, total: int, label: str):
-        self.enabled, self.total, self.label = enabled, total, label
-
-    def __enter__(self):
-        if not self.enabled:
-            return lambda: None
-        from rich.progress import Progress
-        self.bar = Progress(transient=True)
-        self.bar.start()
-        task = self.bar.add_task(self.label, total=self.total)
-        return lambda: self.bar.advance(task)
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            self.bar.stop()
 
 
 def public(result: dict) -> dict:

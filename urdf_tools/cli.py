@@ -126,7 +126,7 @@ def _run(args) -> int:
     profile = load_profile(args.profile) if args.profile else None
     loaded = load(args.input, packages=packages, xacro_args=xacro_args)
     timings["load"] = time.perf_counter() - t0
-    result = check(loaded, density=args.density)
+    result = check(loaded)
     timings["check"] = time.perf_counter() - t0 - timings["load"]
     fatal = result.fatal
     name = _safe_name(loaded.name)
@@ -173,7 +173,7 @@ def _run(args) -> int:
             raise ModelLoadError(loaded.path, "the repaired model does not load: "
                                  + "; ".join(f.message for f in failed),
                                  hint="Fix this defect in the input")
-        residual = check(load(urdf_path), density=args.density).findings
+        residual = check(load(urdf_path)).findings
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,

@@ -13,6 +13,10 @@ import logging
 import os
 from pathlib import Path
 
+from physics_bridge.progress import progress as progress_bar
+
+from .changes import Change, named_element
+
 log = logging.getLogger(__name__)
 
 __all__ = ["cache_dir", "decompose_mesh", "decompose_collisions"]
@@ -62,19 +66,12 @@ def decompose_mesh(path) -> list[Path]:
 
 def decompose_collisions(work, result, changes, progress: bool = False):
     """Replace each non-convex collision mesh flagged by the check with its convex parts."""
-    from .repairs import Change, _find
     targets = [f for f in result.findings if f.code == "COLLISION_NONCONVEX"]
     if not targets:
         return
-    bar = None
-    if progress:
-        from rich.progress import Progress
-        bar = Progress(transient=True)
-        bar.start()
-        task = bar.add_task("convex decomposition", total=len(targets))
-    try:
+    with progress_bar(len(targets), "convex decomposition", progress) as tick:
         for f in targets:
-            link = _find(work.root, "link", f.name)
+            link = named_element(work.root, "link", f.name)
             index = int(f.element.rsplit("[", 1)[1].rstrip("]"))
             cols = link.findall("collision")
             col = cols[index]
@@ -89,8 +86,4 @@ def decompose_collisions(work, result, changes, progress: bool = False):
                 link.insert(position + k, new)
             changes.append(Change(f.code, f.element, f"replaced by {len(parts)} convex parts "
                                   "(CoACD)", str(src), len(parts)))
-            if bar is not None:
-                bar.advance(task)
-    finally:
-        if bar is not None:
-            bar.stop()
+            tick()

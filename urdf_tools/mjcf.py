@@ -9,6 +9,7 @@ MuJoCo warns about) are rewritten without texture coordinates.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 import shutil
@@ -17,18 +18,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
-import numpy as np
+from physics_bridge.model import load_robot_model
+from physics_bridge.model.mujoco_spec import (DEFAULT_TIMESTEP, URDF_COMPILER,
+                                              add_home_keyframe, add_torque_actuators,
+                                              apply_joint_properties,
+                                              exclude_self_collision_pairs)
 
-from .checks import MOVABLE, READABLE_MESH
+from .checks import READABLE_MESH
 from .repairs import RepairResult
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MjcfInfo", "write_urdf", "to_mjcf", "MUJOCO_COMPILER"]
-
-# Honoured by MuJoCo's URDF importer when present in the file (not when set after parsing).
-MUJOCO_COMPILER = {"discardvisual": "false", "fusestatic": "false", "strippath": "false",
-                   "balanceinertia": "false"}
+__all__ = ["MjcfInfo", "write_urdf", "to_mjcf"]
 _EE_NAMES = re.compile(r"(grasp|tcp|tool|ee|end_?effector|flange)", re.I)
 
 
@@ -146,7 +147,7 @@ def write_urdf(repaired: RepairResult, outdir, name: str) -> tuple[Path, list[di
     for old in root.findall("mujoco"):
         root.remove(old)
     mj = ET.Element("mujoco")
-    ET.SubElement(mj, "compiler", MUJOCO_COMPILER)
+    ET.SubElement(mj, "compiler", URDF_COMPILER)
     mj.tail = "\n  "
     root.insert(0, mj)
     ET.indent(root, space="  ")
@@ -155,24 +156,15 @@ def write_urdf(repaired: RepairResult, outdir, name: str) -> tuple[Path, list[di
     return path, moves
 
 
-def _tree(root):
-    parent_of, jtype, mimic = {}, {}, {}
-    for j in root.findall("joint"):
-        p, c = j.find("parent").get("link"), j.find("child").get("link")
-        parent_of[c] = (p, j.get("name"))
-        jtype[j.get("name")] = j.get("type")
-        if j.find("mimic") is not None:
-            mimic[j.get("name")] = j.find("mimic")
-    return parent_of, jtype, mimic
-
-
-def _ee_link(root, parent_of) -> str | None:
+def _ee_link(root) -> str | None:
+    parent_of = {j.find("child").get("link"): j.find("parent").get("link")
+                 for j in root.findall("joint")}
     links = [el.get("name") for el in root.findall("link")]
 
     def depth(n):
         d = 0
         while n in parent_of:
-            n = parent_of[n][0]
+            n = parent_of[n]
             d += 1
         return d
     if not links:
@@ -183,14 +175,18 @@ def _ee_link(root, parent_of) -> str | None:
 
 
 def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) -> MjcfInfo:
-    """Convert the fixed URDF to MJCF with actuators, classes, keyframe, exclusions and a site."""
+    """Convert the fixed URDF to MJCF by the engine's own rules (`model.mujoco_spec`): joint
+    dynamics, limits and effort, a motor per driven joint, self-collision exclusions and a home
+    keyframe; plus default classes for visual and collision geoms and an end-effector site."""
     import mujoco
 
     urdf_path, xml_path = Path(urdf_path), Path(xml_path)
+    model = load_robot_model(urdf_path)
+    if armature:
+        model = dataclasses.replace(model, joints=tuple(
+            dataclasses.replace(j, armature=float(armature.get(j.name, j.armature)))
+            for j in model.joints))
     root = ET.parse(urdf_path).getroot()
-    parent_of, jtype, mimic = _tree(root)
-    geometric = {el.get("name") for el in root.findall("link")
-                 if el.find("collision") is not None}
     spec = mujoco.MjSpec.from_file(str(urdf_path))
     spec.modelname = root.get("name") or urdf_path.stem
 
@@ -201,8 +197,7 @@ def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) ->
     mesh_role = {}
     for mesh in spec.meshes:
         role = "visual" if "/visual/" in mesh.file.replace("\\", "/") else "collision"
-        new = f"{role}_{Path(mesh.file).stem}"
-        mesh_role[mesh.name] = new
+        mesh_role[mesh.name] = f"{role}_{Path(mesh.file).stem}"
     for geom in spec.geoms:
         is_visual = geom.contype == 0 and geom.conaffinity == 0
         geom.classname = vis if is_visual else col
@@ -211,64 +206,15 @@ def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) ->
     for mesh in spec.meshes:
         mesh.name = mesh_role.get(mesh.name, mesh.name)
 
-    armature = dict(armature or {})
-    for joint in spec.joints:
-        if joint.name in armature:
-            joint.armature = armature[joint.name]
-
-    actuators = []
-    for jelem in root.findall("joint"):
-        name = jelem.get("name")
-        if jtype.get(name) not in MOVABLE or name in mimic:
-            continue  # a mimic follower is driven by its equality, not a motor
-        limit = jelem.find("limit")
-        effort = float(limit.get("effort", 0) or 0) if limit is not None else 0.0
-        act = spec.add_actuator()
-        act.name = f"{name}_motor"
-        act.target = name
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        if np.isfinite(effort) and effort > 0:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-effort, effort]
-            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.forcerange = [-effort, effort]
-        actuators.append(act.name)
-
-    excluded = set()
-    for child, (parent, _j) in parent_of.items():
-        anc = parent
-        while anc not in geometric and anc in parent_of:
-            anc = parent_of[anc][0]
-        for other in {parent, anc}:
-            if other != child:
-                excluded.add((other, child))
-    for a, b in sorted(excluded):
-        spec.add_exclude(name=f"exclude_{a}_{b}", bodyname1=a, bodyname2=b)
-
-    ee = _ee_link(root, parent_of)
-    if ee is not None:
-        body = spec.body(ee)
-        if body is not None:
-            body.add_site(name="end_effector", pos=[0, 0, 0], size=[0.005, 0.005, 0.005],
-                          group=3)
-
-    model = spec.compile()
-    qpos = np.zeros(model.nq)
-    for j in range(model.njnt):
-        adr = model.jnt_qposadr[j]
-        if model.jnt_limited[j]:
-            lo, hi = model.jnt_range[j]
-            qpos[adr] = np.clip(0.0, lo, hi)
-    for name, m in mimic.items():
-        leader = m.get("joint")
-        try:
-            jf, jl = model.joint(name), model.joint(leader)
-        except KeyError:
-            continue
-        value = float(m.get("multiplier", 1)) * qpos[jl.qposadr[0]] + float(m.get("offset", 0))
-        qpos[jf.qposadr[0]] = value
-    spec.add_key(name="home", qpos=qpos.tolist())
+    apply_joint_properties(spec, model, DEFAULT_TIMESTEP)
+    actuators = add_torque_actuators(spec, model)
+    excluded = exclude_self_collision_pairs(spec, model)
+    ee = _ee_link(root)
+    if ee is not None and spec.body(ee) is not None:
+        spec.body(ee).add_site(name="end_effector", pos=[0, 0, 0], size=[0.005, 0.005, 0.005],
+                               group=3)
+    qpos = add_home_keyframe(spec, model)
     spec.compile()
     xml_path.write_text(spec.to_xml())
-    return MjcfInfo(xml_path, tuple(actuators), tuple(sorted(excluded)), ee,
-                    len(spec.equalities), tuple(qpos.tolist()))
+    return MjcfInfo(xml_path, tuple(actuators), tuple(excluded), ee, len(spec.equalities),
+                    tuple(qpos.tolist()))

@@ -10,36 +10,28 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .checks import CheckResult, Finding, _jsonable, check
-from physics_bridge.model.inertia import geometry_inertial, geometry_solids, nearest_valid_inertia, principal_moments
-from .load import LoadedURDF, mesh_refs
+from physics_bridge.errors import InvalidArgument
+from physics_bridge.model.inertia import (geometry_inertial, geometry_solids,
+                                          nearest_valid_inertia, principal_moments)
+from physics_bridge.model.urdf import write_inertial
+
+from .changes import Change, named_element
+from .checks import CheckResult, Finding, check
+from .decompose import decompose_collisions
+from .load import LoadedURDF
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Change", "RepairOptions", "RepairResult", "repair"]
+__all__ = ["Change", "RepairOptions", "RepairResult", "repair", "STRUCTURE_REPAIRS"]
 
 FRAME_MASS = 1e-3        # [kg] for a moving link with no geometry and no inertial
 FRAME_INERTIA = 1e-7     # [kg·m²]
-
-
-@dataclass(frozen=True)
-class Change:
-    """One edit: which finding caused it, on which element, the value before and after."""
-
-    code: str
-    element: str
-    action: str
-    before: Any
-    after: Any
-
-    def to_dict(self) -> dict:
-        return {"code": self.code, "element": self.element, "action": self.action,
-                "before": _jsonable(self.before), "after": _jsonable(self.after)}
 
 
 @dataclass(frozen=True)
@@ -51,7 +43,7 @@ class RepairOptions:
 
     def __post_init__(self):
         if not (math.isfinite(self.density) and self.density > 0):
-            raise ValueError(f"density must be > 0 kg/m³, got {self.density}")
+            raise InvalidArgument(f"density must be > 0 kg/m³, got {self.density}")
 
 
 @dataclass(frozen=True)
@@ -65,12 +57,6 @@ def _fmt(x: float) -> str:
     return f"{float(x):.9g}"
 
 
-def _relocate(loaded: LoadedURDF, root) -> LoadedURDF:
-    """A LoadedURDF for an edited tree: mesh list rebuilt, known lines kept."""
-    meshes = mesh_refs(root, loaded.resolver, loaded.path.parent, loaded.lines)
-    return replace(loaded, root=root, meshes=meshes)
-
-
 def _copy(loaded: LoadedURDF) -> LoadedURDF:
     """Deep copy of the tree, carrying the line numbers over to the copied elements."""
     root = copy.deepcopy(loaded.root)
@@ -78,34 +64,94 @@ def _copy(loaded: LoadedURDF) -> LoadedURDF:
     for a, b in zip(loaded.root.iter(), root.iter()):
         if id(a) in loaded.lines:
             lines[id(b)] = loaded.lines[id(a)]
-    return _relocate(replace(loaded, lines=lines), root)
+    return replace(loaded, root=root, lines=lines).reparsed()
 
 
-def _find(root, tag, name):
-    for e in root.findall(tag):
-        if e.get("name") == name:
-            return e
-    return None
+# ---- structure repairs: one function per finding code ---------------------------------------
+
+def _remove_mimic(root, joint, f: Finding, changes):
+    joint.remove(joint.find("mimic"))
+    changes.append(Change(f.code, f.element, "removed <mimic>", f.before, None))
 
 
-def _write_inertial(link, mass, com, tensor):
-    old = link.find("inertial")
-    index = list(link).index(old) if old is not None else 0
-    if old is not None:
-        link.remove(old)
-    import xml.etree.ElementTree as ET
-    new = ET.Element("inertial")
-    ET.SubElement(new, "origin", xyz=" ".join(_fmt(v) for v in com), rpy="0 0 0")
-    ET.SubElement(new, "mass", value=_fmt(mass))
-    t = np.asarray(tensor, dtype=float)
-    ET.SubElement(new, "inertia", ixx=_fmt(t[0, 0]), ixy=_fmt(t[0, 1]), ixz=_fmt(t[0, 2]),
-                  iyy=_fmt(t[1, 1]), iyz=_fmt(t[1, 2]), izz=_fmt(t[2, 2]))
-    new.tail = old.tail if old is not None else None
-    link.insert(index, new)
+def _swap_limits(root, joint, f: Finding, changes):
+    limit = joint.find("limit")
+    lo, hi = f.before
+    limit.set("lower", _fmt(hi))
+    limit.set("upper", _fmt(lo))
+    changes.append(Change(f.code, f.element, "swapped lower and upper", [lo, hi], [hi, lo]))
+
+
+def _add_limit(root, joint, f: Finding, changes):
+    if joint.get("type") != "revolute":
+        return  # a prismatic joint's travel cannot be guessed
+    ET.SubElement(joint, "limit", lower=_fmt(-math.pi), upper=_fmt(math.pi), effort="0",
+                  velocity="0")
+    changes.append(Change(f.code, f.element, "added a ±π position limit (effort and velocity "
+                          "left unlimited)", None, [-math.pi, math.pi]))
+
+
+def _replace_bad_limits(root, joint, f: Finding, changes):
+    limit = joint.find("limit")
+    for attr in ("lower", "upper", "effort", "velocity"):
+        raw = limit.get(attr)
+        if raw is None:
+            continue
+        try:
+            ok = math.isfinite(float(raw))
+        except ValueError:
+            ok = False
+        if not ok:
+            default = {"lower": -math.pi, "upper": math.pi}.get(attr, 0.0)
+            if joint.get("type") == "prismatic" and attr in ("lower", "upper"):
+                default = 0.0
+            limit.set(attr, _fmt(default))
+            changes.append(Change(f.code, f"{f.element}@{attr}", "replaced an unreadable value",
+                                  raw, default))
+
+
+def _zero_bad_dynamics(root, joint, f: Finding, changes):
+    dyn = joint.find("dynamics")
+    for attr in f.before:
+        dyn.set(attr, "0")
+        changes.append(Change(f.code, f"{f.element}@{attr}", "set to 0", f.before[attr], 0.0))
+
+
+def _collision_from_visual(root, link, f: Finding, changes):
+    for vis in link.findall("visual"):
+        col = copy.deepcopy(vis)
+        col.tag = "collision"
+        for mat in col.findall("material"):
+            col.remove(mat)
+        col.attrib.pop("name", None)
+        link.append(col)
+    changes.append(Change(f.code, f.element, "copied the visual geometry to <collision>", None,
+                          len(link.findall("collision"))))
+
+
+def _scale_mm_meshes(root, link, f: Finding, changes):
+    for mesh in link.iter("mesh"):
+        scale = [float(x) for x in (mesh.get("scale") or "1 1 1").split()]
+        new = [s * 1e-3 for s in scale]
+        mesh.set("scale", " ".join(_fmt(s) for s in new))
+        changes.append(Change(f.code, f"link[{f.name}]/mesh", "scaled by 0.001 (mm to m)",
+                              scale, new))
+
+
+# finding code -> (element the repair edits, repair). Codes not listed get no structural
+# repair here (inertials are the second pass; the rest are reported, not guessed).
+STRUCTURE_REPAIRS: dict[str, tuple[str, Callable]] = {
+    "MIMIC_BROKEN": ("joint", _remove_mimic),
+    "LIMIT_INVERTED": ("joint", _swap_limits),
+    "LIMIT_MISSING": ("joint", _add_limit),
+    "LIMIT_INVALID": ("joint", _replace_bad_limits),
+    "DYNAMICS_INVALID": ("joint", _zero_bad_dynamics),
+    "COLLISION_MISSING": ("link", _collision_from_visual),
+    "MESH_UNITS": ("link", _scale_mm_meshes),
+}
 
 
 def _pass_structure(work: LoadedURDF, result: CheckResult, options: RepairOptions, changes):
-    import xml.etree.ElementTree as ET
     root = work.root
     for tag, code in (("gazebo", "GAZEBO_TAG"), ("transmission", "TRANSMISSION_TAG")):
         elems = root.findall(tag)
@@ -117,65 +163,19 @@ def _pass_structure(work: LoadedURDF, result: CheckResult, options: RepairOption
     for m in work.meshes:
         if m.exists:
             m.element.set("filename", str(m.path))
+    done = set()
     for f in result.findings:
-        joint = _find(root, "joint", f.name) if f.element.startswith("joint[") else None
-        if f.code == "MIMIC_BROKEN" and joint is not None:
-            joint.remove(joint.find("mimic"))
-            changes.append(Change(f.code, f.element, "removed <mimic>", f.before, None))
-        elif f.code == "LIMIT_INVERTED" and joint is not None:
-            limit = joint.find("limit")
-            lo, hi = f.before
-            limit.set("lower", _fmt(hi))
-            limit.set("upper", _fmt(lo))
-            changes.append(Change(f.code, f.element, "swapped lower and upper", [lo, hi],
-                                  [hi, lo]))
-        elif f.code == "LIMIT_MISSING" and joint is not None and joint.get("type") == "revolute":
-            ET.SubElement(joint, "limit", lower=_fmt(-math.pi), upper=_fmt(math.pi),
-                          effort="0", velocity="0")
-            changes.append(Change(f.code, f.element, "added a ±π position limit (effort and "
-                                  "velocity left unlimited)", None, [-math.pi, math.pi]))
-        elif f.code == "LIMIT_INVALID" and joint is not None:
-            limit = joint.find("limit")
-            for attr in ("lower", "upper", "effort", "velocity"):
-                raw = limit.get(attr)
-                if raw is None:
-                    continue
-                try:
-                    ok = math.isfinite(float(raw))
-                except ValueError:
-                    ok = False
-                if not ok:
-                    default = {"lower": -math.pi, "upper": math.pi}.get(attr, 0.0)
-                    if joint.get("type") == "prismatic" and attr in ("lower", "upper"):
-                        default = 0.0
-                    limit.set(attr, _fmt(default))
-                    changes.append(Change(f.code, f"{f.element}@{attr}", "replaced an "
-                                          "unreadable value", raw, default))
-        elif f.code == "DYNAMICS_INVALID" and joint is not None:
-            dyn = joint.find("dynamics")
-            for attr in f.before:
-                dyn.set(attr, "0")
-                changes.append(Change(f.code, f"{f.element}@{attr}", "set to 0", f.before[attr],
-                                      0.0))
-        elif f.code == "COLLISION_MISSING":
-            link = _find(root, "link", f.name)
-            for vis in link.findall("visual"):
-                col = copy.deepcopy(vis)
-                col.tag = "collision"
-                for mat in col.findall("material"):
-                    col.remove(mat)
-                col.attrib.pop("name", None)
-                link.append(col)
-            changes.append(Change(f.code, f.element, "copied the visual geometry to "
-                                  "<collision>", None, len(link.findall("collision"))))
-        elif f.code == "MESH_UNITS":
-            link = _find(root, "link", f.name)
-            for mesh in link.iter("mesh"):
-                scale = [float(x) for x in (mesh.get("scale") or "1 1 1").split()]
-                new = [s * 1e-3 for s in scale]
-                mesh.set("scale", " ".join(_fmt(s) for s in new))
-                changes.append(Change(f.code, f"link[{f.name}]/mesh", "scaled by 0.001 (mm to m)",
-                                      scale, new))
+        if f.code not in STRUCTURE_REPAIRS:
+            continue
+        tag, fix = STRUCTURE_REPAIRS[f.code]
+        # a link repair acts on the whole link: once, however many of its parts were flagged
+        key = (f.code, f.name) if tag == "link" else (f.code, f.element)
+        if not f.element.startswith(f"{tag}[") or key in done:
+            continue
+        done.add(key)
+        elem = named_element(root, tag, f.name)
+        if elem is not None:
+            fix(root, elem, f, changes)
     _apply_profile(root, result, options, changes)
 
 
@@ -185,9 +185,8 @@ def _apply_profile(root, result: CheckResult, options: RepairOptions, changes):
     profile = options.profile
     if profile is None:
         return
-    import xml.etree.ElementTree as ET
     for name, values in profile.joints.items():
-        joint = _find(root, "joint", name)
+        joint = named_element(root, "joint", name)
         if joint is None:
             log.warning("profile joint %r is not in the model; skipped", name)
             continue
@@ -227,11 +226,11 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
     for name, fs in by_link.items():
         codes = {f.code for f in fs}
         info = result.links.get(name)
-        link = _find(work.root, "link", name)
+        link = named_element(work.root, "link", name)
         if info is None or link is None:
             continue
         where = f"link[{name}]/inertial"
-        parts = info.collision or info.visual
+        parts = [g.as_part() for g in (info.collision or info.visual)]
         solids = geometry_solids(parts) if parts else None
         before = {"mass": info.mass,
                   "com": None if info.com is None else info.com.tolist(),
@@ -241,7 +240,7 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
             code = sorted(codes & {"INERTIAL_MISSING", "MASS_INVALID", "INERTIA_INVALID"})[0]
             frame_only = any(f.code == "INERTIAL_MISSING" and f.severity == "info" for f in fs)
             if frame_only:
-                _write_inertial(link, 0.0, (0, 0, 0), np.zeros((3, 3)))
+                write_inertial(link, 0.0, (0, 0, 0), np.zeros((3, 3)))
                 changes.append(Change(code, where, "wrote an explicit zero inertial", None,
                                       {"mass": 0.0}))
                 continue
@@ -252,20 +251,20 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
                 ref = geometry_inertial(solids, mass=mass, density=density)
                 com = info.com if (mass is not None and info.com is not None
                                    and "COM_OUTSIDE" not in codes) else ref.com
-                _write_inertial(link, ref.mass, com, ref.matrix)
+                write_inertial(link, ref.mass, com, ref.matrix)
                 how = "from the collision geometry" + ("" if mass else f" at {density:g} kg/m³")
                 changes.append(Change(code, where, f"computed {how}", before,
                                       {"mass": ref.mass, "com": list(com),
                                        "principal": principal_moments(ref.matrix).tolist()}))
             else:
                 m = mass or FRAME_MASS
-                _write_inertial(link, m, (0, 0, 0) if info.com is None else info.com,
+                write_inertial(link, m, (0, 0, 0) if info.com is None else info.com,
                                 np.eye(3) * FRAME_INERTIA * m / FRAME_MASS)
                 changes.append(Change(code, where, "no geometry: wrote a small point inertial",
                                       before, {"mass": m}))
             continue
         if "INERTIA_MASSLESS" in codes:
-            _write_inertial(link, 0.0, info.com, np.zeros((3, 3)))
+            write_inertial(link, 0.0, info.com, np.zeros((3, 3)))
             changes.append(Change("INERTIA_MASSLESS", where, "zeroed the inertia of a massless "
                                   "link", before, {"mass": 0.0, "principal": [0.0, 0.0, 0.0]}))
             continue
@@ -291,7 +290,7 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
                             " kg·m² at most)"))
             tensor = new
         if touched:
-            _write_inertial(link, mass, com, tensor)
+            write_inertial(link, mass, com, tensor)
             after = {"mass": mass, "com": np.asarray(com).tolist(),
                      "principal": principal_moments(tensor).tolist()}
             for code, action in touched:
@@ -302,19 +301,18 @@ def repair(loaded: LoadedURDF, result: CheckResult | None = None,
            options: RepairOptions | None = None) -> RepairResult:
     """Apply every repair the findings call for to a copy of the tree; the input is untouched."""
     options = options or RepairOptions()
-    result = result or check(loaded, options.density)
+    result = result or check(loaded)
     work = _copy(loaded)
     changes: list[Change] = []
     _pass_structure(work, result, options, changes)
-    work = _relocate(work, work.root)
+    work = work.reparsed()
     if options.decompose:
-        from .decompose import decompose_collisions
         decompose_collisions(work, result, changes, progress=options.progress)
-        work = _relocate(work, work.root)
-    second = check(work, options.density)
+        work = work.reparsed()
+    second = check(work)
     _pass_inertia(work, second, options, changes)
     armature = {}
     if options.profile is not None:
         armature = {n: float(v["armature"]) for n, v in options.profile.joints.items()
                     if "armature" in v}
-    return RepairResult(_relocate(work, work.root), tuple(changes), armature)
+    return RepairResult(work.reparsed(), tuple(changes), armature)

@@ -218,17 +218,21 @@ def validate(urdf_path, xml_path=None, n_poses: int = 4) -> Validation:
             findings.append(Finding("ENGINE_LOAD_FAILED", "error", "mujoco-mjcf", f"MuJoCo cannot "
                                     f"load {Path(xml_path).name}: {exc}", str(exc)))
     links, worst, poses = (), 0.0, 0
+    loaded = None
     try:
-        p, client, body = _pybullet_load(urdf_path, sink)
+        loaded = _pybullet_load(urdf_path, sink)
         pb_ok = True
+    except Exception as exc:  # pybullet.error, and whatever its loader raises on a bad file
+        findings.append(Finding("ENGINE_LOAD_FAILED", "error", "pybullet", f"PyBullet cannot "
+                                f"load {urdf_path.name}: {exc}", str(exc)))
+    if loaded is not None:
+        # outside the except above: a failure here is ours, not a defect of the input
+        p, client, body = loaded
         try:
             if model is not None:
                 links, worst, poses = _compare(model, p, client, body, str(urdf_path), n_poses)
         finally:
             p.disconnect(client)
-    except Exception as exc:
-        findings.append(Finding("ENGINE_LOAD_FAILED", "error", "pybullet", f"PyBullet cannot "
-                                f"load {urdf_path.name}: {exc}", str(exc)))
     for line in sink:
         findings.append(Finding("ENGINE_WARNING", "error", "engine", f"engine warning: {line}",
                                 line))

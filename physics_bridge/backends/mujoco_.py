@@ -1,8 +1,9 @@
 """MuJoCo adapter.
 
-The URDF goes through MuJoCo's own importer with fixed links kept (`fusestatic="false"`), visuals
-kept and paths left absolute, then the spec is completed with what the importer leaves out: one
-actuator per joint, the URDF joint dynamics, ground, objects and contact filtering.
+The URDF goes through MuJoCo's own importer with fixed links kept, visuals kept and paths left
+absolute, then the spec is completed by the rules of `model.mujoco_spec` (joint dynamics,
+limits, effort, one actuator per joint, collision filtering), which are also the rules of the
+MJCF that `urdf-fix` writes; ground and objects are added here.
 
 Actuation is a MuJoCo `general` actuator per joint whose gain and bias are rewritten when the
 control mode changes: force = ctrl + bias1*q + bias2*dq. Torque mode sets the bias to zero and
@@ -14,43 +15,30 @@ range (the URDF effort) clamps PD + g(q) together, as the shared interface speci
 
 from __future__ import annotations
 
-import re
 import warnings
 
 import mujoco
 import numpy as np
 
-from ..engine import (NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
-                      JointState, Pose)
-from ..errors import CapabilityMissing, InvalidArgument, ModelLoadError
-from ..objects import Box, SceneObject, Sphere
-
-GROUND = "ground"
+from ..engine import (GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
+                      Feature, JointState, Pose)
+from ..errors import CapabilityMissing, ModelLoadError, SimulationDiverged
+from ..model import Inertial
+from ..model.mujoco_spec import (DEFAULT_FRICTION, actuator_name, add_torque_actuators,
+                                 apply_joint_properties, exclude_self_collision_pairs,
+                                 urdf_for_mujoco)
+from ..objects import SceneObject
 
 # Collision bit masks. Robot geoms are type 1 and collide with type 2 (world, objects); objects
 # and the ground are type 2 and collide with both. Self-collision adds bit 1 to the robot's
-# affinity; MuJoCo then still skips parent-child pairs, as PyBullet does.
+# affinity; the link pairs the interface never lets touch are excluded explicitly.
 _ROBOT_TYPE, _WORLD_TYPE = 1, 2
-
-# MuJoCo's joint limits are soft constraints; a time constant of 5 ms (default 20 ms) keeps the
-# penetration past a limit to a few mrad, close to PyBullet's hard limits, while staying above
-# the 2*dt that MuJoCo needs for stability at the default dt.
-_LIMIT_TIMECONST = 0.005
-
-
-def _urdf_for_mujoco(text: str) -> str:
-    """Inject the compiler flags that keep fixed links, visuals and absolute mesh paths. They
-    only take effect inside the URDF; set on the spec after parsing they are ignored."""
-    flags = ('<mujoco><compiler discardvisual="false" fusestatic="false" strippath="false" '
-             'balanceinertia="false"/></mujoco>')
-    text = re.sub(r"<mujoco\b.*?</mujoco>", "", text, flags=re.S)
-    return re.sub(r"(<robot\b[^>]*?)(/?)>", lambda m: m.group(1) + ">" + flags
-                  if not m.group(2) else m.group(0), text, count=1)
-
 
 _INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
 _INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
+
+_GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
 
 def _fast_index(idx: np.ndarray):
@@ -65,6 +53,24 @@ class MujocoEngine(BasePhysicsEngine):
     """A robot in MuJoCo, behind the shared interface."""
 
     backend = "mujoco"
+    CAPABILITIES = Capabilities(
+        features={
+            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: NATIVE,
+            Feature.JOINT_FRICTION: NATIVE, Feature.ARMATURE: NATIVE,
+            Feature.EFFORT_LIMITS: NATIVE, Feature.VELOCITY_LIMITS: UNSUPPORTED,
+            Feature.POSITION_LIMITS: NATIVE, Feature.MIMIC_JOINTS: NATIVE,
+            Feature.PD_CONTROL: NATIVE, Feature.GRAVITY_COMPENSATION: NATIVE,
+            Feature.SELF_COLLISION: NATIVE, Feature.CONTACTS: NATIVE, Feature.RENDERING: NATIVE,
+        },
+        notes={
+            Feature.POSITION_LIMITS: "soft constraint (solref 5 ms): a few mrad of overshoot",
+            Feature.VELOCITY_LIMITS: "read from the URDF (model.velocity_limits), not enforced",
+            Feature.PD_CONTROL: "affine actuator evaluated inside mj_step",
+            Feature.GRAVITY_COMPENSATION: "body gravcomp through the actuators, clamped to effort",
+            Feature.ARMATURE: "reflected inertia added to the joint's diagonal of M",
+            Feature.MIMIC_JOINTS: "joint equality constraint",
+            Feature.RENDERING: "mujoco.Renderer; needs an offscreen OpenGL (MUJOCO_GL=egl|osmesa)",
+        })
 
     def __init__(self, model, objects, dt, gravity, fixed_base, ground, self_collision):
         super().__init__(model, objects, dt, gravity, fixed_base, ground, self_collision)
@@ -93,7 +99,7 @@ class MujocoEngine(BasePhysicsEngine):
             else:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(model.source_text))
+                    spec = mujoco.MjSpec.from_string(urdf_for_mujoco(model.source_text))
         except ValueError as exc:
             raise ModelLoadError(model.path, f"MuJoCo cannot parse the model: {exc}") from None
         if model.format == "mjcf":
@@ -113,48 +119,24 @@ class MujocoEngine(BasePhysicsEngine):
             root.add_freejoint(name="__base_free")
         affinity = _WORLD_TYPE | (_ROBOT_TYPE if self.self_collision else 0)
         if self.self_collision:
-            self._exclude_adjacent_pairs(spec)
+            exclude_self_collision_pairs(spec, model)
         for body in robot_bodies:
             for geom in body.geoms:
                 if geom.contype or geom.conaffinity:  # collision geom (visuals are 0/0)
                     geom.contype, geom.conaffinity = _ROBOT_TYPE, affinity
-                    geom.friction = [1.0, 0.005, 0.0001]
+                    geom.friction = DEFAULT_FRICTION
+        apply_joint_properties(spec, model, self.dt)
         for joint in model.joints:
-            js = spec.joint(joint.name)
-            if js is None:
-                raise ModelLoadError(model.path, "joint missing after MuJoCo import",
-                                     f"<joint name={joint.name!r}>")
-            js.damping = [joint.damping, 0.0, 0.0] if np.ndim(js.damping) else joint.damping
-            js.frictionloss = joint.friction
-            # a stiffer friction constraint than MuJoCo's default 20 ms sticks like PyBullet's
-            # zero-velocity motor does
-            js.solref_friction = [max(_LIMIT_TIMECONST, 2 * self.dt), 1.0]
-            js.armature = joint.armature
-            js.actgravcomp = True
-            if np.isfinite(joint.effort):
-                js.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                js.actfrcrange = [-joint.effort, joint.effort]
-            else:
-                js.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
-            if np.isfinite(joint.lower) and np.isfinite(joint.upper):
-                js.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-                js.range = [joint.lower, joint.upper]
-                js.solref_limit = [max(_LIMIT_TIMECONST, 2 * self.dt), 1.0]
-            act = spec.add_actuator()
-            act.name = f"act_{joint.name}"
-            act.target = joint.name
-            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-            act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-            act.gainprm = np.eye(1, 10).ravel()
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            spec.joint(joint.name).actgravcomp = True
+        # every joint, mimic followers included: the PD law drives them all
+        add_torque_actuators(spec, model, joints=model.joints, limit_ctrl=False)
         if self.ground:
             plane = spec.worldbody.add_geom()
             plane.name = GROUND
             plane.type = mujoco.mjtGeom.mjGEOM_PLANE
             plane.size = [0, 0, 1]
             plane.contype, plane.conaffinity = _WORLD_TYPE, _ROBOT_TYPE | _WORLD_TYPE
-            plane.friction = [1.0, 0.005, 0.0001]
+            plane.friction = DEFAULT_FRICTION
             plane.rgba = [0.75, 0.78, 0.82, 1.0]
             light = spec.worldbody.add_light()
             light.pos = [0.0, 0.0, 3.0]
@@ -162,20 +144,6 @@ class MujocoEngine(BasePhysicsEngine):
         for obj in self.objects.values():
             self._add_object(spec, obj)
         return spec
-
-    def _exclude_adjacent_pairs(self, spec) -> None:
-        """MuJoCo skips parent-child contacts except when the parent is welded to the world
-        (the iiwa's base and first link would then touch for ever); exclude the link groups on
-        either side of every movable joint explicitly, as the PyBullet adapter does."""
-        groups = self.model.weld_groups()
-        members: dict[str, list[str]] = {}
-        for link, group in groups.items():
-            members.setdefault(group, []).append(link)
-        for joint in self.model.joints:
-            for a in members[groups[joint.parent]]:
-                for b in members[groups[joint.child]]:
-                    exclude = spec.add_exclude()
-                    exclude.bodyname1, exclude.bodyname2 = a, b
 
     def _add_object(self, spec, obj: SceneObject) -> None:
         body = spec.worldbody.add_body()
@@ -194,16 +162,10 @@ class MujocoEngine(BasePhysicsEngine):
             body.explicitinertial = True
         geom = body.add_geom()
         geom.name = obj.name
-        if isinstance(obj, Box):
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
-            geom.size = np.asarray(obj.size) / 2
-        elif isinstance(obj, Sphere):
-            geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
-            geom.size = [obj.radius, 0, 0]
-        else:
-            raise InvalidArgument(f"object {obj.name!r}: unsupported shape {type(obj).__name__}")
+        geom.type = _GEOM_TYPES[obj.kind]
+        geom.size = list(obj.half_size()) + [0.0] * (3 - len(obj.half_size()))
         geom.rgba = obj.rgba
-        geom.friction = [obj.friction, 0.005, 0.0001]
+        geom.friction = [obj.friction, *DEFAULT_FRICTION[1:]]
         geom.contype = _WORLD_TYPE
         geom.conaffinity = (_ROBOT_TYPE if obj.collides_with_robot else 0) | _WORLD_TYPE
         if obj.is_static:
@@ -214,7 +176,7 @@ class MujocoEngine(BasePhysicsEngine):
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.joint_names]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jids])
         self._dadr = np.array([m.jnt_dofadr[j] for j in jids])
-        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"act_{n}")
+        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name(n))
                               for n in self.joint_names])
         self._body = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.link_names}
         self._robot_bodies = np.array(sorted(self._body.values()))
@@ -240,26 +202,6 @@ class MujocoEngine(BasePhysicsEngine):
         self._full_m = np.zeros((m.nv, m.nv))
         self._rne_out = np.zeros(m.nv)
         self._f6 = np.zeros(6)
-
-    @property
-    def capabilities(self) -> Capabilities:
-        return Capabilities(
-            features={
-                "inertia_from_file": NATIVE, "joint_damping": NATIVE, "joint_friction": NATIVE,
-                "armature": NATIVE, "effort_limits": NATIVE, "velocity_limits": UNSUPPORTED,
-                "position_limits": NATIVE, "mimic_joints": NATIVE, "pd_control": NATIVE,
-                "gravity_compensation": NATIVE, "self_collision": NATIVE, "contacts": NATIVE,
-                "rendering": NATIVE,
-            },
-            notes={
-                "position_limits": "soft constraint (solref 5 ms): a few mrad of overshoot",
-                "velocity_limits": "read from the URDF (model.velocity_limits), not enforced",
-                "pd_control": "affine actuator evaluated inside mj_step",
-                "gravity_compensation": "body gravcomp through the actuators, clamped to effort",
-                "armature": "reflected inertia added to the joint's diagonal of M",
-                "mimic_joints": "joint equality constraint",
-                "rendering": "mujoco.Renderer; needs an offscreen OpenGL (MUJOCO_GL=egl|osmesa)",
-            })
 
     # ----- state ----------------------------------------------------------------------------
     @property
@@ -314,8 +256,6 @@ class MujocoEngine(BasePhysicsEngine):
             self._raise_unstable(w, int(warnings[w].lastinfo))
 
     def _raise_unstable(self, warning, info: int) -> None:
-        from ..errors import SimulationDiverged
-
         if warning == mujoco.mjtWarning.mjWARN_BADCTRL:
             index = np.flatnonzero(self._act == info)
         else:  # BADQACC/BADQVEL report a dof, BADQPOS a qpos address
@@ -337,18 +277,18 @@ class MujocoEngine(BasePhysicsEngine):
             mujoco.mj_kinematics(self.m, self.d)
             self._kinematics_stale = False
 
-    def link_pose(self, name: str) -> Pose:
-        bid = self._link_id(name, self._body)
+    def _link_pose(self, name: str) -> Pose:
+        bid = self._body[name]
         self._ensure_kinematics()
         return Pose(self.d.xpos[bid].copy(), self.d.xquat[bid].copy())
 
-    def object_pose(self, name: str) -> Pose:
-        bid = self._object_id(name, self._obj_body)
+    def _object_pose(self, name: str) -> Pose:
+        bid = self._obj_body[name]
         self._ensure_kinematics()
         return Pose(self.d.xpos[bid].copy(), self.d.xquat[bid].copy())
 
-    def object_velocity(self, name: str):
-        qadr, dadr = self._object_id(name, self._obj_qadr)
+    def _object_velocity(self, name: str):
+        qadr, dadr = self._obj_qadr[name]
         if qadr is None:
             return np.zeros(3), np.zeros(3)
         # A free joint's qvel holds the linear velocity in the world frame and the angular
@@ -358,28 +298,22 @@ class MujocoEngine(BasePhysicsEngine):
         rot = self.d.xmat[self._obj_body[name]].reshape(3, 3)
         return lin, rot @ self.d.qvel[dadr + 3:dadr + 6]
 
-    def set_object_pose(self, name, position, quaternion=None, linear_velocity=None) -> None:
-        qadr, dadr = self._object_id(name, self._obj_qadr)
-        pos = np.asarray(position, dtype=float).reshape(3)
-        quat = None if quaternion is None else np.asarray(quaternion, float).reshape(4)
+    def _set_object_pose(self, name, position, quaternion, linear_velocity) -> None:
+        qadr, dadr = self._obj_qadr[name]
         if qadr is None:
-            self.d.mocap_pos[dadr] = pos
-            if quat is not None:
-                self.d.mocap_quat[dadr] = quat / np.linalg.norm(quat)
+            self.d.mocap_pos[dadr] = position
+            if quaternion is not None:
+                self.d.mocap_quat[dadr] = quaternion
         else:
-            self.d.qpos[qadr:qadr + 3] = pos
-            if quat is not None:
-                self.d.qpos[qadr + 3:qadr + 7] = quat / np.linalg.norm(quat)
+            self.d.qpos[qadr:qadr + 3] = position
+            if quaternion is not None:
+                self.d.qpos[qadr + 3:qadr + 7] = quaternion
             self.d.qvel[dadr:dadr + 6] = 0.0
             if linear_velocity is not None:
-                self.d.qvel[dadr:dadr + 3] = np.asarray(linear_velocity, float).reshape(3)
+                self.d.qvel[dadr:dadr + 3] = linear_velocity
         self._kinematics_stale = self._forward_stale = True
 
-    def contact_forces(self, body: str | None = None) -> list[Contact]:
-        if body is not None and body not in self._body and body not in self._obj_body \
-                and body != GROUND:
-            from ..errors import UnknownNameError
-            raise UnknownNameError("body", body, [*self.link_names, *self.objects, GROUND])
+    def _contacts(self) -> list[Contact]:
         self._ensure_forward()
         ncon = self.d.ncon
         if ncon == 0:
@@ -390,18 +324,12 @@ class MujocoEngine(BasePhysicsEngine):
         owner = self._geom_owner
         out = []
         for i in range(ncon):
-            a, b = owner[geoms[i, 0]], owner[geoms[i, 1]]
-            if body is not None and body != a and body != b:
-                continue
             mujoco.mj_contactForce(self.m, self.d, i, self._f6)
             frame = frames[i]
-            normal = frame[0].copy()
             # the force geom1 exerts on geom2, in the world frame
             friction = self._f6[1] * frame[1] + self._f6[2] * frame[2]
-            if body is not None and b == body and a != body:
-                a, b, normal, friction = b, a, -normal, -friction
-            out.append(Contact(a, b, positions[i].copy(), normal,
-                               float(max(self._f6[0], 0.0)), friction))
+            out.append(Contact(owner[geoms[i, 0]], owner[geoms[i, 1]], positions[i].copy(),
+                               frame[0].copy(), float(max(self._f6[0], 0.0)), friction))
         return out
 
     # ----- dynamics queries -----------------------------------------------------------------
@@ -409,13 +337,13 @@ class MujocoEngine(BasePhysicsEngine):
         s = self._scratch
         s.qpos[:] = self.d.qpos
         s.qvel[:] = 0.0
-        s.qpos[self._qadr] = self.sync_state().q if q is None else self._joint_vector(q, "q")
+        s.qpos[self._qadr] = q
         if dq is not None:
             s.qvel[self._dadr] = dq
         return s
 
-    def jacobian(self, link: str, q=None) -> np.ndarray:
-        bid = self._link_id(link, self._body)
+    def _jacobian(self, link: str, q) -> np.ndarray:
+        bid = self._body[link]
         s = self._scratch_at(q)
         mujoco.mj_kinematics(self.m, s)
         mujoco.mj_comPos(self.m, s)
@@ -423,7 +351,7 @@ class MujocoEngine(BasePhysicsEngine):
         mujoco.mj_jacBody(self.m, s, jp, jr, bid)
         return np.vstack([jp[:, self._dadr], jr[:, self._dadr]])
 
-    def mass_matrix(self, q=None) -> np.ndarray:
+    def _mass_matrix(self, q) -> np.ndarray:
         s = self._scratch_at(q)
         mujoco.mj_kinematics(self.m, s)
         mujoco.mj_comPos(self.m, s)
@@ -448,29 +376,28 @@ class MujocoEngine(BasePhysicsEngine):
             tau -= self.m.dof_armature[self._dadr] * ddq
         return tau
 
-    def gravity_torques(self, q=None) -> np.ndarray:
+    def _gravity_torques(self, q) -> np.ndarray:
         return self._rne(q, None, None)
 
-    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        return self._rne(self._joint_vector(q, "q"), self._joint_vector(dq, "dq"),
-                         self._joint_vector(ddq, "ddq"))
+    def _inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        return self._rne(q, dq, ddq)
 
     # ----- parameters -----------------------------------------------------------------------
-    def link_inertial(self, link: str):
-        bid = self._link_id(link, self._body)
+    def _link_inertial(self, link: str) -> Inertial:
+        bid = self._body[link]
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, self.m.body_iquat[bid])
         rot = rot.reshape(3, 3)
         inertia = rot @ np.diag(self.m.body_inertia[bid]) @ rot.T
-        return float(self.m.body_mass[bid]), self.m.body_ipos[bid].copy(), inertia
+        return Inertial(float(self.m.body_mass[bid]), tuple(self.m.body_ipos[bid].tolist()),
+                        tuple(map(tuple, inertia.tolist())))
 
     def link_mass(self, link: str) -> float:
-        return float(self.m.body_mass[self._link_id(link, self._body)])
+        self._check_name(link, self._links, "link")
+        return float(self.m.body_mass[self._body[link]])
 
-    def set_link_mass(self, link: str, mass: float) -> None:
-        bid = self._link_id(link, self._body)
-        if not (np.isfinite(mass) and mass > 0):
-            raise InvalidArgument(f"link {link!r}: mass must be > 0 kg, got {mass}")
+    def _set_link_mass(self, link: str, mass: float) -> None:
+        bid = self._body[link]
         # scale the inertia with the mass so the radius of gyration is kept
         old = self.m.body_mass[bid]
         if old > 0:
@@ -484,28 +411,29 @@ class MujocoEngine(BasePhysicsEngine):
         on, self._gravcomp_on = self._gravcomp_on, None
         self._set_gravcomp(bool(on))
 
-    def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
-        dof = self._dadr[self._joint_id(joint)]
+    def _set_joint_dynamics(self, index: int, damping, friction) -> None:
+        dof = self._dadr[index]
         if damping is not None:
-            self.m.dof_damping[dof] = float(damping)
+            self.m.dof_damping[dof] = damping
         if friction is not None:
-            self.m.dof_frictionloss[dof] = float(friction)
+            self.m.dof_frictionloss[dof] = friction
 
-    def set_gravity(self, gravity) -> None:
-        self.gravity = np.asarray(gravity, dtype=float).reshape(3)
-        self.m.opt.gravity[:] = self.gravity
+    def _set_gravity(self, gravity) -> None:
+        self.m.opt.gravity[:] = gravity
 
-    def set_friction(self, body: str, friction: float) -> None:
-        bid = self._body.get(body, self._obj_body.get(body))
-        if bid is None:
-            from ..errors import UnknownNameError
-            raise UnknownNameError("body", body, [*self.link_names, *self.objects])
-        geoms = np.flatnonzero(self.m.geom_bodyid == bid)
-        self.m.geom_friction[geoms, 0] = float(friction)
+    def _set_friction(self, body: str, friction: float) -> None:
+        if body == GROUND:
+            geoms = np.flatnonzero(self.m.geom_bodyid == 0)
+        else:
+            bid = self._body.get(body, self._obj_body.get(body))
+            geoms = np.flatnonzero(self.m.geom_bodyid == bid)
+        self.m.geom_friction[geoms, 0] = friction
 
     def _render(self, width, height, eye, target, fovy) -> np.ndarray:
         self._ensure_forward()
         if self._renderer is None or self._renderer_size != (width, height):
+            if self._renderer is not None:
+                self._renderer.close()
             try:
                 self._renderer = mujoco.Renderer(self.m, height, width)
             except Exception as exc:  # GL context creation fails in many backend-specific ways
@@ -524,7 +452,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._renderer.update_scene(self.d, camera=cam)
         return self._renderer.render().copy()
 
-    def close(self) -> None:
+    def _close(self) -> None:
         if getattr(self, "_renderer", None) is not None:
             self._renderer.close()
         self._renderer = None

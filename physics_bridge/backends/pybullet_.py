@@ -13,49 +13,58 @@ every physics step, clipped to the URDF effort.
 
 from __future__ import annotations
 
+import logging
 import os
-import re
 import tempfile
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pybullet as p
 
-from ..engine import (EMULATED, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities, Contact,
-                      JointState, Pose)
-from ..errors import InvalidArgument, ModelLoadError, UnknownNameError
-from ..objects import Box, Sphere
+from ..engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
+                      Contact, Feature, JointState, Pose)
+from ..errors import ModelLoadError
+from ..frames import wxyz, xyzw
+from ..model import Inertial
+from ..model.urdf import write_inertial
 
-GROUND = "ground"
-_ZERO_INERTIAL = ('<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0"/>'
-                  '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>')
-
-
-def _xyzw(wxyz) -> list[float]:
-    w, x, y, z = wxyz
-    return [x, y, z, w]
+log = logging.getLogger(__name__)
 
 
-def _wxyz(xyzw) -> np.ndarray:
-    x, y, z, w = xyzw
-    return np.array([w, x, y, z])
-
-
-def _massless_links_explicit(text: str) -> str:
+def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
     """Give every <link> without an <inertial> an explicit zero one, as MuJoCo treats it;
     PyBullet would otherwise invent 1 kg and a unit inertia."""
-    def fix(match):
-        body = match.group(0)
-        if "<inertial" in body or body.endswith("/>"):
-            return body if "<inertial" in body else body[:-2] + ">" + _ZERO_INERTIAL + "</link>"
-        return body.replace("</link>", _ZERO_INERTIAL + "</link>")
-    return re.sub(r"<link\b[^>]*/>|<link\b.*?</link>", fix, text, flags=re.S)
+    for link in root.findall("link"):
+        if link.find("inertial") is None:
+            write_inertial(link, 0.0, (0.0, 0.0, 0.0), np.zeros((3, 3)))
+    return root
 
 
 class PyBulletEngine(BasePhysicsEngine):
     """A robot in PyBullet, behind the shared interface."""
 
     backend = "pybullet"
+    CAPABILITIES = Capabilities(
+        features={
+            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: NATIVE,
+            Feature.JOINT_FRICTION: EMULATED, Feature.ARMATURE: UNSUPPORTED,
+            Feature.EFFORT_LIMITS: EMULATED, Feature.VELOCITY_LIMITS: UNSUPPORTED,
+            Feature.POSITION_LIMITS: NATIVE, Feature.MIMIC_JOINTS: EMULATED,
+            Feature.PD_CONTROL: EMULATED, Feature.GRAVITY_COMPENSATION: EMULATED,
+            Feature.SELF_COLLISION: NATIVE, Feature.CONTACTS: NATIVE, Feature.RENDERING: NATIVE,
+        },
+        notes={
+            Feature.INERTIA_FROM_FILE: "URDF_USE_INERTIA_FROM_FILE; links without <inertial> "
+                                       "get 0 kg",
+            Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque",
+            Feature.ARMATURE: "not simulated; a warning is logged when the model has armature",
+            Feature.EFFORT_LIMITS: "torques clipped in the shared layer before TORQUE_CONTROL",
+            Feature.VELOCITY_LIMITS: "read from the URDF (model.velocity_limits), not enforced",
+            Feature.MIMIC_JOINTS: "JOINT_GEAR constraint",
+            Feature.PD_CONTROL: "PD law re-evaluated in Python before every stepSimulation",
+            Feature.GRAVITY_COMPENSATION: "calculateInverseDynamics at zero velocity, every step",
+            Feature.RENDERING: "TinyRenderer (CPU), no OpenGL needed",
+        })
 
     def __init__(self, model, objects, dt, gravity, fixed_base, ground, self_collision):
         super().__init__(model, objects, dt, gravity, fixed_base, ground, self_collision)
@@ -71,15 +80,14 @@ class PyBulletEngine(BasePhysicsEngine):
                 f"Links {bad}: run `urdf-fix` to project them onto the nearest valid tensor")
         if np.any(model.armature > 0):
             # Not silent: the capability table says so and the user is told here.
-            import logging
-            logging.getLogger(__name__).warning(
-                "%s: joint armature %s is not simulated by PyBullet", model.path,
-                dict(zip(model.joint_names, model.armature)))
+            log.warning("%s: joint armature %s is not simulated by PyBullet", model.path,
+                        dict(zip(model.joint_names, model.armature)))
+        self.cid = self._dyn_cid = None
         self.cid = p.connect(p.DIRECT)
         try:
             self._load()
         except Exception:
-            self.close()
+            self._close()
             raise
         self.reset()
 
@@ -91,7 +99,8 @@ class PyBulletEngine(BasePhysicsEngine):
         flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER
         if self.self_collision:
             flags |= p.URDF_USE_SELF_COLLISION
-        self._urdf = ET.fromstring(_massless_links_explicit(self.model.source_text))
+        self._urdf = _with_explicit_massless_links(ET.fromstring(self.model.source_text))
+        self._urdf_links = {el.get("name"): el for el in self._urdf.findall("link")}
         body = self._load_urdf(ET.tostring(self._urdf, encoding="unicode"), cid, flags)
         self.body = body
         self._dyn_cid = p.connect(p.DIRECT)
@@ -116,7 +125,9 @@ class PyBulletEngine(BasePhysicsEngine):
         for joint, idx in zip(self.model.joints, self._jidx):
             p.changeDynamics(body, idx, jointDamping=joint.damping, physicsClientId=cid)
         if self.self_collision:
-            self._exclude_welded_and_adjacent_pairs()
+            for a, b in self.model.self_collision_exclusions():
+                p.setCollisionFilterPair(body, body, self._link_index[a], self._link_index[b], 0,
+                                         physicsClientId=cid)
         self._friction = self.model.friction.copy()
         self._apply_friction_motors()
         self._add_mimic_constraints(by_name)
@@ -136,22 +147,6 @@ class PyBulletEngine(BasePhysicsEngine):
         self._owner = {self.body: None, self._ground: GROUND}
         self._owner.update({b: name for name, b in self._obj_body.items()})
         self._index_to_link = {v: k for k, v in self._link_index.items()}
-
-    def _exclude_welded_and_adjacent_pairs(self) -> None:
-        """Self-collision filtering as MuJoCo does it: no contacts inside a group of links
-        welded by fixed joints, nor between the groups on either side of a movable joint.
-        PyBullet alone only skips a link and its direct parent, so the Panda's hand (welded
-        to link7 through link8) would collide with link7 permanently."""
-        groups = self.model.weld_groups()
-        adjacent = {(groups[j.parent], groups[j.child]) for j in self.model.joints}
-        adjacent |= {(b, a) for a, b in adjacent}
-        names = list(self._link_index)
-        for i, a in enumerate(names):
-            for b in names[i + 1:]:
-                ga, gb = groups[a], groups[b]
-                if ga == gb or (ga, gb) in adjacent:
-                    p.setCollisionFilterPair(self.body, self.body, self._link_index[a],
-                                             self._link_index[b], 0, physicsClientId=self.cid)
 
     def _load_urdf(self, text: str, cid: int, flags: int) -> int:
         # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
@@ -205,19 +200,14 @@ class PyBulletEngine(BasePhysicsEngine):
 
     def _add_object(self, obj) -> int:
         cid = self.cid
-        if isinstance(obj, Box):
-            half = list(np.asarray(obj.size) / 2)
-            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=obj.rgba,
-                                      physicsClientId=cid)
-        elif isinstance(obj, Sphere):
-            col = p.createCollisionShape(p.GEOM_SPHERE, radius=obj.radius, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_SPHERE, radius=obj.radius, rgbaColor=obj.rgba,
-                                      physicsClientId=cid)
+        if obj.kind == "box":
+            shape = {"shapeType": p.GEOM_BOX, "halfExtents": list(obj.half_size())}
         else:
-            raise InvalidArgument(f"object {obj.name!r}: unsupported shape {type(obj).__name__}")
+            shape = {"shapeType": p.GEOM_SPHERE, "radius": obj.half_size()[0]}
+        col = p.createCollisionShape(physicsClientId=cid, **shape)
+        vis = p.createVisualShape(rgbaColor=obj.rgba, physicsClientId=cid, **shape)
         body = p.createMultiBody(obj.mass, col, vis, basePosition=obj.position,
-                                 baseOrientation=_xyzw(obj.orientation), physicsClientId=cid)
+                                 baseOrientation=xyzw(obj.orientation), physicsClientId=cid)
         p.changeDynamics(body, -1, lateralFriction=obj.friction, linearDamping=0.0,
                          angularDamping=0.0, physicsClientId=cid)
         if obj.mass > 0:
@@ -227,28 +217,6 @@ class PyBulletEngine(BasePhysicsEngine):
             for link in range(-1, p.getNumJoints(self.body, physicsClientId=cid)):
                 p.setCollisionFilterPair(self.body, body, link, -1, 0, physicsClientId=cid)
         return body
-
-    @property
-    def capabilities(self) -> Capabilities:
-        return Capabilities(
-            features={
-                "inertia_from_file": NATIVE, "joint_damping": NATIVE, "joint_friction": EMULATED,
-                "armature": UNSUPPORTED, "effort_limits": EMULATED, "velocity_limits": UNSUPPORTED,
-                "position_limits": NATIVE, "mimic_joints": EMULATED, "pd_control": EMULATED,
-                "gravity_compensation": EMULATED, "self_collision": NATIVE, "contacts": NATIVE,
-                "rendering": NATIVE,
-            },
-            notes={
-                "inertia_from_file": "URDF_USE_INERTIA_FROM_FILE; links without <inertial> get 0 kg",
-                "joint_friction": "zero-velocity motor with force capped at the Coulomb torque",
-                "armature": "not simulated; a warning is logged when the model has armature",
-                "effort_limits": "torques clipped in the shared layer before TORQUE_CONTROL",
-                "velocity_limits": "read from the URDF (model.velocity_limits), not enforced",
-                "mimic_joints": "JOINT_GEAR constraint",
-                "pd_control": "PD law re-evaluated in Python before every stepSimulation",
-                "gravity_compensation": "calculateInverseDynamics at zero velocity, every step",
-                "rendering": "TinyRenderer (CPU), no OpenGL needed",
-            })
 
     # ----- state ----------------------------------------------------------------------------
     @property
@@ -269,7 +237,7 @@ class PyBulletEngine(BasePhysicsEngine):
             p.resetJointState(self.body, idx, float(qi), float(dqi), physicsClientId=cid)
         for obj in self.objects.values():
             b = self._obj_body[obj.name]
-            p.resetBasePositionAndOrientation(b, obj.position, _xyzw(obj.orientation),
+            p.resetBasePositionAndOrientation(b, obj.position, xyzw(obj.orientation),
                                               physicsClientId=cid)
             p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         self._time = 0.0
@@ -330,73 +298,58 @@ class PyBulletEngine(BasePhysicsEngine):
         ipos, iorn = self._inertial[name]
         inv_pos, inv_orn = p.invertTransform(ipos, iorn)
         pos, orn = p.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn)
-        return Pose(np.array(pos), _wxyz(orn))
+        return Pose(np.array(pos), wxyz(orn))
 
-    def link_pose(self, name: str) -> Pose:
-        idx = self._link_id(name, self._link_index)
+    def _link_pose(self, name: str) -> Pose:
+        idx = self._link_index[name]
         if idx == -1:  # the base pose PyBullet reports is its COM frame
             pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
             return self._com_to_link(name, pos, orn)
         state = p.getLinkState(self.body, idx, computeForwardKinematics=1, physicsClientId=self.cid)
-        return Pose(np.array(state[4]), _wxyz(state[5]))
+        return Pose(np.array(state[4]), wxyz(state[5]))
 
-    def object_pose(self, name: str) -> Pose:
-        b = self._object_id(name, self._obj_body)
-        pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=self.cid)
-        return Pose(np.array(pos), _wxyz(orn))
+    def _object_pose(self, name: str) -> Pose:
+        pos, orn = p.getBasePositionAndOrientation(self._obj_body[name], physicsClientId=self.cid)
+        return Pose(np.array(pos), wxyz(orn))
 
-    def object_velocity(self, name: str):
-        b = self._object_id(name, self._obj_body)
-        lin, ang = p.getBaseVelocity(b, physicsClientId=self.cid)
+    def _object_velocity(self, name: str):
+        lin, ang = p.getBaseVelocity(self._obj_body[name], physicsClientId=self.cid)
         return np.array(lin), np.array(ang)
 
-    def set_object_pose(self, name, position, quaternion=None, linear_velocity=None) -> None:
-        b = self._object_id(name, self._obj_body)
+    def _set_object_pose(self, name, position, quaternion, linear_velocity) -> None:
+        b = self._obj_body[name]
         if quaternion is None:
-            quaternion = self.object_pose(name).quaternion
-        quat = np.asarray(quaternion, float).reshape(4)
-        p.resetBasePositionAndOrientation(b, list(np.asarray(position, float).reshape(3)),
-                                          _xyzw(quat / np.linalg.norm(quat)), physicsClientId=self.cid)
-        lin = [0, 0, 0] if linear_velocity is None else list(np.asarray(linear_velocity, float))
+            quaternion = self._object_pose(name).quaternion
+        p.resetBasePositionAndOrientation(b, position.tolist(), xyzw(quaternion),
+                                          physicsClientId=self.cid)
+        lin = [0, 0, 0] if linear_velocity is None else linear_velocity.tolist()
         p.resetBaseVelocity(b, lin, [0, 0, 0], physicsClientId=self.cid)
 
     def _body_name(self, body_id: int, link: int) -> str:
         owner = self._owner.get(body_id)
         return self._index_to_link[link] if owner is None else owner
 
-    def contact_forces(self, body: str | None = None) -> list[Contact]:
-        valid = [*self.link_names, *self.objects, GROUND]
-        if body is not None and body not in valid:
-            raise UnknownNameError("body", body, valid)
+    def _contacts(self) -> list[Contact]:
         out = []
         for c in p.getContactPoints(physicsClientId=self.cid):
             if c[8] > 0.0:
                 continue  # a point inside the collision margin, not touching (MuJoCo omits it)
-            a = self._body_name(c[1], c[3])
-            b = self._body_name(c[2], c[4])
-            if body is not None and body not in (a, b):
-                continue
-            # PyBullet's normal points from B to A; the interface's from a to b.
-            normal = -np.array(c[7])
-            # lateral friction forces, as applied to body B
-            friction = -(c[10] * np.array(c[11]) + c[12] * np.array(c[13]))
-            position = np.array(c[6])
-            if body is not None and b == body and a != body:
-                a, b, normal, friction = b, a, -normal, -friction
-                position = np.array(c[5])
-            out.append(Contact(a, b, position, normal, float(max(c[9], 0.0)), friction))
+            # PyBullet's normal points from B to A; the interface's from a to b. Lateral
+            # friction forces are given as applied to B.
+            out.append(Contact(self._body_name(c[1], c[3]), self._body_name(c[2], c[4]),
+                               np.array(c[6]), -np.array(c[7]), float(max(c[9], 0.0)),
+                               -(c[10] * np.array(c[11]) + c[12] * np.array(c[13]))))
         return out
 
     # ----- dynamics queries -----------------------------------------------------------------
     def _dofs(self, q) -> list[float]:
-        q = self.sync_state().q if q is None else self._joint_vector(q, "q")
         full = list(self._zeros_dof)
         for k, dof in enumerate(self._dof_of_joint):
             full[dof] = float(q[k])
         return full
 
-    def jacobian(self, link: str, q=None) -> np.ndarray:
-        idx = self._link_id(link, self._link_index)
+    def _jacobian(self, link: str, q) -> np.ndarray:
+        idx = self._link_index[link]
         if idx == -1:
             return np.zeros((6, self.n_joints))
         # The docs place calculateJacobian's point in the link's COM frame, but PyBullet 3.2.7
@@ -408,102 +361,82 @@ class PyBulletEngine(BasePhysicsEngine):
         jac = np.vstack([np.asarray(jl), np.asarray(ja)])
         return jac[:, self._dof_of_joint]
 
-    def mass_matrix(self, q=None) -> np.ndarray:
+    def _mass_matrix(self, q) -> np.ndarray:
         mm = np.asarray(p.calculateMassMatrix(self._dyn_body, self._dofs(q),
                                               physicsClientId=self._dyn_cid))
         return mm[np.ix_(self._dof_of_joint, self._dof_of_joint)]
 
-    def gravity_torques(self, q=None) -> np.ndarray:
-        q = self.sync_state().q if q is None else self._joint_vector(q, "q")
+    def _gravity_torques(self, q) -> np.ndarray:
         return self._gravity_at(q)
 
-    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        dq_full, ddq_full = list(self._zeros_dof), list(self._zeros_dof)
-        dq, ddq = self._joint_vector(dq, "dq"), self._joint_vector(ddq, "ddq")
-        for k, dof in enumerate(self._dof_of_joint):
-            dq_full[dof], ddq_full[dof] = float(dq[k]), float(ddq[k])
-        tau = p.calculateInverseDynamics(self._dyn_body, self._dofs(q), dq_full, ddq_full,
-                                         physicsClientId=self._dyn_cid)
+    def _inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        tau = p.calculateInverseDynamics(self._dyn_body, self._dofs(q), self._dofs(dq),
+                                         self._dofs(ddq), physicsClientId=self._dyn_cid)
         return np.asarray(tau)[self._dof_of_joint]
 
     # ----- parameters -----------------------------------------------------------------------
-    def _urdf_link(self, name: str):
-        return next(el for el in self._urdf.findall("link") if el.get("name") == name)
-
-    def _urdf_inertial(self, link: str):
+    def _file_inertial(self, link: str) -> Inertial:
         """The inertial of the URDF behind this engine (it follows set_link_mass)."""
-        elem = self._urdf_link(link).find("inertial")
-        origin = elem.find("origin")
-        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
-                                  else "0 0 0").split()]
-        rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None
-                                  else "0 0 0").split()]
-        t = elem.find("inertia")
-        t = t if t is not None else ET.Element("inertia")
-        c = {k: float(t.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-        tensor = np.array([[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]],
-                           [c["ixz"], c["iyz"], c["izz"]]])
-        rot = np.asarray(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
-        mass = elem.find("mass")
-        mass = float(mass.get("value", "0")) if mass is not None else 0.0
-        return mass, np.array(xyz), rot @ tensor @ rot.T
+        return self._current_inertials.get(link) or Inertial(0.0, (0.0, 0.0, 0.0),
+                                                             ((0.0,) * 3,) * 3)
 
-    def link_inertial(self, link: str):
-        idx = self._link_id(link, self._link_index)
+    @property
+    def _current_inertials(self) -> dict:
+        if not hasattr(self, "_inertials"):
+            self._inertials = dict(self.model.inertials)
+        return self._inertials
+
+    def _link_inertial(self, link: str) -> Inertial:
+        idx = self._link_index[link]
         if idx == -1 and self.fixed_base:
             # PyBullet zeroes a fixed base's mass; report the file's, as MuJoCo does (it has
             # no effect on the motion in either engine)
-            return self._urdf_inertial(link)
+            return self._file_inertial(link)
         dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
         rot = np.asarray(p.getMatrixFromQuaternion(dyn[4])).reshape(3, 3)
         inertia = rot @ np.diag(dyn[2]) @ rot.T
-        return float(dyn[0]), np.asarray(dyn[3], dtype=float), inertia
+        return Inertial(float(dyn[0]), tuple(float(v) for v in dyn[3]),
+                        tuple(map(tuple, inertia.tolist())))
 
-    def link_mass(self, link: str) -> float:
-        return self.link_inertial(link)[0]
-
-    def set_link_mass(self, link: str, mass: float) -> None:
-        idx = self._link_id(link, self._link_index)
-        if not (np.isfinite(mass) and mass > 0):
-            raise InvalidArgument(f"link {link!r}: mass must be > 0 kg, got {mass}")
-        old = self.link_mass(link)
-        scale = mass / old if old > 0 else 1.0
+    def _set_link_mass(self, link: str, mass: float) -> None:
+        idx = self._link_index[link]
+        old = self._link_inertial(link)
+        scale = mass / old.mass if old.mass > 0 else 1.0
         if not (idx == -1 and self.fixed_base):  # a fixed base is not simulated
             dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
             p.changeDynamics(self.body, idx, mass=float(mass),
                              localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
                              physicsClientId=self.cid)
         # the same change in the URDF behind the dynamics copy, scaling the inertia with it
-        inertial = self._urdf_link(link).find("inertial")
-        inertial.find("mass").set("value", repr(float(mass)))
-        tensor = inertial.find("inertia")
-        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-            tensor.set(key, repr(float(tensor.get(key, "0")) * scale))
+        file = self._file_inertial(link)
+        new = Inertial(float(mass), file.com, tuple(map(tuple, (file.matrix * scale).tolist())))
+        self._current_inertials[link] = new
+        write_inertial(self._urdf_links[link], new.mass, new.com, new.matrix)
         self._load_dynamics_copy()
 
-    def set_joint_dynamics(self, joint: str, damping=None, friction=None) -> None:
-        k = self._joint_id(joint)
+    def _set_joint_dynamics(self, index: int, damping, friction) -> None:
         if damping is not None:
-            p.changeDynamics(self.body, self._jidx[k], jointDamping=float(damping),
+            p.changeDynamics(self.body, self._jidx[index], jointDamping=damping,
                              physicsClientId=self.cid)
         if friction is not None:
-            self._friction[k] = float(friction)
+            self._friction[index] = friction
             self._apply_friction_motors()
 
-    def set_gravity(self, gravity) -> None:
-        self.gravity = np.asarray(gravity, dtype=float).reshape(3)
-        p.setGravity(*self.gravity, physicsClientId=self.cid)
-        p.setGravity(*self.gravity, physicsClientId=self._dyn_cid)
+    def _set_gravity(self, gravity) -> None:
+        p.setGravity(*gravity, physicsClientId=self.cid)
+        p.setGravity(*gravity, physicsClientId=self._dyn_cid)
 
-    def set_friction(self, body: str, friction: float) -> None:
+    def _set_friction(self, body: str, friction: float) -> None:
         if body in self._link_index:
-            p.changeDynamics(self.body, self._link_index[body], lateralFriction=float(friction),
+            p.changeDynamics(self.body, self._link_index[body], lateralFriction=friction,
                              physicsClientId=self.cid)
-        elif body in self._obj_body:
-            p.changeDynamics(self._obj_body[body], -1, lateralFriction=float(friction),
-                             physicsClientId=self.cid)
+        elif body == GROUND:
+            if self._ground is not None:
+                p.changeDynamics(self._ground, -1, lateralFriction=friction,
+                                 physicsClientId=self.cid)
         else:
-            raise UnknownNameError("body", body, [*self.link_names, *self.objects])
+            p.changeDynamics(self._obj_body[body], -1, lateralFriction=friction,
+                             physicsClientId=self.cid)
 
     def _render(self, width, height, eye, target, fovy) -> np.ndarray:
         view = p.computeViewMatrix(list(eye), list(target), [0, 0, 1], physicsClientId=self.cid)
@@ -513,7 +446,7 @@ class PyBulletEngine(BasePhysicsEngine):
                                             renderer=p.ER_TINY_RENDERER, physicsClientId=self.cid)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
 
-    def close(self) -> None:
+    def _close(self) -> None:
         for attr in ("cid", "_dyn_cid"):
             cid = getattr(self, attr, None)
             if cid is not None:

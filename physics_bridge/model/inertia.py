@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from ..errors import InvalidArgument, ModelLoadError
+
 log = logging.getLogger(__name__)
 
 __all__ = ["Inertial", "principal_moments", "triangle_margin", "is_valid_inertia",
@@ -34,7 +36,7 @@ class Inertial:
 
     def __post_init__(self):
         if not np.isfinite(self.mass) or self.mass < 0:
-            raise ValueError(f"mass must be finite and >= 0, got {self.mass}")
+            raise InvalidArgument(f"mass must be finite and >= 0 kg, got {self.mass}")
 
     @property
     def matrix(self) -> np.ndarray:
@@ -95,7 +97,8 @@ def _load_mesh_cached(path: str, mtime: float):
     kwargs = {"skip_materials": True} if path.lower().endswith(".obj") else {}
     mesh = trimesh.load(path, force="mesh", process=True, **kwargs)
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{path}: no triangles")
+        raise ModelLoadError(path, "the mesh holds no triangles",
+                             hint="Re-export the mesh as STL or OBJ")
     return mesh
 
 
@@ -122,7 +125,7 @@ def _primitive(kind: str, size) -> "object":
         return trimesh.creation.cylinder(radius=radius, height=length, sections=48)
     if kind == "sphere":
         return trimesh.creation.icosphere(subdivisions=3, radius=size[0])
-    raise ValueError(kind)
+    raise InvalidArgument(f"unknown primitive {kind!r}; expected box, cylinder or sphere")
 
 
 def geometry_solids(parts):
@@ -150,7 +153,7 @@ def geometry_inertial(solids, mass: float | None = None, density: float = 1000.0
     volumes = np.array([s.volume for s in solids])
     total = float(volumes.sum())
     if total <= 0:
-        raise ValueError("geometry has no volume")
+        raise InvalidArgument("the geometry encloses no volume, so it gives no inertia")
     coms = np.array([s.center_mass for s in solids])
     com = (coms * volumes[:, None]).sum(0) / total
     tensor = np.zeros((3, 3))
