@@ -28,17 +28,15 @@ class StageFailed(PhysicsBridgeError):
 
 
 def _repair(panda, out: Path, console) -> dict:
-    from urdf_tools.cli import main as urdf_fix
+    from urdf_tools.pipeline import fix
+    from urdf_tools.report import print_summary
 
-    outdir = out / "panda_fixed"
-    # urdf-fix prints its own summary table; keep it, it is the stage's output
-    code = urdf_fix([str(panda.path), "-o", str(outdir)])
-    if code != 0:
-        raise StageFailed(f"urdf-fix exited with {code}")
-    s = json.loads((outdir / "report.json").read_text())["summary"]
+    result = fix(panda.path, out / "panda_fixed")
+    print_summary(result.report, console)  # the stage's output: findings and changes
+    s = result.report.summary()
     summary = (f"{s['findings']} findings ({s.get('error', 0)} errors, {s.get('warning', 0)} "
                f"warnings, {s.get('info', 0)} info), {s['fixed']} fixed, {s['changes']} changes")
-    return {"urdf": str(outdir / "panda.urdf"), "summary": summary}
+    return {"urdf": str(result.urdf), "summary": summary}
 
 
 def _agreement(urdf: str, panda, console) -> dict:

@@ -13,6 +13,7 @@ compensated) for `substeps` physics steps of `dt`, then observe and score.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import logging
 from collections import deque
 from dataclasses import dataclass, field
@@ -272,6 +273,14 @@ class BridgeEnv(gym.Env):
         if getattr(self, "engine", None) is not None:
             self.engine.close()
             self.engine = None
+
+    def set_pd_gains(self, kp=None, kd=None) -> None:
+        """Replace this episode's PD gains (per joint) and hold the current target with them;
+        for tests that perturb the controller after reset."""
+        self.params = dataclasses.replace(
+            self.params, kp=self.params.kp if kp is None else np.asarray(kp, dtype=float),
+            kd=self.params.kd if kd is None else np.asarray(kd, dtype=float))
+        self._hold(self._q_ref)
 
     # ----- internals ------------------------------------------------------------------------
     def _reset_engine(self) -> pb.JointState:

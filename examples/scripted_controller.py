@@ -1,9 +1,4 @@
-"""A scripted (not learned) IK controller for the physics_bridge tasks.
-
-It reads the end-effector pose and the engine Jacobian through the env's physics_bridge engine,
-solves damped least squares for the joint step that moves the end effector towards a waypoint
-while holding the top-down home orientation, and sends that step as a `joint_delta` action.
-Pick runs a small state machine: above the cube, down, close, lift, hold.
+"""Run the scripted IK controller (`envs.scripted`) on a task and print its success rate.
 
     python examples/scripted_controller.py --env Pick --backend pybullet --episodes 100
 """
@@ -13,111 +8,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-import envs
 import physics_bridge as pb
-from envs.core import damped_least_squares, orientation_error
-
-POSITION_GAIN = 0.5  # fraction of the remaining EE error asked for per control step
-MAX_EE_STEP = 0.04  # [m] per control step
-
-
-class IKController:
-    """Joint-delta actions that drive the end effector to waypoints (one episode at a time)."""
-
-    def __init__(self, env):
-        self.env = env.unwrapped
-        self.phase = "approach"
-        self.timer = 0
-
-    def reset(self):
-        self.phase = "approach"
-        self.timer = 0
-
-    def _joint_action(self, target: np.ndarray, hold_orientation: bool) -> np.ndarray:
-        env = self.env
-        n = env.n_arm
-        pos, rot = env.ee_pose()
-        err = POSITION_GAIN * (target - pos)
-        norm = np.linalg.norm(err)
-        if norm > MAX_EE_STEP:
-            err *= MAX_EE_STEP / norm
-        jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, :n]
-        if hold_orientation:
-            err = np.concatenate([err, 0.5 * orientation_error(rot, env.home_rot)])
-        else:
-            jac = jac[:3]
-        dq = damped_least_squares(jac, err, damping=0.02) / env.robot.joint_delta
-        # scale the whole step, not each joint, so the end effector keeps its direction
-        return dq / max(1.0, float(np.max(np.abs(dq))))
-
-    def act(self) -> np.ndarray:
-        task = self.env.task
-        if task.name == "Pick":
-            return self._pick()
-        if task.name == "ReachAvoid":
-            return self._joint_action(self._avoiding_waypoint(), hold_orientation=True)
-        # A top-down hand keeps the Panda's elbow and wrist well conditioned for low targets;
-        # the iiwa's wrist limit (2.09 rad) makes the same constraint infeasible there.
-        return self._joint_action(task.goal, hold_orientation=self.env.robot.has_gripper)
-
-    def _avoiding_waypoint(self) -> np.ndarray:
-        """The goal, pushed away from the ball when it comes within 20 cm of the hand."""
-        env, task = self.env, self.env.task
-        pos, _ = env.ee_pose()
-        ball = env.engine.object_pose("obstacle").position + task.velocity * 2 * env.dt_control
-        away = pos - ball
-        gap = np.linalg.norm(away)
-        target = task.goal.copy()
-        if gap < 0.20:
-            target = pos + (target - pos) * 0.3 + away / gap * 0.06
-        return target
-
-    def _pick(self) -> np.ndarray:
-        env, task = self.env, self.env.task
-        cube = env.engine.object_pose(task.cube_name).position
-        pos, _ = env.ee_pose()
-        grip = 1.0
-        self.timer += 1
-        if self.phase == "approach":
-            target = cube + np.array([0.0, 0.0, 0.10])
-            if np.linalg.norm(target - pos) < 0.01:
-                self.phase, self.timer = "descend", 0
-        elif self.phase == "descend":
-            target = cube + np.array([0.0, 0.0, 0.0])
-            if np.linalg.norm(target - pos) < 0.008 or self.timer > 25:
-                self.phase, self.timer = "close", 0
-        elif self.phase == "close":
-            target, grip = task.rest_position.copy(), -1.0
-            if self.timer >= 8:
-                self.phase, self.timer = "lift", 0
-        else:
-            target, grip = task.rest_position + np.array([0.0, 0.0, 0.16]), -1.0
-            target[:2] = task.rest_position[:2]
-        return np.append(self._joint_action(target, hold_orientation=True), grip)
-
-
-def run(name: str, backend: str, episodes: int, seed: int = 0, robot: str = "panda") -> float:
-    """Success rate of the scripted controller over `episodes` seeds (seed, seed+1, ...)."""
-    env = envs.make(name, backend=backend, robot=robot)
-    ctrl = IKController(env)
-    wins = 0
-    for ep in range(episodes):
-        env.reset(seed=seed + ep)
-        ctrl.reset()
-        while True:
-            _, _, terminated, truncated, info = env.step(ctrl.act())
-            if terminated or truncated:
-                break
-        wins += bool(info["is_success"])
-    env.close()
-    return wins / episodes
+from envs.registration import TASKS
+from envs.scripted import run
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="Reach", choices=sorted(envs.registration.TASKS))
+    parser.add_argument("--env", default="Reach", choices=sorted(TASKS))
     parser.add_argument("--backend", default="mujoco", choices=pb.available_backends())
     parser.add_argument("--robot", default="panda")
     parser.add_argument("--episodes", type=int, default=100)

@@ -11,6 +11,7 @@ from commands.cli import main
 from tests.conftest import need_two_backends
 
 
+@pytest.mark.slow
 def test_demo_runs_every_stage_and_writes_the_report(tmp_path):
     need_two_backends()
     pytest.importorskip("onnxruntime", reason="the bundled policy runs through the rl extra")

@@ -7,6 +7,7 @@ import pytest
 
 import physics_bridge as pb
 from physics_bridge import agreement
+from physics_bridge.agreement import TARGETS
 from physics_bridge.robots import bundled_robot
 from tests.conftest import need_two_backends
 
@@ -26,10 +27,10 @@ def engine_pair(request):
 
 def test_dynamics_agree_to_1e6_relative(engine_pair):
     result = agreement.compare_dynamics(*engine_pair, n_configs=20)
-    assert result.gravity <= 1e-6
-    assert result.mass_matrix <= 1e-6
-    assert result.inverse_dynamics <= 1e-6
-    assert result.jacobian <= 1e-6
+    assert result.gravity <= TARGETS["gravity_rel"]
+    assert result.mass_matrix <= TARGETS["mass_matrix_rel"]
+    assert result.inverse_dynamics <= TARGETS["inverse_dynamics_rel"]
+    assert result.jacobian <= TARGETS["gravity_rel"]  # held to the same relative target
 
 
 def test_per_link_inertials_agree(engine_pair):
@@ -41,12 +42,12 @@ def test_per_link_inertials_agree(engine_pair):
 
 def test_pd_tracking_of_multisine_agrees(engine_pair):
     result, _ = agreement.pd_tracking(engine_pair, duration=5.0)
-    assert result.rms <= 1e-3
-    assert result.max <= 5e-3
+    assert result.rms <= TARGETS["pd_rms_rad"]
+    assert result.max <= TARGETS["pd_max_rad"]
 
 
 def test_zero_torque_fall_agrees(engine_pair):
-    assert agreement.zero_torque_fall(engine_pair, duration=0.25).rms <= 1e-2
+    assert agreement.zero_torque_fall(engine_pair, duration=0.25).rms <= TARGETS["fall_rms_rad"]
 
 
 def test_link_poses_agree_at_random_configurations(engine_pair):

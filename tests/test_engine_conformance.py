@@ -7,6 +7,7 @@ import pytest
 
 import physics_bridge as pb
 from physics_bridge.agreement import resting_box_force
+from physics_bridge.frames import quat_to_matrix
 
 ZERO_G = (0.0, 0.0, 0.0)
 
@@ -219,10 +220,11 @@ def test_engines_in_one_process_do_not_interfere(backend, panda):
         b.close()
 
 
-def test_capabilities_cover_the_same_features(panda_engine):
+def test_capabilities_are_class_data_covering_every_feature(panda_engine):
     caps = panda_engine.capabilities
-    assert {"armature", "joint_friction", "joint_damping", "pd_control"} <= set(caps.features)
-    assert set(caps.features.values()) <= {pb.NATIVE, pb.EMULATED, pb.UNSUPPORTED}
+    assert caps is panda_engine.capabilities is type(panda_engine).CAPABILITIES
+    assert set(caps.features) == set(pb.Feature)
+    assert caps["armature"] in set(pb.Support) and caps[pb.Feature.ARMATURE] is caps["armature"]
 
 
 def test_render_gives_an_image(panda_engine):
@@ -236,16 +238,19 @@ def test_render_gives_an_image(panda_engine):
 
 def test_set_link_mass_changes_gravity_torque(panda_engine):
     before = panda_engine.gravity_torques()
-    hand = panda_engine.link_pose("panda_hand").position
     panda_engine.set_link_mass("panda_hand", 0.81 + 1.0)
     assert panda_engine.link_mass("panda_hand") == pytest.approx(1.81)
     # joint 1's axis is vertical (no gravity load); joint 2's is horizontal through the base:
     # one more kg at the hand's COM adds about 9.81 * (horizontal lever) N·m
-    com = hand + 0.0  # the hand's COM sits within a few cm of its frame
-    expected = -9.81 * np.hypot(com[0], com[1])
+    # statics: the extra 1 kg at the hand's COM c loads joint i with J_c,i^T (0, 0, m g)
+    c = quat_to_matrix(panda_engine.link_pose("panda_hand").quaternion) @ np.array(
+        panda_engine.link_inertial("panda_hand").com)
+    jac = panda_engine.jacobian("panda_hand")
+    jac_com = jac[:3] - np.cross(c, jac[3:].T).T
+    expected = jac_com.T @ np.array([0.0, 0.0, 9.81])
     change = panda_engine.gravity_torques() - before
-    assert change[0] == pytest.approx(0.0, abs=1e-9)
-    assert change[1] == pytest.approx(expected, abs=0.4)
+    np.testing.assert_allclose(change, expected, atol=1e-6)
+    assert change[0] == pytest.approx(0.0, abs=1e-9)  # joint 1's axis is vertical
     state_before = panda_engine.sync_state().q
     panda_engine.apply_pd_control(state_before, kp=400, kd=40, gravity_compensation=True)
     assert np.abs(panda_engine.step(500).q - state_before).max() < 1e-5
@@ -315,3 +320,98 @@ def test_reset_after_contacts_is_bitwise_repeatable(backend, panda):
 
 def test_fixed_base_mass_reads_the_same_in_every_engine(panda_engine):
     assert panda_engine.link_mass("panda_link0") == pytest.approx(2.9)
+
+
+def _box_scene(backend, panda, **kwargs):
+    box = pb.Box("box", size=(0.1, 0.06, 0.04), mass=0.5, **kwargs)
+    # the arm stands 1.5 m away: the box meets only the ground
+    return pb.make_engine(backend, panda.path, objects=[box], dt=0.001, home=panda.home)
+
+
+def test_set_object_pose_moves_and_sets_velocity(backend, panda):
+    with _box_scene(backend, panda, position=(1.5, 0.0, 0.5)) as eng:
+        quat = np.array([np.cos(0.3), 0.0, 0.0, np.sin(0.3)])
+        eng.set_object_pose("box", (1.4, 0.2, 0.8), 2.0 * quat, linear_velocity=(0.3, 0, 0))
+        pose = eng.object_pose("box")
+        np.testing.assert_allclose(pose.position, [1.4, 0.2, 0.8], atol=1e-9)
+        # normalised, and the same rotation (q or -q)
+        assert abs(abs(float(pose.quaternion @ quat)) - 1.0) < 1e-9
+        lin, ang = eng.object_velocity("box")
+        np.testing.assert_allclose(lin, [0.3, 0, 0], atol=1e-9)
+        np.testing.assert_allclose(ang, 0.0, atol=1e-9)
+        with pytest.raises(pb.InvalidArgument, match="zero quaternion"):
+            eng.set_object_pose("box", (1.4, 0.2, 0.8), (0, 0, 0, 0))
+
+
+def test_free_fall_follows_set_gravity(backend, panda):
+    with _box_scene(backend, panda, position=(1.5, 0.0, 5.0)) as eng:
+        eng.set_gravity((1.0, -2.0, -5.0))
+        eng.apply_pd_control(panda.home, kp=400, kd=40, gravity_compensation=True)
+        eng.step(200)  # 0.2 s of free fall, far above the ground
+        lin, _ = eng.object_velocity("box")
+        np.testing.assert_allclose(lin, 0.2 * np.array([1.0, -2.0, -5.0]), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("friction, slides", [(1.0, False), (0.1, True)])
+def test_friction_decides_whether_a_box_slides_on_a_tilted_ground(backend, panda, friction,
+                                                                  slides):
+    """Gravity tilted by 20°: the box holds when mu > tan 20° = 0.36 and slides when below.
+    (MuJoCo combines two geoms' friction by their maximum, PyBullet by their product; with
+    both set alike each side of the threshold is the same.)"""
+    with _box_scene(backend, panda, position=(1.5, 0.0, 0.02)) as eng:
+        tilt = np.radians(20.0)
+        for body in ("box", pb.GROUND):
+            eng.set_friction(body, friction)
+        eng.apply_pd_control(panda.home, kp=400, kd=40, gravity_compensation=True)
+        eng.step(300)  # settle on the ground first, under straight gravity
+        eng.set_gravity((9.81 * np.sin(tilt), 0.0, -9.81 * np.cos(tilt)))
+        start = eng.object_pose("box").position
+        eng.step(500)
+        moved = float(eng.object_pose("box").position[0] - start[0])
+        if slides:
+            # a = g (sin - mu cos) at the lower combined friction; at least half of it in 0.5 s
+            assert moved > 0.25 * 9.81 * (np.sin(tilt) - friction * np.cos(tilt)) * 0.5 ** 2
+        else:
+            assert abs(moved) < 1e-3
+
+
+def _world_angular_velocity(q0, q1, dt: float) -> np.ndarray:
+    """From two (w, x, y, z) orientations dt apart: omega = 2 (q1 - q0)/dt * conj(q_mid)."""
+    if q0 @ q1 < 0:
+        q1 = -q1
+    qd, qm = (q1 - q0) / dt, (q0 + q1) / 2
+    w, x, y, z = qm
+    conj = np.array([w, -x, -y, -z])
+    a, b = qd, conj
+    prod = np.array([a[0] * b[0] - a[1:] @ b[1:],
+                     *(a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:]))])
+    return 2 * prod[1:] / (qm @ qm)
+
+
+def test_object_angular_velocity_is_in_the_world_frame(backend, panda):
+    """A domino, yawed 30° and tilted 12°, toppling about its bottom edge: the reported angular
+    velocity matches the one differentiated from its world orientation. (MuJoCo stores a free
+    body's angular velocity in the body frame; the interface converts it. Reported in the body
+    frame it would be off by about half its size at this pose.)"""
+    tilt = np.radians(12.0)
+    yaw = (np.cos(np.radians(15.0)), 0.0, 0.0, np.sin(np.radians(15.0)))
+    roll = (np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0)
+    w1, v1, w2, v2 = yaw[0], np.array(yaw[1:]), roll[0], np.array(roll[1:])
+    quat = (w1 * w2 - v1 @ v2, *(w1 * v2 + w2 * v1 + np.cross(v1, v2)))
+    height = 0.2 * np.cos(tilt) + 0.05 * np.sin(tilt) + 0.001  # its lowest edge 1 mm up
+    domino = pb.Box("box", size=(0.04, 0.1, 0.4), mass=0.5, position=(1.5, 0.0, height),
+                    orientation=quat)
+    with pb.make_engine(backend, panda.path, objects=[domino], dt=0.001, home=panda.home) as eng:
+        eng.apply_pd_control(panda.home, kp=400, kd=40, gravity_compensation=True)
+        eng.step(20)  # landed on its edge
+        worst, peak = 0.0, 0.0
+        for _ in range(280):
+            q0 = eng.object_pose("box").quaternion
+            _, omega = eng.object_velocity("box")
+            eng.step(1)
+            _, omega_next = eng.object_velocity("box")
+            numeric = _world_angular_velocity(q0, eng.object_pose("box").quaternion, eng.dt)
+            worst = max(worst, float(np.abs(numeric - (omega + omega_next) / 2).max()))
+            peak = max(peak, float(np.abs(omega).max()))
+        assert peak > 0.3, "the domino should be toppling"
+        assert worst < 0.05 * peak  # measured 0.3% (MuJoCo) and 3% (PyBullet) of the peak

@@ -11,11 +11,8 @@ import pytest
 import envs
 import physics_bridge as pb
 from envs.randomization import Randomization
+from tests.conftest import need_two_backends
 
-BACKENDS = ["mujoco", "pybullet"]
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_randomisation_is_seeded_applied_and_restored(backend):
     env = envs.PickEnv(backend=backend, randomize=True)
     env.reset(seed=3)
@@ -34,8 +31,9 @@ def test_randomisation_is_seeded_applied_and_restored(backend):
 
 
 def test_same_seed_gives_same_parameters_in_both_engines():
+    need_two_backends()
     draws = []
-    for backend in BACKENDS:
+    for backend in ("mujoco", "pybullet"):
         env = envs.ReachEnv(backend=backend, randomize={"latency_steps": (0, 3)})
         env.reset(seed=9)
         draws.append(env.params)
@@ -45,7 +43,6 @@ def test_same_seed_gives_same_parameters_in_both_engines():
     assert a.link_masses == b.link_masses and a.latency == b.latency
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_latency_delays_actions_by_whole_control_steps(backend):
     cfg = Randomization(link_mass_scale=(1, 1), friction_scale=(1, 1), joint_damping=(0, 0),
                         gain_scale=(1, 1), obs_noise_std=0.0, latency_steps=(2, 2))
@@ -90,7 +87,6 @@ def _mujoco_gl_available() -> tuple[bool, str]:
         return False, str(exc)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_rgb_array_rendering(backend):
     if backend == "mujoco":
         ok, why = _mujoco_gl_available()
@@ -115,7 +111,6 @@ def test_make_vec(mode):
     vec.close()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_async_vector_env_matches_single_env(backend):
     vec = gym.vector.AsyncVectorEnv(
         [lambda: gym.make("physics_bridge/Pick-v0", backend=backend)] * 2)
@@ -131,8 +126,9 @@ def test_async_vector_env_matches_single_env(backend):
 
 
 def test_sync_vector_env_runs_both_engines_side_by_side():
+    need_two_backends()
     vec = gym.vector.SyncVectorEnv(
-        [lambda b=b: gym.make("physics_bridge/Reach-v0", backend=b) for b in BACKENDS])
+        [lambda b=b: gym.make("physics_bridge/Reach-v0", backend=b) for b in ("mujoco", "pybullet")])
     obs, _ = vec.reset(seed=[0, 0])
     for _ in range(10):
         obs, *_ = vec.step(np.full((2, 7), 0.5, dtype=np.float32))

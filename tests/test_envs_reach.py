@@ -1,78 +1,36 @@
-"""Reach on real engines: API, determinism, cross-engine parity, scripted feasibility."""
+"""Reach specifics on real engines: goal observation, EE control, the iiwa, arguments."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import envs
+from envs.scripted import run
 
-BACKENDS = ["mujoco", "pybullet"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "examples"))
 
 
-def rollout(env, seed: int, actions) -> np.ndarray:
-    obs, _ = env.reset(seed=seed)
-    out = [obs]
-    for a in actions:
-        obs, *_ = env.step(a)
-        out.append(obs)
-    return np.array(out)
-
-
-@pytest.fixture(scope="module", params=BACKENDS)
-def reach(request):
-    env = gym.make("physics_bridge/Reach-v0", backend=request.param).unwrapped
+@pytest.fixture
+def reach(backend):
+    env = gym.make("physics_bridge/Reach-v0", backend=backend).unwrapped
     yield env
     env.close()
 
 
-def test_spaces_and_info(reach):
+def test_goal_entry_matches_the_reported_distance(reach):
     obs, info = reach.reset(seed=3)
-    assert obs.shape == (36,) and obs.dtype == np.float32
+    field = next(f for f in reach.obs_layout.fields if f.name == "goal - end effector")
+    rel = obs[reach.obs_layout.slice(field.name)] * field.scale
+    assert np.linalg.norm(rel) == pytest.approx(info["distance"], abs=1e-6)
     assert reach.action_space.shape == (7,)
-    assert reach.observation_space.contains(obs)
-    assert set(info) >= {"is_success", "distance", "ground_contact"}
-    # goal - EE entry (scaled by 0.25 m) matches the reported distance
-    assert np.linalg.norm(obs[30:33]) * 0.25 == pytest.approx(info["distance"], abs=1e-6)
 
 
-def test_check_env_without_warnings(reach):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(reach)
-    assert [str(w.message) for w in caught] == []
-
-
-def test_gymnasium_make_and_time_limit():
-    env = gym.make("physics_bridge/Reach-v0", backend="pybullet")
-    env.reset(seed=0)
-    steps = 0
-    while True:
-        _, _, term, trunc, _ = env.step(np.zeros(7, dtype=np.float32))
-        steps += 1
-        if term or trunc:
-            break
-    assert trunc and steps == 50
-    env.close()
-
-
-def test_same_seed_same_actions_bitwise(reach):
-    actions = np.random.default_rng(7).uniform(-1, 1, (30, 7))
-    a = rollout(reach, 11, actions)
-    b = rollout(reach, 11, actions)
-    assert np.array_equal(a, b)
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_bitwise_across_processes(backend):
     code = ("import numpy as np, envs; e = envs.ReachEnv(backend=%r); o, _ = e.reset(seed=5);"
             "acts = np.random.default_rng(1).uniform(-1, 1, (20, 7))\n"
@@ -84,18 +42,6 @@ def test_bitwise_across_processes(backend):
     assert outs[0] == outs[1]
 
 
-def test_parity_between_engines():
-    actions = np.random.default_rng(0).uniform(-1, 1, (50, 7))
-    obs = {}
-    for backend in BACKENDS:
-        env = envs.ReachEnv(backend=backend)
-        obs[backend] = rollout(env, 0, actions)
-        env.close()
-    rms = float(np.sqrt(np.mean((obs["mujoco"] - obs["pybullet"]) ** 2)))
-    assert rms <= 1e-3, rms
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_ee_delta_moves_the_end_effector_as_commanded(backend):
     env = envs.ReachEnv(backend=backend, control="ee_delta")
     env.reset(seed=0)
@@ -110,19 +56,8 @@ def test_ee_delta_moves_the_end_effector_as_commanded(backend):
     env.close()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_scripted_controller_solves_reach(backend):
-    from scripted_controller import run
-
-    # 100 seeds measured 100% in both engines; 15 seeds keep the suite fast
-    assert run("Reach", backend, episodes=15, seed=100) >= 0.9
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_scripted_controller_solves_reach_on_iiwa(backend):
     """The iiwa's light wrist needs inertia-scaled gains; with uniform ones joint 7 diverged."""
-    from scripted_controller import run
-
     # 30 seeds measured 100% in both engines
     assert run("Reach", backend, episodes=10, seed=200, robot="iiwa") >= 0.9
 

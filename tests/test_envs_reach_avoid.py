@@ -1,32 +1,20 @@
-"""ReachAvoid on real engines: moving kinematic obstacle, contact termination, parity."""
+"""ReachAvoid specifics on real engines: the moving kinematic obstacle and contact."""
 
 from __future__ import annotations
-
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import envs
 from envs.reach_avoid import COLLISION_PENALTY, OBSTACLE
 
-BACKENDS = ["mujoco", "pybullet"]
 
-
-@pytest.fixture(scope="module", params=BACKENDS)
-def avoid(request):
-    env = gym.make("physics_bridge/ReachAvoid-v0", backend=request.param).unwrapped
+@pytest.fixture
+def avoid(backend):
+    env = gym.make("physics_bridge/ReachAvoid-v0", backend=backend).unwrapped
     yield env
     env.close()
-
-
-def test_check_env_without_warnings(avoid):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(avoid)
-    assert [str(w.message) for w in caught] == []
 
 
 def test_obstacle_follows_its_path(avoid):
@@ -48,24 +36,6 @@ def test_contact_ends_the_episode_with_penalty(avoid):
     assert reward <= COLLISION_PENALTY
 
 
-def test_parity_between_engines():
-    acts = np.random.default_rng(2).uniform(-1, 1, (50, 7))
-    runs = []
-    for backend in BACKENDS:
-        env = envs.ReachAvoidEnv(backend=backend)
-        out = [env.reset(seed=1)[0]]
-        for a in acts:
-            o, _, term, trunc, _ = env.step(a)
-            out.append(o)
-            if term or trunc:
-                break
-        runs.append(np.array(out))
-        env.close()
-    assert runs[0].shape == runs[1].shape
-    assert float(np.sqrt(np.mean((runs[0] - runs[1]) ** 2))) <= 1e-3
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_ball_never_starts_inside_the_arm(backend):
     """Paths whose start overlaps the arm used to throw the arm off (SimulationDiverged 40 ms
     after a reset); 300 seeds measured 0 early contacts after the fix, 7 before."""

@@ -76,6 +76,7 @@ def test_cli_bad_log_exits_2_with_message(tmp_path, capsys):
     assert "unknown joint 'wrist'" in err and "panda_joint1.tau" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_small_blind_benchmark_meets_thresholds():
     s = run_benchmark(cases=10, seed=11, duration=8.0, null_fraction=0.2)
     assert s["effect_cases"] >= 6

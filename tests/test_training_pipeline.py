@@ -32,6 +32,7 @@ def runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_short_training_runs_end_to_end_in_each_backend(runs):
     for b, r in runs.items():
         assert r.steps == STEPS, b
@@ -45,6 +46,7 @@ def test_short_training_runs_end_to_end_in_each_backend(runs):
         assert pol.normalizer is not None and np.all(pol.normalizer.var > 0)
 
 
+@pytest.mark.slow
 def test_same_seed_reproduces_the_run(runs, tmp_path):
     b = BACKENDS[0]
     again = train("Reach", b, STEPS, seed=3, out=tmp_path, n_envs=2,

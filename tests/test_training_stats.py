@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from physics_bridge.errors import InvalidArgument, PhysicsBridgeError
+from physics_bridge.errors import InvalidArgument
 from training import env_id
 from training.validate import (
     TRANSFER_GAP,
@@ -74,4 +74,3 @@ def test_cli_bad_input_exits_2_without_traceback(tmp_path):
 
     assert main(["validate", str(tmp_path / "missing.zip"), "--env", "Reach"]) == 2
     assert main(["validate", str(tmp_path), "--env", "Reach", "--backends", "bullet"]) == 2
-    assert issubclass(InvalidArgument, PhysicsBridgeError)

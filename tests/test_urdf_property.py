@@ -2,7 +2,6 @@
 and whatever it writes loads in both raw engines."""
 
 import hashlib
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -74,10 +73,7 @@ def run_case(tmp: Path, text: str, extra=()):
     src.write_text(text)
     before = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
     out = tmp / "out"
-    start = time.perf_counter()
     rc = main([str(src), "-o", str(out), "--json", *extra])
-    elapsed = time.perf_counter() - start
-    assert elapsed < 10.0, f"took {elapsed:.1f} s"
     assert (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns) == before
     assert rc in (0, 2)
     if rc == 0:

@@ -19,7 +19,6 @@ Engine parameters are changed only through the physics_bridge interface the env 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -90,8 +89,7 @@ class JointDampingScale(_SeededWrapper):
         kd_new = np.where(up, kd, s * kd)
         for name, dj, fj in zip(engine.joint_names, d_new, u.nominal.joint_friction):
             engine.set_joint_dynamics(name, damping=float(dj), friction=float(fj))
-        u.params = dataclasses.replace(u.params, kd=kd_new)
-        u._hold(u.home)  # reset's PD hold was issued with the old kd
+        u.set_pd_gains(kd=kd_new)  # reset's PD hold was issued with the old kd
         return obs, info
 
 

@@ -1,0 +1,170 @@
+"""The urdf-fix pipeline as functions: load, check, repair, write URDF + MJCF, validate, report.
+
+`lint` checks only; `fix` runs every stage and writes the output folder. Both raise
+`FatalFindings` (a ModelLoadError) when the input has a defect no repair can fix, and
+ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into exit code 2.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+from physics_bridge.errors import ModelLoadError
+
+from .checks import CheckResult, Finding, check
+from .load import LoadedURDF, load
+from .mjcf import to_mjcf, write_urdf
+from .profiles import Profile
+from .repairs import RepairOptions, repair
+from .report import Report, build_report
+from .validate import captured_output, validate
+
+__all__ = ["FixOptions", "FixResult", "FatalFindings", "lint", "fix", "safe_name"]
+
+
+class FatalFindings(ModelLoadError):
+    """The input has defects only its author can fix; `report` lists every finding."""
+
+    def __init__(self, path, findings: tuple[Finding, ...], report: Report):
+        self.findings, self.report = findings, report
+        super().__init__(path, "; ".join(f.message for f in findings))
+        # one line per defect, each naming the file, the line and the element
+        self.text = "\n".join(f"{f.where(path)}: {f.message}" for f in findings)
+
+    def __str__(self) -> str:
+        return self.text
+
+
+@dataclass(frozen=True)
+class FixOptions:
+    """How to read and repair the input. density in [kg/m³] for inertials from geometry."""
+
+    packages: Mapping[str, str] = field(default_factory=dict)
+    xacro_args: Mapping[str, str] = field(default_factory=dict)
+    profile: Profile | None = None
+    density: float = 1000.0
+    decompose: bool = False
+    progress: bool = False
+
+    def __post_init__(self):
+        if not (self.density > 0 and self.density < float("inf")):
+            raise ModelLoadError("--density", f"{self.density} is not a density",
+                                 hint="Pass a value > 0 in kg/m³, e.g. --density 1000")
+
+
+@dataclass(frozen=True)
+class FixResult:
+    """What `fix` wrote: the folder, the repaired URDF and MJCF, and the report."""
+
+    outdir: Path
+    urdf: Path
+    mjcf: Path
+    report: Report
+
+
+def safe_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name).strip(".") or "robot"
+
+
+def _inspect(path, options: FixOptions, timings: dict) -> tuple[LoadedURDF, CheckResult]:
+    t0 = time.perf_counter()
+    loaded = load(path, packages=options.packages, xacro_args=options.xacro_args)
+    timings["load"] = time.perf_counter() - t0
+    result = check(loaded)
+    timings["check"] = time.perf_counter() - t0 - timings["load"]
+    return loaded, result
+
+
+def lint(path, options: FixOptions | None = None) -> Report:
+    """Check only; nothing is written. Raises FatalFindings (with the report) on fatal defects."""
+    options = options or FixOptions()
+    timings: dict = {}
+    loaded, result = _inspect(path, options, timings)
+    report = build_report(safe_name(loaded.name), loaded.path, result.findings, (),
+                          timings=timings)
+    if result.fatal:
+        raise FatalFindings(loaded.path, result.fatal, report)
+    return report
+
+
+def _replace_dir(tmp: Path, outdir: Path) -> None:
+    """Move the finished temp folder into place; an old output is replaced only if it is ours."""
+    if outdir.exists():
+        if not (outdir / "report.json").is_file():
+            raise ModelLoadError(outdir, "output folder exists and is not a urdf-fix output",
+                                 hint="Choose another -o OUTDIR or remove it")
+        backup = outdir.with_name(outdir.name + f".old-{time.time_ns()}")
+        outdir.rename(backup)
+        tmp.rename(outdir)
+        shutil.rmtree(backup, ignore_errors=True)
+    else:
+        tmp.rename(outdir)
+
+
+def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
+    """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/` and `report.json` into
+    `outdir` (default ./<robot>_fixed/), through a temporary folder; the input is untouched."""
+    options = options or FixOptions()
+    timings: dict = {}
+    t0 = time.perf_counter()
+    loaded, result = _inspect(path, options, timings)
+    name = safe_name(loaded.name)
+    if result.fatal:
+        raise FatalFindings(loaded.path, result.fatal,
+                            build_report(name, loaded.path, result.findings, (), timings=timings))
+    t1 = time.perf_counter()
+    repaired = repair(loaded, result, RepairOptions(density=options.density,
+                                                    profile=options.profile,
+                                                    decompose=options.decompose,
+                                                    progress=options.progress))
+    timings["repair"] = time.perf_counter() - t1
+    outdir = (Path(outdir) if outdir else Path.cwd() / f"{name}_fixed").resolve()
+    if loaded.path.is_relative_to(outdir):
+        raise ModelLoadError(outdir, "the output folder contains the input",
+                             hint="Choose another -o OUTDIR")
+    outdir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
+    try:
+        t1 = time.perf_counter()
+        urdf_path, moves = write_urdf(repaired, tmp, name)
+        compile_output: list[str] = []
+        try:
+            with captured_output(compile_output):
+                info = to_mjcf(urdf_path, tmp / f"{name}.xml", repaired.armature)
+        except ValueError as exc:  # MuJoCo's compile errors
+            raise ModelLoadError(loaded.path, f"MuJoCo rejects the repaired model: {exc}",
+                                 hint="This defect has no automatic repair; fix it in the "
+                                 "input") from None
+        timings["write"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        validation = validate(urdf_path, info.path)
+        timings["validate"] = time.perf_counter() - t1
+        failed = [f for f in validation.findings if f.code == "ENGINE_LOAD_FAILED"]
+        if failed:
+            raise ModelLoadError(loaded.path, "the repaired model does not load: "
+                                 + "; ".join(f.message for f in failed),
+                                 hint="Fix this defect in the input")
+        residual = check(load(urdf_path)).findings
+        timings["total"] = time.perf_counter() - t0
+        outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
+                   "actuators": list(info.actuators), "end_effector_link": info.ee_link,
+                   "excluded_pairs": [list(p) for p in info.excluded_pairs],
+                   "equalities": info.equalities, "home": list(info.home)}
+        compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
+                                         f"engine warning: {line}", line)
+                                 for line in compile_output)
+        report = build_report(name, loaded.path,
+                              result.findings + validation.findings + compile_findings,
+                              repaired.changes, residual, validation, outputs, timings)
+        report.write(tmp / "report.json")
+        _replace_dir(tmp, outdir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)
