@@ -17,13 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import pybullet_data
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from physics_bridge.robots import ROBOTS  # noqa: E402
 from urdf_tools.cli import main  # noqa: E402
-
-ARMS = {"panda": "franka_panda/panda.urdf", "xarm6": "xarm/xarm6_robot.urdf",
-        "iiwa": "kuka_iiwa/model.urdf"}
 
 
 def timed(args) -> float:
@@ -42,10 +38,10 @@ def timed(args) -> float:
 
 def main_bench() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--arm", choices=sorted(ARMS), default="panda")
+    parser.add_argument("--arm", choices=sorted(ROBOTS), default="panda")
     parser.add_argument("--repeat", type=int, default=3)
     opts = parser.parse_args()
-    src = str(Path(pybullet_data.getDataPath()) / ARMS[opts.arm])
+    src = str(ROBOTS[opts.arm].path)
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "out")
         first = timed([src, "-o", out])          # includes imports and cold mesh caches

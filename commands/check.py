@@ -13,10 +13,18 @@ from physics_bridge.errors import BackendNotAvailable
 from physics_bridge.robots import resolve_robot
 
 
+class AgreementReport(dict):
+    """run_check()'s JSON-ready result; `traces` maps each backend to its PD-tracking joint
+    trajectory (steps, joints) for plots, and `joint_names` names the columns."""
+
+    def __init__(self, data: dict, traces: dict, joint_names: list):
+        super().__init__(data)
+        self.traces, self.joint_names = traces, joint_names
+
+
 def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 20,
-              progress=None, home=None, keep_traces: bool = False) -> dict:
-    """The full battery on `robot` (a bundled name or a URDF path); returns a JSON-ready dict.
-    With keep_traces, `_traces` holds each engine's PD-tracking trajectory (for plots)."""
+              progress=None, home=None) -> AgreementReport:
+    """The full battery on `robot` (a bundled name or a URDF path)."""
     backends = available_backends()
     if len(backends) < 2:
         raise BackendNotAvailable(
@@ -58,10 +66,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "all_passed": all(passed.values()) and all(box_ok.values()),
         "seconds": time.perf_counter() - started,
     }
-    if keep_traces:
-        result["_traces"] = traces
-        result["joint_names"] = list(engines[0].joint_names)
-    return result
+    return AgreementReport(result, traces, list(engines[0].joint_names))
 
 
 def print_report(result: dict, console) -> None:

@@ -42,7 +42,7 @@ def _repair(panda, out: Path, console) -> dict:
 def _agreement(urdf: str, panda, console) -> dict:
     from .check import print_report, run_check
 
-    result = run_check(urdf, home=panda.home, keep_traces=True)
+    result = run_check(urdf, home=panda.home)
     print_report(result, console)
     if not result["all_passed"]:
         raise StageFailed("the engines disagree on the repaired Panda (see the table)")
@@ -99,10 +99,10 @@ def _agreement_plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     a, b = result["backends"]
-    qa, qb = result["_traces"][a], result["_traces"][b]
+    qa, qb = result.traces[a], result.traces[b]
     t = np.arange(len(qa)) * result["dt"]
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    for j, name in enumerate(result["joint_names"]):
+    for j, name in enumerate(result.joint_names):
         ax.semilogy(t, np.abs(qa[:, j] - qb[:, j]) + 1e-12, lw=0.8, label=name)
     ax.axhline(5e-3, color="r", ls="--", lw=0.8, label="max target 5e-3")
     ax.set_xlabel("time [s]")
@@ -167,13 +167,12 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         console.rule("2/5 the repaired Panda in MuJoCo and PyBullet")
         with console.status("running the agreement battery"):
             agreement = _agreement(results["repair"]["urdf"], panda, console)
-        results["agreement"] = {k: v for k, v in agreement.items() if not k.startswith("_")}
+        results["agreement"] = dict(agreement)
         stage = STAGES[2]
         console.rule(f"3/5 bundled Reach policy, {episodes} held-out seeds per engine")
         with console.status("evaluating the policy in both engines"):
             validation = _validation(episodes, 1000 + seed, console)
-        from training.validate import public
-        results["validation"] = public(validation)
+        results["validation"] = dict(validation)
         stage = STAGES[3]
         console.rule("4/5 sim-to-real diagnosis on a hardware-proxy log with a hidden effect")
         with console.status("recording the proxy log and diagnosing it"):

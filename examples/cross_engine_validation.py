@@ -18,7 +18,7 @@ from training.export import export
 from training.policy import load_policy
 from training.robustness import format_table, perturbation, robustness
 from training.train import train
-from training.validate import format_report, plot, public, validate
+from training.validate import format_report, plot, validate
 
 BUNDLED = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
 
@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     # 2. The same seeds in both engines: success with CIs, gap, open-loop divergence.
     result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=args.episodes)
     print(format_report(result))
-    (out / "validate.json").write_text(json.dumps(public(result), indent=2))
+    (out / "validate.json").write_text(json.dumps(result, indent=2))
     plot(result, out / "validate.png")
 
     # 3. A deliberate mismatch: 10x joint damping in MuJoCo only must read as a transfer failure.

@@ -2,32 +2,30 @@
 
 import hashlib
 import json
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pybullet as p
-import pybullet_data
 import pytest
 
-from urdf_tools.cli import main
 from physics_bridge.model.inertia import nearest_valid_inertia, principal_moments, triangle_margin
+from physics_bridge.robots import ROBOTS
+from urdf_tools.cli import main
 
-DATA = Path(pybullet_data.getDataPath())
-ARMS = {"panda": "franka_panda/panda.urdf", "lbr_iiwa": "kuka_iiwa/model.urdf",
-        "xarm6": "xarm/xarm6_robot.urdf"}
+ARMS = sorted(ROBOTS)
 
 
 @pytest.fixture(scope="module")
 def fixed(tmp_path_factory):
     out = {}
-    for name, rel in ARMS.items():
-        src = DATA / rel
+    for name in ARMS:
+        src = ROBOTS[name].path
         before = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
         folder = tmp_path_factory.mktemp(name) / "out"
         rc = main([str(src), "-o", str(folder), "--json"])
         after = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
-        out[name] = (rc, folder, before == after)
+        stem = json.loads((folder / "report.json").read_text())["robot"] if rc == 0 else name
+        out[name] = (rc, folder, before == after, stem)
     return out
 
 
@@ -52,16 +50,16 @@ def raw_pybullet(urdf):
     return masses, damping, sink
 
 
-@pytest.mark.parametrize("name", sorted(ARMS))
+@pytest.mark.parametrize("name", ARMS)
 def test_arm_loads_in_both_raw_engines_with_equal_masses(fixed, name):
-    rc, folder, unchanged = fixed[name]
+    rc, folder, unchanged, stem = fixed[name]
     assert rc == 0 and unchanged
     from urdf_tools.validate import captured_output
     sink = []
     with captured_output(sink):
-        model = mujoco.MjModel.from_xml_path(str(folder / f"{name}.urdf"))
-        mjcf = mujoco.MjModel.from_xml_path(str(folder / f"{name}.xml"))
-    masses, _, pb_sink = raw_pybullet(folder / f"{name}.urdf")
+        model = mujoco.MjModel.from_xml_path(str(folder / f"{stem}.urdf"))
+        mjcf = mujoco.MjModel.from_xml_path(str(folder / f"{stem}.xml"))
+    masses, _, pb_sink = raw_pybullet(folder / f"{stem}.urdf")
     assert sink == [] and pb_sink == []
     for link, mass in masses.items():
         assert model.body(link).mass[0] == pytest.approx(mass, abs=1e-9)
@@ -76,7 +74,7 @@ def test_arm_loads_in_both_raw_engines_with_equal_masses(fixed, name):
 
 
 def test_panda_placeholders_replaced_by_mesh_values(fixed):
-    rc, folder, _ = fixed["panda"]
+    rc, folder, _, _ = fixed["panda"]
     report = json.loads((folder / "report.json").read_text())
     flagged = {f["element"].split("/")[0] for f in report["findings"]
                if f["code"] == "INERTIA_IMPLAUSIBLE"}
@@ -92,7 +90,7 @@ def test_panda_placeholders_replaced_by_mesh_values(fixed):
 
 
 def test_xarm_triangle_repaired_with_smallest_change(fixed):
-    rc, folder, _ = fixed["xarm6"]
+    rc, folder, _, _ = fixed["xarm6"]
     report = json.loads((folder / "report.json").read_text())
     changes = {c["element"]: c for c in report["changes"] if c["code"] == "INERTIA_TRIANGLE"}
     assert set(changes) == {"link[link2]/inertial", "link[link3]/inertial"}
@@ -108,7 +106,7 @@ def test_xarm_triangle_repaired_with_smallest_change(fixed):
 
 
 def test_iiwa_damping_preserved(fixed):
-    rc, folder, _ = fixed["lbr_iiwa"]
+    rc, folder, _, _ = fixed["iiwa"]
     _, damping, _ = raw_pybullet(folder / "lbr_iiwa.urdf")
     movable = [v for k, v in damping.items() if "joint" in k and "ee" not in k]
     assert movable and all(v == pytest.approx(0.5) for v in movable[:7])

@@ -51,7 +51,7 @@ def cmd_train(args) -> int:
 
 def cmd_validate(args) -> int:
     from .robustness import perturbation
-    from .validate import format_report, plot, public, validate
+    from .validate import format_report, plot, validate
 
     backends = _backends(args.backends)
     wrappers: dict = {}
@@ -66,7 +66,7 @@ def cmd_validate(args) -> int:
                       show_progress=not args.no_progress)
     print(format_report(result))
     if args.json:
-        _write_json(args.json, public(result))
+        _write_json(args.json, result)
     if args.plot:
         plot(result, args.plot)
     return 1 if result["transfer_failure"] else 0

@@ -176,8 +176,9 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
                          max_episodes: int | None = None, progress: Callable | None = None) -> dict:
     """Replay `reference`'s actions in `backend` from the same seeds and compare the paths.
 
-    Returns per-joint RMS of q differences [rad] over all compared steps, and per episode the
-    time [s] until the end effectors are more than DIVERGENCE_EE apart (None: never).
+    Returns (summary, curves): per-joint RMS of q differences [rad] over all compared steps,
+    and per episode the time [s] until the end effectors are more than DIVERGENCE_EE apart
+    (None: never); curves holds each episode's end-effector gap [m] per step, for plots.
     """
     e = make_env(env, backend, **(env_kwargs or {}))
     for w in wrappers:
@@ -216,8 +217,7 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
         "median_time_to_1cm_s": float(np.median(diverged)) if diverged else None,
         "min_time_to_1cm_s": float(min(diverged)) if diverged else None,
         "max_ee_gap_m": float(max(max_gap)) if max_gap else 0.0,
-        "_curves": curves,
-    }
+    }, curves
 
 
 # ----- the whole comparison -------------------------------------------------------------------
@@ -243,6 +243,15 @@ def compare(reports: Sequence[EngineReport], seed: int = 0) -> list[dict]:
             "transfer_warning": bool(not failure and abs(gap) > TRANSFER_GAP),
         })
     return out
+
+
+class ValidationResult(dict):
+    """validate()'s JSON-ready result; `curves[k]` holds the open-loop end-effector gaps [m]
+    per episode of the k-th replay, for plots (not part of the JSON)."""
+
+    def __init__(self, data: dict, curves: list):
+        super().__init__(data)
+        self.curves = curves
 
 
 def validate(policy, env: str, backends: Sequence[str] | None = None,
@@ -273,11 +282,12 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
     with progress(total, "validating", show_progress) as tick:
         reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
                             record=(i == 0), progress=tick) for i, b in enumerate(backends)]
-        divergence = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
-                                           max_episodes=n_div, progress=tick)
-                      for b in backends[1:]]
+        replays = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
+                                        max_episodes=n_div, progress=tick)
+                   for b in backends[1:]]
     diffs = compare(reports, seed=seed)
-    return {
+    divergence = [summary for summary, _ in replays]
+    return ValidationResult({
         "env": env_id(env), "policy": str(getattr(pol, "path", policy)), "backends": list(backends),
         "episodes": episodes, "seeds": [seeds[0], seeds[-1]],
         "perturbed": {b: [getattr(w, "label", getattr(w, "__name__", repr(w))) for w in ws]
@@ -289,15 +299,7 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         "transfer_failure": any(d["transfer_failure"] for d in diffs),
         "transfer_failure_rule": (f"paired bootstrap 95% CI of the success-rate gap entirely "
                                   f"beyond ±{100 * TRANSFER_GAP:.0f} points"),
-    }
-
-
-def public(result: dict) -> dict:
-    """`result` without the private plotting arrays, for JSON."""
-    out = dict(result)
-    out["open_loop"] = [{k: v for k, v in d.items() if not k.startswith("_")}
-                        for d in result["open_loop"]]
-    return out
+    }, curves=[c for _, c in replays])
 
 
 def format_report(result: dict) -> str:
@@ -350,11 +352,11 @@ def plot(result: dict, path) -> None:
     ax1.set_ylim(0, 105)
     ax1.set_ylabel("success [%] (95% Wilson CI)")
     ax1.set_title(result["env"])
-    for o in result["open_loop"]:
+    for o, curves in zip(result["open_loop"], getattr(result, "curves", [])):
         if not o.get("available"):
             continue
         dt = o["control_dt_s"]
-        for c in o["_curves"]:
+        for c in curves:
             ax2.plot(np.arange(len(c)) * dt, np.maximum(1000 * c, 1e-6), color="tab:gray",
                      alpha=0.3, lw=0.8)
         ax2.axhline(1000 * DIVERGENCE_EE, color="tab:red", ls="--", label="1 cm")
