@@ -18,6 +18,7 @@ import numpy as np
 from physics_bridge.model.findings import SEVERITIES, Finding
 from physics_bridge.model.inertia import (geometry_inertial, geometry_solids, load_mesh,
                                           principal_moments, triangle_margin)
+from physics_bridge.model.meshes import MUJOCO_FORMATS, is_ascii_stl
 from physics_bridge.model.urdf import LOAD_FATAL, MOVABLE_TYPES, UrdfJoint, UrdfLink
 
 from .load import LoadedURDF
@@ -28,7 +29,7 @@ __all__ = ["Finding", "CheckResult", "check", "FATAL_CODES", "SEVERITIES", "MOVA
            "READABLE_MESH"]
 
 MOVABLE = MOVABLE_TYPES
-READABLE_MESH = ("obj", "stl")
+READABLE_MESH = tuple(sorted(MUJOCO_FORMATS))  # what both engines read
 FATAL_CODES = LOAD_FATAL
 # An inertia whose trace differs from the one of the link's geometry (at the same mass) by more
 # than this factor is taken for a placeholder.
@@ -70,6 +71,10 @@ def _check_meshes(loaded: LoadedURDF, add):
             add("MESH_FORMAT", "warning", where, f"{m.format.upper()} is not read by MuJoCo "
                 "(and poorly by PyBullet); it will be converted to OBJ", m.ref, m.element,
                 m.link)
+        elif m.ref.strip() and m.exists and is_ascii_stl(m.path):
+            add("MESH_FORMAT", "warning", where, "ASCII STL: MuJoCo refuses it and PyBullet "
+                "loads it without its collision shape; it will be converted to binary STL",
+                m.ref, m.element, m.link)
 
 
 def _mesh_units(info: UrdfLink, loaded, add):
@@ -236,6 +241,12 @@ def check(loaded: LoadedURDF) -> CheckResult:
                 "them, they will be removed", len(elems), elems[0])
     for j in joints.values():
         _check_joint(j, add)
+    first = loaded.root.find("link")
+    if root_link and first is not None and first.get("name") != root_link:
+        add("LINK_ORDER", "warning", f"link[{root_link}]", f"the root link {root_link!r} is not "
+            "the first <link> of the file; PyBullet 3.2.7 corrupts its memory loading such a "
+            "file with URDF_MAINTAIN_LINK_ORDER (the written URDF lists it first)", root_link,
+            links[root_link].element, root_link)
     missing_mesh = {f.name for f in findings if f.code in ("MESH_MISSING", "GEOMETRY_INVALID")}
     for info in links.values():
         if info.name in missing_mesh:

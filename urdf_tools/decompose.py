@@ -8,11 +8,11 @@ PHYSICS_BRIDGE_CACHE), so a second run costs only file copies.
 from __future__ import annotations
 
 import copy
-import hashlib
 import logging
 import os
 from pathlib import Path
 
+from physics_bridge.cache import cache_root, content_key
 from physics_bridge.progress import progress as progress_bar
 
 from .changes import Change, named_element
@@ -26,15 +26,11 @@ MAX_HULLS = 16
 
 
 def cache_dir() -> Path:
-    base = os.environ.get("PHYSICS_BRIDGE_CACHE")
-    root = Path(base) if base else Path.home() / ".cache" / "physics_bridge"
-    return root / "coacd"
+    return cache_root("coacd")
 
 
 def _key(path: Path) -> str:
-    h = hashlib.sha256(path.read_bytes())
-    h.update(f"threshold={THRESHOLD};max_hulls={MAX_HULLS}".encode())
-    return h.hexdigest()[:24]
+    return content_key(path.read_bytes(), f"threshold={THRESHOLD};max_hulls={MAX_HULLS}")
 
 
 def decompose_mesh(path) -> list[Path]:

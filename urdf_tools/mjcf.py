@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Mapping
 
 from physics_bridge.model import load_robot_model
+from physics_bridge.model.meshes import convert_mesh, is_ascii_stl
 from physics_bridge.model.mujoco_spec import (DEFAULT_TIMESTEP, URDF_COMPILER,
                                               add_home_keyframe, add_torque_actuators,
                                               apply_joint_properties,
@@ -103,8 +104,7 @@ def _strip_texcoords(src: Path, dst: Path):
 
 def _export_mesh(src: Path, dst: Path, mode: str):
     if mode == "convert":
-        from physics_bridge.model.inertia import load_mesh
-        load_mesh(src).export(dst)
+        convert_mesh(src, dst)
         return
     if mode == "strip_texcoords":
         _strip_texcoords(src, dst)
@@ -126,11 +126,14 @@ def write_urdf(repaired: RepairResult, outdir, name: str) -> tuple[Path, list[di
         key = (m.role, src)
         if key not in dest_for:
             fmt = src.suffix.lower().lstrip(".")
-            convert = fmt not in READABLE_MESH
+            # ASCII STL: MuJoCo refuses it and PyBullet drops its collision shape
+            ascii_stl = fmt == "stl" and is_ascii_stl(src)
+            convert = fmt not in READABLE_MESH or ascii_stl
             mode = "convert" if convert else "copy"
             if not convert and fmt == "obj" and _obj_mixed_texcoords(src):
                 mode = "strip_texcoords"
-            ext = (".stl" if m.role == "collision" else ".obj") if convert else src.suffix
+            ext = (".stl" if m.role == "collision" or ascii_stl else ".obj") if convert \
+                else src.suffix
             stem = re.sub(r"[^A-Za-z0-9_.-]", "_", src.stem)
             rel = f"meshes/{m.role}/{stem}{ext}"
             i = 2

@@ -87,7 +87,7 @@ def lint(path, options: FixOptions | None = None) -> Report:
     timings: dict = {}
     loaded, result = _inspect(path, options, timings)
     report = build_report(safe_name(loaded.name), loaded.path, result.findings, (),
-                          timings=timings)
+                          timings=timings, packages=loaded.resolver.found)
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal, report)
     return report
@@ -117,7 +117,8 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
     name = safe_name(loaded.name)
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal,
-                            build_report(name, loaded.path, result.findings, (), timings=timings))
+                            build_report(name, loaded.path, result.findings, (), timings=timings,
+                                         packages=loaded.resolver.found))
     t1 = time.perf_counter()
     repaired = repair(loaded, result, RepairOptions(density=options.density,
                                                     profile=options.profile,
@@ -161,7 +162,8 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
                                  for line in compile_output)
         report = build_report(name, loaded.path,
                               result.findings + validation.findings + compile_findings,
-                              repaired.changes, residual, validation, outputs, timings)
+                              repaired.changes, residual, validation, outputs, timings,
+                              loaded.resolver.found)
         report.write(tmp / "report.json")
         _replace_dir(tmp, outdir)
     except BaseException:

@@ -19,7 +19,7 @@ import numpy as np
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.model.inertia import (geometry_inertial, geometry_solids,
                                           nearest_valid_inertia, principal_moments)
-from physics_bridge.model.urdf import write_inertial
+from physics_bridge.model.urdf import root_link_first, write_inertial
 
 from .changes import Change, named_element
 from .checks import CheckResult, Finding, check
@@ -138,6 +138,12 @@ def _scale_mm_meshes(root, link, f: Finding, changes):
                               scale, new))
 
 
+def _root_link_first(root, link, f: Finding, changes):
+    if root_link_first(root):
+        changes.append(Change(f.code, f.element, "moved the root link before the other links",
+                              None, 0))
+
+
 # finding code -> (element the repair edits, repair). Codes not listed get no structural
 # repair here (inertials are the second pass; the rest are reported, not guessed).
 STRUCTURE_REPAIRS: dict[str, tuple[str, Callable]] = {
@@ -148,6 +154,7 @@ STRUCTURE_REPAIRS: dict[str, tuple[str, Callable]] = {
     "DYNAMICS_INVALID": ("joint", _zero_bad_dynamics),
     "COLLISION_MISSING": ("link", _collision_from_visual),
     "MESH_UNITS": ("link", _scale_mm_meshes),
+    "LINK_ORDER": ("link", _root_link_first),
 }
 
 

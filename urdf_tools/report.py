@@ -20,12 +20,14 @@ class Report:
     validation: dict | None = None
     outputs: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    # package name -> {"folder", "rule"}: where each package:// package was found, and how
+    packages: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {"robot": self.robot, "input": self.input, "findings": list(self.findings),
                 "changes": list(self.changes), "validation": self.validation,
                 "outputs": self.outputs, "timings_s": self.timings,
-                "summary": self.summary()}
+                "packages": self.packages, "summary": self.summary()}
 
     def summary(self) -> dict:
         counts = {}
@@ -46,7 +48,7 @@ def _key(code: str, element: str) -> tuple[str, str]:
 
 
 def build_report(robot: str, input_path, findings, changes, residual=None, validation=None,
-                 outputs=None, timings=None) -> Report:
+                 outputs=None, timings=None, packages=None) -> Report:
     """Findings get `fixed` (a change addresses them and the re-check no longer reports them)."""
     changed = {_key(c.code, c.element) for c in changes}
     still = {_key(f.code, f.element) for f in (residual or ())}
@@ -59,7 +61,7 @@ def build_report(robot: str, input_path, findings, changes, residual=None, valid
         rows.append(row)
     return Report(robot, str(input_path), tuple(rows), tuple(c.to_dict() for c in changes),
                   validation.to_dict() if validation is not None else None, outputs or {},
-                  timings or {})
+                  timings or {}, {n: loc.to_dict() for n, loc in (packages or {}).items()})
 
 
 def print_summary(report: Report, console=None, verbose: bool = False) -> None:
@@ -79,6 +81,8 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
                       str(f["line"] or ""), "" if fixed is None else ("yes" if fixed else "no"),
                       f["message"])
     console.print(table)
+    for name, where in report.packages.items():
+        console.print(f"package://{name} -> {where['folder'] or 'not found'} ({where['rule']})")
     if verbose and report.changes:
         ct = Table(title="changes")
         for col in ("code", "element", "action"):

@@ -16,6 +16,7 @@ range (the URDF effort) clamps PD + g(q) together, as the shared interface speci
 from __future__ import annotations
 
 import warnings
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -24,6 +25,7 @@ from ..engine import (GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabiliti
                       Feature, JointState, Pose)
 from ..errors import CapabilityMissing, ModelLoadError, SimulationDiverged
 from ..model import Inertial
+from ..model.meshes import MUJOCO_FORMATS, with_readable_meshes
 from ..model.mujoco_spec import (DEFAULT_FRICTION, actuator_name, add_torque_actuators,
                                  apply_joint_properties, exclude_self_collision_pairs,
                                  urdf_for_mujoco)
@@ -97,9 +99,12 @@ class MujocoEngine(BasePhysicsEngine):
             if model.format == "mjcf":
                 spec = mujoco.MjSpec.from_file(str(model.path))
             else:
+                urdf = ET.fromstring(model.source_text)
+                with_readable_meshes(urdf, MUJOCO_FORMATS)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    spec = mujoco.MjSpec.from_string(urdf_for_mujoco(model.source_text))
+                    spec = mujoco.MjSpec.from_string(
+                        urdf_for_mujoco(ET.tostring(urdf, encoding="unicode")))
         except ValueError as exc:
             raise ModelLoadError(model.path, f"MuJoCo cannot parse the model: {exc}") from None
         if model.format == "mjcf":

@@ -26,7 +26,8 @@ from ..engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, 
 from ..errors import ModelLoadError
 from ..frames import wxyz, xyzw
 from ..model import Inertial
-from ..model.urdf import write_inertial
+from ..model.meshes import PYBULLET_FORMATS, with_readable_meshes
+from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +101,8 @@ class PyBulletEngine(BasePhysicsEngine):
         if self.self_collision:
             flags |= p.URDF_USE_SELF_COLLISION
         self._urdf = _with_explicit_massless_links(ET.fromstring(self.model.source_text))
+        root_link_first(self._urdf)  # for the main body and the dynamics copy alike
+        with_readable_meshes(self._urdf, PYBULLET_FORMATS)
         self._urdf_links = {el.get("name"): el for el in self._urdf.findall("link")}
         body = self._load_urdf(ET.tostring(self._urdf, encoding="unicode"), cid, flags)
         self.body = body

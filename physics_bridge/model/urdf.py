@@ -29,7 +29,7 @@ from .source import XmlSource
 
 __all__ = ["MOVABLE_TYPES", "JOINT_TYPES", "LOAD_FATAL", "Geometry", "MeshRef", "UrdfLink",
            "UrdfJoint", "UrdfDescription", "read_urdf", "mesh_refs", "write_inertial",
-           "rpy_matrix", "origin_transform", "UnreadableValue", "floats"]
+           "rpy_matrix", "origin_transform", "UnreadableValue", "floats", "root_link_first"]
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 JOINT_TYPES = MOVABLE_TYPES + ("fixed",)
@@ -451,6 +451,21 @@ def _check_tree(links: dict, joints: dict, parents_of: dict, add) -> str | None:
                 f"from the root {root_link!r}: their joints form a cycle", lost,
                 links[lost[0]].element, lost[0])
     return root_link
+
+
+def root_link_first(root: ET.Element) -> bool:
+    """Move the root <link> (the one no joint has as its child) before every other <link>;
+    True when it moved. PyBullet 3.2.7 corrupts its heap under URDF_MAINTAIN_LINK_ORDER (double
+    free, or SIGSEGV) when the root is not the file's first link, as in the UR descriptions,
+    which list `world` last; the order of links means nothing else to either engine."""
+    links = root.findall("link")
+    children = {c.get("link") for j in root.findall("joint") for c in j.findall("child")}
+    roots = [link for link in links if link.get("name") not in children]
+    if not links or len(roots) != 1 or roots[0] is links[0]:
+        return False
+    root.remove(roots[0])
+    root.insert(list(root).index(links[0]), roots[0])
+    return True
 
 
 def _fmt(x: float) -> str:

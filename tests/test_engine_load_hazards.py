@@ -1,0 +1,121 @@
+"""Inputs that crash or silently corrupt a raw engine load safely through make_engine, or are
+refused with an error naming the file and element before any engine sees them."""
+
+from __future__ import annotations
+
+import glob
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import textwrap
+
+import numpy as np
+import pytest
+
+import physics_bridge as pb
+from physics_bridge.model.meshes import is_ascii_stl
+
+LINK = """<link name="{name}"><inertial><mass value="1"/>
+  <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>{geom}</link>"""
+JOINT = """<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>
+  <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>"""
+
+
+def two_link_urdf(root_last: bool = False, joint_names=("j1",), geom: str = "") -> str:
+    links = [LINK.format(name="base", geom=""), LINK.format(name="arm", geom=geom)]
+    if root_last:
+        links.reverse()
+    joints = [JOINT.format(name=n, parent="base", child="arm") for n in joint_names[:1]]
+    if len(joint_names) > 1:  # a second arm link under a joint of the same name
+        links.append(LINK.format(name="arm2", geom=""))
+        joints.append(JOINT.format(name=joint_names[1], parent="arm", child="arm2"))
+    return f'<robot name="t">{"".join(links)}{"".join(joints)}</robot>'
+
+
+def write(tmp_path, text: str, name="robot.urdf"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def raw_pybullet_exit_code(path) -> int:
+    code = textwrap.dedent(f"""
+        import pybullet as p
+        p.connect(p.DIRECT)
+        p.loadURDF({str(path)!r}, useFixedBase=True, flags=p.URDF_MAINTAIN_LINK_ORDER)
+    """)
+    return subprocess.run([sys.executable, "-c", code], capture_output=True).returncode
+
+
+def test_raw_pybullet_crashes_when_the_root_link_is_not_first(tmp_path):
+    """The measured hazard behind root_link_first: a crash (negative or 134), not an error."""
+    assert raw_pybullet_exit_code(write(tmp_path, two_link_urdf(root_last=False))) == 0
+    assert raw_pybullet_exit_code(write(tmp_path, two_link_urdf(root_last=True))) not in (0, 1)
+
+
+def test_root_link_last_loads_in_both_engines_with_equal_dynamics(tmp_path):
+    path = write(tmp_path, two_link_urdf(root_last=True))
+    engines = [pb.make_engine(b, path, ground=False) for b in ("mujoco", "pybullet")]
+    q = np.array([0.3])
+    grav = [e.gravity_torques(q) for e in engines]
+    mass = [e.mass_matrix(q) for e in engines]
+    assert engines[1].model.root_link == "base"
+    np.testing.assert_allclose(grav[0], grav[1], atol=1e-12)
+    np.testing.assert_allclose(mass[0], mass[1], atol=1e-12)
+    for e in engines:
+        e.close()
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_duplicate_joint_names_are_refused_before_the_engine(tmp_path, backend):
+    """Raw PyBullet segfaults on two joints of one name; make_engine names them instead."""
+    path = write(tmp_path, two_link_urdf(joint_names=("j1", "j1")))
+    with pytest.raises(pb.ModelLoadError, match=r"joint\[j1\].*2 joints are named 'j1'"):
+        pb.make_engine(backend, path)
+
+
+def ascii_stl(path, size=0.1):
+    """A closed box as ASCII STL."""
+    import trimesh
+    box = trimesh.creation.box(extents=(size, size, size))
+    path.write_text(trimesh.exchange.stl.export_stl_ascii(box))
+    return path
+
+
+def test_ascii_stl_gets_its_collision_in_both_engines(tmp_path, monkeypatch):
+    monkeypatch.setenv("PHYSICS_BRIDGE_CACHE", str(tmp_path / "cache"))
+    mesh = ascii_stl(tmp_path / "box.stl")
+    assert is_ascii_stl(mesh)
+    geom = (f'<collision><origin xyz="0.3 0 0"/><geometry><mesh filename="box.stl"/>'
+            "</geometry></collision>")
+    path = write(tmp_path, two_link_urdf(geom=geom))
+    box = pb.Box("probe", size=(0.05,) * 3, mass=0.0, position=(0.3, 0.0, 0.0))
+    for backend in ("mujoco", "pybullet"):
+        with pb.make_engine(backend, path, objects=[box], ground=False,
+                            gravity=(0, 0, 0)) as eng:
+            eng.step()
+            touching = {c.body_a for c in eng.contact_forces("probe")}
+            assert touching == {"probe"}, backend  # the link's box mesh touches the probe
+    converted = glob.glob(str(tmp_path / "cache" / "meshes" / "*" / "box.stl"))
+    assert len(converted) == 1 and not is_ascii_stl(converted[0])
+    size = os.path.getsize(converted[0])
+    assert size == 84 + 50 * struct.unpack("<I", open(converted[0], "rb").read()[80:84])[0]
+
+
+def test_a_failed_pybullet_load_leaves_no_temporary_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    mesh = tmp_path / "part.ply"  # PyBullet refuses PLY with a clean error
+    import trimesh
+    trimesh.creation.box().export(mesh)
+    geom = '<visual><geometry><mesh filename="part.ply"/></geometry></visual>'
+    path = write(tmp_path, two_link_urdf(geom=geom))
+    from physics_bridge.backends.pybullet_ import PyBulletEngine
+    model = pb.load_robot_model(path)
+    monkeypatch.setattr("physics_bridge.backends.pybullet_.with_readable_meshes",
+                        lambda root, formats: None)  # hand PyBullet the PLY as it is
+    with pytest.raises(pb.ModelLoadError, match="PyBullet cannot load"):
+        PyBulletEngine(model, (), 0.002, (0, 0, -9.81), True, True, False)
+    assert list((tmp_path / "tmp").iterdir()) == []
