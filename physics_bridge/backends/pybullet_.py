@@ -9,6 +9,15 @@ switched off, and linear/angular damping is zeroed.
 PyBullet's TORQUE_CONTROL lasts one stepSimulation and is not clamped, so this adapter steps in a
 Python loop, re-applying the held torque or re-evaluating the PD law (and g(q) when asked) at
 every physics step, clipped to the URDF effort.
+
+PyBullet integrates joint damping explicitly (v' = v (1 - h d / M_eff)), which is unstable
+whatever the controller once h d / M_eff >= 2; MuJoCo's Euler step integrates it implicitly. On
+models where some joint crosses that bound at the engine's dt (xArm6/7 wrists, the Z1's gripper
+at 1 ms), the adapter integrates damping and Coulomb friction itself, as MuJoCo does: it solves
+(M + hD)(v' - v)/h = tau - b(q, v) - D v + friction, the friction a box constraint
+|f_i| <= F_i (projected Gauss-Seidel), and applies the torque that makes PyBullet's own step
+land on v'. That costs about three times PyBullet's step, so other models keep PyBullet's
+native damping and the friction motor.
 """
 
 from __future__ import annotations
@@ -31,6 +40,11 @@ from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
+# h d / M_eff at or above which PyBullet's explicit damping diverges whatever the PD gains
+EXPLICIT_DAMPING_BOUND = 2.0
+STABILITY_POSES = 64        # random poses (plus home) over which the smallest M_eff is taken
+FRICTION_SWEEPS = 30        # Gauss-Seidel sweeps of the friction box constraint, at most
+
 
 def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
     """Give every <link> without an <inertial> an explicit zero one, as MuJoCo treats it;
@@ -47,7 +61,7 @@ class PyBulletEngine(BasePhysicsEngine):
     backend = "pybullet"
     CAPABILITIES = Capabilities(
         features={
-            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: NATIVE,
+            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: EMULATED,
             Feature.JOINT_FRICTION: EMULATED, Feature.ARMATURE: UNSUPPORTED,
             Feature.EFFORT_LIMITS: EMULATED, Feature.VELOCITY_LIMITS: UNSUPPORTED,
             Feature.POSITION_LIMITS: NATIVE, Feature.MIMIC_JOINTS: EMULATED,
@@ -57,7 +71,11 @@ class PyBulletEngine(BasePhysicsEngine):
         notes={
             Feature.INERTIA_FROM_FILE: "URDF_USE_INERTIA_FROM_FILE; links without <inertial> "
                                        "get 0 kg",
-            Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque",
+            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable once "
+                                   "dt d / M_eff >= 2); on models past that bound the adapter "
+                                   "integrates damping implicitly, as MuJoCo does",
+            Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque; "
+                                    "with implicit damping, a box constraint in the same solve",
             Feature.ARMATURE: "not simulated; a warning is logged when the model has armature",
             Feature.EFFORT_LIMITS: "torques clipped in the shared layer before TORQUE_CONTROL",
             Feature.VELOCITY_LIMITS: "read from the URDF (model.velocity_limits), not enforced",
@@ -125,14 +143,14 @@ class PyBulletEngine(BasePhysicsEngine):
         for link in range(-1, n):
             p.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
                              lateralFriction=1.0, physicsClientId=cid)
-        for joint, idx in zip(self.model.joints, self._jidx):
-            p.changeDynamics(body, idx, jointDamping=joint.damping, physicsClientId=cid)
         if self.self_collision:
             for a, b in self.model.self_collision_exclusions():
                 p.setCollisionFilterPair(body, body, self._link_index[a], self._link_index[b], 0,
                                          physicsClientId=cid)
+        self._damping = self.model.damping.copy()
         self._friction = self.model.friction.copy()
-        self._apply_friction_motors()
+        self._m_eff_min = self._smallest_joint_inertia()
+        self._apply_joint_dynamics()
         self._add_mimic_constraints(by_name)
         # the inertial frame of each link, to turn PyBullet's COM frames into link frames
         self._inertial = {}
@@ -180,12 +198,62 @@ class PyBulletEngine(BasePhysicsEngine):
         self._dyn_body = self._load_urdf(ET.tostring(copy, encoding="unicode"), self._dyn_cid,
                                          p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER)
 
-    def _apply_friction_motors(self) -> None:
+    def _smallest_joint_inertia(self) -> np.ndarray:
+        """Per joint, the smallest inertia it sees with the others free, 1 / (M^-1)_ii, over
+        the home pose and random poses: where explicit damping is closest to instability."""
+        rng = np.random.default_rng(0)
+        lo = np.where(np.isfinite(self.model.lower), self.model.lower, -np.pi)
+        hi = np.where(np.isfinite(self.model.upper), self.model.upper, np.pi)
+        poses = [self.model.home, *rng.uniform(lo, hi, size=(STABILITY_POSES, self.n_joints))]
+        smallest = np.full(self.n_joints, np.inf)
+        for q in poses:
+            inv = np.linalg.inv(self._mass_matrix(q))
+            smallest = np.minimum(smallest, 1.0 / np.diag(inv))
+        return smallest
+
+    @property
+    def implicit_joint_dynamics(self) -> bool:
+        """True when the adapter, not PyBullet, integrates joint damping and friction."""
+        return self._implicit
+
+    def _apply_joint_dynamics(self) -> None:
+        """PyBullet's damping and friction motor, or the adapter's implicit step (module doc)."""
+        ratio = self.dt * self._damping / self._m_eff_min
+        self._implicit = bool(np.any(ratio >= EXPLICIT_DAMPING_BOUND))
+        native = not self._implicit
+        for k, idx in enumerate(self._jidx):
+            p.changeDynamics(self.body, idx, jointDamping=float(self._damping[k]) if native
+                             else 0.0, physicsClientId=self.cid)
         # Coulomb friction as a velocity motor held at zero speed whose force is capped at the
         # friction torque: a dry-friction constraint, like MuJoCo's frictionloss.
         p.setJointMotorControlArray(self.body, self._jidx, p.VELOCITY_CONTROL,
                                     targetVelocities=[0.0] * self.n_joints,
-                                    forces=list(self._friction), physicsClientId=self.cid)
+                                    forces=list(self._friction) if native
+                                    else [0.0] * self.n_joints, physicsClientId=self.cid)
+
+    def _implicit_torque(self, q, dq, tau) -> np.ndarray:
+        """The torque that makes PyBullet's explicit step land where an implicit damping and
+        friction step would (module doc)."""
+        h, d, f = self.dt, self._damping, self._friction
+        bias = self._inverse_dynamics(q, dq, np.zeros(self.n_joints))   # C(q, v) v + g(q)
+        mass = self._mass_matrix(q)
+        inv = np.linalg.inv(mass + h * np.diag(d))
+        v = dq + h * inv @ (tau - bias - d * dq)
+        rows = np.flatnonzero(f > 0)
+        if rows.size:
+            w = h * inv
+            lam = np.zeros(self.n_joints)
+            for _ in range(FRICTION_SWEEPS):
+                change = 0.0
+                for i in rows:
+                    new = min(max(lam[i] - v[i] / w[i, i], -f[i]), f[i])
+                    if new != lam[i]:
+                        v += w[:, i] * (new - lam[i])
+                        change = max(change, abs(new - lam[i]))
+                        lam[i] = new
+                if change < 1e-12:
+                    break
+        return bias + mass @ (v - dq) / h
 
     def _add_mimic_constraints(self, by_name) -> None:
         for joint, idx in zip(self.model.joints, self._jidx):
@@ -280,9 +348,12 @@ class PyBulletEngine(BasePhysicsEngine):
             -self.effort_limit
         mode = self._mode
         torque_mode = mode[0] == "torque"
+        implicit = self._implicit
         for _ in range(n):
             if torque_mode:
                 tau = mode[1]
+                if implicit:
+                    q, dq = self._read()
             else:
                 _, bias, kp, kd, gravcomp = mode
                 q, dq = self._read()
@@ -290,7 +361,8 @@ class PyBulletEngine(BasePhysicsEngine):
                 if gravcomp:
                     tau += self._gravity_at(q)
                 tau = np.minimum(np.maximum(tau, neg_lim), lim)
-            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=tau,
+            applied = self._implicit_torque(q, dq, tau) if implicit else tau
+            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=applied,
                                         physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             self._time += self.dt
@@ -419,11 +491,10 @@ class PyBulletEngine(BasePhysicsEngine):
 
     def _set_joint_dynamics(self, index: int, damping, friction) -> None:
         if damping is not None:
-            p.changeDynamics(self.body, self._jidx[index], jointDamping=damping,
-                             physicsClientId=self.cid)
+            self._damping[index] = damping
         if friction is not None:
             self._friction[index] = friction
-            self._apply_friction_motors()
+        self._apply_joint_dynamics()
 
     def _set_gravity(self, gravity) -> None:
         p.setGravity(*gravity, physicsClientId=self.cid)

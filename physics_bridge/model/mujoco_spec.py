@@ -22,18 +22,22 @@ import numpy as np
 from .robot import RobotModel
 
 __all__ = ["URDF_COMPILER", "DEFAULT_FRICTION", "urdf_for_mujoco", "constraint_timeconst",
-           "apply_joint_properties", "add_torque_actuators", "actuator_name",
+           "friction_timeconst", "apply_joint_properties", "add_torque_actuators", "actuator_name",
            "exclude_self_collision_pairs", "add_home_keyframe"]
 
 URDF_COMPILER = {"discardvisual": "false", "fusestatic": "false", "strippath": "false",
                  "balanceinertia": "false"}
 # MuJoCo's default geom friction: sliding, torsional, rolling.
 DEFAULT_FRICTION = (1.0, 0.005, 0.0001)
-# MuJoCo's joint limits and friction loss are soft constraints; a time constant of 5 ms (default
-# 20 ms) keeps the penetration past a limit to a few mrad, close to PyBullet's hard limits, and
-# makes friction stick like PyBullet's zero-velocity motor, while staying above the 2*dt that
-# MuJoCo needs for stability.
+# MuJoCo's joint limits are soft constraints; a time constant of 5 ms (default 20 ms) keeps the
+# penetration past a limit to a few mrad, close to PyBullet's hard limits, while staying above
+# the 2*dt that MuJoCo needs for stability.
 LIMIT_TIMECONST = 0.005  # [s]
+# Friction loss, though, must hold a joint whose PD pull is weaker than its friction (the Z1's
+# wrist: 1 N·m of friction, kp = 1.2 N·m/rad) as still as PyBullet's motor does; at 5 ms and
+# MuJoCo's default impedance (0.9) it creeps 0.09 rad in 5 s. The stiffest stable setting,
+# a time constant of 2 dt and an impedance of 0.9999, brings the gap from 2.4e-2 to 5e-5 rad.
+FRICTION_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 DEFAULT_TIMESTEP = 0.002  # [s], MuJoCo's own default, for files written without an engine
 
 
@@ -48,6 +52,10 @@ def urdf_for_mujoco(text: str) -> str:
 
 def constraint_timeconst(dt: float) -> float:
     return max(LIMIT_TIMECONST, 2.0 * dt)
+
+
+def friction_timeconst(dt: float) -> float:
+    return 2.0 * dt
 
 
 def actuator_name(joint: str) -> str:
@@ -66,7 +74,8 @@ def apply_joint_properties(spec: mujoco.MjSpec, model: RobotModel, dt: float) ->
                                  "Check that the joint connects two links of the robot")
         js.damping = [joint.damping, 0.0, 0.0] if np.ndim(js.damping) else joint.damping
         js.frictionloss = joint.friction
-        js.solref_friction = [timeconst, 1.0]
+        js.solref_friction = [friction_timeconst(dt), 1.0]
+        js.solimp_friction = list(FRICTION_SOLIMP)
         js.armature = joint.armature
         if np.isfinite(joint.effort):
             js.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
