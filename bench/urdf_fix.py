@@ -41,7 +41,7 @@ def main_bench() -> None:
     parser.add_argument("--arm", choices=sorted(ROBOTS), default="panda")
     parser.add_argument("--repeat", type=int, default=3)
     opts = parser.parse_args()
-    src = str(ROBOTS[opts.arm].path)
+    src = str(ROBOTS[opts.arm].shipped_path)
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "out")
         first = timed([src, "-o", out])          # includes imports and cold mesh caches

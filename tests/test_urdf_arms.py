@@ -19,7 +19,7 @@ ARMS = sorted(ROBOTS)
 def fixed(tmp_path_factory):
     out = {}
     for name in ARMS:
-        src = ROBOTS[name].path
+        src = ROBOTS[name].shipped_path
         before = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
         folder = tmp_path_factory.mktemp(name) / "out"
         rc = main([str(src), "-o", str(folder), "--json"])

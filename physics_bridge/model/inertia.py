@@ -49,6 +49,14 @@ def principal_moments(tensor) -> np.ndarray:
     return np.linalg.eigvalsh(0.5 * (t + t.T))
 
 
+def is_physical(mass: float, tensor) -> bool:
+    """A mass >= 0 and a tensor that is positive semi-definite with principal moments meeting
+    the triangle inequality (A + B >= C); both engines mishandle anything else."""
+    moments = principal_moments(tensor)
+    tol = 1e-9 * max(1e-12, float(np.abs(moments).max()))
+    return mass >= 0 and moments[0] >= -tol and moments[0] + moments[1] >= moments[2] - tol
+
+
 def triangle_margin(moments) -> float:
     """min(A + B - C) over the principal moments; negative means the inequality fails."""
     a, b, c = np.sort(np.asarray(moments, dtype=float))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .inertia import Inertial, principal_moments
+from .inertia import Inertial, is_physical
 
 
 @dataclass(frozen=True)
@@ -87,13 +87,8 @@ class RobotModel:
         """Links whose inertia tensor is not physical: not positive semi-definite, or principal
         moments that break the triangle inequality (A + B >= C). Both engines mishandle these:
         MuJoCo refuses the model, PyBullet silently zeroes the inertia."""
-        bad = []
-        for name, inertial in self.inertials.items():
-            moments = principal_moments(inertial.matrix)
-            tol = 1e-9 * max(1e-12, float(np.abs(moments).max()))
-            if inertial.mass < 0 or moments[0] < -tol or moments[0] + moments[1] < moments[2] - tol:
-                bad.append(name)
-        return bad
+        return [name for name, inertial in self.inertials.items()
+                if not is_physical(inertial.mass, inertial.matrix)]
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
