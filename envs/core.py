@@ -26,7 +26,7 @@ import physics_bridge as pb
 from physics_bridge import InvalidArgument
 from physics_bridge.engine import GROUND
 from physics_bridge.frames import quat_to_matrix
-from physics_bridge.robots import RobotSpec, bundled_robot
+from physics_bridge.robots import RobotSpec, robot_spec
 
 from . import observation as ob
 from . import randomization as rz
@@ -91,15 +91,33 @@ class Task(abc.ABC):
     def evaluate(self, env: "BridgeEnv") -> StepResult: ...
 
 
+def _gripper_targets(model, gripper_idx: np.ndarray):
+    """value -> per-gripper-joint targets: the leaders at value, each mimic follower where its
+    leader puts it (the Panda's second finger follows the first one to one)."""
+    names = model.joint_names
+    rule = []
+    for i in gripper_idx:
+        mimic = model.joints[i].mimic
+        leader = names.index(mimic[0]) if mimic is not None and mimic[0] in names else None
+        rule.append((1.0, 0.0) if leader is None or leader not in gripper_idx
+                    else (mimic[1], mimic[2]))
+    mult, offset = (np.array(v, dtype=float) for v in zip(*rule)) if rule else (0.0, 0.0)
+
+    def targets(value: float) -> np.ndarray:
+        return mult * value + offset
+    return targets
+
+
 class BridgeEnv(gym.Env):
     """A Gymnasium env made of a robot, a task and a physics_bridge engine (see module doc)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
-    def __init__(self, task: Task, backend: str = "mujoco", robot: str = "panda",
+    def __init__(self, task: Task, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, dt: float = 0.002,
-                 substeps: int = 20, render_size: tuple = (320, 240)):
+                 substeps: int = 20, render_size: tuple = (320, 240),
+                 robot_options: dict | None = None):
         pb.engine_class(backend)  # an unknown or missing engine fails here, naming the installed
         if control not in CONTROLS:
             raise InvalidArgument(f"unknown control {control!r}; valid: {', '.join(CONTROLS)}")
@@ -111,10 +129,13 @@ class BridgeEnv(gym.Env):
         if int(substeps) < 1:
             raise InvalidArgument(f"substeps must be >= 1, got {substeps}")
         self.task = task
-        self.robot = bundled_robot(robot)
+        # a bundled name, a RobotSpec, or a model file whose spec is derived (and cached);
+        # robot_options override any RobotSpec field (ee_link=, gripper_joints=, home=, ...)
+        self.robot = robot_spec(robot, dt=dt, **(robot_options or {}))
         if task.uses_gripper and not self.robot.has_gripper:
-            raise InvalidArgument(f"task {task.name!r} needs a gripper; robot {robot!r} has "
-                                  "none (use robot='panda')")
+            raise InvalidArgument(f"task {task.name!r} needs a gripper; robot "
+                                  f"{self.robot.name!r} has none (use robot='panda', or name "
+                                  "the finger joints with robot_options={'gripper_joints': ...})")
         self.backend, self.control, self.reward_type = backend, control, reward
         self.render_mode = render_mode
         self.render_size = tuple(int(v) for v in render_size)
@@ -125,12 +146,16 @@ class BridgeEnv(gym.Env):
                                      home=list(self.robot.start))
         self.dt_control = dt * self.substeps
         eng = self.engine
-        self.n_arm = self.robot.arm_joints
+        self._arm = np.array([eng.joint_names.index(j) for j in self.robot.arm_joints],
+                             dtype=int)
+        self.n_arm = int(self._arm.size)
+        self.arm_index = self._arm.copy()  # the arm joints' positions in the engine's order
         self.home = np.array(self.robot.start, dtype=float)
         self.lower = np.array(eng.model.lower, dtype=float)
         self.upper = np.array(eng.model.upper, dtype=float)
         self._gripper_idx = np.array([eng.joint_names.index(j) for j in self.robot.gripper_joints],
                                      dtype=int)
+        self._gripper_targets = _gripper_targets(eng.model, self._gripper_idx)
         kp, kd = self.robot.gains()
         self.nominal = rz.Nominal(
             # the fixed root link is left out: its mass does not act on anything, and PyBullet
@@ -222,7 +247,7 @@ class BridgeEnv(gym.Env):
         if spread > 0:
             # drawn from the parameter stream so the goal is the one the seed gives anyway
             start = self.home.copy()
-            start[:self.n_arm] += param_rng.uniform(-spread, spread, size=self.n_arm)
+            start[self._arm] += param_rng.uniform(-spread, spread, size=self.n_arm)
             start = np.clip(start, self.lower, self.upper)
             self.state = self.engine.reset(start, None)
         self._hold(start)
@@ -302,45 +327,46 @@ class BridgeEnv(gym.Env):
         commanded step per control period instead of lagging behind a PD held at q + step.
         """
         q = self.state.q
-        n = self.n_arm
+        n, arm = self.n_arm, self._arm
         q_des = self._q_ref.copy()
         dq_des = np.zeros_like(q)
         if self.control == "joint_delta":
             step = self.robot.joint_delta * action[:n]
-            q_des[:n] = np.clip(q_des[:n], q[:n] - TARGET_LEAD, q[:n] + TARGET_LEAD) + step
-            dq_des[:n] = step / self.dt_control
+            q_des[arm] = np.clip(q_des[arm], q[arm] - TARGET_LEAD, q[arm] + TARGET_LEAD) + step
+            dq_des[arm] = step / self.dt_control
             grip = action[n] if self.task.uses_gripper else None
         else:
             # The EE position reference integrates the commanded displacements; the joint
             # target corrects the whole remaining error (so the path does not drift), and the
             # commanded displacement alone is fed forward as the velocity target.
             pos, rot = self.ee_pose()
-            jac = self.engine.jacobian(self.robot.ee_link, q)[:, :n]
+            jac = self.engine.jacobian(self.robot.ee_link, q)[:, arm]
             move = EE_STEP * action[:3]
             self._ee_ref = np.clip(self._ee_ref, pos - EE_STEP, pos + EE_STEP) + move
             err = np.concatenate([self._ee_ref - pos,
                                   ORIENTATION_GAIN * orientation_error(rot, self.home_rot)])
             limit = 4 * self.robot.joint_delta
-            q_des[:n] = q[:n] + np.clip(damped_least_squares(jac, err), -limit, limit)
+            q_des[arm] = q[arm] + np.clip(damped_least_squares(jac, err), -limit, limit)
             feed = damped_least_squares(jac, np.concatenate([move, np.zeros(3)]))
-            dq_des[:n] = np.clip(feed, -limit, limit) / self.dt_control
+            dq_des[arm] = np.clip(feed, -limit, limit) / self.dt_control
             grip = action[3] if self.task.uses_gripper else None
         if self.robot.has_gripper:
             if grip is None:
                 q_des[self._gripper_idx] = self.home[self._gripper_idx]
             else:
                 lo, hi = self.robot.gripper_range
-                q_des[self._gripper_idx] = lo + (grip + 1.0) / 2.0 * (hi - lo)
+                q_des[self._gripper_idx] = self._gripper_targets(lo + (grip + 1.0) / 2.0
+                                                                 * (hi - lo))
         clipped = np.clip(q_des, self.lower, self.upper)
         dq_des[clipped != q_des] = 0.0  # no feed-forward into a joint limit
         return clipped, dq_des
 
     def _observe(self) -> np.ndarray:
-        n = self.n_arm
+        arm = self._arm
         pos, rot = self.ee_pose()
         grip = self.gripper_opening() if self.task.uses_gripper else None
-        obs = np.concatenate([ob.robot_observation(self.state.q[:n], self.state.dq[:n], pos, rot,
-                                                   grip),
+        obs = np.concatenate([ob.robot_observation(self.state.q[arm], self.state.dq[arm], pos,
+                                                   rot, grip),
                               self.task.observation(self)])
         if self.params.obs_noise_std > 0:
             obs = obs + self.np_random.normal(0.0, self.params.obs_noise_std, size=obs.shape)

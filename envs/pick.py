@@ -14,8 +14,8 @@ CUBE = "cube"
 CUBE_SIZE = 0.05  # [m]
 CUBE_MASS = 0.1  # [kg]
 CUBE_FRICTION = 1.0
-# Cube centres are drawn uniformly in this box [m] on the ground, yaw 0 (aligned with the hand).
-CUBE_CENTRE = np.array([0.5, 0.0])
+# Cube centres are drawn uniformly in a box on the ground, yaw 0 (aligned with the hand): the
+# robot's RobotSpec.cube_region, or else the footprint of its goal box, at most this large [m].
 CUBE_HALF_EXTENT = np.array([0.1, 0.15])
 LIFT_HEIGHT = 0.10  # [m] above the resting height
 HOLD_TIME = 0.5  # [s]
@@ -37,7 +37,7 @@ class PickTask(Task):
     )
 
     def __init__(self):
-        self.rest_position = np.array([*CUBE_CENTRE, CUBE_SIZE / 2])
+        self.rest_position = np.array([0.5, 0.0, CUBE_SIZE / 2])
         self.held_steps = 0
         self.hold_steps_needed = 1
 
@@ -49,8 +49,17 @@ class PickTask(Task):
         return [pb.Box(CUBE, mass=CUBE_MASS, position=tuple(self.rest_position),
                        friction=CUBE_FRICTION, size=(CUBE_SIZE,) * 3, rgba=(0.9, 0.2, 0.2, 1.0))]
 
+    @staticmethod
+    def cube_region(robot) -> tuple[np.ndarray, np.ndarray]:
+        if robot.cube_region:
+            centre, half = robot.cube_region
+            return np.array(centre, dtype=float), np.array(half, dtype=float)
+        half = np.minimum(np.array(robot.goal_half_extent[:2], dtype=float), CUBE_HALF_EXTENT)
+        return np.array(robot.goal_centre[:2], dtype=float), half
+
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
-        xy = CUBE_CENTRE + rng.uniform(-CUBE_HALF_EXTENT, CUBE_HALF_EXTENT)
+        centre, half = self.cube_region(env.robot)
+        xy = centre + rng.uniform(-half, half)
         self.rest_position = np.array([xy[0], xy[1], CUBE_SIZE / 2])
         env.engine.set_object_pose(CUBE, self.rest_position, (1.0, 0.0, 0.0, 0.0))
         self.held_steps = 0
@@ -71,8 +80,7 @@ class PickTask(Task):
         cube = env.engine.object_pose(CUBE).position
         touching = {c.body_a if c.body_b == CUBE else c.body_b
                     for c in env.robot_contacts_with(CUBE)}
-        fingers = {"panda_leftfinger", "panda_rightfinger"}
-        grasped = fingers <= touching
+        grasped = set(env.robot.finger_links) <= touching
         lifted = cube[2] - self.rest_position[2] >= LIFT_HEIGHT
         if env.steps == 0:
             self.held_steps = 0
@@ -105,7 +113,7 @@ class PickEnv(BridgeEnv):
 
     task_class = PickTask
 
-    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+    def __init__(self, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
         super().__init__(self.task_class(), backend=backend, robot=robot, control=control,

@@ -7,9 +7,6 @@ import numpy as np
 from . import observation as ob
 from .core import BridgeEnv, StepResult, Task
 
-# Targets are drawn uniformly in this box [m], in front of the robot base.
-GOAL_CENTRE = np.array([0.45, 0.0, 0.30])
-GOAL_HALF_EXTENT = np.array([0.15, 0.25, 0.15])
 SUCCESS_DISTANCE = 0.02  # [m]
 
 
@@ -24,13 +21,17 @@ class ReachTask(Task):
     )
 
     def __init__(self):
-        self.goal = GOAL_CENTRE.copy()
+        self.goal = np.zeros(3)
 
-    def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
-        return GOAL_CENTRE + rng.uniform(-GOAL_HALF_EXTENT, GOAL_HALF_EXTENT)
+    @staticmethod
+    def sample_goal(env: BridgeEnv, rng: np.random.Generator) -> np.ndarray:
+        """A target drawn uniformly in the robot's goal box (RobotSpec.goal_centre and
+        goal_half_extent: positions its end effector reaches)."""
+        half = np.array(env.robot.goal_half_extent, dtype=float)
+        return np.array(env.robot.goal_centre, dtype=float) + rng.uniform(-half, half)
 
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
-        self.goal = self.sample_goal(rng)
+        self.goal = self.sample_goal(env, rng)
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
@@ -58,7 +59,7 @@ class ReachEnv(BridgeEnv):
 
     task_class = ReachTask
 
-    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+    def __init__(self, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
         super().__init__(self.task_class(), backend=backend, robot=robot, control=control,

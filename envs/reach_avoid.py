@@ -125,7 +125,7 @@ class ReachAvoidEnv(BridgeEnv):
 
     task_class = ReachAvoidTask
 
-    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+    def __init__(self, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
         super().__init__(self.task_class(), backend=backend, robot=robot, control=control,

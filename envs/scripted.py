@@ -33,13 +33,12 @@ class IKController:
 
     def _joint_action(self, target: np.ndarray, hold_orientation: bool) -> np.ndarray:
         env = self.env
-        n = env.n_arm
         pos, rot = env.ee_pose()
         err = POSITION_GAIN * (target - pos)
         norm = np.linalg.norm(err)
         if norm > MAX_EE_STEP:
             err *= MAX_EE_STEP / norm
-        jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, :n]
+        jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, env.arm_index]
         if hold_orientation:
             err = np.concatenate([err, 0.5 * orientation_error(rot, env.home_rot)])
         else:
@@ -55,8 +54,11 @@ class IKController:
         if task.name == "ReachAvoid":
             return self._joint_action(self._avoiding_waypoint(), hold_orientation=True)
         # A top-down hand keeps the Panda's elbow and wrist well conditioned for low targets;
-        # the iiwa's wrist limit (2.09 rad) makes the same constraint infeasible there.
-        return self._joint_action(task.goal, hold_orientation=self.env.robot.has_gripper)
+        # the iiwa's wrist limit (2.09 rad) makes the same constraint infeasible there, and an
+        # arm without a redundant joint cannot hold it over its whole goal region.
+        robot = self.env.robot
+        return self._joint_action(task.goal, hold_orientation=robot.has_gripper
+                                  and self.env.n_arm >= 7)
 
     def _avoiding_waypoint(self) -> np.ndarray:
         """The goal, pushed away from the ball when it comes within 20 cm of the hand."""
@@ -94,9 +96,11 @@ class IKController:
         return np.append(self._joint_action(target, hold_orientation=True), grip)
 
 
-def run(name: str, backend: str, episodes: int, seed: int = 0, robot: str = "panda") -> float:
-    """Success rate of the scripted controller over `episodes` seeds (seed, seed+1, ...)."""
-    env = make(name, backend=backend, robot=robot)
+def run(name: str, backend: str, episodes: int, seed: int = 0, robot="panda",
+        **env_kwargs) -> float:
+    """Success rate of the scripted controller over `episodes` seeds (seed, seed+1, ...);
+    `robot` is a bundled name, a RobotSpec or a model file."""
+    env = make(name, backend=backend, robot=robot, **env_kwargs)
     ctrl = IKController(env)
     wins = 0
     for ep in range(episodes):

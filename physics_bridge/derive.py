@@ -13,10 +13,12 @@ Rules:
   frame, flange;
 - home: over the arm joints, the pose that maximises the smallest singular value ratio of the
   end-effector Jacobian (rotation rows scaled by the arm's reach), with every limited joint at
-  least a tenth of its range from a limit, no self-contact, the end effector above the base,
-  and joint coupling (see `gains`) kept low; the gripper half open;
+  least a tenth of its range from a limit, no self-contact, no link but the base on the ground,
+  the end effector above the base, and joint coupling (see `gains`) kept low; the gripper half
+  open;
 - goal region: the central box (15th to 85th percentile per axis) of end-effector positions at
-  random poses within GOAL_SPREAD of home, above the ground: positions the arm reaches.
+  random poses within GOAL_SPREAD of home with no link on the ground: positions the arm
+  reaches.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .engine import GROUND
 from .model import RobotModel
 
 __all__ = ["Chain", "classify", "derive_home", "goal_region", "with_mimic"]
@@ -118,7 +121,7 @@ def classify(model: RobotModel) -> Chain:
     ee = next((link for pattern in EE_NAMES for link in welded if pattern.search(link)), wrist)
     grip = tuple(n for n in model.joint_names if n in gripper)
     fingers = tuple(joints[n].child for n in grip)
-    if len({joints[n].child for n in grip if joints[n].mimic is None}) == 1:
+    if len(grip) == 1:
         fingers = fingers + (wrist,)  # one moving jaw closes against the wrist's fixed one
     return Chain(tuple(arm), grip, ee, fingers, model.root_link)
 
@@ -140,8 +143,22 @@ def _finite_range(model: RobotModel):
     return lo, hi
 
 
+def _touching(engine) -> bool:
+    """Self-contact, or a link other than the base's welded group on the ground."""
+    model = engine.model
+    groups = model.weld_groups()
+    links = set(model.link_names)
+    for c in engine.contact_forces():
+        if c.body_a in links and c.body_b in links:
+            return True
+        for a, b in ((c.body_a, c.body_b), (c.body_b, c.body_a)):
+            if a == GROUND and b in links and groups[b] != groups[model.root_link]:
+                return True
+    return False
+
+
 def derive_home(engine, chain: Chain, seed: int = 0) -> np.ndarray:
-    """The home pose of the module doc; `engine` must have self-collision on."""
+    """The home pose of the module doc; `engine` must have the ground and self-collision on."""
     from .gains import coupling
 
     model = engine.model
@@ -158,7 +175,6 @@ def derive_home(engine, chain: Chain, seed: int = 0) -> np.ndarray:
     reach = max(float(np.linalg.norm(engine.link_pose(chain.ee_link).position - base_pos)), 0.1)
     limited = np.isfinite(model.lower[ia]) & np.isfinite(model.upper[ia])
     span = (hi - lo)[ia]
-    links = set(model.link_names)
 
     def score(qa) -> float:
         q = base_q.copy()
@@ -171,7 +187,7 @@ def derive_home(engine, chain: Chain, seed: int = 0) -> np.ndarray:
         conditioning = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
         margin = float(np.min(np.minimum(qa - lo[ia], hi[ia] - qa)[limited] / span[limited])) \
             if limited.any() else 0.5
-        touching = any(c.body_a in links and c.body_b in links for c in engine.contact_forces())
+        touching = _touching(engine)
         above = engine.link_pose(chain.ee_link).position[2] - base_pos[2] > 0.05 * reach
         if margin < LIMIT_MARGIN or touching or not above:
             return conditioning - 1.0
@@ -211,7 +227,7 @@ def goal_region(engine, chain: Chain, home: np.ndarray, seed: int = 0):
         q[ia] += rng.uniform(-GOAL_SPREAD, GOAL_SPREAD, ia.size)
         engine.reset(with_mimic(model, np.clip(q, model.lower, model.upper)))
         pos = engine.link_pose(chain.ee_link).position
-        if pos[2] > GOAL_FLOOR:
+        if pos[2] > GOAL_FLOOR and not _touching(engine):
             points.append(pos)
     engine.reset(home)
     points = np.array(points) if points else engine.link_pose(chain.ee_link).position[None]

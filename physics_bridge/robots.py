@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 TASK_DT = 0.002  # [s] the physics step the tasks run at, and their gains are derived for
 # the Panda's and iiwa's goal box [m], in front of the base; other arms get their own
 DEFAULT_GOAL = ((0.45, 0.0, 0.30), (0.15, 0.25, 0.15))
-_DERIVATION = "v1"  # bump when a derivation rule changes, so cached specs are not reused
+_DERIVATION = "v3"  # bump when a derivation rule changes, so cached specs are not reused
 
 
 def _pybullet_data(relative: str) -> Path:
@@ -65,6 +65,8 @@ class RobotSpec:
     task_home: tuple | None = None
     goal_centre: tuple = ()
     goal_half_extent: tuple = ()
+    # ((x, y), (half x, half y)) [m] where Pick places its cube; empty: under the goal box
+    cube_region: tuple = ()
     in_pybullet_data: bool = False
     # the shipped file has non-physical inertias both engines refuse: load a cached copy with
     # the nearest valid tensors, the repair urdf-fix makes
@@ -117,6 +119,7 @@ ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (
         kp=(400.0,) * 7 + (200.0,) * 2, kd=(40.0,) * 7 + (20.0,) * 2,
         gripper_joints=("panda_finger_joint1", "panda_finger_joint2"),
         gripper_range=(0.0, 0.04), finger_links=("panda_leftfinger", "panda_rightfinger"),
+        cube_region=((0.5, 0.0), (0.1, 0.15)),
         clearance_links=("panda_link3", "panda_link4", "panda_link5", "panda_link6",
                          "panda_link7", "panda_hand", "panda_grasptarget"),
         goal_centre=DEFAULT_GOAL[0], goal_half_extent=DEFAULT_GOAL[1],
@@ -185,8 +188,8 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
         else:
             path = Path(text)
             if not path.is_file():
-                raise InvalidArgument(f"unknown robot {text!r}: neither a bundled name "
-                                      f"({', '.join(ROBOTS)}) nor an existing model file")
+                raise InvalidArgument(f"unknown robot {text!r}: not a model file, and not one "
+                                      f"of the known robots: {', '.join(ROBOTS)}")
             base = RobotSpec(name=path.stem, file=str(path.resolve()))
     spec = dataclasses.replace(base, **{k: tuple(v) if isinstance(v, (list, np.ndarray))
                                         else v for k, v in overrides.items()})
@@ -224,7 +227,7 @@ def _derive(spec: RobotSpec, path: Path, dt: float) -> dict:
     from .gains import stable_gains
 
     backend = "mujoco" if "mujoco" in available_backends() else available_backends()[0]
-    engine = make_engine(backend, path, dt=dt, ground=False, self_collision=True)
+    engine = make_engine(backend, path, dt=dt, ground=True, self_collision=True)
     try:
         model = engine.model
         names = model.joint_names
