@@ -1,4 +1,12 @@
-"""`physics-bridge check ROBOT`: load a robot in both engines and print how closely they agree."""
+"""`physics-bridge check ROBOT`: load a robot in both engines and print how closely they agree,
+and, where they do not, which feature one engine emulates or lacks explains the gap.
+
+ROBOT is a bundled name or any model file. Its home (the registry's, or the one derived from the
+model) is where the battery runs, with PD gains from M(q) there inside the stability bound of
+the step (`physics_bridge.gains`); where 1 ms cannot hold the target bandwidth the step is
+halved and the report says so. Exit 0 when every check passes or every failing one is explained
+(`agreement.explain`), 1 otherwise.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +15,10 @@ import time
 
 import numpy as np
 
-from physics_bridge import agreement, available_backends, make_engine
+from physics_bridge import agreement, available_backends, load_robot_model, make_engine
 from physics_bridge.agreement import BOX_FORCE_RTOL, TARGETS
 from physics_bridge.errors import BackendNotAvailable
-from physics_bridge.robots import resolve_robot
+from physics_bridge.robots import resolve_robot, robot_spec
 
 
 class AgreementReport(dict):
@@ -23,50 +31,74 @@ class AgreementReport(dict):
 
 
 def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 20,
-              progress=None, home=None) -> AgreementReport:
-    """The full battery on `robot` (a bundled name or a URDF path)."""
+              progress=None, home=None, explain: bool = True) -> AgreementReport:
+    """The full battery on `robot` (a bundled name or a model file), and the explanation of any
+    trajectory check that misses its target."""
     backends = available_backends()
     if len(backends) < 2:
         raise BackendNotAvailable(
             f"check compares two engines; installed: {backends}. pip install mujoco pybullet")
-    path, bundled_home = resolve_robot(robot)
-    home = bundled_home if home is None else home
     say = progress or (lambda msg: None)
+    say("reading the robot")
+    if home is None:
+        spec = robot_spec(robot)
+        path, home = spec.path, spec.home
+    else:
+        path = resolve_robot(robot)[0]
+    model = load_robot_model(path, home=home)
     say("loading the robot in both engines")
-    engines = [make_engine(b, path, dt=dt, home=home, ground=False) for b in backends[:2]]
+    engines = [make_engine(b, model, dt=dt, ground=False) for b in backends[:2]]
     try:
         started = time.perf_counter()
+        gains, step = agreement.battery_gains(engines[0], model.home, dt)
+        if step != dt:
+            for eng in engines:
+                eng.close()
+            engines = [make_engine(b, model, dt=step, ground=False) for b in backends[:2]]
         inertials = agreement.link_inertial_table(engines)
         say(f"dynamics at {n_configs} random configurations")
         dyn = agreement.compare_dynamics(engines[0], engines[1], n_configs)
-        say(f"PD tracking of a {duration:g} s multi-sine at dt = {dt * 1e3:g} ms")
-        pd, traces = agreement.pd_tracking(engines, duration=duration)
-        say("zero-torque fall")
-        fall = agreement.zero_torque_fall(engines)
+        say(f"PD tracking of a {duration:g} s multi-sine at dt = {step * 1e3:g} ms, and a fall")
+        gaps, traces, diverged = agreement.run_trajectory_checks(engines, gains, duration)
         say("resting box")
         boxes = {b: agreement.resting_box_force(b) for b in backends[:2]}
+        implicit = {e.backend: getattr(e, "implicit_joint_dynamics", False) for e in engines}
     finally:
         for eng in engines:
             eng.close()
     measured = {
         "gravity_rel": dyn.gravity, "mass_matrix_rel": dyn.mass_matrix,
-        "inverse_dynamics_rel": dyn.inverse_dynamics, "pd_rms_rad": pd.rms, "pd_max_rad": pd.max,
-        "fall_rms_rad": fall.rms,
+        "inverse_dynamics_rel": dyn.inverse_dynamics,
+        **{k: gaps[k] for k in agreement.TRAJECTORY_CHECKS},
     }
     passed = {k: measured[k] <= TARGETS[k] for k in TARGETS}
     weight = 2.0 * 9.81  # the battery's box is 2 kg
     box_ok = {b: abs(f - weight) <= BOX_FORCE_RTOL * weight and n[2] > 0.99
               for b, (f, n) in boxes.items()}
+    failing = {k: measured[k] for k, ok in passed.items() if not ok}
+    explanations = []
+    if failing and explain:
+        say("re-running the failing checks with one feature off at a time")
+        explanations = agreement.explain(model, backends, failing, step, gains, duration)
+    explained_checks = {k for e in explanations if e.explains for k in e.after}
+    all_passed = not failing and all(box_ok.values())
+    explained = bool(failing) and set(failing) <= explained_checks and all(box_ok.values())
     result = {
-        "robot": str(path), "backends": backends[:2], "dt": dt,
+        "robot": str(path), "backends": backends[:2], "dt": step, "dt_requested": dt,
+        "home": model.home.tolist(),
+        "gains": {"bandwidth_rad_s": gains.omega, "max_stable_bandwidth_rad_s": gains.omega_max,
+                  "coupling": gains.lam, "kp": gains.kp.tolist(), "kd": gains.kd.tolist()},
+        "implicit_joint_dynamics": implicit,
         "links": inertials, "measured": measured, "targets": TARGETS, "passed": passed,
-        "pd_per_joint_rms": dict(zip(engines[0].joint_names, pd.per_joint_rms.tolist())),
+        "pd_per_joint_rms": dict(zip(model.joint_names, gaps["pd_per_joint"].tolist()))
+        if "pd_per_joint" in gaps else {}, "diverged": diverged,
         "box_normal_force": {b: {"force": f, "normal": n.tolist(), "ok": box_ok[b]}
                              for b, (f, n) in boxes.items()},
-        "all_passed": all(passed.values()) and all(box_ok.values()),
+        "all_passed": all_passed, "explanations": [e.to_dict() for e in explanations],
+        "explained": explained, "ok": all_passed or explained,
         "seconds": time.perf_counter() - started,
     }
-    return AgreementReport(result, traces, list(engines[0].joint_names))
+    return AgreementReport(result, traces, list(model.joint_names))
 
 
 def print_report(result: dict, console) -> None:
@@ -99,7 +131,27 @@ def print_report(result: dict, console) -> None:
         checks.add_row(f"2 kg box normal force, {backend} [N]", f"{box['force']:.3f}",
                        "19.62 ± 1%", "[green]ok[/]" if box["ok"] else "[red]FAIL[/]")
     console.print(checks)
-    verdict = "[green]engines agree[/]" if result["all_passed"] else "[red]engines disagree[/]"
+    if result["diverged"]:
+        console.print(f"[red]diverged[/]: {result['diverged']}")
+    if result["dt"] != result["dt_requested"]:
+        console.print(f"dt lowered from {result['dt_requested'] * 1e3:g} ms to "
+                      f"{result['dt'] * 1e3:g} ms: PD at "
+                      f"{result['gains']['bandwidth_rad_s']:.0f} rad/s is not stable at the "
+                      "requested step for this arm's inertia coupling")
+    for backend, on in result["implicit_joint_dynamics"].items():
+        if on:
+            console.print(f"{backend}: joint damping and friction integrated implicitly by the "
+                          "adapter (explicit damping is unstable at this step for this arm)")
+    for e in result["explanations"]:
+        mark = "[green]explained[/]" if e["explains"] else "not explained"
+        console.print(f"{mark}: {e['text']}")
+    if result["all_passed"]:
+        verdict = "[green]engines agree[/]"
+    elif result["explained"]:
+        verdict = ("[green]engines disagree only where a feature is emulated or unsupported "
+                   "in one engine[/]")
+    else:
+        verdict = "[red]engines disagree[/]"
     console.print(f"{verdict} on {result['robot']} ({result['seconds']:.1f} s)")
 
 
@@ -119,15 +171,18 @@ def _run(args) -> int:
                 fh.write(text)
     if args.json != "-":
         print_report(result, console)
-    return 0 if result["all_passed"] else 1
+    return 0 if result["ok"] else 1
 
 
 def add_commands(subparsers) -> None:
     parser = subparsers.add_parser(
         "check", help="load a robot in both engines and print their agreement",
-        description="Load ROBOT (a URDF path, or a bundled name: panda, iiwa, xarm6) in MuJoCo "
+        description="Load ROBOT (a model file, or a bundled name: panda, iiwa, xarm6) in MuJoCo "
                     "and PyBullet and compare inertials, dynamics, PD tracking, a free fall "
-                    "and contact forces. Exit 0 when every check meets its target, 1 if not.")
+                    "and contact forces; a failing trajectory check is re-run with one "
+                    "feature that an engine emulates or lacks switched off at a time. Exit 0 "
+                    "when every check meets its target or every miss is so explained, 1 if "
+                    "not.")
     parser.add_argument("robot", nargs="?", default="panda", help="URDF path or bundled name")
     parser.add_argument("--dt", type=float, default=0.001, help="physics step [s]")
     parser.add_argument("--duration", type=float, default=5.0, help="PD trajectory length [s]")

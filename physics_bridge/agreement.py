@@ -1,16 +1,23 @@
-"""The cross-engine agreement battery: the same robot, the same inputs, both engines compared.
+"""The cross-engine agreement battery: the same robot, the same inputs, both engines compared,
+and the explanation of a disagreement by the features the engines really differ on.
 
 Each check returns plain numbers so that the `check` command, the tests and the benchmarks read
-the same measurements.
+the same measurements. `explain` re-runs the trajectory checks with one feature switched off at
+a time (`neutralise`), for the features the model uses and that one engine's capabilities list
+as emulated or unsupported, and says which brings the gap under its target.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Mapping, Sequence
 
 import numpy as np
 
-from .engine import BasePhysicsEngine
+from .engine import BasePhysicsEngine, Feature, Support
+from .gains import BANDWIDTH, Gains, stable_gains
+from .model import RobotModel
+from .neutralise import NEUTRALISABLE, SWITCHED_OFF, neutralised, uses
 from .objects import Box
 
 # The targets the agreement battery is held to, by `physics-bridge check` and by the tests.
@@ -19,6 +26,10 @@ TARGETS = {
     "pd_rms_rad": 1e-3, "pd_max_rad": 5e-3, "fall_rms_rad": 1e-2,
 }
 BOX_FORCE_RTOL = 0.01  # the resting box's normal force against m·g
+TRAJECTORY_CHECKS = ("pd_rms_rad", "pd_max_rad", "fall_rms_rad")
+# The battery's step is 1 ms; where the PD law cannot run at the target bandwidth at that step
+# (`gains`), the step is halved, at most this many times, and the report says so.
+MAX_HALVINGS = 4
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -97,20 +108,31 @@ def _compare_trajectories(qa: np.ndarray, qb: np.ndarray) -> TrajectoryAgreement
                                np.sqrt(np.mean(d ** 2, axis=0)))
 
 
-def critically_damped_gains(engine: BasePhysicsEngine, bandwidth: float = 40.0):
-    """Per-joint (kp, kd) giving each joint, on its own, a critically damped response at
-    `bandwidth` [rad/s], from the diagonal of M at home. Fixed gains for every joint would make
-    light distal joints stiff enough for the explicit PD update to go unstable at dt = 1 ms."""
-    inertia = np.diag(engine.mass_matrix(engine.model.home)) + engine.model.armature
-    return inertia * bandwidth ** 2, 2.0 * inertia * bandwidth
+def critically_damped_gains(engine: BasePhysicsEngine, bandwidth: float = BANDWIDTH):
+    """Per-joint (kp, kd) from the diagonal of M at home, critically damped at `bandwidth`
+    [rad/s] or slower where the PD step at the engine's dt would not be stable (`gains`)."""
+    g = stable_gains(engine, engine.model.home, engine.dt, bandwidth)
+    return g.kp, g.kd
 
 
-def pd_tracking(engines, duration: float = 5.0, bandwidth: float = 40.0,
-                seed: int = 0) -> tuple[TrajectoryAgreement, dict]:
+def battery_gains(engine: BasePhysicsEngine, home, dt: float) -> tuple[Gains, float]:
+    """Gains at `dt`, or at the largest dt / 2^k (k <= MAX_HALVINGS) at which the target
+    bandwidth is stable; returns the gains and that step."""
+    for k in range(MAX_HALVINGS + 1):
+        step = dt / 2 ** k
+        gains = stable_gains(engine, home, step)
+        if not gains.limited:
+            return gains, step
+    return gains, step
+
+
+def pd_tracking(engines, duration: float = 5.0, bandwidth: float = BANDWIDTH,
+                seed: int = 0, gains: Gains | None = None) -> tuple[TrajectoryAgreement, dict]:
     """Track the same multi-sine with gravity-compensated PD in every engine; all engines must
     share dt. Returns the agreement between the first two and each engine's trajectory."""
     first = engines[0]
-    kp, kd = critically_damped_gains(first, bandwidth)
+    kp, kd = (gains.kp, gains.kd) if gains is not None else \
+        critically_damped_gains(first, bandwidth)
     n_steps = int(round(duration / first.dt))
     t = np.arange(n_steps) * first.dt
     q_ref, dq_ref = multisine(first.model.home, first.model.lower, first.model.upper, t, seed=seed)
@@ -184,3 +206,109 @@ def link_inertial_table(engines) -> list[dict]:
         row["inertia_diff"] = float(np.abs(i0 - i1).max())
         rows.append(row)
     return rows
+
+
+# ----- explanations -------------------------------------------------------------------------
+
+def run_trajectory_checks(engines, gains: Gains, duration: float = 5.0,
+                          checks: Sequence[str] = TRAJECTORY_CHECKS):
+    """PD tracking and zero-torque fall on two engines: (gaps by check, PD trajectories,
+    divergence message or None). A run that diverges in either engine counts as an infinite
+    gap: the engines disagree on whether the motion is stable."""
+    from .errors import SimulationDiverged
+
+    out, traces, diverged = {}, {}, None
+    try:
+        if {"pd_rms_rad", "pd_max_rad"} & set(checks):
+            pd, traces = pd_tracking(engines, duration=duration, gains=gains)
+            out.update(pd_rms_rad=pd.rms, pd_max_rad=pd.max, pd_per_joint=pd.per_joint_rms)
+        if "fall_rms_rad" in checks:
+            out["fall_rms_rad"] = zero_torque_fall(engines).rms
+    except SimulationDiverged as exc:
+        diverged = str(exc)
+        for k in checks:
+            out.setdefault(k, float("inf"))
+    return out, traces, diverged
+
+
+def trajectory_gaps(model: RobotModel, backends: Sequence[str], dt: float, gains: Gains,
+                    duration: float = 5.0, checks: Sequence[str] = TRAJECTORY_CHECKS
+                    ) -> dict[str, float]:
+    """The trajectory checks of `model` in two backends, loaded for the purpose."""
+    from . import make_engine
+
+    engines = [make_engine(b, model, dt=dt, ground=False) for b in backends[:2]]
+    try:
+        out, _, _ = run_trajectory_checks(engines, gains, duration, checks)
+    finally:
+        for eng in engines:
+            eng.close()
+    return {k: v for k, v in out.items() if k in checks}
+
+
+@dataclass(frozen=True)
+class Explanation:
+    """The gaps of the failing checks before and after switching `feature` off in both
+    engines; `support` is each backend's capability for it, `notes` how each handles it."""
+
+    feature: Feature
+    support: Mapping[str, Support]
+    notes: Mapping[str, str]
+    before: Mapping[str, float]
+    after: Mapping[str, float]
+
+    @property
+    def explains(self) -> bool:
+        """Every failing check meets its target with the feature off."""
+        return all(v <= TARGETS[k] for k, v in self.after.items())
+
+    def describe(self) -> str:
+        """e.g. 'joint friction (pybullet: emulated): pd_rms_rad 2.4e-02 -> 3.1e-05 with
+        friction off'."""
+        how = ", ".join(f"{b}: {s.value}" for b, s in self.support.items()
+                        if s is not Support.NATIVE)
+        gaps = "; ".join(f"{k} {self.before[k]:.1e} -> {self.after[k]:.1e}" for k in self.before)
+        return (f"{self.feature.value.replace('_', ' ')} ({how}): {gaps} with "
+                f"{SWITCHED_OFF[self.feature]}")
+
+    def to_dict(self) -> dict:
+        return {"feature": self.feature.value, "support": {b: s.value for b, s in
+                                                           self.support.items()},
+                "notes": dict(self.notes), "before": dict(self.before),
+                "after": dict(self.after), "explains": self.explains,
+                "text": self.describe()}
+
+
+def candidate_features(model: RobotModel, backends: Sequence[str]) -> list[Feature]:
+    """Features the model uses that some backend emulates or lacks: the only reasons a gap
+    between the engines may be put down to."""
+    from .backends import engine_class
+
+    caps = [engine_class(b).CAPABILITIES for b in backends[:2]]
+    return [f for f in NEUTRALISABLE if uses(model, f)
+            and any(c[f] is not Support.NATIVE for c in caps)]
+
+
+def explain(model: RobotModel, backends: Sequence[str], failing: Mapping[str, float],
+            dt: float, gains: Gains, duration: float = 5.0,
+            features: Sequence[Feature] | None = None) -> list[Explanation]:
+    """Re-run the failing trajectory checks with one feature switched off at a time (the
+    candidate features by default); one Explanation per feature, best first. Checks other
+    than the trajectory ones (rigid-body dynamics) are never explained this way."""
+    from .backends import engine_class
+
+    failing = {k: float(v) for k, v in failing.items() if k in TRAJECTORY_CHECKS}
+    if not failing:
+        return []
+    classes = {b: engine_class(b) for b in backends[:2]}
+    out = []
+    for feature in (candidate_features(model, backends) if features is None else features):
+        after = trajectory_gaps(neutralised(model, feature), backends, dt, gains, duration,
+                                tuple(failing))
+        out.append(Explanation(
+            Feature(feature), {b: c.CAPABILITIES[feature] for b, c in classes.items()},
+            {b: c.CAPABILITIES.notes.get(Feature(feature), "") for b, c in classes.items()},
+            failing, after))
+    # explaining ones first, then by how much of the worst gap they remove
+    return sorted(out, key=lambda e: (not e.explains,
+                                      max(e.after[k] / TARGETS[k] for k in e.after)))

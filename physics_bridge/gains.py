@@ -9,7 +9,9 @@ through M(q), the step of length h is stable only if
 
 and lam is large where joints are coaxial (a singular home: the xArm7's zero pose reaches
 lam = 27, beyond the 24.75 that w = 40 rad/s allows at 1 ms). `stable_gains` takes w as the
-target bandwidth, or less where the bound (with a safety factor of two) requires it.
+target bandwidth, or less where the bound requires it. The margin lies in lam, the worst of 32
+poses within 0.3 rad of home on every joint at once (wider than the battery's 0.25 rad
+multi-sine): the iiwa reaches 21.8 there against 9.7 at home.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ __all__ = ["BANDWIDTH", "SAFETY", "Gains", "coupling", "max_bandwidth", "stable_
 # [rad/s]: about five times the fastest motion asked of the arms (the battery's multi-sine
 # reaches 1.2 Hz), fast enough to track it, slow enough for 1 ms and 2 ms steps
 BANDWIDTH = 40.0
-SAFETY = 0.5          # fraction of the stability bound the gains may use
+SAFETY = 1.0          # fraction of the stability bound the gains may use
 NEAR_POSES = 32       # poses within NEAR_RANGE of home over which lam is taken
 NEAR_RANGE = 0.3      # [rad]
 

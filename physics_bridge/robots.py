@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .cache import cache_root, content_key
-from .errors import InvalidArgument
+from .errors import InvalidArgument, ModelLoadError
 
 __all__ = ["RobotSpec", "ROBOTS", "bundled_robot", "resolve_robot", "robot_spec",
            "OVERRIDABLE"]
@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 TASK_DT = 0.002  # [s] the physics step the tasks run at, and their gains are derived for
 # the Panda's and iiwa's goal box [m], in front of the base; other arms get their own
 DEFAULT_GOAL = ((0.45, 0.0, 0.30), (0.15, 0.25, 0.15))
-_DERIVATION = "v3"  # bump when a derivation rule changes, so cached specs are not reused
+_DERIVATION = "v4"  # bump when a derivation rule changes, so cached specs are not reused
 
 
 def _pybullet_data(relative: str) -> Path:
@@ -187,6 +187,9 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
             base = ROBOTS[text]
         else:
             path = Path(text)
+            if not path.is_file() and (path.suffix or os.sep in text):
+                raise ModelLoadError(path, "file not found", hint="Pass a URDF or MJCF file, or "
+                                     f"one of the known robots: {', '.join(ROBOTS)}")
             if not path.is_file():
                 raise InvalidArgument(f"unknown robot {text!r}: not a model file, and not one "
                                       f"of the known robots: {', '.join(ROBOTS)}")

@@ -375,11 +375,9 @@ class MujocoEngine(BasePhysicsEngine):
         mujoco.mj_comPos(self.m, s)
         mujoco.mj_crb(self.m, s)
         mujoco.mj_comVel(self.m, s)
+        # mj_rne works on the bodies alone: armature (which mj_crb adds to M) is not in it
         mujoco.mj_rne(self.m, s, 1 if ddq is not None else 0, self._rne_out)
-        tau = self._rne_out[self._dadr].copy()
-        if ddq is not None:  # mj_rne's M includes armature; remove it (rigid body only)
-            tau -= self.m.dof_armature[self._dadr] * ddq
-        return tau
+        return self._rne_out[self._dadr].copy()
 
     def _gravity_torques(self, q) -> np.ndarray:
         return self._rne(q, None, None)

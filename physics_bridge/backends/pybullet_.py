@@ -55,6 +55,16 @@ def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
     return root
 
 
+def _with_complete_dynamics(root: ET.Element) -> ET.Element:
+    """PyBullet refuses a joint whose <dynamics> has neither damping nor friction ("joint xml is
+    not initialized correctly"), as a file carrying only armature has; both are set here from
+    the model after the load anyway."""
+    for dyn in root.iter("dynamics"):
+        if dyn.get("damping") is None and dyn.get("friction") is None:
+            dyn.set("damping", "0")
+    return root
+
+
 class PyBulletEngine(BasePhysicsEngine):
     """A robot in PyBullet, behind the shared interface."""
 
@@ -118,7 +128,8 @@ class PyBulletEngine(BasePhysicsEngine):
         flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER
         if self.self_collision:
             flags |= p.URDF_USE_SELF_COLLISION
-        self._urdf = _with_explicit_massless_links(ET.fromstring(self.model.source_text))
+        self._urdf = _with_complete_dynamics(_with_explicit_massless_links(
+            ET.fromstring(self.model.source_text)))
         root_link_first(self._urdf)  # for the main body and the dynamics copy alike
         with_readable_meshes(self._urdf, PYBULLET_FORMATS)
         self._urdf_links = {el.get("name"): el for el in self._urdf.findall("link")}
