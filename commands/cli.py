@@ -54,6 +54,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # last resort: a message, never a traceback
+        logging.getLogger(__name__).debug("unexpected failure", exc_info=True)
+        print(f"error: physics-bridge {args.command} failed ({type(exc).__name__}: {exc}). "
+              "Rerun with -v for details and report it with the input.", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -196,15 +196,17 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
             base = RobotSpec(name=path.stem, file=str(path.resolve()))
     spec = dataclasses.replace(base, **{k: tuple(v) if isinstance(v, (list, np.ndarray))
                                         else v for k, v in overrides.items()})
-    return spec if spec.complete else _completed(spec, dt)
+    return spec if spec.complete else _completed(spec, dt, frozenset(overrides))
 
 
 # ----- derivation ---------------------------------------------------------------------------
 
-def _completed(spec: RobotSpec, dt: float) -> RobotSpec:
-    """spec with its empty fields derived from the model, cached by file content."""
+def _completed(spec: RobotSpec, dt: float, fixed: frozenset = frozenset()) -> RobotSpec:
+    """spec with its empty fields derived from the model, cached by file content; fields in
+    `fixed` are kept even when empty (gripper_joints=() means no gripper)."""
     path = spec.path
-    given = {k: getattr(spec, k) for k in OVERRIDABLE if getattr(spec, k) not in ((), None, "")}
+    given = {k: getattr(spec, k) for k in OVERRIDABLE
+             if k in fixed or getattr(spec, k) not in ((), None, "")}
     key = content_key(path.read_bytes(), _DERIVATION, f"dt={dt}",
                       json.dumps(given, sort_keys=True, default=list))
     cached = cache_root("robots") / f"{key}.json"
@@ -215,7 +217,7 @@ def _completed(spec: RobotSpec, dt: float) -> RobotSpec:
                                                 .items()})
         except (ValueError, TypeError):
             log.debug("ignoring unreadable cached spec %s", cached)
-    derived = _derive(spec, path, dt)
+    derived = _derive(spec, path, dt, fixed)
     cached.parent.mkdir(parents=True, exist_ok=True)
     tmp = cached.with_suffix(f".tmp{os.getpid()}")
     tmp.write_text(json.dumps(derived))
@@ -224,7 +226,25 @@ def _completed(spec: RobotSpec, dt: float) -> RobotSpec:
                                         for k, v in derived.items()})
 
 
-def _derive(spec: RobotSpec, path: Path, dt: float) -> dict:
+def _arm_to(model, chain, grip, ee_link: str) -> tuple:
+    """The movable joints from the root to `ee_link` (default: the chain's arm), no gripper."""
+    if not ee_link:
+        return tuple(j for j in chain.arm_joints if j not in grip)
+    parent_joint = {j.child: j for j in model.joints}
+    parent_fixed = {child: parent for parent, child in model.fixed_joints}
+    path, link = [], ee_link
+    while link != model.root_link:
+        if link in parent_joint:
+            path.append(parent_joint[link].name)
+            link = parent_joint[link].parent
+        elif link in parent_fixed:
+            link = parent_fixed[link]
+        else:
+            break
+    return tuple(j for j in reversed(path) if j not in grip)
+
+
+def _derive(spec: RobotSpec, path: Path, dt: float, fixed: frozenset) -> dict:
     from . import available_backends, make_engine
     from .derive import Chain, classify, derive_home, goal_region, with_mimic
     from .gains import stable_gains
@@ -243,11 +263,12 @@ def _derive(spec: RobotSpec, path: Path, dt: float) -> dict:
         if spec.ee_link and spec.ee_link not in model.link_names:
             raise InvalidArgument(f"{path}: ee_link {spec.ee_link!r} is not a link of the "
                                   f"model; valid: {', '.join(model.link_names)}")
-        grip = spec.gripper_joints or chain.gripper_joints
+        grip = spec.gripper_joints if "gripper_joints" in fixed else \
+            spec.gripper_joints or chain.gripper_joints
         if spec.gripper_joints:  # the followers of the named leaders are gripper joints too
             grip = tuple(dict.fromkeys(grip + tuple(
                 j.name for j in model.joints if j.mimic is not None and j.mimic[0] in grip)))
-        arm = spec.arm_joints or tuple(j for j in chain.arm_joints if j not in grip)
+        arm = spec.arm_joints or _arm_to(model, chain, grip, spec.ee_link)
         chain = Chain(arm, grip, spec.ee_link or chain.ee_link,
                       spec.finger_links or chain.finger_links, chain.base)
         if spec.home:

@@ -34,7 +34,7 @@ def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
     cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
-    env_kwargs = {}
+    env_kwargs = {"robot": args.robot} if args.robot else {}
     if args.randomize:
         try:
             env_kwargs["randomize"] = json.loads(args.randomize)
@@ -62,6 +62,7 @@ def cmd_validate(args) -> int:
                                   f"got {item!r}")
         wrappers.setdefault(backend, []).append(perturbation(name))
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
+                      env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
                       show_progress=not args.no_progress)
     print(format_report(result))
@@ -94,6 +95,13 @@ def cmd_export(args) -> int:
     return 0 if r.parity_ok else 1
 
 
+def robot_argument(parser) -> None:
+    parser.add_argument("--robot", default=None, metavar="ROBOT",
+                        help="a bundled robot (panda, iiwa, xarm6) or any model file that both "
+                             "engines load; its task spec is derived from the model "
+                             "(default: the env's, panda)")
+
+
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
     from .validate import HELD_OUT_SEED
@@ -106,6 +114,7 @@ def add_commands(subparsers) -> None:
                               "policy.zip, vecnormalize.pkl, train.json, checkpoints/ and tb/.")
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
     p.add_argument("--backend", required=True, choices=available_backends())
+    robot_argument(p)
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
@@ -125,6 +134,7 @@ def add_commands(subparsers) -> None:
                               "transfer failure.")
     p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")
     p.add_argument("--env", required=True)
+    robot_argument(p)
     p.add_argument("--backends", default=",".join(available_backends()),
                    help="comma-separated; the first is the open-loop reference")
     p.add_argument("--episodes", type=int, default=100)

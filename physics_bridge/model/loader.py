@@ -51,6 +51,25 @@ def _joint_spec(j: UrdfJoint, path: Path) -> JointSpec:
                      j.armature or 0.0, j.mimic)
 
 
+def _check_moving_mass(path: Path, description: UrdfDescription, joints) -> None:
+    """Every movable joint must carry some mass below it: with none, M(q) is singular (MuJoCo
+    refuses the model without naming the body; PyBullet cannot integrate it)."""
+    below: dict[str, list[str]] = {}
+    for j in description.joints.values():
+        below.setdefault(j.parent, []).append(j.child)
+
+    def mass(link: str) -> float:
+        own = description.links[link].mass if link in description.links else None
+        return (own or 0.0) + sum(mass(c) for c in below.get(link, ()))
+
+    for j in joints:
+        if mass(j.child) <= 0.0:
+            raise ModelLoadError(path, f"nothing below joint {j.name!r} has mass (link "
+                                 f"{j.child!r} and its children are massless or have no "
+                                 "<inertial>)", f"joint[{j.name}]",
+                                 "Run `urdf-fix` to compute inertials from the geometry")
+
+
 def robot_model_from_urdf(source: XmlSource, packages: Mapping[str, str] | None = None,
                           home=None) -> RobotModel:
     """The RobotModel of a parsed URDF; mesh references become absolute paths."""
@@ -84,6 +103,7 @@ def robot_model_from_urdf(source: XmlSource, packages: Mapping[str, str] | None 
                              "Fix the mass, or run `urdf-fix` to compute it from the geometry")
     inertials = {name: link.inertial for name, link in description.links.items()
                  if link.inertial is not None}
+    _check_moving_mass(path, description, joints)
     lower = np.array([j.lower for j in joints])
     upper = np.array([j.upper for j in joints])
     if home is None:

@@ -1,0 +1,182 @@
+"""Every arm of the corpus (tests/corpus.py) through the whole pipeline: urdf-fix with no flags,
+both engines load, `check`, the scripted controller reaching in both engines, Reach parity,
+and the other tasks running. The numbers are the issue's targets."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+import envs
+import physics_bridge as pb
+from envs.registration import make
+from envs.scripted import IKController, run
+from tests.conftest import need_two_backends
+from tests.corpus import ARMS, BY_NAME
+from urdf_tools.cli import main as urdf_fix
+
+NAMES = [a.name for a in ARMS]
+SCRIPTED_SEEDS = 30
+SCRIPTED_TARGET = 0.95
+PARITY_STEPS = 50
+PARITY_RMS = 1e-3
+
+
+def arm_or_skip(name: str):
+    arm = BY_NAME[name]
+    reason = arm.missing()
+    if reason:
+        pytest.skip(reason)
+    return arm
+
+
+@pytest.fixture(scope="module")
+def fixed(tmp_path_factory):
+    """urdf-fix, no flags, on each arm once: name -> (exit code, repaired URDF, input intact,
+    report)."""
+    out = {}
+
+    def get(name):
+        if name not in out:
+            arm = arm_or_skip(name)
+            src = arm.path
+            before = hashlib.sha256(src.read_bytes()).hexdigest()
+            folder = tmp_path_factory.mktemp(name) / "out"
+            rc = urdf_fix([str(src), "-o", str(folder), "--json"])
+            report = json.loads((folder / "report.json").read_text()) if rc == 0 else None
+            urdf = folder / report["outputs"]["urdf"] if report else None
+            out[name] = (rc, urdf, hashlib.sha256(src.read_bytes()).hexdigest() == before,
+                         report)
+        return out[name]
+    return get
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_urdf_fix_with_no_flags_repairs_and_says_where_packages_are(fixed, name):
+    rc, urdf, intact, report = fixed(name)
+    assert rc in (0, 1) and intact
+    assert report["validation"]["mujoco_urdf_ok"] and report["validation"]["pybullet_ok"]
+    assert report["validation"]["gravity_torque_max_error_Nm"] < 1e-6
+    for package, where in report["packages"].items():
+        assert where["folder"] and where["rule"] != "not found", package
+    text = urdf.read_text()  # the written file lists its root link first (PyBullet needs it)
+    root = pb.load_robot_model(urdf).root_link
+    assert text.index(f'<link name="{root}"') == text.index("<link ")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_both_engines_load_the_repaired_and_the_shipped_file(fixed, name):
+    _, urdf, _, _ = fixed(name)
+    arm = BY_NAME[name]
+    files = [urdf]
+    if arm.source == "example-robot-data":
+        files.append(arm.path)  # these ship complete inertials: loadable as they are
+    for path in files:
+        for backend in pb.available_backends():
+            with pb.make_engine(backend, path) as eng:
+                state = eng.step(10)
+                assert np.isfinite(state.q).all(), (path, backend)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_check_passes_or_every_gap_is_explained(fixed, name):
+    need_two_backends()
+    from commands.check import run_check
+    _, urdf, _, _ = fixed(name)
+    robot = name if BY_NAME[name].bundled else urdf
+    result = run_check(robot)
+    assert result["ok"], (result["measured"], result["explanations"], result["diverged"])
+    assert result["dt"] == 0.001  # no arm here needs a smaller step
+    for key in ("gravity_rel", "mass_matrix_rel", "inverse_dynamics_rel"):
+        assert result["measured"][key] <= 1e-6, key
+
+
+def robot_of(fixed, name):
+    return name if BY_NAME[name].bundled else str(fixed(name)[1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_scripted_controller_reaches_in_both_engines(fixed, name):
+    robot = robot_of(fixed, name)
+    for backend in pb.available_backends():
+        rate = run("Reach", backend, SCRIPTED_SEEDS, seed=0, robot=robot)
+        assert rate >= SCRIPTED_TARGET, (backend, rate)
+
+
+def rollout(robot, backend, actions):
+    env = make("Reach", backend=backend, robot=robot)
+    obs = [env.reset(seed=3)[0]]
+    for a in actions:
+        o, _, terminated, truncated, _ = env.step(a)
+        obs.append(o)
+        if terminated or truncated:
+            break
+    env.close()
+    return np.array(obs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_reach_observations_agree_between_engines(fixed, name):
+    need_two_backends()
+    robot = robot_of(fixed, name)
+    env = make("Reach", backend="mujoco", robot=robot)
+    actions = np.random.default_rng(7).uniform(-1, 1, (PARITY_STEPS,) + env.action_space.shape)
+    env.close()
+    a, b = (rollout(robot, backend, actions) for backend in ("mujoco", "pybullet"))
+    n = min(len(a), len(b))
+    assert n > 10
+    assert float(np.sqrt(np.mean((a[:n] - b[:n]) ** 2))) <= PARITY_RMS
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_reach_avoid_and_pick_run(fixed, name):
+    """ReachAvoid on every arm; Pick where the arm has a gripper (no success target)."""
+    robot = robot_of(fixed, name)
+    tasks = ["ReachAvoid"]
+    spec = pb.robots.robot_spec(robot)
+    if spec.has_gripper:
+        tasks.append("Pick")
+    for task in tasks:
+        for backend in pb.available_backends():
+            env = make(task, backend=backend, robot=robot)
+            ctrl = IKController(env)
+            obs, _ = env.reset(seed=1)
+            assert env.observation_space.contains(obs)
+            for _ in range(30):
+                obs, reward, terminated, truncated, _ = env.step(ctrl.act())
+                assert np.isfinite(obs).all() and np.isfinite(reward)
+                if terminated or truncated:
+                    break
+            env.close()
+
+
+def test_gym_make_takes_a_shipped_file_path():
+    """The issue's example: a UR5 file as a user finds it, straight into gym.make."""
+    import gymnasium as gym
+    arm = arm_or_skip("ur5")
+    envs.register_all()
+    for backend in pb.available_backends():
+        env = gym.make("physics_bridge/Reach-v0", backend=backend, robot=str(arm.path))
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == env.observation_space.shape == (6 * 3 + 3 + 6 + 6,)
+        env.close()
+
+
+def test_spec_fields_can_be_overridden():
+    arm = arm_or_skip("z1")
+    spec = pb.robots.robot_spec(arm.path)
+    assert spec.gripper_joints == ("jointGripper",) and spec.ee_link == "gripperStator"
+    other = pb.robots.robot_spec(arm.path, ee_link="link06", gripper_joints=())
+    assert other.ee_link == "link06" and not other.has_gripper
+    assert other.arm_joints == tuple(f"joint{i}" for i in range(1, 7))
+    with pytest.raises(pb.InvalidArgument, match="ee_link 'nope' is not a link"):
+        pb.robots.robot_spec(arm.path, ee_link="nope")
+    with pytest.raises(pb.InvalidArgument, match="unknown RobotSpec fields"):
+        pb.robots.robot_spec(arm.path, gains=1)
