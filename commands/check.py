@@ -40,9 +40,10 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
             f"check compares two engines; installed: {backends}. pip install mujoco pybullet")
     say = progress or (lambda msg: None)
     say("reading the robot")
+    gripper = ()
     if home is None:
         spec = robot_spec(robot)
-        path, home = spec.path, spec.home
+        path, home, gripper = spec.path, spec.home, spec.gripper_joints
     else:
         path = resolve_robot(robot)[0]
     model = load_robot_model(path, home=home)
@@ -59,7 +60,8 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         say(f"dynamics at {n_configs} random configurations")
         dyn = agreement.compare_dynamics(engines[0], engines[1], n_configs)
         say(f"PD tracking of a {duration:g} s multi-sine at dt = {step * 1e3:g} ms, and a fall")
-        gaps, traces, diverged = agreement.run_trajectory_checks(engines, gains, duration)
+        gaps, traces, diverged = agreement.run_trajectory_checks(engines, gains, duration,
+                                                                 gripper=gripper)
         say("resting box")
         boxes = {b: agreement.resting_box_force(b) for b in backends[:2]}
         implicit = {e.backend: getattr(e, "implicit_joint_dynamics", False) for e in engines}
@@ -79,7 +81,8 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
     explanations = []
     if failing and explain:
         say("re-running the failing checks with one feature off at a time")
-        explanations = agreement.explain(model, backends, failing, step, gains, duration)
+        explanations = agreement.explain(model, backends, failing, step, gains, duration,
+                                         gripper=gripper)
     explained_checks = {k for e in explanations if e.explains for k in e.after}
     all_passed = not failing and all(box_ok.values())
     explained = bool(failing) and set(failing) <= explained_checks and all(box_ok.values())
@@ -92,6 +95,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "links": inertials, "measured": measured, "targets": TARGETS, "passed": passed,
         "pd_per_joint_rms": dict(zip(model.joint_names, gaps["pd_per_joint"].tolist()))
         if "pd_per_joint" in gaps else {}, "diverged": diverged,
+        "fall_held_joints": list(gaps.get("fall_held", ())),
         "box_normal_force": {b: {"force": f, "normal": n.tolist(), "ok": box_ok[b]}
                              for b, (f, n) in boxes.items()},
         "all_passed": all_passed, "explanations": [e.to_dict() for e in explanations],
@@ -133,6 +137,9 @@ def print_report(result: dict, console) -> None:
     console.print(checks)
     if result["diverged"]:
         console.print(f"[red]diverged[/]: {result['diverged']}")
+    if result["fall_held_joints"]:
+        console.print(f"fall: gripper joints {', '.join(result['fall_held_joints'])} held by PD "
+                      "(free, they strike their stops: that compares impact models)")
     if result["dt"] != result["dt_requested"]:
         console.print(f"dt lowered from {result['dt_requested'] * 1e3:g} ms to "
                       f"{result['dt'] * 1e3:g} ms: PD at "

@@ -30,6 +30,7 @@ TRAJECTORY_CHECKS = ("pd_rms_rad", "pd_max_rad", "fall_rms_rad")
 # The battery's step is 1 ms; where the PD law cannot run at the target bandwidth at that step
 # (`gains`), the step is halved, at most this many times, and the report says so.
 MAX_HALVINGS = 4
+LIMIT_STRIKE = 1e-3  # [rad or m] from a limit at which a falling gripper joint has struck it
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -100,6 +101,7 @@ class TrajectoryAgreement:
     rms: float
     max: float
     per_joint_rms: np.ndarray = field(repr=False)
+    held: tuple = ()      # joints held by PD during a fall (see zero_torque_fall)
 
 
 def _compare_trajectories(qa: np.ndarray, qb: np.ndarray) -> TrajectoryAgreement:
@@ -149,8 +151,12 @@ def pd_tracking(engines, duration: float = 5.0, bandwidth: float = BANDWIDTH,
 
 
 def zero_torque_fall(engines, duration: float = 0.25, offset: float = 0.3,
-                     seed: int = 0) -> TrajectoryAgreement:
-    """Release the robot from a non-singular pose near home with zero torque and compare."""
+                     seed: int = 0, gripper: Sequence[str] = ()) -> TrajectoryAgreement:
+    """Release the robot from a non-singular pose near home with zero torque and compare.
+
+    The fall compares free motion, not impact models: a `gripper` joint that strikes its stop
+    during the fall in either engine (a light jaw swinging under gravity, as the SO-100's
+    does) is held at its start by PD instead, in both engines, and `held` says so."""
     rng = np.random.default_rng(seed)
     first = engines[0]
     q0 = first.model.home + rng.uniform(-offset, offset, first.n_joints)
@@ -159,12 +165,31 @@ def zero_torque_fall(engines, duration: float = 0.25, offset: float = 0.3,
     margin = np.minimum(0.05, 0.1 * np.where(np.isfinite(upper - lower), upper - lower, 1.0))
     q0 = np.clip(q0, lower + margin, upper - margin)
     n_steps = int(round(duration / first.dt))
-    out = []
-    for eng in engines[:2]:
-        eng.reset(q0)
-        eng.apply_torque(np.zeros(eng.n_joints))
-        out.append(np.array([eng.step().q for _ in range(n_steps)]))
-    return _compare_trajectories(*out)
+
+    def fall(held: np.ndarray) -> list[np.ndarray]:
+        out = []
+        if held.any():
+            gains = stable_gains(first, q0, first.dt)
+            kp, kd = np.where(held, gains.kp, 0.0), np.where(held, gains.kd, 0.0)
+        for eng in engines[:2]:
+            eng.reset(q0)
+            if held.any():
+                eng.apply_pd_control(q0, kp=kp, kd=kd)
+            else:
+                eng.apply_torque(np.zeros(eng.n_joints))
+            out.append(np.array([eng.step().q for _ in range(n_steps)]))
+        return out
+
+    candidates = np.isin(first.joint_names, list(gripper))
+    out = fall(np.zeros(first.n_joints, dtype=bool))
+    struck = candidates & np.any([(q <= lower + LIMIT_STRIKE) | (q >= upper - LIMIT_STRIKE)
+                                  for q in out], axis=(0, 1))
+    if struck.any():
+        out = fall(candidates)
+    result = _compare_trajectories(*out)
+    result.held = tuple(np.asarray(first.joint_names)[candidates].tolist()) if struck.any() \
+        else ()
+    return result
 
 
 def resting_box_force(backend: str, mass: float = 2.0, dt: float = 0.001,
@@ -211,7 +236,8 @@ def link_inertial_table(engines) -> list[dict]:
 # ----- explanations -------------------------------------------------------------------------
 
 def run_trajectory_checks(engines, gains: Gains, duration: float = 5.0,
-                          checks: Sequence[str] = TRAJECTORY_CHECKS):
+                          checks: Sequence[str] = TRAJECTORY_CHECKS,
+                          gripper: Sequence[str] = ()):
     """PD tracking and zero-torque fall on two engines: (gaps by check, PD trajectories,
     divergence message or None). A run that diverges in either engine counts as an infinite
     gap: the engines disagree on whether the motion is stable."""
@@ -223,7 +249,8 @@ def run_trajectory_checks(engines, gains: Gains, duration: float = 5.0,
             pd, traces = pd_tracking(engines, duration=duration, gains=gains)
             out.update(pd_rms_rad=pd.rms, pd_max_rad=pd.max, pd_per_joint=pd.per_joint_rms)
         if "fall_rms_rad" in checks:
-            out["fall_rms_rad"] = zero_torque_fall(engines).rms
+            fall = zero_torque_fall(engines, gripper=gripper)
+            out.update(fall_rms_rad=fall.rms, fall_held=fall.held)
     except SimulationDiverged as exc:
         diverged = str(exc)
         for k in checks:
@@ -232,14 +259,14 @@ def run_trajectory_checks(engines, gains: Gains, duration: float = 5.0,
 
 
 def trajectory_gaps(model: RobotModel, backends: Sequence[str], dt: float, gains: Gains,
-                    duration: float = 5.0, checks: Sequence[str] = TRAJECTORY_CHECKS
-                    ) -> dict[str, float]:
+                    duration: float = 5.0, checks: Sequence[str] = TRAJECTORY_CHECKS,
+                    gripper: Sequence[str] = ()) -> dict[str, float]:
     """The trajectory checks of `model` in two backends, loaded for the purpose."""
     from . import make_engine
 
     engines = [make_engine(b, model, dt=dt, ground=False) for b in backends[:2]]
     try:
-        out, _, _ = run_trajectory_checks(engines, gains, duration, checks)
+        out, _, _ = run_trajectory_checks(engines, gains, duration, checks, gripper)
     finally:
         for eng in engines:
             eng.close()
@@ -291,7 +318,8 @@ def candidate_features(model: RobotModel, backends: Sequence[str]) -> list[Featu
 
 def explain(model: RobotModel, backends: Sequence[str], failing: Mapping[str, float],
             dt: float, gains: Gains, duration: float = 5.0,
-            features: Sequence[Feature] | None = None) -> list[Explanation]:
+            features: Sequence[Feature] | None = None,
+            gripper: Sequence[str] = ()) -> list[Explanation]:
     """Re-run the failing trajectory checks with one feature switched off at a time (the
     candidate features by default); one Explanation per feature, best first. Checks other
     than the trajectory ones (rigid-body dynamics) are never explained this way."""
@@ -304,7 +332,7 @@ def explain(model: RobotModel, backends: Sequence[str], failing: Mapping[str, fl
     out = []
     for feature in (candidate_features(model, backends) if features is None else features):
         after = trajectory_gaps(neutralised(model, feature), backends, dt, gains, duration,
-                                tuple(failing))
+                                tuple(failing), gripper)
         out.append(Explanation(
             Feature(feature), {b: c.CAPABILITIES[feature] for b, c in classes.items()},
             {b: c.CAPABILITIES.notes.get(Feature(feature), "") for b, c in classes.items()},

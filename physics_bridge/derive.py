@@ -13,17 +13,19 @@ Rules:
   frame, flange;
 - home: over the arm joints, the pose that maximises the smallest singular value ratio of the
   end-effector Jacobian (rotation rows scaled by the arm's reach), with every limited joint at
-  least a tenth of its range from a limit, no self-contact, no link but the base on the ground,
-  the end effector above the base, and joint coupling (see `gains`) kept low; the gripper half
-  open;
+  least a tenth of its range from a limit, no self-contact, no moving link on the ground and
+  the links past the elbow clear of a floor raised by 15% of the arm's reach (ground
+  contacts are where the two engines' contact models part), the end effector above the base, and joint coupling
+  (see `gains`) kept low; the gripper half open;
 - goal region: the central box (15th to 85th percentile per axis) of end-effector positions at
-  random poses within GOAL_SPREAD of home with no link on the ground: positions the arm
-  reaches.
+  random poses within GOAL_SPREAD of home that keep the same clearances: positions the arm
+  reaches without touching itself or the floor.
 """
 
 from __future__ import annotations
 
 import re
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +45,9 @@ COUPLING_OK = 4.0         # joint coupling (gains.coupling) above which homes ar
 GOAL_SPREAD = 0.6         # [rad] around home for the goal region's samples
 GOAL_SAMPLES = 400
 GOAL_FLOOR = 0.10         # [m] goals stay this high above the ground
+FLOOR = "__clearance_floor"
+FLOOR_CLEARANCE = 0.15    # fraction of the arm's reach kept between the wrist and the ground
+MIN_CLEARANCE = 0.02      # [m]
 
 
 @dataclass(frozen=True)
@@ -143,22 +148,47 @@ def _finite_range(model: RobotModel):
     return lo, hi
 
 
-def _touching(engine) -> bool:
-    """Self-contact, or a link other than the base's welded group on the ground."""
+def clearance(model: RobotModel) -> float:
+    """The height [m] the wrist and the links past the elbow keep above the ground:
+    FLOOR_CLEARANCE of the arm's reach (the sum of its joint offsets), at least MIN_CLEARANCE."""
+    from .model.urdf import origin_transform
+
+    root = ET.fromstring(model.source_text)
+    reach = sum(float(np.linalg.norm(origin_transform(j)[:3, 3])) for j in root.findall("joint"))
+    return max(MIN_CLEARANCE, FLOOR_CLEARANCE * reach)
+
+
+def clearance_floor(model: RobotModel):
+    """A static slab whose top lies `clearance(model)` above the ground."""
+    from .objects import Box
+
+    return Box(FLOOR, size=(50.0, 50.0, 1.0), mass=0.0,
+               position=(0.0, 0.0, clearance(model) - 0.5))
+
+
+def _touching(engine, chain: Chain) -> bool:
+    """Self-contact, a link that moves up and down on the ground, or a link past the elbow
+    (or the end effector) on the clearance floor; `engine` holds the ground and the floor."""
     model = engine.model
     groups = model.weld_groups()
     links = set(model.link_names)
+    index = {n: i for i, n in enumerate(model.joint_names)}
+    children = [model.joints[index[j]].child for j in chain.arm_joints]
+    standing = {groups[model.root_link]} | ({groups[children[0]]} if children else set())
+    past_elbow = {groups[link] for link in children[2:] + [chain.ee_link]}
     for c in engine.contact_forces():
         if c.body_a in links and c.body_b in links:
             return True
         for a, b in ((c.body_a, c.body_b), (c.body_b, c.body_a)):
-            if a == GROUND and b in links and groups[b] != groups[model.root_link]:
+            if b in links and (a == GROUND and groups[b] not in standing
+                               or a == FLOOR and groups[b] in past_elbow):
                 return True
     return False
 
 
 def derive_home(engine, chain: Chain, seed: int = 0) -> np.ndarray:
-    """The home pose of the module doc; `engine` must have the ground and self-collision on."""
+    """The home pose of the module doc; `engine` must have the ground, the clearance floor
+    (`clearance_floor`) and self-collision on."""
     from .gains import coupling
 
     model = engine.model
@@ -187,7 +217,7 @@ def derive_home(engine, chain: Chain, seed: int = 0) -> np.ndarray:
         conditioning = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
         margin = float(np.min(np.minimum(qa - lo[ia], hi[ia] - qa)[limited] / span[limited])) \
             if limited.any() else 0.5
-        touching = _touching(engine)
+        touching = _touching(engine, chain)
         above = engine.link_pose(chain.ee_link).position[2] - base_pos[2] > 0.05 * reach
         if margin < LIMIT_MARGIN or touching or not above:
             return conditioning - 1.0
@@ -227,7 +257,7 @@ def goal_region(engine, chain: Chain, home: np.ndarray, seed: int = 0):
         q[ia] += rng.uniform(-GOAL_SPREAD, GOAL_SPREAD, ia.size)
         engine.reset(with_mimic(model, np.clip(q, model.lower, model.upper)))
         pos = engine.link_pose(chain.ee_link).position
-        if pos[2] > GOAL_FLOOR and not _touching(engine):
+        if pos[2] > GOAL_FLOOR and not _touching(engine, chain):
             points.append(pos)
     engine.reset(home)
     points = np.array(points) if points else engine.link_pose(chain.ee_link).position[None]

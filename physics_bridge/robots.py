@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 TASK_DT = 0.002  # [s] the physics step the tasks run at, and their gains are derived for
 # the Panda's and iiwa's goal box [m], in front of the base; other arms get their own
 DEFAULT_GOAL = ((0.45, 0.0, 0.30), (0.15, 0.25, 0.15))
-_DERIVATION = "v4"  # bump when a derivation rule changes, so cached specs are not reused
+_DERIVATION = "v8"  # bump when a derivation rule changes, so cached specs are not reused
 
 
 def _pybullet_data(relative: str) -> Path:
@@ -246,11 +246,14 @@ def _arm_to(model, chain, grip, ee_link: str) -> tuple:
 
 def _derive(spec: RobotSpec, path: Path, dt: float, fixed: frozenset) -> dict:
     from . import available_backends, make_engine
-    from .derive import Chain, classify, derive_home, goal_region, with_mimic
+    from . import load_robot_model
+    from .derive import (Chain, classify, clearance_floor, derive_home, goal_region,
+                         with_mimic)
     from .gains import stable_gains
 
     backend = "mujoco" if "mujoco" in available_backends() else available_backends()[0]
-    engine = make_engine(backend, path, dt=dt, ground=True, self_collision=True)
+    engine = make_engine(backend, path, dt=dt, ground=True, self_collision=True,
+                         objects=[clearance_floor(load_robot_model(path))])
     try:
         model = engine.model
         names = model.joint_names

@@ -179,6 +179,11 @@ class PyBulletEngine(BasePhysicsEngine):
         self._owner = {self.body: None, self._ground: GROUND}
         self._owner.update({b: name for name, b in self._obj_body.items()})
         self._index_to_link = {v: k for k, v in self._link_index.items()}
+        groups = self.model.weld_groups()
+        self._welded_to_base = {self._link_index[n] for n in self.model.link_names
+                                if groups[n] == groups[self.model.root_link]}
+        self._static_bodies = {self._ground} | {self._obj_body[o.name] for o in
+                                                self.objects.values() if o.is_static}
 
     def _load_urdf(self, text: str, cid: int, flags: int) -> int:
         # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
@@ -411,6 +416,16 @@ class PyBulletEngine(BasePhysicsEngine):
         lin = [0, 0, 0] if linear_velocity is None else linear_velocity.tolist()
         p.resetBaseVelocity(b, lin, [0, 0, 0], physicsClientId=self.cid)
 
+    def _static_pair(self, body_a, link_a, body_b, link_b) -> bool:
+        """A fixed base's welded links against the ground or a static object."""
+        if not self.fixed_base:
+            return False
+        for robot, link, other in ((body_a, link_a, body_b), (body_b, link_b, body_a)):
+            if robot == self.body and other != self.body and link in self._welded_to_base \
+                    and other in self._static_bodies:
+                return True
+        return False
+
     def _body_name(self, body_id: int, link: int) -> str:
         owner = self._owner.get(body_id)
         return self._index_to_link[link] if owner is None else owner
@@ -420,6 +435,8 @@ class PyBulletEngine(BasePhysicsEngine):
         for c in p.getContactPoints(physicsClientId=self.cid):
             if c[8] > 0.0:
                 continue  # a point inside the collision margin, not touching (MuJoCo omits it)
+            if self._static_pair(c[1], c[3], c[2], c[4]):
+                continue  # two things that cannot move (MuJoCo never collides them)
             # PyBullet's normal points from B to A; the interface's from a to b. Lateral
             # friction forces are given as applied to B.
             out.append(Contact(self._body_name(c[1], c[3]), self._body_name(c[2], c[4]),
