@@ -19,7 +19,7 @@ import numpy as np
 from physics_bridge.errors import PhysicsBridgeError
 from physics_bridge.robots import bundled_robot
 
-POLICY = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
+POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
 STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
 
 
@@ -52,9 +52,9 @@ def _agreement(urdf: str, panda, console) -> dict:
 def _validation(episodes: int, seed: int, console) -> dict:
     from training.validate import format_report, validate
 
-    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
-        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
-    policy = POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
+    from training.bundle import bundled_policy
+
+    policy = bundled_policy(POLICY)  # a damaged install fails here, naming the reinstall
     result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
                       seed=seed, divergence_episodes=min(episodes, 10))
     console.print(format_report(result))

@@ -20,7 +20,7 @@ from training.robustness import format_table, perturbation, robustness
 from training.train import train
 from training.validate import format_report, plot, validate
 
-BUNDLED = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
+BUNDLED = "reach_pybullet"  # a policy bundled with the package
 
 
 def main(argv=None) -> int:

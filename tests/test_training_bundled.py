@@ -2,29 +2,25 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("torch", reason="the bundled policies need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="the bundled policies need the rl extra (sb3)")
 
+from training.bundle import bundled_policy
 from training.policy import load_policy
 from training.robustness import perturbation
 from training.validate import HELD_OUT_SEED, validate
 
 from .conftest import need_two_backends
 
-POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
-EPISODES = 40  # the first 40 of the 100 held-out seeds reported in assets/policies/README.md
+EPISODES = 40  # the first 40 of the 100 held-out seeds reported in training/policies/README.md
 THRESHOLD = 0.90
 
 
 @pytest.fixture(params=["reach_pybullet", "reach_mujoco"])
 def bundled(request):
-    path = POLICIES / request.param
-    assert (path / "policy.zip").is_file(), f"{path} must be bundled"
-    return load_policy(path)
+    return load_policy(bundled_policy(request.param))
 
 
 def test_bundled_reach_policy_succeeds_in_both_engines(bundled):
@@ -40,7 +36,7 @@ def test_bundled_reach_policy_succeeds_in_both_engines(bundled):
 
 def test_mismatched_engine_is_flagged_as_transfer_failure():
     need_two_backends()
-    path = POLICIES / "reach_pybullet"
+    path = bundled_policy("reach_pybullet")
     r = validate(path, "Reach", ("pybullet", "mujoco"), episodes=30, seed=HELD_OUT_SEED,
                  wrappers={"mujoco": [perturbation("damping_x10")]}, divergence_episodes=3)
     assert r["transfer_failure"], r["differences"]
@@ -52,7 +48,7 @@ def test_mismatched_engine_is_flagged_as_transfer_failure():
 def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
     from commands.cli import main
 
-    path = POLICIES / "reach_pybullet"
+    path = bundled_policy("reach_pybullet")
     out_json, out_png = tmp_path / "v.json", tmp_path / "v.png"
     assert main(["validate", str(path), "--env", "Reach", "--episodes", "5", "--no-progress",
                  "--json", str(out_json), "--plot", str(out_png)]) == 0

@@ -36,8 +36,8 @@ def runs(tmp_path_factory):
 def test_short_training_runs_end_to_end_in_each_backend(runs):
     for b, r in runs.items():
         assert r.steps == STEPS, b
-        assert r.policy.exists() and r.vecnormalize.exists()
-        assert r.policy.stat().st_size < 400_000, "the policy zip must stay small"
+        assert (r.out / "manifest.json").is_file() and (r.out / "actor.pt").is_file()
+        assert (r.out / "actor.pt").stat().st_size < 100_000, "the bundle must stay small"
         assert any((r.out / "checkpoints").glob("*.zip")), "checkpoints are written"
         assert any((r.out / "tb").rglob("events.out.tfevents.*")), "TensorBoard logs are written"
         assert r.meta["backend"] == b and r.meta["seed"] == 3
@@ -49,11 +49,10 @@ def test_short_training_runs_end_to_end_in_each_backend(runs):
 @pytest.mark.slow
 def test_same_seed_reproduces_the_run(runs, tmp_path):
     b = BACKENDS[0]
-    again = train("Reach", b, STEPS, seed=3, out=tmp_path, n_envs=2,
+    again = train("Reach", b, STEPS, seed=3, out=tmp_path / "again", n_envs=2,
                   config=config_for("Reach", **TINY), checkpoints=0, progress_bar=False)
     a, c = load_policy(runs[b].out), load_policy(again.out)
-    for (name, pa), (_, pc) in zip(a.model.policy.state_dict().items(),
-                                   c.model.policy.state_dict().items()):
+    for (name, pa), (_, pc) in zip(a.module.state_dict().items(), c.module.state_dict().items()):
         assert np.array_equal(pa.numpy(), pc.numpy()), name
     assert np.array_equal(a.normalizer.mean, c.normalizer.mean)
 

@@ -43,9 +43,9 @@ def cmd_train(args) -> int:
                                   f"fields, e.g. '{{\"latency_steps\": [0, 2]}}': {exc}") from None
     result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
                    n_envs=args.n_envs, config=cfg, vec=args.vec, env_kwargs=env_kwargs,
-                   progress_bar=not args.no_progress, command=command_line())
+                   progress_bar=not args.no_progress, command=command_line(), force=args.force)
     print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
-          f"{result.wall_time_s:.0f} s -> {result.policy} (+ {result.vecnormalize.name})")
+          f"{result.wall_time_s:.0f} s -> {result.out}")
     return 0
 
 
@@ -94,6 +94,15 @@ def cmd_export(args) -> int:
     return 0 if r.parity_ok else 1
 
 
+def cmd_convert(args) -> int:
+    from .convert import convert_policy
+
+    folder = convert_policy(args.src, args.out)
+    print(f"wrote the policy bundle {folder} (manifest.json, actor.pt"
+          f"{', obs_norm.json' if (folder / 'obs_norm.json').exists() else ''})")
+    return 0
+
+
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
     from .validate import HELD_OUT_SEED
@@ -103,7 +112,8 @@ def add_commands(subparsers) -> None:
 
     p = subparsers.add_parser("train", help="train a PPO policy in one engine",
                               description="PPO (stable-baselines3) on vector envs; saves "
-                              "policy.zip, vecnormalize.pkl, train.json, checkpoints/ and tb/.")
+                              "a policy bundle (manifest.json, actor.pt, obs_norm.json), "
+                              "checkpoints/ and tb/.")
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
     p.add_argument("--backend", required=True, choices=available_backends())
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
@@ -113,6 +123,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
                    help="vector env: subproc steps envs in worker processes (default)")
     p.add_argument("--lr", type=float, default=None, help="override the learning rate")
+    p.add_argument("--force", action="store_true",
+                   help="replace a policy already in --out (it may hold hours of work)")
     p.add_argument("--randomize", metavar="JSON", default=None,
                    help='domain randomisation during training, envs.Randomization fields as '
                    'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
@@ -154,7 +166,16 @@ def add_commands(subparsers) -> None:
 
     p = subparsers.add_parser("export", help="export a policy to ONNX and check parity")
     p.add_argument("policy", metavar="POLICY")
-    p.add_argument("--onnx", required=True, metavar="OUT.onnx")
+    p.add_argument("--onnx", metavar="OUT.onnx",
+                   help="output file (default: policy.onnx inside the bundle, recorded in its "
+                   "manifest)")
     p.add_argument("--n-check", type=int, default=1000, help="observations for the parity check")
     p.set_defaults(func=cmd_export)
 
+    p = subparsers.add_parser(
+        "convert-policy", help="turn a trusted SB3 run (policy.zip + vecnormalize.pkl) into a "
+        "bundle", description="Reads policy.zip and vecnormalize.pkl, which UNPICKLE code: run "
+        "it only on folders you trust. The bundle it writes loads without running code.")
+    p.add_argument("src", metavar="SB3_DIR", help="folder holding policy.zip (and vecnormalize.pkl)")
+    p.add_argument("--out", metavar="DIR", help="bundle folder (default: SB3_DIR itself)")
+    p.set_defaults(func=cmd_convert)

@@ -1,5 +1,5 @@
-"""ONNX export of a trained policy: observation normalisation plus the deterministic action
-(the mean of the policy's Gaussian) in one graph, checked against torch.
+"""ONNX export of a policy bundle: observation normalisation plus the deterministic action (the
+mean of the policy's Gaussian) in one graph, checked against torch.
 
 The graph has one input `obs` (batch, obs_dim) float32 with raw observations and one output
 `action` (batch, act_dim), the unclipped mean. Its metadata holds the action bounds, which
@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -18,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from physics_bridge.errors import InvalidArgument
+
 from . import require_rl
+from .bundle import ONNX, PolicyFileError, add_file, default_mode
 
 log = logging.getLogger(__name__)
 
@@ -41,35 +45,6 @@ class ExportResult:
         return self.max_abs_diff <= PARITY_TOLERANCE
 
 
-def _module(policy):
-    """torch Module: raw obs -> normalised obs -> policy mean, in float32."""
-    import torch
-
-    class DeterministicActor(torch.nn.Module):
-        def __init__(self, sb3_policy, normalizer):
-            super().__init__()
-            self.features = sb3_policy.features_extractor
-            self.mlp = sb3_policy.mlp_extractor
-            self.action_net = sb3_policy.action_net
-            if normalizer is None:
-                n = sb3_policy.observation_space.shape[0]
-                mean, scale, clip = np.zeros(n), np.ones(n), np.inf
-            else:
-                mean = normalizer.mean
-                scale = 1.0 / np.sqrt(normalizer.var + normalizer.epsilon)
-                clip = normalizer.clip
-            self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
-            self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
-            self.clip = float(min(clip, 3.0e38))
-
-        def forward(self, obs):
-            x = torch.clamp((obs - self.mean) * self.scale, -self.clip, self.clip)
-            latent_pi = self.mlp.forward_actor(self.features(x))
-            return self.action_net(latent_pi)
-
-    return DeterministicActor(policy.model.policy, policy.normalizer).eval()
-
-
 def sample_observations(policy, n: int, seed: int = 0) -> np.ndarray:
     """n observations spread like the training data: mean +- 3 std of the saved statistics
     (uniform in [-1, 1] when the policy has none)."""
@@ -81,64 +56,79 @@ def sample_observations(policy, n: int, seed: int = 0) -> np.ndarray:
     return (policy.normalizer.mean + std * rng.uniform(-3, 3, size=(n, dim))).astype(np.float32)
 
 
-def export(policy_path, onnx_path, n_check: int = 1000, seed: int = 0,
+def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
            timing_steps: int = 2000) -> ExportResult:
-    """Write `onnx_path` from an SB3 policy and check it on n_check observations.
-
-    Parity is max |onnx - torch| over the actions of n_check observations; raises
-    InvalidArgument if the source is already ONNX.
-    """
+    """Write ONNX from a policy bundle (default: policy.onnx inside it) and check it on n_check
+    observations: parity is max |onnx - torch| over their actions."""
     require_rl()
     import onnx
     import onnxruntime as ort
     import torch
 
-    from .policy import SB3Policy, resolve
+    from .policy import TorchPolicy, resolve
 
-    src, norm = resolve(policy_path)
+    if int(n_check) < 1:
+        raise InvalidArgument(f"--n-check must be >= 1 observation, got {n_check}")
+    src = resolve(policy_path)
     if src.suffix == ".onnx":
-        raise InvalidArgument(f"{src} is already ONNX; export takes an SB3 policy")
-    policy = SB3Policy(src, norm)
-    module = _module(policy)
-    out = Path(onnx_path)
+        raise InvalidArgument(f"{src} is already ONNX; export takes a policy bundle")
+    policy = TorchPolicy(src)
+    out = Path(onnx_path) if onnx_path else src / ONNX
+    if out.suffix != ".onnx":
+        raise InvalidArgument(f"{out}: the output must end in .onnx")
+    if out.exists() and out.resolve() in {p.resolve() for p in src.iterdir()} \
+            and out.name != ONNX:
+        raise PolicyFileError(out, "is a file of the policy bundle itself",
+                              hint="Choose another --onnx path")
     out.parent.mkdir(parents=True, exist_ok=True)
-    dummy = torch.zeros(1, policy.obs_dim, dtype=torch.float32)
-    # The TorchScript exporter needs no onnxscript and handles an MLP exactly; torch marks it
-    # deprecated, which is noise for the user of this command.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        torch.onnx.export(module, (dummy,), str(out), input_names=["obs"],
-                          output_names=["action"],
-                          dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
-                          opset_version=OPSET, dynamo=False)
-    model = onnx.load(str(out))
-    for key, value in (("action_low", json.dumps(policy.low.tolist())),
-                       ("action_high", json.dumps(policy.high.tolist())),
-                       ("source", src.name),
-                       ("output", "policy mean (deterministic action) before clipping")):
-        entry = model.metadata_props.add()
-        entry.key, entry.value = key, value
-    onnx.checker.check_model(model)
-    onnx.save(model, str(out))
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".onnx", dir=out.parent)
+    os.close(fd)
+    try:
+        module = policy.module
+        dummy = torch.zeros(1, policy.obs_dim, dtype=torch.float32)
+        # The TorchScript exporter needs no onnxscript and handles an MLP exactly; torch marks
+        # it deprecated, which is noise for the user of this command.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", FutureWarning)
+            torch.onnx.export(module, (dummy,), tmp, input_names=["obs"], output_names=["action"],
+                              dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
+                              opset_version=OPSET, dynamo=False)
+        model = onnx.load(tmp)
+        for key, value in (("action_low", json.dumps(policy.low.tolist())),
+                           ("action_high", json.dumps(policy.high.tolist())),
+                           ("source", src.name),
+                           ("output", "policy mean (deterministic action) before clipping")):
+            entry = model.metadata_props.add()
+            entry.key, entry.value = key, value
+        onnx.checker.check_model(model)
+        onnx.save(model, tmp)
 
-    obs = sample_observations(policy, n_check, seed)
-    torch_actions = policy.mean_action(obs)
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    session = ort.InferenceSession(str(out), opts, providers=["CPUExecutionProvider"])
-    (onnx_actions,) = session.run(None, {"obs": obs})
-    # also one at a time, the way a controller calls it
-    single = np.concatenate([session.run(None, {"obs": obs[i:i + 1]})[0]
-                             for i in range(min(n_check, 200))])
-    diff = max(float(np.abs(onnx_actions - torch_actions).max()),
-               float(np.abs(single - torch_actions[:len(single)]).max()))
-    one = obs[:1]
-    for _ in range(100):
-        session.run(None, {"obs": one})
-    t0 = time.perf_counter()
-    for _ in range(timing_steps):
-        session.run(None, {"obs": one})
-    per_step = (time.perf_counter() - t0) / timing_steps
-    return ExportResult(out, diff, n_check, per_step * 1e6, out.stat().st_size)
+        obs = sample_observations(policy, int(n_check), seed)
+        torch_actions = policy.mean_action(obs)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        session = ort.InferenceSession(tmp, opts, providers=["CPUExecutionProvider"])
+        (onnx_actions,) = session.run(None, {"obs": obs})
+        # also one at a time, the way a controller calls it
+        single = np.concatenate([session.run(None, {"obs": obs[i:i + 1]})[0]
+                                 for i in range(min(len(obs), 200))])
+        diff = max(float(np.abs(onnx_actions - torch_actions).max()),
+                   float(np.abs(single - torch_actions[:len(single)]).max()))
+        one = obs[:1]
+        for _ in range(100):
+            session.run(None, {"obs": one})
+        t0 = time.perf_counter()
+        for _ in range(timing_steps):
+            session.run(None, {"obs": one})
+        per_step = (time.perf_counter() - t0) / timing_steps
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    if out.parent.resolve() == src.resolve() and out.name == ONNX:
+        add_file(src, ONNX)  # the bundle's manifest records the ONNX file's sha256
+    return ExportResult(out, diff, int(n_check), per_step * 1e6, out.stat().st_size)

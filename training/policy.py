@@ -1,105 +1,84 @@
-"""A trained policy behind one `act(obs)` call, from an SB3 zip (plus its observation
-statistics) or from an exported .onnx file.
+"""A trained policy behind one `act(obs)` call, loaded from a bundle or an ONNX file.
 
-A policy directory written by `physics-bridge train` holds `policy.zip`, `vecnormalize.pkl`
-(SB3's VecNormalize statistics) and `train.json` (how it was made). POLICY arguments accept
-that directory, the zip inside it, or an .onnx file.
+POLICY arguments accept a bundle folder (see `training.bundle`), the name of a bundled policy
+(`reach_pybullet`), or an `.onnx` file written by `physics-bridge export`. Nothing loaded here
+can execute code: weights are read with `torch.load(weights_only=True)`, statistics from JSON,
+ONNX by onnxruntime. SB3 `.zip` and `.pkl` files are refused with the conversion command.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from physics_bridge.errors import InvalidArgument
+from physics_bridge.errors import BackendNotAvailable, InvalidArgument
 
-POLICY_FILE = "policy.zip"
-NORM_FILE = "vecnormalize.pkl"
-META_FILE = "train.json"
+from .bundle import (ACTOR, MANIFEST, ONNX, Manifest, ObsNormalizer, PolicyFileError,
+                     bundled_policy, read_normalizer, verify_files)
 
-
-@dataclass(frozen=True)
-class ObsNormalizer:
-    """VecNormalize's observation transform: clip((obs - mean) / sqrt(var + eps), ±clip)."""
-
-    mean: np.ndarray
-    var: np.ndarray
-    clip: float
-    epsilon: float
-
-    def __post_init__(self):
-        if self.mean.shape != self.var.shape:
-            raise InvalidArgument(f"mean {self.mean.shape} and var {self.var.shape} differ")
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        z = (obs - self.mean) / np.sqrt(self.var + self.epsilon)
-        return np.clip(z, -self.clip, self.clip).astype(np.float32)
-
-    @classmethod
-    def load(cls, path: Path) -> ObsNormalizer | None:
-        """Read the statistics from a VecNormalize pickle; None when it did not normalise obs."""
-        with open(path, "rb") as f:
-            vn = pickle.load(f)
-        if not getattr(vn, "norm_obs", False):
-            return None
-        rms = vn.obs_rms
-        return cls(np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64),
-                   float(vn.clip_obs), float(vn.epsilon))
+__all__ = ["Policy", "TorchPolicy", "OnnxPolicy", "load_policy", "resolve", "actor_module"]
 
 
-def resolve(path) -> tuple[Path, Path | None]:
-    """(policy file, VecNormalize file or None) for a directory, a zip or an .onnx path."""
+def resolve(path) -> Path:
+    """The bundle folder or .onnx file that `path` (or a bundled name) stands for."""
     p = Path(path)
+    if not p.exists() and "/" not in str(path) and not p.suffix:
+        return bundled_policy(str(path))
     if p.is_dir():
-        p = p / POLICY_FILE
+        return p
     if not p.exists():
-        raise InvalidArgument(
-            f"policy {path} not found; expected a directory from `physics-bridge train`, "
-            f"an SB3 .zip or an .onnx file")
+        raise PolicyFileError(p, "not found", hint="Pass a folder from `physics-bridge train`, "
+                              "a bundled policy name, or an .onnx file from `export`")
     if p.suffix == ".onnx":
-        return p, None
-    if p.suffix != ".zip":
-        raise InvalidArgument(f"policy {p} must be an SB3 .zip or an .onnx file")
-    # beside a zip: <stem>_vecnormalize.pkl, SB3 checkpoints' <prefix>_vecnormalize_<n>_steps.pkl,
-    # or the run's vecnormalize.pkl
-    checkpoint = p.stem.replace("_", "_vecnormalize_", 1) + ".pkl"
-    for candidate in (p.with_name(p.stem + "_" + NORM_FILE), p.with_name(checkpoint),
-                      p.with_name(NORM_FILE)):
-        if candidate.exists():
-            return p, candidate
-    return p, None
-
-
-def metadata(path) -> dict:
-    """train.json next to the policy (how it was made), or {} when there is none."""
-    p = Path(path)
-    folder = p if p.is_dir() else p.parent
-    meta = folder / META_FILE
-    return json.loads(meta.read_text()) if meta.exists() else {}
+        return p
+    if p.name == MANIFEST:
+        return p.parent
+    if p.suffix in (".zip", ".pkl"):
+        raise PolicyFileError(p, f"{p.suffix} files from stable-baselines3 unpickle arbitrary "
+                              "code when loaded, so they are not read",
+                              hint="If you trust it, convert its folder once with "
+                              "`physics-bridge convert-policy DIR`")
+    raise PolicyFileError(p, "not a policy", hint="Pass a policy folder or an .onnx file")
 
 
 class Policy:
     """Deterministic action for an observation: the mean of the policy's Gaussian, clipped
-    to [low, high] of the action space, exactly as SB3's `predict(deterministic=True)`."""
+    to the action bounds, as SB3's `predict(deterministic=True)` gives it."""
 
     kind = ""
 
-    def __init__(self, path: Path, low: np.ndarray, high: np.ndarray, obs_dim: int):
-        self.path, self.low, self.high, self.obs_dim = path, low, high, obs_dim
+    def __init__(self, path: Path, manifest: Manifest | None, low: np.ndarray,
+                 high: np.ndarray, obs_dim: int):
+        self.path, self.manifest = path, manifest
+        self.low, self.high, self.obs_dim = low, high, obs_dim
+
+    def check_env(self, env) -> None:
+        """Raise PolicyFileError when `env` is not the env this policy was trained for."""
+        if self.manifest is not None:
+            self.manifest.check_env(env, self.path)
+        else:
+            obs = int(np.prod(env.observation_space.shape))
+            act = int(np.prod(env.action_space.shape))
+            if obs != self.obs_dim or act != self.low.size:
+                raise PolicyFileError(self.path, f"expects observations of size {self.obs_dim} "
+                                      f"and actions of size {self.low.size}; the env has {obs} "
+                                      f"and {act}", hint="Use the env it was trained on")
 
     def act(self, obs) -> np.ndarray:
         """Action for one observation (shape (obs_dim,)) or a batch (shape (n, obs_dim))."""
-        x = np.asarray(obs, dtype=np.float32)
+        try:
+            x = np.asarray(obs, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise InvalidArgument(f"{self.path.name}: observation is not numeric") from None
         single = x.ndim == 1
-        x = x.reshape(-1, self.obs_dim) if single else x
-        if x.shape[-1] != self.obs_dim:
+        if x.shape[-1:] != (self.obs_dim,) or x.ndim > 2:
             raise InvalidArgument(
                 f"{self.path.name} expects observations of size {self.obs_dim}, got {x.shape}")
-        a = np.clip(self.mean_action(x), self.low, self.high)
+        if not np.isfinite(x).all():
+            raise InvalidArgument(f"{self.path.name}: observation contains NaN or inf")
+        a = np.clip(self.mean_action(x.reshape(-1, self.obs_dim)), self.low, self.high)
         return a[0] if single else a
 
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
@@ -107,23 +86,77 @@ class Policy:
         raise NotImplementedError
 
 
-class SB3Policy(Policy):
-    """A stable-baselines3 PPO zip plus its VecNormalize statistics."""
+def actor_module(net_arch, obs_dim: int, act_dim: int, activation: str,
+                 normalizer: ObsNormalizer | None):
+    """The torch module raw obs -> normalised obs -> MLP -> action mean, in float32. Its
+    state_dict keys are those of SB3's `mlp_extractor.policy_net` and `action_net`."""
+    import torch
 
-    kind = "sb3"
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[activation]
 
-    def __init__(self, path: Path, norm_path: Path | None):
-        from . import require_rl
+    class Actor(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            layers, width = [], obs_dim
+            for n in net_arch:
+                layers += [torch.nn.Linear(width, n), act()]
+                width = n
+            self.policy_net = torch.nn.Sequential(*layers)
+            self.action_net = torch.nn.Linear(width, act_dim)
+            if normalizer is None:
+                mean, scale, clip = np.zeros(obs_dim), np.ones(obs_dim), 3.0e38
+            else:
+                mean = normalizer.mean
+                scale = 1.0 / np.sqrt(normalizer.var + normalizer.epsilon)
+                clip = float(min(normalizer.clip, 3.0e38))
+            self.register_buffer("obs_mean", torch.as_tensor(mean, dtype=torch.float32),
+                                 persistent=False)
+            self.register_buffer("obs_scale", torch.as_tensor(scale, dtype=torch.float32),
+                                 persistent=False)
+            self.clip = clip
 
-        require_rl()
-        import torch
-        from stable_baselines3 import PPO
+        def forward(self, obs):
+            x = torch.clamp((obs - self.obs_mean) * self.obs_scale, -self.clip, self.clip)
+            return self.action_net(self.policy_net(x))
 
-        self.model = PPO.load(str(path), device="cpu")
-        self.normalizer = ObsNormalizer.load(norm_path) if norm_path else None
+    return Actor()
+
+
+class TorchPolicy(Policy):
+    """A bundle's actor weights in torch."""
+
+    kind = "torch"
+
+    def __init__(self, folder: Path):
+        try:
+            import torch
+        except ModuleNotFoundError:
+            from . import RL_EXTRA_HINT
+            raise BackendNotAvailable(f"torch not installed; {RL_EXTRA_HINT}") from None
+        manifest = Manifest.read(folder)
+        verify_files(folder, manifest, [ACTOR])
+        self.normalizer = read_normalizer(folder, manifest)
+        try:
+            state = torch.load(folder / ACTOR, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises many types on a damaged or hostile file
+            raise PolicyFileError(folder / ACTOR, f"not a plain tensor state_dict ({exc})",
+                                  hint="Re-export the policy") from None
+        # The MLP alone acts here, after the normalisation in float64 (as VecNormalize does it,
+        # so actions match SB3's bit for bit); `module` holds both, in float32, for export.
+        self.mlp = actor_module(manifest.net_arch, manifest.obs_size, manifest.action_size,
+                                manifest.activation, None)
+        self.module = actor_module(manifest.net_arch, manifest.obs_size, manifest.action_size,
+                                   manifest.activation, self.normalizer)
+        try:
+            for module in (self.mlp, self.module):
+                module.load_state_dict(state)
+                module.eval()
+        except (RuntimeError, TypeError, AttributeError) as exc:
+            raise PolicyFileError(folder / ACTOR, f"weights do not fit the manifest's network "
+                                  f"({exc})", hint="Re-export the policy") from None
         self._torch = torch
-        space = self.model.action_space
-        super().__init__(path, space.low, space.high, int(np.prod(self.model.observation_space.shape)))
+        super().__init__(folder, manifest, np.array(manifest.action_low),
+                         np.array(manifest.action_high), manifest.obs_size)
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         return self.normalizer(obs) if self.normalizer else obs.astype(np.float32)
@@ -131,9 +164,7 @@ class SB3Policy(Policy):
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         torch = self._torch
         with torch.no_grad():
-            t = torch.as_tensor(self.normalize(obs), dtype=torch.float32)
-            dist = self.model.policy.get_distribution(t)
-            return dist.distribution.mean.numpy().astype(np.float64)
+            return self.mlp(torch.as_tensor(self.normalize(obs))).numpy().astype(np.float64)
 
 
 class OnnxPolicy(Policy):
@@ -141,22 +172,29 @@ class OnnxPolicy(Policy):
 
     kind = "onnx"
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, manifest: Manifest | None = None):
         try:
             import onnxruntime as ort
         except ModuleNotFoundError:
-            from physics_bridge.errors import BackendNotAvailable
             from . import RL_EXTRA_HINT
             raise BackendNotAvailable(f"onnxruntime not installed; {RL_EXTRA_HINT}") from None
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        meta = self.session.get_modelmeta().custom_metadata_map
-        low = np.array(json.loads(meta["action_low"]))
-        high = np.array(json.loads(meta["action_high"]))
-        self.input_name = self.session.get_inputs()[0].name
-        super().__init__(path, low, high, int(self.session.get_inputs()[0].shape[1]))
+        try:
+            self.session = ort.InferenceSession(str(path), opts,
+                                                providers=["CPUExecutionProvider"])
+            meta = self.session.get_modelmeta().custom_metadata_map
+            low = np.array(json.loads(meta["action_low"]), dtype=float)
+            high = np.array(json.loads(meta["action_high"]), dtype=float)
+            inputs = self.session.get_inputs()
+            self.input_name = inputs[0].name
+            obs_dim = int(inputs[0].shape[1])
+        except Exception as exc:  # onnxruntime raises its own types on a damaged model
+            raise PolicyFileError(path, f"not an ONNX policy from `physics-bridge export` "
+                                  f"({type(exc).__name__}: {exc})",
+                                  hint="Export it again from its bundle") from None
+        super().__init__(path, manifest, low, high, obs_dim)
 
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         (out,) = self.session.run(None, {self.input_name: obs.astype(np.float32)})
@@ -164,8 +202,15 @@ class OnnxPolicy(Policy):
 
 
 def load_policy(path) -> Policy:
-    """Load a policy directory, SB3 zip or .onnx file behind `act(obs)`."""
-    p, norm = resolve(path)
+    """A bundle folder (torch if installed, else its policy.onnx), a bundled name, or .onnx."""
+    p = resolve(path)
     if p.suffix == ".onnx":
         return OnnxPolicy(p)
-    return SB3Policy(p, norm)
+    manifest = Manifest.read(p)
+    try:
+        import torch  # noqa: F401
+    except ModuleNotFoundError:
+        if ONNX in manifest.files:  # an install without torch can still run the bundle
+            verify_files(p, manifest, [ONNX])
+            return OnnxPolicy(p / ONNX, manifest)
+    return TorchPolicy(p)

@@ -7,7 +7,6 @@ and PPO samples from its own seeded generators.
 
 from __future__ import annotations
 
-import json
 import logging
 import platform
 import shlex
@@ -18,7 +17,8 @@ from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
 from . import env_id, make_env, require_rl
-from .policy import META_FILE, NORM_FILE, POLICY_FILE
+from .bundle import MANIFEST, PolicyFileError
+from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
 
@@ -61,9 +61,7 @@ TASK_CONFIGS: dict[str, dict] = {
 class TrainResult:
     """Where the run saved its files and what it cost."""
 
-    out: Path
-    policy: Path
-    vecnormalize: Path
+    out: Path              # the policy bundle (training.bundle), checkpoints/ and tb/
     wall_time_s: float
     steps: int
     meta: dict = field(default_factory=dict)
@@ -88,11 +86,14 @@ def _versions() -> dict:
 def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_envs: int = 2,
           config: PPOConfig | None = None, vec: str = "dummy", checkpoints: int = 5,
           progress_bar: bool = True, env_kwargs: dict | None = None,
-          command: str | None = None) -> TrainResult:
+          command: str | None = None, force: bool = False) -> TrainResult:
     """Train PPO on `env` in `backend` for `steps` env steps and save the policy in `out`.
 
-    Files written in `out`: policy.zip, vecnormalize.pkl, train.json, checkpoints/ (every
-    steps/checkpoints steps, with VecNormalize statistics) and tb/ (TensorBoard).
+    Files written in `out`: the policy bundle (manifest.json, actor.pt, obs_norm.json; see
+    `training.bundle`), checkpoints/ (SB3 zips with VecNormalize statistics every
+    steps/checkpoints steps, for resuming: they unpickle code, load only your own) and tb/
+    (TensorBoard). A folder that already holds a policy is refused unless `force`: it may hold
+    hours of work.
     """
     require_rl()
     if steps < 1 or n_envs < 1:
@@ -108,12 +109,18 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
 
     cfg = config or config_for(env)
     out = Path(out)
+    if (out / MANIFEST).exists() and not force:
+        raise PolicyFileError(out, "already holds a trained policy",
+                              hint="Choose another --out folder, or pass --force to replace it")
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     set_random_seed(seed)
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
-    make_env(full, backend, **kwargs).close()  # fail fast, with our error, on a bad env/backend
+    probe = make_env(full, backend, **kwargs)  # fail fast, with our error, on a bad env/backend
+    env_info = {"env": full, "robot": getattr(getattr(probe.unwrapped, "robot", None), "name", None),
+                "control": getattr(probe.unwrapped, "control", None)}
+    probe.close()
 
     venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
                         vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
@@ -145,9 +152,6 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
         except (AttributeError, EOFError, BrokenPipeError):
             divergences = None
         venv.close()
-    policy_path, norm_path = out / POLICY_FILE, out / NORM_FILE
-    model.save(policy_path)
-    venv.save(str(norm_path))
     meta = {
         "env": full, "backend": backend, "steps": int(model.num_timesteps), "requested_steps": steps,
         "seed": seed, "n_envs": n_envs, "vec": vec, "wall_time_s": round(wall, 1),
@@ -158,8 +162,8 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
         "command": command or "training.train.train(...)",
         "versions": _versions(), "cpu": platform.processor() or platform.machine(),
     }
-    (out / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
-    return TrainResult(out, policy_path, norm_path, wall, int(model.num_timesteps), meta)
+    bundle_from_model(model, venv, out, env_info, meta)
+    return TrainResult(out, wall, int(model.num_timesteps), meta)
 
 
 class _EnvFactory:
@@ -173,7 +177,7 @@ class _EnvFactory:
 
 
 def command_line() -> str:
-    """The command that started this process, for the record in train.json."""
+    """The command that started this process, for the record in the manifest."""
     argv = list(sys.argv)
     if argv and Path(argv[0]).as_posix().endswith("commands/cli.py"):
         argv[0:1] = ["-m", "commands.cli"]  # how `python -m` shows up in sys.argv

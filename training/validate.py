@@ -161,6 +161,8 @@ def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: d
     for w in wrappers:
         e = w(e)
     try:
+        if hasattr(policy, "check_env"):  # before any episode: a policy for another env fails here
+            policy.check_env(e)
         episodes = []
         for s in seeds:
             episodes.append(run_episode(e, policy, s, record=record))

@@ -1,0 +1,260 @@
+"""Policy bundles: a folder that describes a trained policy and loads without running any code.
+
+    manifest.json   what the policy is for (env id, robot, control mode, observation and action
+                    sizes, action bounds), its network (architecture, activation), a sha256 per
+                    file, and how it was made (command, seed, steps, wall time, versions)
+    actor.pt        the deterministic actor's weights: a torch state_dict of plain tensors,
+                    read with torch.load(weights_only=True)
+    obs_norm.json   the observation statistics (mean, var, clip, epsilon), when normalised
+    policy.onnx     the same actor with the normalisation inside (written by `export`)
+
+Stable-baselines3's own `.zip` and VecNormalize's `.pkl` unpickle arbitrary objects when loaded,
+so a folder received from someone else could run any command; they are never read here.
+`physics-bridge convert-policy` turns a trusted SB3 run into a bundle once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from physics_bridge.errors import InvalidArgument, ModelLoadError
+
+FORMAT = "physics_bridge.policy/1"
+MANIFEST, ACTOR, NORM, ONNX = "manifest.json", "actor.pt", "obs_norm.json", "policy.onnx"
+ACTIVATIONS = ("tanh", "relu")
+
+
+class PolicyFileError(ModelLoadError):
+    """A policy folder or file that is missing, damaged, unsafe or for another env."""
+
+
+@dataclass(frozen=True)
+class ObsNormalizer:
+    """VecNormalize's observation transform: clip((obs - mean) / sqrt(var + eps), ±clip)."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    clip: float
+    epsilon: float
+
+    def __post_init__(self):
+        if self.mean.shape != self.var.shape or self.mean.ndim != 1:
+            raise InvalidArgument(f"mean {self.mean.shape} and var {self.var.shape} must be "
+                                  "equal 1-D shapes")
+        if not (np.isfinite(self.mean).all() and np.isfinite(self.var).all()
+                and (self.var >= 0).all() and self.clip > 0 and self.epsilon > 0):
+            raise InvalidArgument("normalisation statistics must be finite, var >= 0, clip and "
+                                  "epsilon > 0")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        z = (obs - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(z, -self.clip, self.clip).astype(np.float32)
+
+    def to_json(self) -> dict:
+        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "clip": self.clip,
+                "epsilon": self.epsilon}
+
+    @classmethod
+    def from_json(cls, data: dict, path) -> "ObsNormalizer":
+        try:
+            return cls(np.asarray(data["mean"], dtype=np.float64),
+                       np.asarray(data["var"], dtype=np.float64), float(data["clip"]),
+                       float(data["epsilon"]))
+        except (KeyError, TypeError, ValueError, InvalidArgument) as exc:
+            raise PolicyFileError(path, f"not valid normalisation statistics ({exc})",
+                                  hint="Expected JSON with mean, var, clip and epsilon; "
+                                  "re-export the policy") from None
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """What a bundle holds; `check_env` compares it with an env before any episode runs."""
+
+    env: str
+    robot: str | None
+    control: str | None
+    obs_size: int
+    action_size: int
+    action_low: tuple
+    action_high: tuple
+    net_arch: tuple
+    activation: str
+    normalized: bool
+    files: dict          # file name -> sha256
+    provenance: dict     # how it was made
+
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "env": self.env, "robot": self.robot, "control": self.control,
+                "obs_size": self.obs_size, "action_size": self.action_size,
+                "action_low": list(self.action_low), "action_high": list(self.action_high),
+                "net_arch": list(self.net_arch), "activation": self.activation,
+                "normalized": self.normalized, "files": self.files,
+                "provenance": self.provenance}
+
+    @classmethod
+    def read(cls, folder: Path) -> "Manifest":
+        path = folder / MANIFEST
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise PolicyFileError(folder, f"no {MANIFEST}: not a policy bundle",
+                                  hint=_CONVERT_HINT) from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise PolicyFileError(path, f"unreadable manifest ({exc})",
+                                  hint="Re-export or re-train the policy") from None
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise PolicyFileError(path, f"format {data.get('format') if isinstance(data, dict) else None!r}"
+                                  f" is not {FORMAT!r}", hint=_CONVERT_HINT)
+        try:
+            m = cls(str(data["env"]), data.get("robot"), data.get("control"),
+                    int(data["obs_size"]), int(data["action_size"]),
+                    tuple(float(v) for v in data["action_low"]),
+                    tuple(float(v) for v in data["action_high"]),
+                    tuple(int(v) for v in data["net_arch"]), str(data["activation"]),
+                    bool(data["normalized"]), dict(data["files"]), dict(data.get("provenance", {})))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PolicyFileError(path, f"manifest field missing or malformed ({exc})",
+                                  hint="Re-export or re-train the policy") from None
+        if m.activation not in ACTIVATIONS or min(m.obs_size, m.action_size) < 1 \
+                or len(m.action_low) != m.action_size or len(m.action_high) != m.action_size \
+                or not all(0 < n <= 4096 for n in m.net_arch):
+            raise PolicyFileError(path, "manifest sizes, bounds or activation are inconsistent",
+                                  hint="Re-export or re-train the policy")
+        return m
+
+    def check_env(self, env, path="policy", what: str = "the env") -> None:
+        """Raise PolicyFileError when the env is not the one the policy was trained for."""
+        u = env.unwrapped
+        problems = []
+        obs = int(np.prod(env.observation_space.shape))
+        act = int(np.prod(env.action_space.shape))
+        if obs != self.obs_size:
+            problems.append(f"observation size {obs} (policy: {self.obs_size})")
+        if act != self.action_size:
+            problems.append(f"action size {act} (policy: {self.action_size})")
+        spec_id = getattr(getattr(env, "spec", None), "id", None) or getattr(
+            getattr(u, "spec", None), "id", None)
+        if spec_id and spec_id != self.env:
+            problems.append(f"env {spec_id} (policy: {self.env})")
+        robot = getattr(getattr(u, "robot", None), "name", None)
+        if self.robot and robot and robot != self.robot:
+            problems.append(f"robot {robot} (policy: {self.robot})")
+        control = getattr(u, "control", None)
+        if self.control and control and control != self.control:
+            problems.append(f"control {control} (policy: {self.control})")
+        if problems:
+            raise PolicyFileError(path, f"does not fit {what}: " + "; ".join(problems),
+                                  hint="Validate it on the env, robot and control mode it was "
+                                  "trained for")
+
+
+_CONVERT_HINT = ("A folder from `physics-bridge train` holds manifest.json; an older SB3 run "
+                 "(policy.zip + vecnormalize.pkl) can be converted once with `physics-bridge "
+                 "convert-policy DIR`, which trusts its input")
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def verify_files(folder: Path, manifest: Manifest, names) -> None:
+    """Each named file exists and matches the manifest's sha256."""
+    for name in names:
+        path = folder / name
+        if not path.is_file():
+            raise PolicyFileError(path, "missing from the policy bundle",
+                                  hint="Copy the whole folder, or re-export the policy")
+        expected = manifest.files.get(name)
+        if expected is not None and sha256(path) != expected:
+            raise PolicyFileError(path, "does not match the sha256 in manifest.json (the file "
+                                  "was changed or damaged)", hint="Re-export the policy")
+
+
+def default_mode() -> int:
+    """The mode a plain open() would give a new file (mkstemp's 0600 otherwise sticks)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write to a temporary name beside `path`, then rename into place."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_bundle(folder: Path, actor_state: dict, manifest: Manifest,
+                 normalizer: ObsNormalizer | None) -> Path:
+    """Write actor.pt, obs_norm.json and manifest.json (last, with the sha256 of the others)."""
+    import io
+
+    import torch
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    torch.save({k: v.detach().cpu().clone() for k, v in actor_state.items()}, buf)
+    write_atomic(folder / ACTOR, buf.getvalue())
+    files = {ACTOR: sha256(folder / ACTOR)}
+    if normalizer is not None:
+        write_atomic(folder / NORM, (json.dumps(normalizer.to_json(), indent=1) + "\n").encode())
+        files[NORM] = sha256(folder / NORM)
+    if (folder / ONNX).is_file() and ONNX in manifest.files:
+        files[ONNX] = sha256(folder / ONNX)
+    final = Manifest(**{**manifest.__dict__, "files": files,
+                        "normalized": normalizer is not None})
+    write_atomic(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
+    return folder
+
+
+def add_file(folder: Path, name: str) -> None:
+    """Record a file written beside an existing bundle (policy.onnx) in its manifest."""
+    manifest = Manifest.read(folder)
+    files = {**manifest.files, name: sha256(folder / name)}
+    final = Manifest(**{**manifest.__dict__, "files": files})
+    write_atomic(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
+
+
+def read_normalizer(folder: Path, manifest: Manifest) -> ObsNormalizer | None:
+    if not manifest.normalized:
+        return None
+    path = folder / NORM
+    verify_files(folder, manifest, [NORM])
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PolicyFileError(path, f"unreadable ({exc})", hint="Re-export the policy") from None
+    norm = ObsNormalizer.from_json(data, path)
+    if norm.mean.shape != (manifest.obs_size,):
+        raise PolicyFileError(path, f"statistics for {norm.mean.size} observations, the "
+                              f"manifest says {manifest.obs_size}", hint="Re-export the policy")
+    return norm
+
+
+def bundled_policy(name: str) -> Path:
+    """The folder of a policy shipped with this package (`reach_pybullet`, ...)."""
+    root = resources.files("training") / "policies"
+    names = sorted(p.name for p in root.iterdir() if (p / MANIFEST).is_file()) \
+        if root.is_dir() else []
+    if name not in names:
+        raise PolicyFileError(f"bundled policy {name!r}", "not found in this installation "
+                              f"(bundled: {', '.join(names) or 'none'})",
+                              hint="Reinstall the package: pip install --force-reinstall "
+                              "physics-bridge")
+    return Path(str(root / name))
