@@ -119,3 +119,38 @@ def test_a_failed_pybullet_load_leaves_no_temporary_file(tmp_path, monkeypatch):
     with pytest.raises(pb.ModelLoadError, match="PyBullet cannot load"):
         PyBulletEngine(model, (), 0.002, (0, 0, -9.81), True, True, False)
     assert list((tmp_path / "tmp").iterdir()) == []
+
+
+def test_converted_meshes_keep_their_own_materials(tmp_path):
+    """trimesh's defaults would write every converted mesh's material to one material.mtl, so
+    the last one written would colour them all."""
+    import trimesh
+    from physics_bridge.model.meshes import convert_mesh
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, colour in (("red", [255, 0, 0, 255]), ("blue", [0, 0, 255, 255])):
+        box = trimesh.creation.box()
+        box.visual = trimesh.visual.TextureVisuals(
+            uv=np.zeros((len(box.vertices), 2)),
+            material=trimesh.visual.material.SimpleMaterial(diffuse=colour))
+        box.export(tmp_path / f"{name}.glb")
+        convert_mesh(tmp_path / f"{name}.glb", out / f"{name}.obj")
+    for name, kd in (("red", "Kd 1.00000000 0.00000000 0.00000000"),
+                     ("blue", "Kd 0.00000000 0.00000000 1.00000000")):
+        assert f"mtllib {name}.mtl" in (out / f"{name}.obj").read_text()
+        assert kd in (out / f"{name}.mtl").read_text()
+    assert not (out / "material.mtl").exists()
+
+
+def test_duplicate_joints_exit_2_in_urdf_fix_and_check_with_nothing_written(tmp_path, capsys):
+    from commands.cli import main as physics_bridge
+    from urdf_tools.cli import main as urdf_fix
+    path = write(tmp_path, two_link_urdf(joint_names=("j1", "j1")))
+    before = path.read_bytes()
+    out = tmp_path / "out"
+    assert urdf_fix([str(path), "-o", str(out)]) == 2
+    assert physics_bridge(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "robot.urdf" in err and "joint[j1]" in err and "Traceback" not in err
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["robot.urdf"]
+    assert path.read_bytes() == before
