@@ -195,3 +195,22 @@ def test_spec_fields_can_be_overridden():
         pb.robots.robot_spec(arm.path, ee_link="nope")
     with pytest.raises(pb.InvalidArgument, match="unknown RobotSpec fields"):
         pb.robots.robot_spec(arm.path, gains=1)
+
+
+@pytest.mark.slow
+def test_train_and_validate_take_a_robot_file(tmp_path, capsys):
+    pytest.importorskip("torch", reason="training needs the rl extra (torch)")
+    pytest.importorskip("stable_baselines3", reason="training needs the rl extra (sb3)")
+    from commands.cli import main
+    arm = arm_or_skip("ur5")
+    out = tmp_path / "run"
+    assert main(["train", "Reach", "--backend", "mujoco", "--robot", str(arm.path), "--steps",
+                 "512", "--n-envs", "1", "--vec", "dummy", "--out", str(out),
+                 "--no-progress"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["robot"] == "ur5_robot"
+    assert main(["validate", str(out), "--env", "Reach", "--robot", str(arm.path),
+                 "--episodes", "2", "--no-progress"]) in (0, 1)
+    assert "success" in capsys.readouterr().out
+    assert main(["validate", str(out), "--env", "Reach", "--episodes", "2",
+                 "--no-progress"]) == 2  # the Panda is not the arm it was trained on

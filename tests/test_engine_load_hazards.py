@@ -88,7 +88,7 @@ def test_ascii_stl_gets_its_collision_in_both_engines(tmp_path, monkeypatch):
     monkeypatch.setenv("PHYSICS_BRIDGE_CACHE", str(tmp_path / "cache"))
     mesh = ascii_stl(tmp_path / "box.stl")
     assert is_ascii_stl(mesh)
-    geom = (f'<collision><origin xyz="0.3 0 0"/><geometry><mesh filename="box.stl"/>'
+    geom = ('<collision><origin xyz="0.3 0 0"/><geometry><mesh filename="box.stl"/>'
             "</geometry></collision>")
     path = write(tmp_path, two_link_urdf(geom=geom))
     box = pb.Box("probe", size=(0.05,) * 3, mass=0.0, position=(0.3, 0.0, 0.0))

@@ -255,20 +255,31 @@ class PyBulletEngine(BasePhysicsEngine):
         mass = self._mass_matrix(q)
         inv = np.linalg.inv(mass + h * np.diag(d))
         v = dq + h * inv @ (tau - bias - d * dq)
-        rows = np.flatnonzero(f > 0)
-        if rows.size:
+        rows = np.flatnonzero(f > 0).tolist()
+        if rows:
+            # Gauss-Seidel on Python floats (numpy scalars cost more than the arithmetic),
+            # warm-started from the last step's friction forces: usually one or two sweeps
             w = h * inv
-            lam = np.zeros(self.n_joints)
+            lam = np.clip(self._friction_warm, -f, f)
+            v = v + w @ lam
+            cols, diag = w.T.tolist(), np.diag(w).tolist()
+            vl, lam_l, fl = v.tolist(), lam.tolist(), f.tolist()
+            n = len(vl)
             for _ in range(FRICTION_SWEEPS):
                 change = 0.0
                 for i in rows:
-                    new = min(max(lam[i] - v[i] / w[i, i], -f[i]), f[i])
-                    if new != lam[i]:
-                        v += w[:, i] * (new - lam[i])
-                        change = max(change, abs(new - lam[i]))
-                        lam[i] = new
+                    new = min(max(lam_l[i] - vl[i] / diag[i], -fl[i]), fl[i])
+                    delta = new - lam_l[i]
+                    if delta:
+                        col = cols[i]
+                        for k in range(n):
+                            vl[k] += col[k] * delta
+                        lam_l[i] = new
+                        change = max(change, abs(delta))
                 if change < 1e-12:
                     break
+            self._friction_warm = np.array(lam_l)
+            v = np.array(vl)
         return bias + mass @ (v - dq) / h
 
     def _add_mimic_constraints(self, by_name) -> None:
@@ -329,6 +340,7 @@ class PyBulletEngine(BasePhysicsEngine):
             p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         self._time = 0.0
         self._tau = np.zeros(self.n_joints)
+        self._friction_warm = np.zeros(self.n_joints)
         self._set_torque(np.zeros(self.n_joints))
 
     def _read(self) -> tuple[np.ndarray, np.ndarray]:
