@@ -136,17 +136,10 @@ def parity(robot, damping_off: bool = False) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_reach_observations_agree_between_engines(fixed, name):
-    """Within 1e-3 over 50 random actions, or explained as `check` explains: the iiwa's wrist
-    damping sits at h d / M_eff = 1.1 at the tasks' 2 ms step, where PyBullet's explicit
-    damping (kept for the bundled iiwa, whose env must not change) and MuJoCo's implicit one
-    part (measured 2.0e-3); with damping off the engines agree to 1e-7."""
+    """Within 1e-3 over 50 random actions (the iiwa's wrist damping, at h d / M_eff = 1.1 at the
+    tasks' 2 ms step, gave 2.0e-3 before the adapter's implicit path took over from 1)."""
     need_two_backends()
-    robot = robot_of(fixed, name)
-    gap = parity(robot)
-    if gap > PARITY_RMS:
-        from physics_bridge.backends import engine_class
-        assert engine_class("pybullet").CAPABILITIES[pb.Feature.JOINT_DAMPING] is pb.EMULATED
-        assert parity(robot, damping_off=True) <= PARITY_RMS, gap
+    assert parity(robot_of(fixed, name)) <= PARITY_RMS
 
 
 @pytest.mark.slow

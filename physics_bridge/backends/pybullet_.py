@@ -11,9 +11,10 @@ Python loop, re-applying the held torque or re-evaluating the PD law (and g(q) w
 every physics step, clipped to the URDF effort.
 
 PyBullet integrates joint damping explicitly (v' = v (1 - h d / M_eff)), which is unstable
-whatever the controller once h d / M_eff >= 2; MuJoCo's Euler step integrates it implicitly. On
-models where some joint crosses that bound at the engine's dt (xArm6/7 wrists, the Z1's gripper
-at 1 ms), the adapter integrates damping and Coulomb friction itself, as MuJoCo does: it solves
+whatever the controller once h d / M_eff >= 2, and is far off from 1; MuJoCo's Euler step
+integrates it implicitly. On models where some joint reaches 1 at the engine's dt (xArm6/7
+wrists, the Z1's gripper at 1 ms, the iiwa's wrist at 2 ms), the adapter integrates damping and
+Coulomb friction itself, as MuJoCo does: it solves
 (M + hD)(v' - v)/h = tau - b(q, v) - D v + friction, the friction a box constraint
 |f_i| <= F_i (projected Gauss-Seidel), and applies the torque that makes PyBullet's own step
 land on v'. That costs about three times PyBullet's step, so other models keep PyBullet's
@@ -40,8 +41,11 @@ from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
-# h d / M_eff at or above which PyBullet's explicit damping diverges whatever the PD gains
-EXPLICIT_DAMPING_BOUND = 2.0
+# h d / M_eff at or above which the adapter integrates damping itself. PyBullet's explicit
+# update diverges at 2; already at 1 it removes a joint's whole velocity in one step where the
+# implicit step keeps half of it, and the engines part (the iiwa's wrist at the tasks' 2 ms step:
+# Reach observations 2.0e-3 apart with the bound at 2, 2e-8 at 1).
+EXPLICIT_DAMPING_BOUND = 1.0
 STABILITY_POSES = 64        # random poses (plus home) over which the smallest M_eff is taken
 FRICTION_SWEEPS = 30        # Gauss-Seidel sweeps of the friction box constraint, at most
 
@@ -81,8 +85,8 @@ class PyBulletEngine(BasePhysicsEngine):
         notes={
             Feature.INERTIA_FROM_FILE: "URDF_USE_INERTIA_FROM_FILE; links without <inertial> "
                                        "get 0 kg",
-            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable once "
-                                   "dt d / M_eff >= 2); on models past that bound the adapter "
+            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable from "
+                                   "dt d / M_eff = 2, far off from 1); past 1 the adapter "
                                    "integrates damping implicitly, as MuJoCo does",
             Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque; "
                                     "with implicit damping, a box constraint in the same solve",
