@@ -19,7 +19,7 @@ import numpy as np
 from physics_bridge.errors import PhysicsBridgeError
 from physics_bridge.robots import bundled_robot
 
-POLICY = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
+POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
 STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
 
 
@@ -28,23 +28,21 @@ class StageFailed(PhysicsBridgeError):
 
 
 def _repair(panda, out: Path, console) -> dict:
-    from urdf_tools.cli import main as urdf_fix
+    from urdf_tools.pipeline import fix
+    from urdf_tools.report import print_summary
 
-    outdir = out / "panda_fixed"
-    # urdf-fix prints its own summary table; keep it, it is the stage's output
-    code = urdf_fix([str(panda.path), "-o", str(outdir)])
-    if code != 0:
-        raise StageFailed(f"urdf-fix exited with {code}")
-    s = json.loads((outdir / "report.json").read_text())["summary"]
+    result = fix(panda.path, out / "panda_fixed")
+    print_summary(result.report, console)  # the stage's output: findings and changes
+    s = result.report.summary()
     summary = (f"{s['findings']} findings ({s.get('error', 0)} errors, {s.get('warning', 0)} "
                f"warnings, {s.get('info', 0)} info), {s['fixed']} fixed, {s['changes']} changes")
-    return {"urdf": str(outdir / "panda.urdf"), "summary": summary}
+    return {"urdf": str(result.urdf), "summary": summary}
 
 
 def _agreement(urdf: str, panda, console) -> dict:
     from .check import print_report, run_check
 
-    result = run_check(urdf, home=panda.home, keep_traces=True)
+    result = run_check(urdf, home=panda.home)
     print_report(result, console)
     if not result["all_passed"]:
         raise StageFailed("the engines disagree on the repaired Panda (see the table)")
@@ -54,9 +52,9 @@ def _agreement(urdf: str, panda, console) -> dict:
 def _validation(episodes: int, seed: int, console) -> dict:
     from training.validate import format_report, validate
 
-    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
-        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
-    policy = POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
+    from training.bundle import bundled_policy
+
+    policy = bundled_policy(POLICY)  # a damaged install fails here, naming the reinstall
     result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
                       seed=seed, divergence_episodes=min(episodes, 10))
     console.print(format_report(result))
@@ -101,10 +99,10 @@ def _agreement_plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     a, b = result["backends"]
-    qa, qb = result["_traces"][a], result["_traces"][b]
+    qa, qb = result.traces[a], result.traces[b]
     t = np.arange(len(qa)) * result["dt"]
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    for j, name in enumerate(result["joint_names"]):
+    for j, name in enumerate(result.joint_names):
         ax.semilogy(t, np.abs(qa[:, j] - qb[:, j]) + 1e-12, lw=0.8, label=name)
     ax.axhline(5e-3, color="r", ls="--", lw=0.8, label="max target 5e-3")
     ax.set_xlabel("time [s]")
@@ -169,13 +167,12 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         console.rule("2/5 the repaired Panda in MuJoCo and PyBullet")
         with console.status("running the agreement battery"):
             agreement = _agreement(results["repair"]["urdf"], panda, console)
-        results["agreement"] = {k: v for k, v in agreement.items() if not k.startswith("_")}
+        results["agreement"] = dict(agreement)
         stage = STAGES[2]
         console.rule(f"3/5 bundled Reach policy, {episodes} held-out seeds per engine")
         with console.status("evaluating the policy in both engines"):
             validation = _validation(episodes, 1000 + seed, console)
-        from training.validate import public
-        results["validation"] = public(validation)
+        results["validation"] = dict(validation)
         stage = STAGES[3]
         console.rule("4/5 sim-to-real diagnosis on a hardware-proxy log with a hidden effect")
         with console.status("recording the proxy log and diagnosing it"):

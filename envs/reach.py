@@ -7,9 +7,6 @@ import numpy as np
 from . import observation as ob
 from .core import BridgeEnv, StepResult, Task
 
-# Targets are drawn uniformly in this box [m], in front of the robot base.
-GOAL_CENTRE = np.array([0.45, 0.0, 0.30])
-GOAL_HALF_EXTENT = np.array([0.15, 0.25, 0.15])
 SUCCESS_DISTANCE = 0.02  # [m]
 
 
@@ -18,20 +15,23 @@ class ReachTask(Task):
 
     name = "Reach"
     max_episode_steps = 50  # 2 s at 25 Hz
-    obs_size = 6
-    obs_layout = (
-        ("goal - end effector", 3, f"/ {ob.RELATIVE_SCALE} m"),
-        ("goal position (base frame)", 3, f"/ {ob.POSITION_SCALE} m"),
+    obs_fields = (
+        ob.ObsField("goal - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("goal position (base frame)", 3, "m", ob.POSITION_SCALE),
     )
 
     def __init__(self):
-        self.goal = GOAL_CENTRE.copy()
+        self.goal = np.zeros(3)
 
-    def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
-        return GOAL_CENTRE + rng.uniform(-GOAL_HALF_EXTENT, GOAL_HALF_EXTENT)
+    @staticmethod
+    def sample_goal(env: BridgeEnv, rng: np.random.Generator) -> np.ndarray:
+        """A target drawn uniformly in the robot's goal box (RobotSpec.goal_centre and
+        goal_half_extent: positions its end effector reaches)."""
+        half = np.array(env.robot.goal_half_extent, dtype=float)
+        return np.array(env.robot.goal_centre, dtype=float) + rng.uniform(-half, half)
 
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
-        self.goal = self.sample_goal(rng)
+        self.goal = self.sample_goal(env, rng)
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
@@ -57,10 +57,12 @@ class ReachEnv(BridgeEnv):
     Reward: dense -distance [m], or sparse -1 until success. Time limit: 50 steps (2 s).
     """
 
-    def __init__(self, backend: str = "mujoco", robot: str = "panda",
+    task_class = ReachTask
+
+    def __init__(self, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
-        super().__init__(ReachTask(), backend=backend, robot=robot, control=control,
+        super().__init__(self.task_class(), backend=backend, robot=robot, control=control,
                          reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
 
     @property

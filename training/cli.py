@@ -9,17 +9,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
-
-BACKENDS = ("pybullet", "mujoco")
 
 
 def _backends(text: str) -> list[str]:
     names = [b.strip() for b in text.split(",") if b.strip()]
-    bad = [b for b in names if b not in BACKENDS]
+    installed = available_backends()
+    bad = [b for b in names if b not in installed]
     if not names or bad:
-        raise InvalidArgument(f"--backends must be a comma-separated list of "
-                              f"{', '.join(BACKENDS)}; got {text!r}")
+        raise InvalidArgument(f"--backends must be a comma-separated list of the installed "
+                              f"engines ({', '.join(installed)}); got {text!r}")
     if len(set(names)) != len(names):
         raise InvalidArgument(f"--backends lists an engine twice: {text!r}")
     return names
@@ -34,7 +34,7 @@ def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
     cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
-    env_kwargs = {}
+    env_kwargs = {"robot": args.robot} if args.robot else {}
     if args.randomize:
         try:
             env_kwargs["randomize"] = json.loads(args.randomize)
@@ -43,15 +43,15 @@ def cmd_train(args) -> int:
                                   f"fields, e.g. '{{\"latency_steps\": [0, 2]}}': {exc}") from None
     result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
                    n_envs=args.n_envs, config=cfg, vec=args.vec, env_kwargs=env_kwargs,
-                   progress_bar=not args.no_progress, command=command_line())
+                   progress_bar=not args.no_progress, command=command_line(), force=args.force)
     print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
-          f"{result.wall_time_s:.0f} s -> {result.policy} (+ {result.vecnormalize.name})")
+          f"{result.wall_time_s:.0f} s -> {result.out}")
     return 0
 
 
 def cmd_validate(args) -> int:
     from .robustness import perturbation
-    from .validate import format_report, plot, public, validate
+    from .validate import format_report, plot, validate
 
     backends = _backends(args.backends)
     wrappers: dict = {}
@@ -62,11 +62,12 @@ def cmd_validate(args) -> int:
                                   f"got {item!r}")
         wrappers.setdefault(backend, []).append(perturbation(name))
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
+                      env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
                       show_progress=not args.no_progress)
     print(format_report(result))
     if args.json:
-        _write_json(args.json, public(result))
+        _write_json(args.json, result)
     if args.plot:
         plot(result, args.plot)
     return 1 if result["transfer_failure"] else 0
@@ -94,6 +95,22 @@ def cmd_export(args) -> int:
     return 0 if r.parity_ok else 1
 
 
+def cmd_convert(args) -> int:
+    from .convert import convert_policy
+
+    folder = convert_policy(args.src, args.out)
+    print(f"wrote the policy bundle {folder} (manifest.json, actor.pt"
+          f"{', obs_norm.json' if (folder / 'obs_norm.json').exists() else ''})")
+    return 0
+
+
+def robot_argument(parser) -> None:
+    parser.add_argument("--robot", default=None, metavar="ROBOT",
+                        help="a bundled robot (panda, iiwa, xarm6) or any model file that both "
+                             "engines load; its task spec is derived from the model "
+                             "(default: the env's, panda)")
+
+
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
     from .validate import HELD_OUT_SEED
@@ -103,9 +120,11 @@ def add_commands(subparsers) -> None:
 
     p = subparsers.add_parser("train", help="train a PPO policy in one engine",
                               description="PPO (stable-baselines3) on vector envs; saves "
-                              "policy.zip, vecnormalize.pkl, train.json, checkpoints/ and tb/.")
+                              "a policy bundle (manifest.json, actor.pt, obs_norm.json), "
+                              "checkpoints/ and tb/.")
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
-    p.add_argument("--backend", required=True, choices=BACKENDS)
+    p.add_argument("--backend", required=True, choices=available_backends())
+    robot_argument(p)
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
@@ -113,6 +132,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
                    help="vector env: subproc steps envs in worker processes (default)")
     p.add_argument("--lr", type=float, default=None, help="override the learning rate")
+    p.add_argument("--force", action="store_true",
+                   help="replace a policy already in --out (it may hold hours of work)")
     p.add_argument("--randomize", metavar="JSON", default=None,
                    help='domain randomisation during training, envs.Randomization fields as '
                    'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
@@ -125,7 +146,8 @@ def add_commands(subparsers) -> None:
                               "transfer failure.")
     p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")
     p.add_argument("--env", required=True)
-    p.add_argument("--backends", default="pybullet,mujoco",
+    robot_argument(p)
+    p.add_argument("--backends", default=",".join(available_backends()),
                    help="comma-separated; the first is the open-loop reference")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED,
@@ -144,7 +166,7 @@ def add_commands(subparsers) -> None:
                               "latency perturbations")
     p.add_argument("policy", metavar="POLICY")
     p.add_argument("--env", required=True)
-    p.add_argument("--backend", default="pybullet,mujoco",
+    p.add_argument("--backend", default=",".join(available_backends()),
                    help="engine, or a comma-separated list (default both)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per test and engine")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED)
@@ -154,7 +176,16 @@ def add_commands(subparsers) -> None:
 
     p = subparsers.add_parser("export", help="export a policy to ONNX and check parity")
     p.add_argument("policy", metavar="POLICY")
-    p.add_argument("--onnx", required=True, metavar="OUT.onnx")
+    p.add_argument("--onnx", metavar="OUT.onnx",
+                   help="output file (default: policy.onnx inside the bundle, recorded in its "
+                   "manifest)")
     p.add_argument("--n-check", type=int, default=1000, help="observations for the parity check")
     p.set_defaults(func=cmd_export)
 
+    p = subparsers.add_parser(
+        "convert-policy", help="turn a trusted SB3 run (policy.zip + vecnormalize.pkl) into a "
+        "bundle", description="Reads policy.zip and vecnormalize.pkl, which UNPICKLE code: run "
+        "it only on folders you trust. The bundle it writes loads without running code.")
+    p.add_argument("src", metavar="SB3_DIR", help="folder holding policy.zip (and vecnormalize.pkl)")
+    p.add_argument("--out", metavar="DIR", help="bundle folder (default: SB3_DIR itself)")
+    p.set_defaults(func=cmd_convert)
