@@ -197,6 +197,7 @@ class DrivenEngine:
     def _reset_drive(self, q=None):
         n = self.engine.n_joints
         self._queue = deque([np.zeros(n)] * self._steps)
+        self._command = np.zeros(n)
         self._applied = np.zeros(n)
         self._deflection = np.zeros(n)
         self._impulse = np.zeros(n)
@@ -210,20 +211,21 @@ class DrivenEngine:
         return self._measured(state)
 
     def apply_torque(self, tau) -> None:
-        tau = np.asarray(tau, dtype=float)
-        if self._steps:
-            self._queue.append(tau)
-            tau = self._queue.popleft()
-        self._applied = np.clip(tau, -self._limit, self._limit)
-        self.engine.apply_torque(self._applied)
+        """The command, held until the next one; it reaches the joints through the delay
+        line and the torque limits as the engine steps."""
+        self._command = np.asarray(tau, dtype=float)
 
     def step(self, n: int = 1):
         state = None
         for _ in range(int(n)):
+            tau = self._command
+            if self._steps:
+                self._queue.append(tau)
+                tau = self._queue.popleft()
+            self._applied = np.clip(tau, -self._limit, self._limit)
+            self.engine.apply_torque(self._applied)
             state = self.engine.step(1)
             self._advance(state)
-            if self._steps:  # the delayed command moves on by one step per physics step
-                self.apply_torque(self._queue[-1] if self._queue else self._applied)
         return self._measured(state)
 
     def sync_state(self):

@@ -23,6 +23,7 @@ import numpy as np
 from physics_bridge import load_robot_model, make_engine
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.model import RobotModel
+from physics_bridge.model.urdf import write_inertial
 from .log_io import TrajectoryLog, write_log
 
 log = logging.getLogger(__name__)
@@ -140,29 +141,17 @@ def _modified_urdf(model: RobotModel, effects, last_link: str) -> Path | None:
     links = {el.get("name"): el for el in root.findall("link")}
     for e in body:
         if e.name == "link_mass_error":
-            link = links.get(e.link)
-            if link is None or link.find("inertial") is None:
+            old = model.inertials.get(e.link)
+            if e.link not in links or old is None:
                 raise InvalidArgument(f"link_mass_error: link {e.link!r} has no <inertial>")
-            inertial = link.find("inertial")
             ratio = float(e.params["ratio"])
-            m = inertial.find("mass")
-            m.set("value", repr(float(m.get("value")) * ratio))
-            inertia = inertial.find("inertia")
-            if inertia is not None:
-                for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-                    if inertia.get(k) is not None:
-                        inertia.set(k, repr(float(inertia.get(k)) * ratio))
+            write_inertial(links[e.link], old.mass * ratio, old.com, old.matrix * ratio)
         else:
             mass = float(e.params["mass"])
             com = np.asarray(e.params["com"], dtype=float)
             r = 0.03  # a small solid sphere, 3 cm radius
-            inertia = 0.4 * mass * r * r
             link = ET.SubElement(root, "link", name="proxy_payload")
-            inertial = ET.SubElement(link, "inertial")
-            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-            ET.SubElement(inertial, "mass", value=repr(mass))
-            ET.SubElement(inertial, "inertia", ixx=repr(inertia), iyy=repr(inertia),
-                          izz=repr(inertia), ixy="0", ixz="0", iyz="0")
+            write_inertial(link, mass, (0.0, 0.0, 0.0), 0.4 * mass * r * r * np.eye(3))
             joint = ET.SubElement(root, "joint", name="proxy_payload_mount", type="fixed")
             ET.SubElement(joint, "parent", link=e.link or last_link)
             ET.SubElement(joint, "child", link="proxy_payload")

@@ -22,6 +22,7 @@ import numpy as np
 from physics_bridge import load_robot_model
 from physics_bridge.drive_profile import find_profile, profile_path
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.model.urdf import write_inertial
 from .findings_profile import profile_from_findings
 from .log_io import LogError
 
@@ -59,24 +60,17 @@ def _urdf(model, findings) -> str:
             spec[name] = dataclasses.replace(spec[name], armature=spec[name].armature
                                              + p["inertia"])
         elif f["effect"] == "link_mass_error":
-            inertial = links[f["link"]].find("inertial")
-            if inertial is None:
+            old = model.inertials.get(f["link"])
+            if old is None:
                 raise InvalidArgument(f"link {f['link']!r} has no <inertial> to scale")
-            mass = inertial.find("mass")
-            mass.set("value", _fmt(float(mass.get("value")) * p["ratio"]))
-            inertia = inertial.find("inertia")
-            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-                if inertia is not None and inertia.get(k) is not None:
-                    inertia.set(k, _fmt(float(inertia.get(k)) * p["ratio"]))
+            # the engines scale the inertia with the mass (set_link_mass), as the fit did
+            write_inertial(links[f["link"]], old.mass * p["ratio"], old.com,
+                           old.matrix * p["ratio"])
         elif f["effect"] == "payload_mass":
             mass, com = float(p["mass"]), [float(c) for c in p["com"]]
-            i = 0.4 * mass * PAYLOAD_RADIUS ** 2
             link = ET.SubElement(root, "link", name="fitted_payload")
-            inertial = ET.SubElement(link, "inertial")
-            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-            ET.SubElement(inertial, "mass", value=_fmt(mass))
-            ET.SubElement(inertial, "inertia", ixx=_fmt(i), iyy=_fmt(i), izz=_fmt(i),
-                          ixy="0", ixz="0", iyz="0")
+            write_inertial(link, mass, (0.0, 0.0, 0.0),
+                           0.4 * mass * PAYLOAD_RADIUS ** 2 * np.eye(3))
             joint = ET.SubElement(root, "joint", name="fitted_payload_mount", type="fixed")
             ET.SubElement(joint, "parent", link=f["link"])
             ET.SubElement(joint, "child", link="fitted_payload")

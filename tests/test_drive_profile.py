@@ -1,0 +1,66 @@
+"""Drive profiles: the schema round-trips and refuses what is not physical, and an engine seen
+through a profile delays, clips and reads as the profile says (real engines)."""
+
+import numpy as np
+import pytest
+
+import physics_bridge as pb
+from physics_bridge.drive_profile import (DriveProfile, DrivenEngine, JointDrive, find_profile,
+                                          profile_path)
+from physics_bridge.errors import InvalidArgument, ModelLoadError
+
+
+def test_a_profile_round_trips_and_lives_beside_its_model(tmp_path):
+    profile = DriveProfile(0.003, (0.1, 0.0, -9.8), {
+        "j1": JointDrive(encoder_offset=0.02, torque_limit=12.0),
+        "j2": JointDrive(backlash=0.01, backlash_form="motion", backlash_threshold=0.01)})
+    model = tmp_path / "arm.urdf"
+    assert profile_path(model) == tmp_path / "arm.drive.json"
+    profile.save(profile_path(model))
+    back = find_profile(model)
+    assert back == profile
+    assert find_profile(tmp_path / "other.urdf") is None
+
+
+@pytest.mark.parametrize("fields,message", [
+    ({"compliance": -1.0}, "compliance must be >= 0"),
+    ({"torque_limit": 0.0}, "torque_limit must be > 0"),
+    ({"backlash": 0.01}, "needs its backlash_form"),
+    ({"backlash_form": "gear"}, "backlash_form must be one of"),
+])
+def test_unphysical_joint_drives_are_refused(fields, message):
+    with pytest.raises(InvalidArgument, match=message):
+        JointDrive(**fields)
+
+
+def test_a_damaged_profile_file_names_the_joint_and_field(tmp_path):
+    path = tmp_path / "arm.drive.json"
+    path.write_text('{"version": 1, "delay": 0, "joints": {"j1": {"offset": 1}}}')
+    with pytest.raises(ModelLoadError, match=r"joints/j1.*unknown fields \['offset'\]"):
+        DriveProfile.load(path)
+
+
+def test_a_driven_engine_delays_clips_and_offsets(iiwa):
+    """Through the profile, a 2 N·m step on the last joint moves it exactly as the bare engine
+    moves under 0.5 N·m (the limit) applied 5 steps (the delay) later, read 0.1 rad high."""
+    driven = pb.make_engine("mujoco", iiwa.path, dt=1e-3, ground=False)
+    bare = pb.make_engine("mujoco", iiwa.path, dt=1e-3, ground=False)
+    names = driven.joint_names
+    profile = DriveProfile(0.005, (0.0, 0.0, 0.0), {
+        names[6]: JointDrive(encoder_offset=0.1, torque_limit=0.5)})
+    e = DrivenEngine(driven, profile)
+    assert e.reset(np.zeros(7)).q[6] == pytest.approx(0.1, abs=1e-12)   # the reading
+    bare.set_gravity((0.0, 0.0, 0.0))
+    bare.reset(np.zeros(7))
+    step = np.zeros(7)
+    step[6] = 2.0
+    e.apply_torque(step)
+    read = [e.step(1).q[6] for _ in range(15)]
+    link = []
+    for k in range(15):
+        bare.apply_torque(np.clip(step, -0.5, 0.5) if k >= 5 else np.zeros(7))
+        link.append(bare.step(1).q[6])
+    np.testing.assert_allclose(read, np.array(link) + 0.1, atol=1e-12)
+    assert read[-1] > 0.1 + 1e-4          # it did move
+    driven.close()
+    bare.close()
