@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 
 TRIES = 8          # candidates judged per round before concluding that none is significant
 COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
+RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 
@@ -97,11 +98,16 @@ def _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label):
 
 
 def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):
-    """Other effects that explain the winner's residual about as well and pass the gate."""
+    """Other effects that explain the winner's residual about as well (they remove at least
+    COMPETE of its gain and leave at most RIVAL_LEFT times what it leaves) and pass the gate."""
     out = []
     aff = winner[2].affected
+    test = ~ctx.train
+    left = weighted_sse(r - winner[1].pred, ctx.weights, test)
     for g, cand, fit in scored:
         if g < COMPETE * gain or cand.effect == winner[0].effect:
+            continue
+        if weighted_sse(r - fit.pred, ctx.weights, test) > RIVAL_LEFT * left:
             continue
         nested = (cand.nests == winner[0].effect or winner[0].nests == cand.effect) and \
             cand.joint == winner[0].joint

@@ -22,6 +22,7 @@ import numpy as np
 from physics_bridge import load_robot_model
 from physics_bridge.drive_profile import find_profile, profile_path
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.model.inertia import nearest_valid_inertia
 from physics_bridge.model.urdf import write_inertial
 from .findings_profile import profile_from_findings
 from .log_io import LogError
@@ -31,6 +32,15 @@ PAYLOAD_RADIUS = 0.005   # [m] the fitted payload is a point mass: a 5 mm sphere
 
 def _fmt(x: float) -> str:
     return f"{float(x):.9g}"
+
+
+def _payload_tensor(mass: float, params) -> np.ndarray:
+    """The fitted principal moments as a tensor the engines accept: a 5 mm sphere's inertia
+    added (a point mass is not a body), then the nearest tensor that obeys the triangle
+    inequality."""
+    tensor = np.diag(params.get("inertia", [0.0, 0.0, 0.0])) + \
+        0.4 * mass * PAYLOAD_RADIUS ** 2 * np.eye(3)
+    return nearest_valid_inertia(tensor)
 
 
 def _urdf(model, findings) -> str:
@@ -69,8 +79,7 @@ def _urdf(model, findings) -> str:
         elif f["effect"] == "payload_mass":
             mass, com = float(p["mass"]), [float(c) for c in p["com"]]
             link = ET.SubElement(root, "link", name="fitted_payload")
-            write_inertial(link, mass, (0.0, 0.0, 0.0),
-                           0.4 * mass * PAYLOAD_RADIUS ** 2 * np.eye(3))
+            write_inertial(link, mass, (0.0, 0.0, 0.0), _payload_tensor(mass, p))
             joint = ET.SubElement(root, "joint", name="fitted_payload_mount", type="fixed")
             ET.SubElement(joint, "parent", link=f["link"])
             ET.SubElement(joint, "child", link="fitted_payload")
@@ -115,11 +124,11 @@ def _mjcf(model, findings, out_dir: Path) -> str:
                     inertial.set(key, " ".join(_fmt(v) for v in values))
         elif f["effect"] == "payload_mass":
             mass = float(p["mass"])
-            i = 0.4 * mass * PAYLOAD_RADIUS ** 2
             body = ET.SubElement(bodies[f["link"]], "body", name="fitted_payload",
                                  pos=" ".join(_fmt(c) for c in p["com"]))
             ET.SubElement(body, "inertial", pos="0 0 0", mass=_fmt(mass),
-                          diaginertia=" ".join([_fmt(i)] * 3))
+                          diaginertia=" ".join(_fmt(i) for i in
+                                               np.diag(_payload_tensor(mass, p))))
     return ET.tostring(root, encoding="unicode") + "\n"
 
 

@@ -1,6 +1,6 @@
 """Effects on the bodies and the mounting: an unmodelled payload, a wrong link mass, a tilted base.
 
-  payload_mass     point mass m at c (last link frame):
+  payload_mass     mass m at c (last link frame), principal moments I about c:
                    r = J_v^T m (a_o - g) + J_w^T ((R·m c) × (a_o - g)), linear in (m, m c)
                    + J_v^T (alpha × R m c + omega × (omega × R m c))
                    + J_w^T (R c × (alpha × R c + omega × (omega × R c))) m
@@ -22,6 +22,7 @@ from .base import Candidate, Fit, linear_candidate, linear_fit
 G = np.array([0.0, 0.0, -9.81])
 MAX_MASS = 50.0     # [kg]
 MAX_COM = 0.4       # [m] from the last link's origin, per axis
+MAX_PAYLOAD_INERTIA = 1.0   # [kg·m²] about the payload's COM, per principal axis
 MIN_RATIO = 0.05    # a link keeps at least 5% of its nominal mass
 MAX_TILT_G = 9.81 * np.sin(np.deg2rad(20))   # [m/s²] a mounting tilted by at most 20°
 
@@ -53,29 +54,40 @@ def _payload_phi(ctx):
         torque = np.cross(ra, f)                          # (R e_a) × m (a_o - g)
         phi[:, :, 1 + a] = (np.einsum("nij,ni->nj", jac[:, 3:], torque)
                             + np.einsum("nij,ni->nj", jac[:, :3], fc))[:, ctx.idx]
-    return phi, (jac, rot, w, alpha)
+    # the payload's own inertia about its COM, principal axes along the link's:
+    # I_a (R e_a)(R e_a)' alpha + omega x I_a (R e_a)(R e_a)' omega, linear in I_a
+    spin = np.zeros((n, len(ctx.idx), 3))
+    for a in range(3):
+        ra = rot[:, :, a]
+        moment = (ra * np.einsum("ni,ni->n", ra, alpha)[:, None]
+                  + np.cross(w, ra) * np.einsum("ni,ni->n", ra, w)[:, None])
+        spin[:, :, a] = np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, ctx.idx]
+    return phi, (jac, rot, w, alpha, spin)
 
 
 def payload_rotational(kin, com, idx):
     """Per unit mass, the torque of a point mass's own rotational inertia about the link
     origin: J_w^T (a × (alpha × a + omega × (omega × a))), a = R c; quadratic in c."""
-    jac, rot, w, alpha = kin
+    jac, rot, w, alpha, _ = kin
     a = np.einsum("nij,j->ni", rot, np.asarray(com, dtype=float))
     moment = np.cross(a, np.cross(alpha, a) + np.cross(w, np.cross(w, a)))
     return np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, idx]
 
 
 def _payload_candidate(ctx):
-    """Fitted in (m, c) directly, with m >= 0 and the COM within MAX_COM of the flange: the
-    linear form in (m, m·c) alone lets a vanishing mass carry a finite moment, which is no
-    payload at all. The linear fit starts the bounded nonlinear one."""
+    """Fitted in (m, c, I) directly, with m >= 0, the COM within MAX_COM of the flange and
+    principal moments I >= 0 about it (axes along the link's): the linear form in (m, m·c)
+    alone lets a vanishing mass carry a finite moment, which is no payload at all, and a real
+    payload's own inertia, left out, shows up as armature on the wrist. The linear fit starts
+    the bounded nonlinear one."""
     holder = {}
 
     def predict(x):
-        m, com = x[0], x[1:]
-        phi = holder["phi"]
-        base = phi[:, :, 0] + payload_rotational(holder["kin"], com, ctx.idx)
-        return m * (base + np.einsum("nja,a->nj", phi[:, :, 1:], com))
+        m, com, inertia = x[0], x[1:4], x[4:7]
+        phi, kin = holder["phi"], holder["kin"]
+        base = phi[:, :, 0] + payload_rotational(kin, com, ctx.idx)
+        return (m * (base + np.einsum("nja,a->nj", phi[:, :, 1:], com))
+                + np.einsum("nja,a->nj", kin[4], inertia))
 
     def fitter(r, ctx, warm=None):
         if "phi" not in holder:
@@ -88,16 +100,18 @@ def _payload_candidate(ctx):
             theta, _ = linear_fit(holder["phi"], r, ctx.weights, mask,
                                   [0.0, -np.inf, -np.inf, -np.inf])
             m0 = max(float(theta[0]), 1e-3)
-            x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM)])
+            x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM),
+                                 [1e-5] * 3])
         res = least_squares(lambda x: ((r - predict(x))[mask] * sw).ravel(), x0,
-                            bounds=([0.0] + [-MAX_COM] * 3, [MAX_MASS] + [MAX_COM] * 3),
-                            x_scale=[1.0, 0.05, 0.05, 0.05], max_nfev=60)
+                            bounds=([0.0] + [-MAX_COM] * 3 + [0.0] * 3,
+                                    [MAX_MASS] + [MAX_COM] * 3 + [MAX_PAYLOAD_INERTIA] * 3),
+                            x_scale=[1.0, 0.05, 0.05, 0.05, 1e-3, 1e-3, 1e-3], max_nfev=80)
         x = res.x
         bound = None
-        if x[0] >= 0.999 * MAX_MASS or np.any(np.abs(x[1:]) >= 0.999 * MAX_COM):
+        if x[0] >= 0.999 * MAX_MASS or np.any(np.abs(x[1:4]) >= 0.999 * MAX_COM):
             bound = f"payload mass <= {MAX_MASS} kg, COM within {MAX_COM} m"
-        return Fit({"mass": float(x[0]), "com": [float(c) for c in x[1:]]}, predict(x), 4,
-                   tuple(x), bound)
+        return Fit({"mass": float(x[0]), "com": [float(c) for c in x[1:4]],
+                    "inertia": [float(i) for i in x[4:7]]}, predict(x), 7, tuple(x), bound)
 
     return Candidate("payload_mass", None, ctx.last_link, fitter)
 
