@@ -63,7 +63,8 @@ def _validation(episodes: int, seed: int, console) -> dict:
 
 def _diagnosis(seed: int, out: Path, console) -> tuple[dict, object]:
     import physics_bridge as pb
-    from sim2real.benchmark import draw_case, robot_path
+    from sim2real.benchmark import robot_path
+    from sim2real.cases_proxy import draw_case
     from sim2real.diagnose import diagnose_log
     from sim2real.log_io import write_log
     from sim2real.proxy import MultiSine, run_proxy
@@ -71,13 +72,13 @@ def _diagnosis(seed: int, out: Path, console) -> tuple[dict, object]:
 
     urdf = robot_path("panda")
     excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(seed))
-    case = draw_case(np.random.default_rng(seed), "panda", seed, 0.0, excitation, 12.0)
-    log = run_proxy(urdf, [case.effect], duration=12.0, seed=seed, excitation=excitation)
+    case = draw_case(np.random.default_rng(seed), "panda", seed, "single", excitation, 12.0)
+    log = run_proxy(urdf, list(case.effects), duration=12.0, seed=seed, excitation=excitation)
     write_log(out / "proxy_log.csv", log, comments=("hardware proxy log; the effect is hidden",))
     diagnosis = diagnose_log(urdf, log)  # the truth is not passed in
     for line in summary_lines(diagnosis):
         console.print(line)
-    e = case.effect
+    e = case.effects[0]
     truth_where = e.link if e.name == "link_mass_error" else (e.joint or "all joints")
     params = ", ".join(f"{k}={v:.4g}" for k, v in e.params.items())
     console.print(f"[bold]truth (revealed now):[/] {e.name} at {truth_where}: {params}")
