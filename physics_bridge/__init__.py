@@ -11,6 +11,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 
 from typing import Mapping, Sequence
 
+from . import drive_profile
 from .backends import available_backends, engine_class
 from .engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
                      Contact, Feature, JointState, Pose, Support)
@@ -25,16 +26,21 @@ __version__ = "0.1.0"
 def make_engine(backend: str, robot, objects: Sequence[SceneObject] = (), dt: float = 0.002,
                 gravity=(0.0, 0.0, -9.81), fixed_base: bool = True, ground: bool = True,
                 self_collision: bool = False, home=None,
-                packages: Mapping[str, str] | None = None) -> BasePhysicsEngine:
+                packages: Mapping[str, str] | None = None, drive="auto") -> BasePhysicsEngine:
     """Load `robot` (a URDF path, an MJCF path for MuJoCo, or a RobotModel) in `backend`.
 
     dt in [s]; gravity in [m/s²]; `home` is the pose reset() returns to (default: zero, clipped
     to the joint limits); `packages` maps ROS package names to folders for `package://` URIs.
+    `drive`: a `drive_profile.DriveProfile` to step the engine through, None for none, or
+    "auto": the profile beside a model file (`<stem>.drive.json`), if there is one.
     """
     cls = engine_class(backend)
     model = robot if isinstance(robot, RobotModel) else load_robot_model(robot, packages, home)
-    return cls(model, objects=tuple(objects), dt=dt, gravity=gravity, fixed_base=fixed_base,
-               ground=ground, self_collision=self_collision)
+    engine = cls(model, objects=tuple(objects), dt=dt, gravity=gravity, fixed_base=fixed_base,
+                 ground=ground, self_collision=self_collision)
+    if isinstance(drive, str) and drive == "auto":
+        drive = None if isinstance(robot, RobotModel) else drive_profile.find_profile(model.path)
+    return engine if drive is None else drive_profile.DrivenEngine(engine, drive)
 
 
 __all__ = [

@@ -80,3 +80,23 @@ def test_an_unwritable_output_is_a_bad_argument(calibrated, tmp_path, capsys):
     assert main(["diagnose", PANDA, str(log), "--write-model", str(blocker / "x.urdf")]) == 2
     err = capsys.readouterr().err
     assert "cannot write" in err and "Traceback" not in err
+
+
+def test_make_engine_steps_the_written_model_through_its_profile(calibrated):
+    import physics_bridge as pb
+    from physics_bridge.drive_profile import DrivenEngine
+    _, out, first = calibrated
+    by = {(f["effect"], f["joint"]): f["params"] for f in first["findings"]}
+    engine = pb.make_engine("mujoco", out, dt=1e-3, ground=False)
+    try:
+        assert isinstance(engine, DrivenEngine)
+        q = engine.reset(np.zeros(engine.n_joints)).q
+        i = engine.joint_names.index("panda_joint4")
+        assert q[i] == pytest.approx(by[("encoder_offset", "panda_joint4")]["offset"], rel=1e-6)
+        assert engine.link_mass("fitted_payload") == pytest.approx(
+            by[("payload_mass", None)]["mass"], rel=1e-6)
+    finally:
+        engine.close()
+    bare = pb.make_engine("mujoco", out, dt=1e-3, ground=False, drive=None)
+    assert not isinstance(bare, DrivenEngine)
+    bare.close()
