@@ -14,6 +14,7 @@ Tests, on the held-out tail of the log:
   gain share    the candidate removes at least `min_gain` of the weighted residual
   reduction     and at least `min_reduction` of the RMS on the joints it touches
   snr           the RMS it explains is at least `min_snr` x the noise floor left after it
+                (1x for an effect that removes `large_reduction` of its joints' residual)
   consistency   what it removes on the tail is at least `min_consistency` of what it removes on
                 the part it was fitted on: a fit to noise removes some of the train part and
                 nothing (or less than nothing) of the tail
@@ -42,8 +43,12 @@ class Gate:
 
     min_gain: float = 0.02
     min_reduction: float = 0.12
-    min_snr: float = 1.0
+    min_snr: float = 1.5
     min_consistency: float = 0.5
+    # an effect that removes this much of its joints' residual needs only SNR 1: the floor
+    # is estimated after it, and whatever its model leaves (a play's imperfect take-up) counts
+    # as floor there
+    large_reduction: float = 0.4
 
 
 @dataclass
@@ -169,8 +174,9 @@ def judge(r: np.ndarray, fit: Fit, ctx, gate: Gate) -> Verdict:
         reasons.append(f"removes {share:.1%} of the residual (< {gate.min_gain:.0%})")
     if reduction < gate.min_reduction:
         reasons.append(f"reduction {reduction:.0%} on its joints (< {gate.min_reduction:.0%})")
-    if snr < gate.min_snr:
-        reasons.append(f"explains {snr:.2g}x the noise floor (< {gate.min_snr:g})")
+    need = 1.0 if reduction >= gate.large_reduction else gate.min_snr
+    if snr < need:
+        reasons.append(f"explains {snr:.2g}x the noise floor (< {need:g})")
     if z < gate.min_consistency:
         reasons.append(f"does not generalise: removes {z:.0%} as much of the held-out tail as "
                        f"of the part it was fitted on (< {gate.min_consistency:.0%})")
