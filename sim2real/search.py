@@ -33,6 +33,7 @@ COMPETE = 0.6      # a rival removing this share of the winner's held-out gain c
 RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
+LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
 
 
 @dataclass
@@ -123,6 +124,23 @@ def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):
     return out
 
 
+def _leftover(fit, verdict, explained, ctx) -> str | None:
+    """Why a candidate is too small beside what the findings so far explain on its joints
+    (LEFTOVER of it), or None. Each effect model is right to a fraction of a percent of its
+    signature (numerical derivatives, first-order expansions, a payload's shape); below that,
+    a second effect on the same joints cannot be told from the first one's imperfection."""
+    aff = verdict.affected
+    if not aff.any():
+        return None
+    test = ~ctx.train
+    size = np.sqrt(np.mean(fit.pred[test][:, aff] ** 2))
+    before = np.sqrt(np.mean(explained[test][:, aff] ** 2))
+    if size < LEFTOVER * before:
+        return (f"{size:.2g} N·m, under {LEFTOVER:.1%} of the {before:.3g} N·m the findings "
+                "so far explain on its joints")
+    return None
+
+
 def backfit(selected, r0, ctx, sweeps: int = 2, full: bool = False):
     """Refit each selected effect on the residual left by the others (coordinate descent), so
     that an effect found early does not keep absorbing the signature of one found later.
@@ -187,6 +205,10 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                     gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
             verdict = judge(here, fit, ctx, gate)
             lower = np.minimum(lower, verdict.floor)
+            small = _leftover(fit, verdict, r0 - here, ctx)
+            if small:
+                verdict.passed = False
+                verdict.reasons.append(small)
             log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
                      cand.label, verdict.share, verdict.reduction, verdict.snr,
                      verdict.consistency, "" if verdict.passed else " rejected")
