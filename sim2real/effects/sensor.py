@@ -33,6 +33,9 @@ from .base import Candidate, Fit, bounded_search, solve_normal
 
 TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
 SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
+# a play crossed fewer times than this on the log is no play: its state is a slow ramp or a
+# constant, i.e. an offset or a drift that the compliance column dresses up as backlash
+MIN_CROSSINGS = 2
 
 
 def _partials(ctx, j):
@@ -202,15 +205,26 @@ def _backlash(ctx, j, name):
             if best is None or sse < best[0]:
                 best = (sse, form, x, theta)
         _, form, x, theta = best
+        crossings = play_crossings(sign[form] * play(np.cumsum(drivers[form]) / rate, x[0]))
+        bound = None
+        if crossings < MIN_CROSSINGS:
+            bound = (f"its play is crossed {crossings} time(s) on this log: an offset or a "
+                     "drift, not backlash")
         params = {"width": float(2 * theta[0]), "form": form, "threshold": float(x[0]),
                   "lead": float(x[1]), "take_up_time": float(x[2])}
         if form == "torque":
             params["compliance"] = float(theta[1])
         cols = triplets(form, *x)
         return Fit(params, model.predict(cols, theta), 5 if form == "torque" else 4,
-                   (form, tuple(x)), deflection=model.deflection(cols, theta))
+                   (form, tuple(x)), bound=bound, deflection=model.deflection(cols, theta))
 
     return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
+
+
+def play_crossings(u: np.ndarray) -> int:
+    """How many times a play state goes from one side of the play (+1) to the other (-1)."""
+    sides = np.sign(u[np.abs(u) >= 0.999])
+    return int(np.count_nonzero(np.diff(sides))) if sides.size else 0
 
 
 def _search_play(objective, ranges, warm):
