@@ -24,8 +24,9 @@ PHYSICAL = {  # parameter: (lowest, highest) a physical finding may report
 def assert_physical(findings):
     for f in findings:
         for key, (lo, hi) in PHYSICAL.items():
-            if key in f["params"]:
-                assert lo <= f["params"][key] <= hi, (f["effect"], key, f["params"][key])
+            if key in f["params"]:  # a payload's inertia is its three principal moments
+                value = np.atleast_1d(f["params"][key])
+                assert np.all((lo <= value) & (value <= hi)), (f["effect"], key, value)
         if f["effect"] == "payload_mass":
             assert max(abs(c) for c in f["params"]["com"]) <= 0.4
 
