@@ -53,3 +53,11 @@ class SimulationDiverged(PhysicsBridgeError):
 
 class CapabilityMissing(PhysicsBridgeError):
     """The backend cannot do what was asked, natively or by emulation."""
+
+
+class DamagedInstallation(PhysicsBridgeError):
+    """A file this installation ships (a bundled policy, a profile) is missing or altered."""
+
+    def __init__(self, path, problem: str, fix: str):
+        self.path, self.fix = str(path), fix
+        super().__init__(f"{self.path}: {problem}; the installation is damaged. {fix}")

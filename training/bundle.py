@@ -20,12 +20,12 @@ import json
 import os
 import tempfile
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from physics_bridge.errors import InvalidArgument, ModelLoadError
+from physics_bridge.errors import DamagedInstallation, InvalidArgument, ModelLoadError
+from physics_bridge.installation import data_path, installation, shipped
 
 FORMAT = "physics_bridge.policy/1"
 MANIFEST, ACTOR, NORM, ONNX = "manifest.json", "actor.pt", "obs_norm.json", "policy.onnx"
@@ -247,14 +247,27 @@ def read_normalizer(folder: Path, manifest: Manifest) -> ObsNormalizer | None:
     return norm
 
 
+BUNDLED = "policies"  # the shipped bundles' folder inside the training package
+
+
+def bundled_policies() -> list[str]:
+    """Names of the policies this installation ships (`reach_pybullet`, ...)."""
+    return [n for n in shipped("training", BUNDLED) if not Path(n).suffix]  # folders, not READMEs
+
+
 def bundled_policy(name: str) -> Path:
-    """The folder of a policy shipped with this package (`reach_pybullet`, ...)."""
-    root = resources.files("training") / "policies"
-    names = sorted(p.name for p in root.iterdir() if (p / MANIFEST).is_file()) \
-        if root.is_dir() else []
+    """The folder of a policy shipped with this package, its files checked against its
+    manifest: a lost or altered file is a damaged installation, named with the fix."""
+    names = bundled_policies()
     if name not in names:
-        raise PolicyFileError(f"bundled policy {name!r}", "not found in this installation "
-                              f"(bundled: {', '.join(names) or 'none'})",
-                              hint="Reinstall the package: pip install --force-reinstall "
-                              "physics-bridge")
-    return Path(str(root / name))
+        raise PolicyFileError(f"bundled policy {name!r}", f"not found (bundled: "
+                              f"{', '.join(names) or 'none'})", hint="Pass a policy folder "
+                              "from `physics-bridge train`, an .onnx file from `export`, or "
+                              "one of the bundled names")
+    folder = data_path("training", BUNDLED, name, MANIFEST).parent
+    for file, digest in Manifest.read(folder).files.items():
+        path = data_path("training", BUNDLED, name, file)
+        if sha256(path) != digest:
+            raise DamagedInstallation(path, "differs from the sha256 in its manifest",
+                                      installation().fix(path))
+    return folder
