@@ -8,6 +8,7 @@ import logging
 import sys
 
 from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.installation import version_text
 
 log = logging.getLogger(__name__)
 
@@ -23,8 +24,9 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lint only: write nothing, exit 1 on errors, 0 when clean")
     parser.add_argument("--decompose", action="store_true",
                         help="convex decomposition of non-convex collision meshes (CoACD)")
-    parser.add_argument("--profile", metavar="FILE",
-                        help="YAML/JSON with per-joint damping, frictionloss, armature")
+    parser.add_argument("--profile", metavar="FILE|NAME",
+                        help="YAML/JSON with per-joint damping, frictionloss, armature, or a "
+                        "bundled profile by name (panda)")
     parser.add_argument("--density", type=float, default=1000.0, metavar="KG_M3",
                         help="density for inertials computed from geometry [kg/m³]")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -38,6 +40,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="urdf-fix", description="Repair a URDF so that it "
                                      "loads and behaves the same in MuJoCo and PyBullet.")
+    parser.add_argument("--version", action="version", version=version_text("urdf-fix"))
     _add_arguments(parser)
     return parser
 

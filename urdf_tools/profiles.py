@@ -1,5 +1,6 @@
 """Robot profiles: per-joint damping, frictionloss and armature (and optional limits), per-link
-density, read from YAML or JSON.
+density, read from YAML or JSON. `--profile` takes a file or the name of a profile shipped in
+`urdf_tools/data/profiles/` (`panda`).
 
     robot: panda
     source: where the numbers come from
@@ -14,12 +15,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from physics_bridge.errors import ModelLoadError
+from physics_bridge.installation import data_path, shipped
 
-__all__ = ["Profile", "load_profile"]
+__all__ = ["Profile", "load_profile", "bundled_profiles", "resolve_profile"]
+
+BUNDLED = ("data", "profiles")  # inside the urdf_tools package
+SUFFIXES = (".yaml", ".yml", ".json")
 
 JOINT_KEYS = {"damping", "frictionloss", "armature", "effort", "velocity"}
 LINK_KEYS = {"density"}
@@ -59,9 +65,35 @@ def _numbers(path, where, table, allowed):
     return out
 
 
-def load_profile(path) -> Profile:
-    """Read a profile file; raises ModelLoadError with the file and key on bad content."""
-    path = Path(path)
+def _bundled_files() -> dict[str, str]:
+    return {Path(n).stem: n for n in shipped("urdf_tools", *BUNDLED)
+            if Path(n).suffix.lower() in SUFFIXES}
+
+
+def bundled_profiles() -> list[str]:
+    """Names of the profiles this installation ships."""
+    return sorted(_bundled_files())
+
+
+def resolve_profile(spec) -> Path:
+    """The file that `spec` names: a path as given, or a bundled profile by name. A bare word
+    with no suffix and no such file is a name; `./panda` forces the file."""
+    path = Path(spec)
+    text = str(spec)
+    if path.exists() or path.suffix or "/" in text or os.sep in text:
+        return path
+    files = _bundled_files()
+    if text not in files:
+        raise ModelLoadError(text, "neither a profile file nor a bundled profile",
+                             hint=f"Bundled profiles: {', '.join(sorted(files)) or 'none'}; "
+                             "or pass the path of a YAML/JSON profile")
+    return data_path("urdf_tools", *BUNDLED, files[text])  # a lost file names the reinstall
+
+
+def load_profile(spec) -> Profile:
+    """Read a profile file, or a bundled profile by name; raises ModelLoadError with the file
+    and key on bad content."""
+    path = resolve_profile(spec)
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
