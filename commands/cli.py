@@ -8,12 +8,14 @@ import logging
 import sys
 
 from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.installation import version_text
 
 # Modules that contribute subcommands. Each has `add_commands(subparsers)`, which registers its
 # subparsers and sets `func(args) -> int` on them. Imported lazily so that a missing optional
 # dependency (torch for training) only disables its own commands.
 COMMAND_MODULES = (
     "commands.check",
+    "commands.doctor",
     "urdf_tools.cli",
     "training.cli",
     "sim2real.cli",
@@ -26,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="physics-bridge",
         description="One robot-arm interface over MuJoCo and PyBullet.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    parser.add_argument("--version", action="version", version=version_text("physics-bridge"))
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:

@@ -14,6 +14,11 @@ _BACKENDS = {
 }
 
 
+def known_backends() -> dict[str, str]:
+    """Every backend this version knows, with the pip package of its engine."""
+    return {name: pip_name for name, (_, _, pip_name) in _BACKENDS.items()}
+
+
 def available_backends() -> list[str]:
     """Names of the backends whose engine package imports here."""
     found = []
