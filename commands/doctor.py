@@ -209,9 +209,9 @@ def check_data() -> list[Check]:
             except PhysicsBridgeError as exc:
                 out.append(Check("data", f"{kind} {name}", FAIL, str(exc)))
     for name, spec in ROBOTS.items():
-        present = spec.path.is_file()
-        out.append(Check("data", f"robot {name}", OK if present else FAIL,
-                         str(spec.path) if present else f"{spec.path} missing: reinstall "
+        path = spec.shipped_path  # as pybullet_data ships it; `.path` may build a repaired copy
+        out.append(Check("data", f"robot {name}", OK if path.is_file() else FAIL,
+                         str(path) if path.is_file() else f"{path} missing: reinstall "
                          "pybullet (pip install --force-reinstall pybullet)"))
     inst = installation()
     if inst.kind == "installed":

@@ -80,7 +80,8 @@ def test_doctor_reports_engines_rendering_extras_and_data(capsys):
     for name in ("policy reach_pybullet", "policy reach_mujoco", "profile panda",
                  "robot panda"):
         assert checks[("data", name)]["status"] == "ok", checks[("data", name)]
-    assert bundled_robot("panda").path.as_posix() in checks[("data", "robot panda")]["detail"]
+    assert bundled_robot("panda").shipped_path.as_posix() in checks[("data", "robot panda")][
+        "detail"]
 
 
 @pytest.fixture(scope="module")

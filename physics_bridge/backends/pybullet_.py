@@ -9,6 +9,15 @@ switched off, and linear/angular damping is zeroed.
 PyBullet's TORQUE_CONTROL lasts one stepSimulation and is not clamped, so this adapter steps in a
 Python loop, re-applying the held torque or re-evaluating the PD law (and g(q) when asked) at
 every physics step, clipped to the URDF effort.
+
+PyBullet integrates joint damping explicitly (v' = v (1 - h d / M_eff)), which is unstable
+whatever the controller once h d / M_eff >= 2; MuJoCo's Euler step integrates it implicitly. On
+models where some joint crosses that bound at the engine's dt (xArm6/7 wrists, the Z1's gripper
+at 1 ms), the adapter integrates damping and Coulomb friction itself, as MuJoCo does: it solves
+(M + hD)(v' - v)/h = tau - b(q, v) - D v + friction, the friction a box constraint
+|f_i| <= F_i (projected Gauss-Seidel), and applies the torque that makes PyBullet's own step
+land on v'. That costs about three times PyBullet's step, so other models keep PyBullet's
+native damping and the friction motor.
 """
 
 from __future__ import annotations
@@ -26,9 +35,15 @@ from ..engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, 
 from ..errors import ModelLoadError
 from ..frames import wxyz, xyzw
 from ..model import Inertial
-from ..model.urdf import write_inertial
+from ..model.meshes import PYBULLET_FORMATS, with_readable_meshes
+from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
+
+# h d / M_eff at or above which PyBullet's explicit damping diverges whatever the PD gains
+EXPLICIT_DAMPING_BOUND = 2.0
+STABILITY_POSES = 64        # random poses (plus home) over which the smallest M_eff is taken
+FRICTION_SWEEPS = 30        # Gauss-Seidel sweeps of the friction box constraint, at most
 
 
 def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
@@ -40,13 +55,23 @@ def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
     return root
 
 
+def _with_complete_dynamics(root: ET.Element) -> ET.Element:
+    """PyBullet refuses a joint whose <dynamics> has neither damping nor friction ("joint xml is
+    not initialized correctly"), as a file carrying only armature has; both are set here from
+    the model after the load anyway."""
+    for dyn in root.iter("dynamics"):
+        if dyn.get("damping") is None and dyn.get("friction") is None:
+            dyn.set("damping", "0")
+    return root
+
+
 class PyBulletEngine(BasePhysicsEngine):
     """A robot in PyBullet, behind the shared interface."""
 
     backend = "pybullet"
     CAPABILITIES = Capabilities(
         features={
-            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: NATIVE,
+            Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: EMULATED,
             Feature.JOINT_FRICTION: EMULATED, Feature.ARMATURE: UNSUPPORTED,
             Feature.EFFORT_LIMITS: EMULATED, Feature.VELOCITY_LIMITS: UNSUPPORTED,
             Feature.POSITION_LIMITS: NATIVE, Feature.MIMIC_JOINTS: EMULATED,
@@ -56,7 +81,11 @@ class PyBulletEngine(BasePhysicsEngine):
         notes={
             Feature.INERTIA_FROM_FILE: "URDF_USE_INERTIA_FROM_FILE; links without <inertial> "
                                        "get 0 kg",
-            Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque",
+            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable once "
+                                   "dt d / M_eff >= 2); on models past that bound the adapter "
+                                   "integrates damping implicitly, as MuJoCo does",
+            Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque; "
+                                    "with implicit damping, a box constraint in the same solve",
             Feature.ARMATURE: "not simulated; a warning is logged when the model has armature",
             Feature.EFFORT_LIMITS: "torques clipped in the shared layer before TORQUE_CONTROL",
             Feature.VELOCITY_LIMITS: "read from the URDF (model.velocity_limits), not enforced",
@@ -99,7 +128,10 @@ class PyBulletEngine(BasePhysicsEngine):
         flags = p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER
         if self.self_collision:
             flags |= p.URDF_USE_SELF_COLLISION
-        self._urdf = _with_explicit_massless_links(ET.fromstring(self.model.source_text))
+        self._urdf = _with_complete_dynamics(_with_explicit_massless_links(
+            ET.fromstring(self.model.source_text)))
+        root_link_first(self._urdf)  # for the main body and the dynamics copy alike
+        with_readable_meshes(self._urdf, PYBULLET_FORMATS)
         self._urdf_links = {el.get("name"): el for el in self._urdf.findall("link")}
         body = self._load_urdf(ET.tostring(self._urdf, encoding="unicode"), cid, flags)
         self.body = body
@@ -122,14 +154,14 @@ class PyBulletEngine(BasePhysicsEngine):
         for link in range(-1, n):
             p.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
                              lateralFriction=1.0, physicsClientId=cid)
-        for joint, idx in zip(self.model.joints, self._jidx):
-            p.changeDynamics(body, idx, jointDamping=joint.damping, physicsClientId=cid)
         if self.self_collision:
             for a, b in self.model.self_collision_exclusions():
                 p.setCollisionFilterPair(body, body, self._link_index[a], self._link_index[b], 0,
                                          physicsClientId=cid)
+        self._damping = self.model.damping.copy()
         self._friction = self.model.friction.copy()
-        self._apply_friction_motors()
+        self._m_eff_min = self._smallest_joint_inertia()
+        self._apply_joint_dynamics()
         self._add_mimic_constraints(by_name)
         # the inertial frame of each link, to turn PyBullet's COM frames into link frames
         self._inertial = {}
@@ -147,6 +179,11 @@ class PyBulletEngine(BasePhysicsEngine):
         self._owner = {self.body: None, self._ground: GROUND}
         self._owner.update({b: name for name, b in self._obj_body.items()})
         self._index_to_link = {v: k for k, v in self._link_index.items()}
+        groups = self.model.weld_groups()
+        self._welded_to_base = {self._link_index[n] for n in self.model.link_names
+                                if groups[n] == groups[self.model.root_link]}
+        self._static_bodies = {self._ground} | {self._obj_body[o.name] for o in
+                                                self.objects.values() if o.is_static}
 
     def _load_urdf(self, text: str, cid: int, flags: int) -> int:
         # PyBullet only loads URDF from a file; the mesh paths in the text are absolute.
@@ -177,12 +214,73 @@ class PyBulletEngine(BasePhysicsEngine):
         self._dyn_body = self._load_urdf(ET.tostring(copy, encoding="unicode"), self._dyn_cid,
                                          p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MAINTAIN_LINK_ORDER)
 
-    def _apply_friction_motors(self) -> None:
+    def _smallest_joint_inertia(self) -> np.ndarray:
+        """Per joint, the smallest inertia it sees with the others free, 1 / (M^-1)_ii, over
+        the home pose and random poses: where explicit damping is closest to instability."""
+        rng = np.random.default_rng(0)
+        lo = np.where(np.isfinite(self.model.lower), self.model.lower, -np.pi)
+        hi = np.where(np.isfinite(self.model.upper), self.model.upper, np.pi)
+        poses = [self.model.home, *rng.uniform(lo, hi, size=(STABILITY_POSES, self.n_joints))]
+        smallest = np.full(self.n_joints, np.inf)
+        for q in poses:
+            inv = np.linalg.inv(self._mass_matrix(q))
+            smallest = np.minimum(smallest, 1.0 / np.diag(inv))
+        return smallest
+
+    @property
+    def implicit_joint_dynamics(self) -> bool:
+        """True when the adapter, not PyBullet, integrates joint damping and friction."""
+        return self._implicit
+
+    def _apply_joint_dynamics(self) -> None:
+        """PyBullet's damping and friction motor, or the adapter's implicit step (module doc)."""
+        ratio = self.dt * self._damping / self._m_eff_min
+        self._implicit = bool(np.any(ratio >= EXPLICIT_DAMPING_BOUND))
+        native = not self._implicit
+        for k, idx in enumerate(self._jidx):
+            p.changeDynamics(self.body, idx, jointDamping=float(self._damping[k]) if native
+                             else 0.0, physicsClientId=self.cid)
         # Coulomb friction as a velocity motor held at zero speed whose force is capped at the
         # friction torque: a dry-friction constraint, like MuJoCo's frictionloss.
         p.setJointMotorControlArray(self.body, self._jidx, p.VELOCITY_CONTROL,
                                     targetVelocities=[0.0] * self.n_joints,
-                                    forces=list(self._friction), physicsClientId=self.cid)
+                                    forces=list(self._friction) if native
+                                    else [0.0] * self.n_joints, physicsClientId=self.cid)
+
+    def _implicit_torque(self, q, dq, tau) -> np.ndarray:
+        """The torque that makes PyBullet's explicit step land where an implicit damping and
+        friction step would (module doc)."""
+        h, d, f = self.dt, self._damping, self._friction
+        bias = self._inverse_dynamics(q, dq, np.zeros(self.n_joints))   # C(q, v) v + g(q)
+        mass = self._mass_matrix(q)
+        inv = np.linalg.inv(mass + h * np.diag(d))
+        v = dq + h * inv @ (tau - bias - d * dq)
+        rows = np.flatnonzero(f > 0).tolist()
+        if rows:
+            # Gauss-Seidel on Python floats (numpy scalars cost more than the arithmetic),
+            # warm-started from the last step's friction forces: usually one or two sweeps
+            w = h * inv
+            lam = np.clip(self._friction_warm, -f, f)
+            v = v + w @ lam
+            cols, diag = w.T.tolist(), np.diag(w).tolist()
+            vl, lam_l, fl = v.tolist(), lam.tolist(), f.tolist()
+            n = len(vl)
+            for _ in range(FRICTION_SWEEPS):
+                change = 0.0
+                for i in rows:
+                    new = min(max(lam_l[i] - vl[i] / diag[i], -fl[i]), fl[i])
+                    delta = new - lam_l[i]
+                    if delta:
+                        col = cols[i]
+                        for k in range(n):
+                            vl[k] += col[k] * delta
+                        lam_l[i] = new
+                        change = max(change, abs(delta))
+                if change < 1e-12:
+                    break
+            self._friction_warm = np.array(lam_l)
+            v = np.array(vl)
+        return bias + mass @ (v - dq) / h
 
     def _add_mimic_constraints(self, by_name) -> None:
         for joint, idx in zip(self.model.joints, self._jidx):
@@ -242,6 +340,7 @@ class PyBulletEngine(BasePhysicsEngine):
             p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         self._time = 0.0
         self._tau = np.zeros(self.n_joints)
+        self._friction_warm = np.zeros(self.n_joints)
         self._set_torque(np.zeros(self.n_joints))
 
     def _read(self) -> tuple[np.ndarray, np.ndarray]:
@@ -277,9 +376,12 @@ class PyBulletEngine(BasePhysicsEngine):
             -self.effort_limit
         mode = self._mode
         torque_mode = mode[0] == "torque"
+        implicit = self._implicit
         for _ in range(n):
             if torque_mode:
                 tau = mode[1]
+                if implicit:
+                    q, dq = self._read()
             else:
                 _, bias, kp, kd, gravcomp = mode
                 q, dq = self._read()
@@ -287,7 +389,8 @@ class PyBulletEngine(BasePhysicsEngine):
                 if gravcomp:
                     tau += self._gravity_at(q)
                 tau = np.minimum(np.maximum(tau, neg_lim), lim)
-            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=tau,
+            applied = self._implicit_torque(q, dq, tau) if implicit else tau
+            p.setJointMotorControlArray(body, idx, p.TORQUE_CONTROL, forces=applied,
                                         physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             self._time += self.dt
@@ -325,6 +428,16 @@ class PyBulletEngine(BasePhysicsEngine):
         lin = [0, 0, 0] if linear_velocity is None else linear_velocity.tolist()
         p.resetBaseVelocity(b, lin, [0, 0, 0], physicsClientId=self.cid)
 
+    def _static_pair(self, body_a, link_a, body_b, link_b) -> bool:
+        """A fixed base's welded links against the ground or a static object."""
+        if not self.fixed_base:
+            return False
+        for robot, link, other in ((body_a, link_a, body_b), (body_b, link_b, body_a)):
+            if robot == self.body and other != self.body and link in self._welded_to_base \
+                    and other in self._static_bodies:
+                return True
+        return False
+
     def _body_name(self, body_id: int, link: int) -> str:
         owner = self._owner.get(body_id)
         return self._index_to_link[link] if owner is None else owner
@@ -334,6 +447,8 @@ class PyBulletEngine(BasePhysicsEngine):
         for c in p.getContactPoints(physicsClientId=self.cid):
             if c[8] > 0.0:
                 continue  # a point inside the collision margin, not touching (MuJoCo omits it)
+            if self._static_pair(c[1], c[3], c[2], c[4]):
+                continue  # two things that cannot move (MuJoCo never collides them)
             # PyBullet's normal points from B to A; the interface's from a to b. Lateral
             # friction forces are given as applied to B.
             out.append(Contact(self._body_name(c[1], c[3]), self._body_name(c[2], c[4]),
@@ -416,11 +531,10 @@ class PyBulletEngine(BasePhysicsEngine):
 
     def _set_joint_dynamics(self, index: int, damping, friction) -> None:
         if damping is not None:
-            p.changeDynamics(self.body, self._jidx[index], jointDamping=damping,
-                             physicsClientId=self.cid)
+            self._damping[index] = damping
         if friction is not None:
             self._friction[index] = friction
-            self._apply_friction_motors()
+        self._apply_joint_dynamics()
 
     def _set_gravity(self, gravity) -> None:
         p.setGravity(*gravity, physicsClientId=self.cid)
