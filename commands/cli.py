@@ -7,7 +7,7 @@ import importlib
 import logging
 import sys
 
-from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.exit_codes import EXIT_BAD_INPUT, run_guarded
 
 # Modules that contribute subcommands. Each has `add_commands(subparsers)`, which registers its
 # subparsers and sets `func(args) -> int` on them. Imported lazily so that a missing optional
@@ -45,15 +45,8 @@ def main(argv=None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except PhysicsBridgeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_BAD_INPUT
+    return run_guarded(lambda: args.func(args), "physics-bridge")
 
 
 if __name__ == "__main__":

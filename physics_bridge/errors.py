@@ -41,15 +41,31 @@ class InvalidArgument(PhysicsBridgeError, ValueError):
 
 
 class SimulationDiverged(PhysicsBridgeError):
-    """The state became NaN, infinite or absurdly fast; names the time and first bad joint."""
+    """The state became NaN, infinite, absurdly fast or left the joint limits far behind; names
+    the time of the first bad step and the first bad joint."""
 
-    def __init__(self, time: float, joint: str, value: float, backend: str):
+    def __init__(self, time: float, joint: str, value: float, backend: str,
+                 reason: str | None = None):
         self.time, self.joint, self.value, self.backend = time, joint, value, backend
         super().__init__(
-            f"{backend} simulation diverged at t={time:.4f} s: joint {joint!r} reached {value!r}. "
-            "Reduce dt, lower the PD gains, or check the model's inertias (urdf-fix --check)."
+            f"{backend} simulation diverged at t={time:.4f} s: joint {joint!r} "
+            f"{reason or f'reached {value!r}'}. Reduce dt, lower the PD gains, or check the "
+            "model's inertias (urdf-fix --check)."
         )
 
 
 class CapabilityMissing(PhysicsBridgeError):
     """The backend cannot do what was asked, natively or by emulation."""
+
+
+class OutputError(PhysicsBridgeError):
+    """An output path that cannot be written without costing data: an input, a directory
+    where a file is expected, a folder holding someone else's files, or no write permission."""
+
+
+def describe(exc: BaseException, limit: int = 300) -> str:
+    """The first line of another library's exception message, for one-line errors: torch,
+    onnxruntime and trimesh put pages of advice in theirs."""
+    lines = [line.strip() for line in str(exc).strip().splitlines() if line.strip()]
+    text = lines[0] if lines else type(exc).__name__
+    return text if len(text) <= limit else text[:limit - 3] + "..."
