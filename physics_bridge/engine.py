@@ -135,6 +135,12 @@ MAX_GAIN = 1.0e7
 # PyBullet's hard limit holds it.
 LIMIT_TOLERANCE = 1e-6
 
+# A joint this far [rad or m] beyond a position limit is a broken simulation, not physics: both
+# engines overshoot by about 10 mrad when pushed with full effort at sane steps, but at dt = 0.1
+# PyBullet left a Panda joint 2.2 rad past its limit, and MuJoCo's soft limit let a light link
+# driven at 1000 N·m sit 10 rad past it, each without a word.
+LIMIT_BREACH = 0.1
+
 MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
 
 
@@ -213,7 +219,10 @@ class BasePhysicsEngine(abc.ABC):
         self._bodies = self._links | set(self.objects) | {GROUND}
         self._lower = model.lower - LIMIT_TOLERANCE
         self._upper = model.upper + LIMIT_TOLERANCE
+        self._breach_lower = model.lower - LIMIT_BREACH
+        self._breach_upper = model.upper + LIMIT_BREACH
         self._closed = False
+        self._check_pose(self._joint_vector(model.home, "home"), "home")
 
     # ----- identity -------------------------------------------------------------------------
     @property
@@ -239,30 +248,46 @@ class BasePhysicsEngine(abc.ABC):
         self._check_open()
         q = self.model.home.copy() if q is None else self._joint_vector(q, "q")
         dq = np.zeros(self.n_joints) if dq is None else self._joint_vector(dq, "dq")
+        self._check_pose(q, "reset")
+        self._reset(q, dq)
+        return self._sync_state()
+
+    def _check_pose(self, q: np.ndarray, what: str) -> None:
         outside = (q < self._lower) | (q > self._upper)
         if outside.any():
             i = int(np.flatnonzero(outside)[0])
             raise InvalidArgument(
-                f"reset: joint {self.joint_names[i]!r} at {q[i]:.6g} is outside its limits "
+                f"{what}: joint {self.joint_names[i]!r} at {q[i]:.6g} is outside its limits "
                 f"[{self.model.lower[i]:.6g}, {self.model.upper[i]:.6g}]; the engines would "
                 "disagree on where it goes. Clip the pose to the limits")
-        self._reset(q, dq)
-        return self.sync_state()
 
-    @abc.abstractmethod
     def sync_state(self) -> JointState:
         """The current joint state (copies)."""
+        if self._closed:
+            self._check_open()
+        return self._sync_state()
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the last reset [s]."""
+        if self._closed:
+            self._check_open()
+        return self._current_time()
+
+    @abc.abstractmethod
+    def _sync_state(self) -> JointState: ...
+
+    @abc.abstractmethod
+    def _current_time(self) -> float: ...
 
     @abc.abstractmethod
     def _reset(self, q: np.ndarray, dq: np.ndarray) -> None: ...
 
-    @property
-    @abc.abstractmethod
-    def time(self) -> float: ...
-
     # ----- actuation ------------------------------------------------------------------------
     def apply_torque(self, tau) -> None:
         """Hold joint torques tau (clipped to the URDF effort limits) until replaced."""
+        if self._closed:
+            self._check_open()
         tau = np.clip(self._joint_vector(tau, "tau"), -self.effort_limit, self.effort_limit)
         self._set_torque(tau)
 
@@ -271,6 +296,8 @@ class BasePhysicsEngine(abc.ABC):
         """Hold a joint PD law, re-evaluated at every physics step until replaced:
         tau = clip(kp*(q_des - q) + kd*(dq_des - dq) [+ g(q)], -effort, effort).
         kp in [N·m/rad], kd in [N·m·s/rad]; scalars or per-joint arrays."""
+        if self._closed:
+            self._check_open()
         q_des = self._joint_vector(q_des, "q_des")
         dq_des = np.zeros(self.n_joints) if dq_des is None else self._joint_vector(dq_des, "dq_des")
         kp = self._gain(kp, "kp")
@@ -284,27 +311,47 @@ class BasePhysicsEngine(abc.ABC):
     def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation: bool) -> None: ...
 
     def step(self, n: int = 1) -> JointState:
-        """Advance n physics steps of dt; raises SimulationDiverged on NaN or runaway speeds."""
+        """Advance n physics steps of dt; raises SimulationDiverged (with the time of the first
+        bad step) on NaN, runaway speeds, or a joint far beyond a position limit."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise InvalidArgument(f"step(n) needs a whole number n >= 1, got {n!r}")
         self._check_open()
         self._step(int(n))
-        state = self.sync_state()
-        self._check_finite(state)
+        state = self._sync_state()
+        try:
+            self._check_state(state.time, state.q, state.dq)
+        except SimulationDiverged as exc:
+            raise self._first_failure(int(n), exc) from None
         return state
 
     @abc.abstractmethod
-    def _step(self, n: int) -> None: ...
+    def _step(self, n: int) -> None:
+        """n physics steps. A backend that can see each step checks it with _check_state and
+        raises at the first bad one; the shared layer checks the state after the batch."""
 
-    def _check_finite(self, state: JointState) -> None:
-        # NaN fails every comparison, so one bound check per array covers NaN, inf and speed
-        if np.abs(state.dq).max() < DIVERGENCE_SPEED and np.isfinite(state.q).all():
+    def _first_failure(self, n: int, exc: SimulationDiverged) -> SimulationDiverged:
+        """The divergence at the first bad step of a batch whose end state failed; a backend
+        that runs batches in one call (MuJoCo) replays the batch to find it."""
+        return exc
+
+    def _check_state(self, time: float, q: np.ndarray, dq: np.ndarray) -> None:
+        """Raise SimulationDiverged when (q, dq) at `time` is not a physical state."""
+        # NaN fails every comparison, so these bound checks cover NaN, inf, speed and limits
+        if (np.abs(dq).max() < DIVERGENCE_SPEED and (q >= self._breach_lower).all()
+                and (q <= self._breach_upper).all()):
             return
-        bad = ~np.isfinite(state.q) | ~(np.abs(state.dq) < DIVERGENCE_SPEED)
+        bad = ~np.isfinite(q) | ~(np.abs(dq) < DIVERGENCE_SPEED)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            value = state.q[i] if not np.isfinite(state.q[i]) else state.dq[i]
-            raise SimulationDiverged(state.time, self.joint_names[i], float(value), self.backend)
+            value = q[i] if not np.isfinite(q[i]) else dq[i]
+            raise SimulationDiverged(time, self.joint_names[i], float(value), self.backend)
+        below, above = q < self._breach_lower, q > self._breach_upper
+        i = int(np.flatnonzero(below | above)[0])
+        limit = self.model.lower[i] if below[i] else self.model.upper[i]
+        raise SimulationDiverged(
+            time, self.joint_names[i], float(q[i]), self.backend,
+            reason=f"is at {q[i]:.4g}, {abs(q[i] - limit):.3g} beyond its limit {limit:.4g} "
+                   "(the engine no longer holds its joint limits)")
 
     # ----- scene queries --------------------------------------------------------------------
     def contact_forces(self, body: str | None = None) -> list[Contact]:

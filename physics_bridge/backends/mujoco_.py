@@ -40,6 +40,9 @@ _INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
 
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
+# what a batch saves before it runs, to replay it step by step when it went unstable
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
 
 def _fast_index(idx: np.ndarray):
     """A slice when the indices are contiguous: slicing MuJoCo's arrays costs far less than
@@ -202,10 +205,10 @@ class MujocoEngine(BasePhysicsEngine):
         self._full_m = np.zeros((m.nv, m.nv))
         self._rne_out = np.zeros(m.nv)
         self._f6 = np.zeros(6)
+        self._saved = np.zeros(mujoco.mj_stateSize(m, _STATE))
 
     # ----- state ----------------------------------------------------------------------------
-    @property
-    def time(self) -> float:
+    def _current_time(self) -> float:
         return float(self.d.time)
 
     def _reset(self, q, dq) -> None:
@@ -219,7 +222,7 @@ class MujocoEngine(BasePhysicsEngine):
         self.d.qfrc_actuator[:] = 0.0  # nothing has been applied yet
         self._kinematics_stale = self._forward_stale = False
 
-    def sync_state(self) -> JointState:
+    def _sync_state(self) -> JointState:
         d = self.d
         return JointState(float(d.time), d.qpos[self._q_ix].copy(), d.qvel[self._d_ix].copy(),
                           d.qfrc_actuator[self._d_ix].copy())
@@ -244,25 +247,56 @@ class MujocoEngine(BasePhysicsEngine):
             self._gravcomp_on = on
 
     def _step(self, n: int) -> None:
-        warnings = self.d.warning
+        m, d = self.m, self.d
+        warnings = d.warning
         before = warnings.number[_INSTABILITY_INDEX]
-        mujoco.mj_step(self.m, self.d, nstep=n)
+        start = float(d.time)
+        if n > 1:  # kept to replay the batch if it fails (1-2 µs, against 6 µs per step)
+            mujoco.mj_getState(m, d, self._saved, _STATE)
+        mujoco.mj_step(m, d, nstep=n)
         self._kinematics_stale = self._forward_stale = True
-        # On NaN or huge values MuJoCo logs a warning and silently resets the state to qpos0;
-        # that reset must surface as divergence, not pass for a valid state.
+        # On NaN or huge values MuJoCo logs a warning, resets the state to qpos0 and time to 0,
+        # and carries on with the batch: that reset must surface as divergence, at the time of
+        # the first bad step (the end time would say t=1 for a blow-up at t=0 in step(500)).
         changed = warnings.number[_INSTABILITY_INDEX] != before
         if changed.any():
-            w = _INSTABILITY_WARNINGS[int(np.flatnonzero(changed)[0])]
-            self._raise_unstable(w, int(warnings[w].lastinfo))
+            raise (self._replay(n) if n > 1 else None) or self._unstable(changed, start)
 
-    def _raise_unstable(self, warning, info: int) -> None:
+    def _first_failure(self, n: int, exc):
+        # the batch ran in C: find its first bad step by running it again one step at a time
+        return (self._replay(n) if n > 1 else None) or exc
+
+    def _replay(self, n: int):
+        """Run the last batch again from its saved start, checking every step; the divergence
+        at the first bad one, or None if the replay does not fail."""
+        m, d = self.m, self.d
+        mujoco.mj_setState(m, d, self._saved, _STATE)
+        self._kinematics_stale = self._forward_stale = True
+        warnings = d.warning
+        for _ in range(n):
+            start = float(d.time)
+            before = warnings.number[_INSTABILITY_INDEX]
+            mujoco.mj_step(m, d)
+            changed = warnings.number[_INSTABILITY_INDEX] != before
+            if changed.any():
+                return self._unstable(changed, start)
+            try:
+                self._check_state(float(d.time), d.qpos[self._q_ix], d.qvel[self._d_ix])
+            except SimulationDiverged as exc:
+                return exc
+        return None
+
+    def _unstable(self, changed: np.ndarray, time: float) -> SimulationDiverged:
+        """The divergence MuJoCo's instability warnings report, at `time`."""
+        warning = _INSTABILITY_WARNINGS[int(np.flatnonzero(changed)[0])]
+        info = int(self.d.warning[warning].lastinfo)
         if warning == mujoco.mjtWarning.mjWARN_BADCTRL:
             index = np.flatnonzero(self._act == info)
         else:  # BADQACC/BADQVEL report a dof, BADQPOS a qpos address
             index = np.flatnonzero((self._dadr if warning != mujoco.mjtWarning.mjWARN_BADQPOS
                                     else self._qadr) == info)
         joint = self.joint_names[int(index[0])] if index.size else f"index {info}"
-        raise SimulationDiverged(self.time, joint, float("nan"), self.backend)
+        return SimulationDiverged(time, joint, float("nan"), self.backend)
 
     # ----- scene queries --------------------------------------------------------------------
     def _ensure_forward(self) -> None:

@@ -21,14 +21,19 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pybullet as p
 
-from ..engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
-                      Contact, Feature, JointState, Pose)
+from ..engine import (DIVERGENCE_SPEED, EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine,
+                      Capabilities, Contact, Feature, JointState, Pose)
 from ..errors import ModelLoadError
 from ..frames import wxyz, xyzw
 from ..model import Inertial
 from ..model.urdf import write_inertial
 
 log = logging.getLogger(__name__)
+
+# PyBullet's dynamics queries (calculateInverseDynamics, calculateMassMatrix, calculateJacobian)
+# take at most this many degrees of freedom (MAX_DEGREE_OF_FREEDOM in its shared-memory API) and
+# silently return wrong values beyond: on a 140-joint chain gravity torques are off by 3.8 N·m.
+MAX_DOF = 128
 
 
 def _with_explicit_massless_links(root: ET.Element) -> ET.Element:
@@ -71,6 +76,10 @@ class PyBulletEngine(BasePhysicsEngine):
         if model.format != "urdf":
             raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
                                  hint="Convert the MJCF to URDF or use backend='mujoco'")
+        if len(model.joints) > MAX_DOF:
+            raise ModelLoadError(model.path, f"the robot has {len(model.joints)} movable joints; "
+                                 f"PyBullet's dynamics queries handle at most {MAX_DOF} and "
+                                 "return wrong values beyond", hint="Use backend='mujoco'")
         bad = model.invalid_inertias()
         if bad:
             # PyBullet would print a warning and simulate these links with zero inertia.
@@ -219,8 +228,7 @@ class PyBulletEngine(BasePhysicsEngine):
         return body
 
     # ----- state ----------------------------------------------------------------------------
-    @property
-    def time(self) -> float:
+    def _current_time(self) -> float:
         return self._time
 
     def _reset(self, q, dq) -> None:
@@ -248,7 +256,7 @@ class PyBulletEngine(BasePhysicsEngine):
         states = p.getJointStates(self.body, self._jidx, physicsClientId=self.cid)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def sync_state(self) -> JointState:
+    def _sync_state(self) -> JointState:
         q, dq = self._read()
         return JointState(self._time, q, dq, self._tau.copy())
 
@@ -272,17 +280,27 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.array(g) if self._dofs_in_order else np.asarray(g)[self._dof_of_joint]
 
     def _step(self, n: int) -> None:
-        # The hot loop: one read, the PD law, one write and one step per physics step.
+        # The hot loop: one read, the PD law, one write and one step per physics step. PyBullet
+        # clamps joint speeds at 100 rad/s without a word, so a blow-up in the middle of a batch
+        # would end in a calm state: the speed read at every step is checked here (the state
+        # after the last step is checked by the caller). Torque mode needs no read for the law,
+        # so it reads only inside a batch.
         body, cid, idx, lim, neg_lim = self.body, self.cid, self._jidx, self.effort_limit, \
             -self.effort_limit
         mode = self._mode
         torque_mode = mode[0] == "torque"
-        for _ in range(n):
+        for k in range(n):
             if torque_mode:
                 tau = mode[1]
+                if k:
+                    q, dq = self._read()
+                    if not np.abs(dq).max() < DIVERGENCE_SPEED:
+                        self._check_state(self._time, q, dq)
             else:
                 _, bias, kp, kd, gravcomp = mode
                 q, dq = self._read()
+                if not np.abs(dq).max() < DIVERGENCE_SPEED:
+                    self._check_state(self._time, q, dq)
                 tau = bias - kp * q - kd * dq
                 if gravcomp:
                     tau += self._gravity_at(q)
