@@ -16,7 +16,12 @@ from xml.parsers import expat
 
 from ..errors import ModelLoadError
 
-__all__ = ["XmlSource", "read_source", "parse_with_lines", "is_xacro"]
+__all__ = ["XmlSource", "read_source", "parse_with_lines", "is_xacro", "MAX_DEPTH"]
+
+# Elements nested deeper than this are refused. A URDF nests 5 levels and an MJCF one body per
+# link; ElementTree's serialiser and copier recurse once per level (in Python, then in C, where
+# 200,000 levels crash the interpreter), so depth is bounded while reading.
+MAX_DEPTH = 500
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,12 @@ class XmlSource:
         return self.lines.get(id(element))
 
 
+class _TooDeep(Exception):
+    def __init__(self, tag: str, line: int):
+        super().__init__(tag, line)
+        self.tag, self.line = tag, line
+
+
 def parse_with_lines(data: bytes | str, path) -> tuple[ET.Element, dict[int, int]]:
     """(root, {id(element): line}); raises ModelLoadError with line and column on bad XML."""
     parser = expat.ParserCreate()
@@ -40,6 +51,8 @@ def parse_with_lines(data: bytes | str, path) -> tuple[ET.Element, dict[int, int
     holder: list[ET.Element] = []
 
     def start(tag, attrs):
+        if len(stack) >= MAX_DEPTH:
+            raise _TooDeep(tag, parser.CurrentLineNumber)
         elem = ET.Element(tag, attrs)
         if stack:
             stack[-1].append(elem)
@@ -70,8 +83,9 @@ def parse_with_lines(data: bytes | str, path) -> tuple[ET.Element, dict[int, int
                              f"{expat.ErrorString(exc.code)}",
                              hint="Fix the XML syntax at that position, or save the file as "
                              "UTF-8 if it uses an encoding expat does not know") from None
-    except RecursionError:
-        raise ModelLoadError(path, "XML nested too deeply to be a robot description",
+    except _TooDeep as exc:
+        raise ModelLoadError(path, f"<{exc.tag}> at line {exc.line} is nested more than "
+                             f"{MAX_DEPTH} elements deep; a robot description nests far less",
                              hint="Check that the file is a URDF or MJCF") from None
     if not holder:
         raise ModelLoadError(path, "the file holds no XML element", hint="Pass a URDF or MJCF")

@@ -24,6 +24,7 @@ import numpy as np
 from ..frames import rpy_matrix
 from .findings import Finding
 from .inertia import Inertial
+from .meshes import mesh_problem
 from .resources import PackageResolver
 from .source import XmlSource
 
@@ -40,6 +41,11 @@ LOAD_FATAL = frozenset({
     "JOINT_DANGLING", "JOINT_INCOMPLETE", "JOINT_TYPE_INVALID", "JOINT_AXIS_ZERO",
     "MESH_MISSING", "MESH_UNREADABLE", "GEOMETRY_INVALID", "ORIGIN_INVALID",
 })
+
+
+# [m] Farther than this, or larger, and a value is a typo or a units mistake, not a robot; the
+# engines would take it and simulate nonsense (a 1e30 m collision sphere, a link 1e30 m away).
+MAX_DISTANCE = 1e3
 
 
 class UnreadableValue(Exception):
@@ -220,6 +226,9 @@ def _geometry(item, resolver: PackageResolver) -> Geometry:
         raise UnreadableValue(f"unknown geometry <{shape.tag}>")
     if np.any(size <= 0):
         raise UnreadableValue(f"<{shape.tag}> dimensions must be > 0, got {size.tolist()}")
+    if np.any(size > MAX_DISTANCE):
+        raise UnreadableValue(f"<{shape.tag}> dimensions {size.tolist()} m are more than 1 km; "
+                              "expected metres (a robot link)")
     return Geometry(shape.tag, tuple(float(s) for s in size), transform)
 
 
@@ -253,6 +262,9 @@ def read_urdf(source: XmlSource, resolver: PackageResolver) -> UrdfDescription:
         elif not m.exists:
             add("MESH_MISSING", "error", where, f"mesh {m.ref!r} not found (looked at {m.path}); "
                 "pass --package NAME=DIR or fix the path", m.ref, m.element, m.link)
+        elif (problem := mesh_problem(m.path)) is not None:
+            add("MESH_UNREADABLE", "error", where, f"mesh {m.ref!r} {problem}", m.ref, m.element,
+                m.link)
 
     links = _read_links(root, resolver, add)
     joints, root_link = _read_joints(root, links, add)
@@ -330,6 +342,7 @@ def _read_joints(root, links: dict, add) -> tuple[dict, str | None]:
     joint_elems_all = root.findall("joint")
     _report_duplicates(joint_elems_all, "joint", add)
     parents_of: dict[str, list[str]] = {}
+    edges: list = []  # (joint element, parent link, child link) of every complete joint
     for elem in joint_elems_all:
         name, jtype = elem.get("name"), elem.get("type")
         where = f"joint[{name}]"
@@ -351,7 +364,7 @@ def _read_joints(root, links: dict, add) -> tuple[dict, str | None]:
         joint = UrdfJoint(name, elem, jtype, parent, child)
         try:
             transform = origin_transform(elem)
-            if np.abs(transform[:3, 3]).max() > 1e3:
+            if np.abs(transform[:3, 3]).max() > MAX_DISTANCE:
                 raise UnreadableValue(f"origin xyz {transform[:3, 3].tolist()} is more than "
                                       "1 km from the parent link")
             if joint.movable:
@@ -364,6 +377,7 @@ def _read_joints(root, links: dict, add) -> tuple[dict, str | None]:
                 name)
         _read_limits_and_dynamics(joint, add)
         joints.setdefault(name, joint)
+        edges.append((elem, parent, child))
         parents_of.setdefault(child, []).append(name)
         if child in links and links[child].parent_joint is None:
             links[child].parent_joint = name
@@ -382,7 +396,7 @@ def _read_joints(root, links: dict, add) -> tuple[dict, str | None]:
         except UnreadableValue as exc:
             add("MIMIC_BROKEN", "error", f"joint[{joint.name}]/mimic", f"{exc}; the <mimic> "
                 "will be removed", None, mimic, joint.name)
-    return joints, _check_tree(links, joints, parents_of, add)
+    return joints, _check_tree(links, edges, parents_of, add)
 
 
 def _read_limits_and_dynamics(joint: UrdfJoint, add) -> None:
@@ -418,12 +432,29 @@ def _read_limits_and_dynamics(joint: UrdfJoint, add) -> None:
                 "finite numbers >= 0", bad, dyn, name)
 
 
-def _check_tree(links: dict, joints: dict, parents_of: dict, add) -> str | None:
+def _check_tree(links: dict, edges: list, parents_of: dict, add) -> str | None:
+    """Roots, cycles and unreachable links. `edges` holds (joint, parent, child) for every
+    <joint> element, duplicates included, so that a second joint of a repeated name still
+    counts as a connection: a duplicate name or a dangling parent is reported by its own
+    finding and must not read as a cycle here."""
     for child, js in parents_of.items():
         if len(js) > 1:
             add("TREE_CYCLE", "error", f"link[{child}]", f"link {child!r} is the child of "
                 f"{len(js)} joints ({', '.join(js)}); a URDF must be a tree", js,
-                joints[js[-1]].element if js[-1] in joints else None, child)
+                _last_joint_to(edges, child), child)
+    parent_link: dict[str, str] = {}
+    for _joint, parent, child in edges:
+        parent_link.setdefault(child, parent)
+
+    def in_cycle(link: str) -> bool:
+        seen: set[str] = set()
+        while link in links and link not in seen:
+            seen.add(link)
+            link = parent_link.get(link)
+            if link is None:
+                return False
+        return link in seen  # walking up came back: a cycle (a dangling parent stops it)
+
     roots = [n for n in links if n not in parents_of]
     root_link = roots[0] if len(roots) == 1 else None
     if links and len(roots) > 1:
@@ -431,13 +462,14 @@ def _check_tree(links: dict, joints: dict, parents_of: dict, add) -> str | None:
             f"({', '.join(roots[:8])}); connect them with joints so that one root remains", roots,
             links[roots[-1]].element)
     elif links and not roots:
-        add("TREE_CYCLE", "error", "robot", "every link has a parent: the joints form a cycle",
-            None)
+        cyclic = [n for n in links if in_cycle(n)]
+        if cyclic:
+            add("TREE_CYCLE", "error", "robot", f"every link has a parent: the joints form a "
+                f"cycle through {cyclic[:6]}", cyclic)
     elif root_link:
-        # Every link must be reachable from the root, else there is a cycle elsewhere.
         children: dict[str, list[str]] = {}
-        for j in joints.values():
-            children.setdefault(j.parent, []).append(j.child)
+        for _joint, parent, child in edges:
+            children.setdefault(parent, []).append(child)
         seen, stack = set(), [root_link]
         while stack:
             n = stack.pop()
@@ -445,12 +477,18 @@ def _check_tree(links: dict, joints: dict, parents_of: dict, add) -> str | None:
                 continue
             seen.add(n)
             stack.extend(children.get(n, ()))
-        lost = [n for n in links if n not in seen]
+        lost = [n for n in links if n not in seen and in_cycle(n)]
         if lost:
             add("TREE_CYCLE", "error", f"link[{lost[0]}]", f"links {lost[:6]} are not reachable "
                 f"from the root {root_link!r}: their joints form a cycle", lost,
                 links[lost[0]].element, lost[0])
     return root_link
+
+
+def _last_joint_to(edges: list, child: str):
+    """The element of the last joint whose child is `child` (for the finding's line)."""
+    found = [joint for joint, _parent, c in edges if c == child]
+    return found[-1] if found else None
 
 
 def _fmt(x: float) -> str:
