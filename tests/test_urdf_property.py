@@ -1,5 +1,5 @@
-"""Property test: urdf-fix on mutated URDFs never raises, never hangs, never touches its input,
-and whatever it writes loads in both raw engines."""
+"""Property test: urdf-fix on mutated URDFs never raises, never hangs, never fails internally
+(exit 3), never touches its input, and whatever it writes loads in both raw engines."""
 
 import hashlib
 import xml.etree.ElementTree as ET
@@ -8,9 +8,11 @@ from pathlib import Path
 import mujoco
 import pybullet as p
 import pybullet_data
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from physics_bridge.exit_codes import EXIT_INTERNAL, INTERNAL_PREFIX
 from urdf_tools.cli import main
 
 FIX = Path(__file__).parent / "fixtures" / "urdf"
@@ -68,39 +70,54 @@ def loads_in_both(urdf: Path) -> None:
         p.disconnect(client)
 
 
-def run_case(tmp: Path, text: str, extra=()):
+def run_case(tmp: Path, text: str, capsys, extra=()):
+    """One urdf-fix run: exit 0 or 1 (outputs written and loadable) or 2 (a one-line error,
+    nothing written); an internal error (exit 3) fails the property."""
     src = tmp / "in.urdf"
     src.write_text(text)
     before = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
     out = tmp / "out"
     rc = main([str(src), "-o", str(out), "--json", *extra])
+    err = capsys.readouterr().err
     assert (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns) == before
-    assert rc in (0, 2)
-    if rc == 0:
+    assert "Traceback" not in err
+    assert rc != EXIT_INTERNAL and INTERNAL_PREFIX not in err, err
+    assert rc in (0, 1, 2)
+    if rc in (0, 1):
         urdfs = list(out.glob("*.urdf"))
         assert len(urdfs) == 1 and (out / "report.json").is_file()
         loads_in_both(urdfs[0])
         mujoco.MjModel.from_xml_path(str(urdfs[0].with_suffix(".xml")))
     else:
+        assert err.startswith("error: ")
         assert not out.exists()
+    assert sorted(p.name for p in tmp.iterdir()) == sorted(["in.urdf"] + (["out"] if rc < 2
+                                                                          else []))
     return rc
 
 
 @settings(max_examples=500, deadline=None, suppress_health_check=list(HealthCheck))
 @given(ops=OPS)
 def test_mutated_small_urdf(ops, tmp_path_factory, capsys):
-    tmp = tmp_path_factory.mktemp("m")
-    rc = run_case(tmp, mutate(BASE, ops))
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    if rc == 2:
-        assert err.startswith("error: ")
+    run_case(tmp_path_factory.mktemp("m"), mutate(BASE, ops), capsys)
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=list(HealthCheck))
 @given(ops=OPS)
 def test_mutated_panda(ops, tmp_path_factory, capsys):
-    tmp = tmp_path_factory.mktemp("panda")
     text = mutate((PANDA / "panda.urdf").read_text(), ops)
-    run_case(tmp, text, ("--package", f"meshes={PANDA / 'meshes'}"))
-    assert "Traceback" not in capsys.readouterr().err
+    run_case(tmp_path_factory.mktemp("panda"), text, capsys,
+             ("--package", f"meshes={PANDA / 'meshes'}"))
+
+
+def test_an_internal_error_fails_the_property(tmp_path, capsys, monkeypatch):
+    """The catch-all once answered exit 2 with "error:", so a bug looked like bad input and this
+    property could not fail; an injected KeyError must now be caught by it."""
+    import urdf_tools.pipeline
+
+    def broken(loaded):
+        raise KeyError("injected")
+
+    monkeypatch.setattr(urdf_tools.pipeline, "check", broken)
+    with pytest.raises(AssertionError, match="internal error: KeyError"):
+        run_case(tmp_path, BASE, capsys)

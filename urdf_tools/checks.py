@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from physics_bridge.errors import describe
 from physics_bridge.model.findings import SEVERITIES, Finding
 from physics_bridge.model.inertia import (geometry_inertial, geometry_solids, load_mesh,
                                           principal_moments, triangle_margin)
@@ -83,8 +84,8 @@ def _mesh_units(info: UrdfLink, loaded, add):
                 mesh = load_mesh(path)
             except Exception as exc:  # trimesh raises many types on bad files
                 add("MESH_UNREADABLE", "error", f"link[{info.name}]/{role}[{i}]/mesh",
-                    f"cannot read {path}: {exc}; re-export the mesh as STL or OBJ", path, None,
-                    info.name)
+                    f"cannot read {path} ({describe(exc)}); re-export the mesh as STL or OBJ",
+                    path, None, info.name)
                 continue
             extent = float(np.max(mesh.extents * np.asarray(scale)))
             if extent > MESH_UNITS_EXTENT:
@@ -236,7 +237,9 @@ def check(loaded: LoadedURDF) -> CheckResult:
                 "them, they will be removed", len(elems), elems[0])
     for j in joints.values():
         _check_joint(j, add)
-    missing_mesh = {f.name for f in findings if f.code in ("MESH_MISSING", "GEOMETRY_INVALID")}
+    # links whose meshes the reader could not use are not read again (one finding each)
+    missing_mesh = {f.name for f in findings
+                    if f.code in ("MESH_MISSING", "MESH_UNREADABLE", "GEOMETRY_INVALID")}
     for info in links.values():
         if info.name in missing_mesh:
             continue

@@ -1,4 +1,9 @@
-"""The `urdf-fix` command (also `physics-bridge fix`): load, check, repair, write, validate."""
+"""The `urdf-fix` command (also `physics-bridge fix`): load, check, repair, write, validate.
+
+Exit codes, on every path: 0 when no finding of severity error remains (after repair, or in the
+input under --check), 1 when one does, 2 on bad input (unreadable file, a defect only the author
+can fix, an output folder that would cost data), 3 on an internal error.
+"""
 
 from __future__ import annotations
 
@@ -7,18 +12,22 @@ import json
 import logging
 import sys
 
-from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
 
 log = logging.getLogger(__name__)
 
 __all__ = ["main", "add_commands", "build_parser", "run"]
 
-EXIT_OK, EXIT_FINDINGS, EXIT_BAD_INPUT = 0, 1, 2
-
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="URDF or xacro file (never modified)")
-    parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/)")
+    parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/); an "
+                        "earlier urdf-fix output is refreshed, any other non-empty folder is "
+                        "refused without --force")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a non-empty folder that is not a urdf-fix output, and "
+                        "replace output files changed since urdf-fix wrote them (files that are "
+                        "not outputs are never deleted)")
     parser.add_argument("--check", action="store_true",
                         help="lint only: write nothing, exit 1 on errors, 0 when clean")
     parser.add_argument("--decompose", action="store_true",
@@ -60,19 +69,7 @@ def _emit(report, args) -> None:
 
 def run(args) -> int:
     """Run the pipeline for parsed arguments; returns the exit code. Never raises."""
-    try:
-        return _run(args)
-    except PhysicsBridgeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # last resort: a message, never a traceback
-        log.debug("unexpected failure", exc_info=True)
-        print(f"error: {args.input}: could not be processed ({type(exc).__name__}: {exc}). "
-              "Rerun with -v for details and report it with the file.", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    return run_guarded(lambda: _run(args), "urdf-fix")
 
 
 def _run(args) -> int:
@@ -93,11 +90,11 @@ def _run(args) -> int:
             raise
         _emit(report, args)
         return EXIT_FINDINGS if report.summary().get("error") else EXIT_OK
-    result = fix(args.input, args.outdir, options)
+    result = fix(args.input, args.outdir, options, force=args.force)
     _emit(result.report, args)
     if not args.json:
         print(f"wrote {result.outdir}")
-    return EXIT_OK
+    return EXIT_FINDINGS if result.report.remaining else EXIT_OK
 
 
 def main(argv=None) -> int:

@@ -63,14 +63,26 @@ def _obj_mixed_texcoords(path: Path) -> bool:
     return False
 
 
+def _inside(name: str) -> bool:
+    """A companion file name that stays inside the folder it is copied to: a name such as
+    `../../../home/user/.bashrc` in an OBJ or MTL would otherwise be written outside it."""
+    path = Path(name)
+    return not path.is_absolute() and ".." not in path.parts and name.strip() != ""
+
+
 def _copy_obj_companions(src: Path, dst_dir: Path):
-    """Copy the .mtl files an OBJ names, and the textures those name."""
+    """Copy the .mtl files an OBJ names, and the textures those name (names that would leave
+    the output folder are skipped)."""
     try:
         text = src.read_text(errors="replace")
     except OSError:
         return
     for mtl in re.findall(r"^mtllib\s+(.+?)\s*$", text, re.M):
         mpath = src.parent / mtl
+        if not _inside(mtl):
+            log.warning("%s: material file %r points outside the mesh folder; not copied", src,
+                        mtl)
+            continue
         if not mpath.is_file():
             continue
         (dst_dir / mtl).parent.mkdir(parents=True, exist_ok=True)
@@ -78,6 +90,10 @@ def _copy_obj_companions(src: Path, dst_dir: Path):
         for tex in re.findall(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$",
                               mpath.read_text(errors="replace"), re.M):
             tpath = mpath.parent / tex
+            if not _inside(tex):
+                log.warning("%s: texture %r points outside the mesh folder; not copied", mpath,
+                            tex)
+                continue
             if tpath.is_file():
                 (dst_dir / tex).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(tpath, dst_dir / tex)

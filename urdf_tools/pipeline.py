@@ -3,19 +3,23 @@
 `lint` checks only; `fix` runs every stage and writes the output folder. Both raise
 `FatalFindings` (a ModelLoadError) when the input has a defect no repair can fix, and
 ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into exit code 2.
+`Report.remaining` lists the errors left after repair (exit code 1).
+
+The output folder is written through `physics_bridge.outputs.OutputFolder`: built in a
+temporary folder, then moved into place file by file; an earlier urdf-fix output is refreshed
+(only its own files), any other non-empty folder needs `force`, and inputs are never written.
 """
 
 from __future__ import annotations
 
 import re
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
 from physics_bridge.errors import ModelLoadError
+from physics_bridge.outputs import OutputFolder
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
@@ -93,28 +97,18 @@ def lint(path, options: FixOptions | None = None) -> Report:
     return report
 
 
-def _replace_dir(tmp: Path, outdir: Path) -> None:
-    """Move the finished temp folder into place; an old output is replaced only if it is ours."""
-    if outdir.exists():
-        if not (outdir / "report.json").is_file():
-            raise ModelLoadError(outdir, "output folder exists and is not a urdf-fix output",
-                                 hint="Choose another -o OUTDIR or remove it")
-        backup = outdir.with_name(outdir.name + f".old-{time.time_ns()}")
-        outdir.rename(backup)
-        tmp.rename(outdir)
-        shutil.rmtree(backup, ignore_errors=True)
-    else:
-        tmp.rename(outdir)
-
-
-def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
+def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
     """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/` and `report.json` into
-    `outdir` (default ./<robot>_fixed/), through a temporary folder; the input is untouched."""
+    `outdir` (default ./<robot>_fixed/); the input is untouched. `force` allows a non-empty
+    folder that is not an earlier urdf-fix output (nothing in it is deleted)."""
     options = options or FixOptions()
     timings: dict = {}
     t0 = time.perf_counter()
     loaded, result = _inspect(path, options, timings)
     name = safe_name(loaded.name)
+    outdir = Path(outdir) if outdir else Path.cwd() / f"{name}_fixed"
+    inputs = [loaded.path, *(m.path for m in loaded.meshes if m.exists)]
+    folder = OutputFolder(outdir, "urdf-fix", inputs=inputs, force=force, what="-o")
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal,
                             build_report(name, loaded.path, result.findings, (), timings=timings))
@@ -124,12 +118,7 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
                                                     decompose=options.decompose,
                                                     progress=options.progress))
     timings["repair"] = time.perf_counter() - t1
-    outdir = (Path(outdir) if outdir else Path.cwd() / f"{name}_fixed").resolve()
-    if loaded.path.is_relative_to(outdir):
-        raise ModelLoadError(outdir, "the output folder contains the input",
-                             hint="Choose another -o OUTDIR")
-    outdir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
+    tmp = folder.stage()
     try:
         t1 = time.perf_counter()
         urdf_path, moves = write_urdf(repaired, tmp, name)
@@ -159,12 +148,17 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
         compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
                                          f"engine warning: {line}", line)
                                  for line in compile_output)
-        report = build_report(name, loaded.path,
-                              result.findings + validation.findings + compile_findings,
-                              repaired.changes, residual, validation, outputs, timings)
+        # what the exit code is about: the errors the written model still has
+        # what the exit code is about: the errors the written model still has, including a
+        # repair refused because its result would have been implausible
+        produced = repaired.findings + validation.findings + compile_findings
+        remaining = tuple(f for f in residual + produced if f.severity == "error")
+        report = build_report(name, loaded.path, result.findings + produced, repaired.changes,
+                              residual, validation, outputs, timings, remaining=remaining)
         report.write(tmp / "report.json")
-        _replace_dir(tmp, outdir)
+        folder.commit(tmp)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        folder.discard()
         raise
+    outdir = folder.path
     return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)

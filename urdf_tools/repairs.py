@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from physics_bridge.errors import InvalidArgument
-from physics_bridge.model.inertia import (geometry_inertial, geometry_solids,
+from physics_bridge.model.inertia import (geometry_inertial, geometry_solids, is_valid_inertia,
                                           nearest_valid_inertia, principal_moments)
 from physics_bridge.model.urdf import write_inertial
 
@@ -32,6 +32,18 @@ __all__ = ["Change", "RepairOptions", "RepairResult", "repair", "STRUCTURE_REPAI
 
 FRAME_MASS = 1e-3        # [kg] for a moving link with no geometry and no inertial
 FRAME_INERTIA = 1e-7     # [kg·m²]
+# A mass computed from the geometry replaces the file's only when it is plausible for this
+# robot: no heavier than the other links together or than 10 x the heaviest of them, and no
+# lighter than a thousandth of the lightest. A 2 m collision sphere on an arm link gives 33 t at
+# 1000 kg/m³: that says the geometry is wrong, not the mass.
+MASS_CEILING_FACTOR = 10.0
+MASS_FLOOR_FRACTION = 1e-3
+# the findings whose repair computes values from the link's geometry
+_FROM_GEOMETRY = frozenset({"INERTIAL_MISSING", "MASS_INVALID", "INERTIA_INVALID",
+                            "MASS_IMPLAUSIBLE", "COM_OUTSIDE", "INERTIA_IMPLAUSIBLE"})
+# links whose declared mass cannot serve as a reference for the others
+_UNTRUSTED_MASS = frozenset({"MASS_INVALID", "MASS_IMPLAUSIBLE", "INERTIAL_MISSING",
+                             "INERTIA_INVALID"})
 
 
 @dataclass(frozen=True)
@@ -51,6 +63,8 @@ class RepairResult:
     loaded: LoadedURDF                 # the repaired tree (mesh paths absolute)
     changes: tuple[Change, ...]
     armature: Mapping[str, float] = field(default_factory=dict)   # MJCF-only joint values
+    # problems met while repairing: a repair refused because its result was implausible
+    findings: tuple[Finding, ...] = ()
 
 
 def _fmt(x: float) -> str:
@@ -218,7 +232,35 @@ def _density(options: RepairOptions, link: str) -> float:
     return options.density
 
 
-def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions, changes):
+def _mass_bounds(result: CheckResult, name: str) -> tuple[float, float] | None:
+    """(lightest, heaviest) plausible mass [kg] for link `name`, from the declared masses of the
+    other links whose inertials raise no doubt; None when there are none to compare with."""
+    doubtful = {f.name for f in result.findings if f.code in _UNTRUSTED_MASS}
+    others = [link.mass for n, link in result.links.items()
+              if n != name and n not in doubtful and link.mass is not None
+              and math.isfinite(link.mass) and link.mass > 0]
+    if not others:
+        return None
+    return (MASS_FLOOR_FRACTION * min(others),
+            max(float(sum(others)), MASS_CEILING_FACTOR * max(others)))
+
+
+def _implausible(result: CheckResult, name: str, mass: float, density: float):
+    """A Finding when `mass` (from the geometry at `density`) cannot be this link's, else None."""
+    bounds = _mass_bounds(result, name)
+    if bounds is None or bounds[0] <= mass <= bounds[1]:
+        return None
+    lo, hi = bounds
+    side = (f"more than the rest of the robot plausibly weighs ({hi:.4g} kg)" if mass > hi
+            else f"less than {MASS_FLOOR_FRACTION:g} x the lightest other link ({lo:.4g} kg)")
+    return Finding("GEOMETRY_IMPLAUSIBLE", "error", f"link[{name}]/collision",
+                   f"the collision geometry gives {mass:.4g} kg at {density:g} kg/m³, {side}: "
+                   "its size or units look wrong, so no inertial was computed from it; fix the "
+                   "geometry, or give the link a measured <inertial>", mass, name=name)
+
+
+def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions, changes,
+                  problems: list[Finding]):
     by_link: dict[str, list[Finding]] = {}
     for f in result.findings:
         if f.name and f.element.startswith(f"link[{f.name}]"):
@@ -232,6 +274,16 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
         where = f"link[{name}]/inertial"
         parts = [g.as_part() for g in (info.collision or info.visual)]
         solids = geometry_solids(parts) if parts else None
+        density = _density(options, name)
+        bounded = None  # the geometry's inertial at a plausible mass, when its own is not
+        if solids and codes & _FROM_GEOMETRY:
+            geo = geometry_inertial(solids, density=density)
+            doubt = _implausible(result, name, geo.mass, density)
+            if doubt is not None:
+                problems.append(doubt)
+                lo, hi = _mass_bounds(result, name)
+                bounded = geometry_inertial(solids, mass=min(max(geo.mass, lo), hi))
+                solids = None  # absurd geometry: keep what the file says, repair nothing from it
         before = {"mass": info.mass,
                   "com": None if info.com is None else info.com.tolist(),
                   "principal": None if info.tensor is None
@@ -246,8 +298,16 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
                 continue
             mass = info.mass if (info.mass is not None and info.mass > 0
                                  and "MASS_INVALID" not in codes) else None
+            if bounded is not None and mass is None:
+                # nothing declared to keep: the geometry's shape at the nearest plausible mass
+                write_inertial(link, bounded.mass, bounded.com, bounded.matrix)
+                changes.append(Change(code, where, f"computed from the collision geometry with "
+                                      f"the mass bounded to {bounded.mass:.4g} kg (see "
+                                      "GEOMETRY_IMPLAUSIBLE)", before,
+                                      {"mass": bounded.mass, "com": list(bounded.com),
+                                       "principal": principal_moments(bounded.matrix).tolist()}))
+                continue
             if solids:
-                density = _density(options, name)
                 ref = geometry_inertial(solids, mass=mass, density=density)
                 com = info.com if (mass is not None and info.com is not None
                                    and "COM_OUTSIDE" not in codes) else ref.com
@@ -271,7 +331,6 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
         mass, com, tensor = info.mass, info.com, info.tensor
         touched = []
         if "MASS_IMPLAUSIBLE" in codes and solids:
-            density = _density(options, name)
             mass = geometry_inertial(solids, density=density).mass
             tensor = tensor * (mass / info.mass)
             touched.append(("MASS_IMPLAUSIBLE", f"mass from geometry at {density:g} kg/m³"))
@@ -282,8 +341,11 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
             tensor = geometry_inertial(solids, mass=mass).matrix
             touched.append(("INERTIA_IMPLAUSIBLE", "inertia from the collision geometry at the "
                             "URDF mass"))
-        elif codes & {"INERTIA_NOT_PD", "INERTIA_TRIANGLE"}:
-            code = "INERTIA_TRIANGLE" if "INERTIA_TRIANGLE" in codes else "INERTIA_NOT_PD"
+        elif codes & {"INERTIA_NOT_PD", "INERTIA_TRIANGLE"} or (
+                "INERTIA_IMPLAUSIBLE" in codes and not solids
+                and not is_valid_inertia(tensor)):
+            code = ("INERTIA_TRIANGLE" if "INERTIA_TRIANGLE" in codes else "INERTIA_NOT_PD"
+                    if "INERTIA_NOT_PD" in codes else "INERTIA_IMPLAUSIBLE")
             new = nearest_valid_inertia(tensor)
             touched.append((code, "nearest valid tensor (principal axes kept, moments moved by "
                             f"{np.abs(principal_moments(new) - principal_moments(tensor)).max():.3g}"
@@ -310,9 +372,10 @@ def repair(loaded: LoadedURDF, result: CheckResult | None = None,
         decompose_collisions(work, result, changes, progress=options.progress)
         work = work.reparsed()
     second = check(work)
-    _pass_inertia(work, second, options, changes)
+    problems: list[Finding] = []
+    _pass_inertia(work, second, options, changes, problems)
     armature = {}
     if options.profile is not None:
         armature = {n: float(v["armature"]) for n, v in options.profile.joints.items()
                     if "armature" in v}
-    return RepairResult(work.reparsed(), tuple(changes), armature)
+    return RepairResult(work.reparsed(), tuple(changes), armature, tuple(problems))

@@ -20,12 +20,14 @@ class Report:
     validation: dict | None = None
     outputs: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    # the findings of severity error that the written model still has (exit code 1)
+    remaining: tuple[dict, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {"robot": self.robot, "input": self.input, "findings": list(self.findings),
                 "changes": list(self.changes), "validation": self.validation,
                 "outputs": self.outputs, "timings_s": self.timings,
-                "summary": self.summary()}
+                "remaining_errors": list(self.remaining), "summary": self.summary()}
 
     def summary(self) -> dict:
         counts = {}
@@ -33,7 +35,7 @@ class Report:
             counts[f["severity"]] = counts.get(f["severity"], 0) + 1
         fixed = sum(1 for f in self.findings if f.get("fixed"))
         return {"findings": len(self.findings), **counts, "fixed": fixed,
-                "changes": len(self.changes)}
+                "changes": len(self.changes), "remaining_errors": len(self.remaining)}
 
     def write(self, path) -> Path:
         path = Path(path)
@@ -46,7 +48,7 @@ def _key(code: str, element: str) -> tuple[str, str]:
 
 
 def build_report(robot: str, input_path, findings, changes, residual=None, validation=None,
-                 outputs=None, timings=None) -> Report:
+                 outputs=None, timings=None, remaining=()) -> Report:
     """Findings get `fixed` (a change addresses them and the re-check no longer reports them)."""
     changed = {_key(c.code, c.element) for c in changes}
     still = {_key(f.code, f.element) for f in (residual or ())}
@@ -59,12 +61,13 @@ def build_report(robot: str, input_path, findings, changes, residual=None, valid
         rows.append(row)
     return Report(robot, str(input_path), tuple(rows), tuple(c.to_dict() for c in changes),
                   validation.to_dict() if validation is not None else None, outputs or {},
-                  timings or {})
+                  timings or {}, tuple(f.to_dict() for f in remaining))
 
 
 def print_summary(report: Report, console=None, verbose: bool = False) -> None:
     """A readable table of findings (and changes with -v) on the terminal."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
     console = console or Console(stderr=False, highlight=False)
     colors = {"error": "red", "warning": "yellow", "info": "cyan"}
@@ -75,16 +78,17 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
         if f["severity"] == "info" and not verbose:
             continue
         fixed = f.get("fixed")
-        table.add_row(f"[{colors[f['severity']]}]{f['severity']}[/]", f["code"], f["element"],
-                      str(f["line"] or ""), "" if fixed is None else ("yes" if fixed else "no"),
-                      f["message"])
+        # escaped: rich reads `link[a]` as markup and would print `link`
+        table.add_row(f"[{colors[f['severity']]}]{f['severity']}[/]", f["code"],
+                      escape(f["element"]), str(f["line"] or ""),
+                      "" if fixed is None else ("yes" if fixed else "no"), escape(f["message"]))
     console.print(table)
     if verbose and report.changes:
         ct = Table(title="changes")
         for col in ("code", "element", "action"):
             ct.add_column(col, overflow="fold")
         for c in report.changes:
-            ct.add_row(c["code"], c["element"], c["action"])
+            ct.add_row(c["code"], escape(c["element"]), escape(c["action"]))
         console.print(ct)
     s = report.summary()
     line = (f"{report.robot}: {s['findings']} findings ({s.get('error', 0)} errors, "
@@ -97,4 +101,7 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
                  f"{len(v['warnings'])} engine warnings, max mass gap "
                  f"{v['max_mass_error_kg']:.2g} kg, max gravity-torque gap "
                  f"{v['gravity_torque_max_error_Nm']:.2g} N·m")
-    console.print(line)
+    if report.remaining:
+        n = len(report.remaining)
+        line += f"; {n} error{'s' if n > 1 else ''} remain{'' if n > 1 else 's'} (exit 1)"
+    console.print(escape(line))

@@ -2,7 +2,8 @@
 
 Both engines print warnings on stdout from C code (PyBullet's "Bad inertia tensor properties")
 or through Python warnings (MuJoCo's obj decoder); both are captured at the file-descriptor
-level and any warning is a finding. Per-link mass, COM and principal moments are compared, and
+level and any warning is a finding. Python's own log records are not engine output: while the
+descriptors are captured, logging handlers write to the real terminal instead. Per-link mass, COM and principal moments are compared, and
 so are gravity torques at sample poses: PyBullet's inverse dynamics at zero velocity and
 acceleration against MuJoCo's bias force at zero velocity.
 """
@@ -31,6 +32,9 @@ MASS_TOL = 1e-6          # [kg] + relative
 COM_TOL = 1e-5           # [m]
 INERTIA_RTOL = 1e-4      # relative, on sorted principal moments
 TORQUE_TOL = 1e-4        # [N·m] + the same relative
+# PyBullet's dynamics queries take at most this many degrees of freedom and return wrong values
+# beyond (the same limit as physics_bridge.backends.pybullet_.MAX_DOF, measured there)
+PYBULLET_MAX_DOF = 128
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,30 @@ class Validation:
                 "findings": [f.to_dict() for f in self.findings]}
 
 
+def _terminal_log_handlers(saved: dict[int, int]) -> list:
+    """Point the logging handlers that write to fd 1 or 2 at the saved originals; returns
+    (handler, old stream, new stream) to undo it. Without this, `-v` debug lines (OpenGL's
+    loader, our own warnings) written during a capture were reported as engine warnings."""
+    loggers = [logging.getLogger(), *(lg for lg in logging.Logger.manager.loggerDict.values()
+                                      if isinstance(lg, logging.Logger))]
+    moved = []
+    streams: dict[int, object] = {}
+    for logger in loggers:
+        for handler in logger.handlers:
+            if type(handler) is not logging.StreamHandler:
+                continue
+            try:
+                fd = handler.stream.fileno()
+            except (AttributeError, OSError, ValueError):
+                continue
+            if fd not in saved:
+                continue
+            if fd not in streams:
+                streams[fd] = os.fdopen(os.dup(saved[fd]), "w", buffering=1)
+            moved.append((handler, handler.setStream(streams[fd]), streams[fd]))
+    return moved
+
+
 @contextlib.contextmanager
 def captured_output(sink: list):
     """Collect C-level stdout/stderr and Python warnings into `sink` (a list of strings)."""
@@ -82,6 +110,7 @@ def captured_output(sink: list):
     saved = {fd: os.dup(fd) for fd in (1, 2)}
     tmp = tempfile.TemporaryFile()
     caught: list = []
+    moved = _terminal_log_handlers(saved)
     try:
         for fd in (1, 2):
             os.dup2(tmp.fileno(), fd)
@@ -97,6 +126,10 @@ def captured_output(sink: list):
         for fd, copy in saved.items():
             os.dup2(copy, fd)
             os.close(copy)
+        for handler, old, new in moved:
+            handler.setStream(old)
+        for stream in {id(new): new for _h, _o, new in moved}.values():
+            stream.close()
         tmp.seek(0)
         text = tmp.read().decode(errors="replace")
         tmp.close()
@@ -233,6 +266,13 @@ def validate(urdf_path, xml_path=None, n_poses: int = 4) -> Validation:
                 links, worst, poses = _compare(model, p, client, body, str(urdf_path), n_poses)
         finally:
             p.disconnect(client)
+    beyond_pybullet = model is not None and model.nv > PYBULLET_MAX_DOF
+    if beyond_pybullet:
+        findings.append(Finding("ENGINE_LIMIT", "error", "joints", f"the model has {model.nv} "
+                                f"degrees of freedom; PyBullet's dynamics queries handle at most "
+                                f"{PYBULLET_MAX_DOF} and return wrong values beyond, so its "
+                                "gravity torques cannot agree; use MuJoCo for this model",
+                                model.nv))
     for line in sink:
         findings.append(Finding("ENGINE_WARNING", "error", "engine", f"engine warning: {line}",
                                 line))
@@ -249,7 +289,7 @@ def validate(urdf_path, xml_path=None, n_poses: int = 4) -> Validation:
             findings.append(Finding("ENGINE_MISMATCH", "error", f"link[{c.link}]", f"principal "
                                     f"moments differ by {c.inertia_error:.3g} (relative)",
                                     c.inertia_error, name=c.link))
-    if worst > TORQUE_TOL * 10:
+    if worst > TORQUE_TOL * 10 and not beyond_pybullet:
         findings.append(Finding("ENGINE_MISMATCH", "error", "joints", f"gravity torques differ "
                                 f"by up to {worst:.3g} N·m between the engines", worst))
     return Validation(mj_ok, mjcf_ok, pb_ok, tuple(sink), links, worst, poses, tuple(findings))
