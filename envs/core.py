@@ -54,6 +54,28 @@ def orientation_error(rot: np.ndarray, rot_des: np.ndarray) -> np.ndarray:
     return 0.5 * sum(np.cross(rot[:, i], rot_des[:, i]) for i in range(3))
 
 
+RESET_OPTIONS = ("joint_spread",)
+
+
+def _reset_spread(options) -> float:
+    """The `joint_spread` reset option [rad], checked: options is None or a dict of known keys."""
+    if options is None:
+        return 0.0
+    if not isinstance(options, dict):
+        raise InvalidArgument(f"reset options must be a dict such as {{'joint_spread': 0.15}}, "
+                              f"got {type(options).__name__} {options!r}")
+    unknown = sorted(str(k) for k in options if k not in RESET_OPTIONS)
+    if unknown:
+        raise InvalidArgument(f"unknown reset option(s) {unknown}; valid: "
+                              f"{', '.join(RESET_OPTIONS)}")
+    spread = options.get("joint_spread", 0.0)
+    if isinstance(spread, bool) or not isinstance(spread, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(spread) and 0 <= spread <= np.pi):
+        raise InvalidArgument(f"reset option joint_spread must be a number of radians in "
+                              f"[0, pi], got {spread!r}")
+    return float(spread)
+
+
 @dataclass
 class StepResult:
     """What a task reports after a control step."""
@@ -108,8 +130,9 @@ class BridgeEnv(gym.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise InvalidArgument(f"unknown render_mode {render_mode!r}; valid: None, "
                                   f"{', '.join(self.metadata['render_modes'])}")
-        if int(substeps) < 1:
-            raise InvalidArgument(f"substeps must be >= 1, got {substeps}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) \
+                or substeps < 1:
+            raise InvalidArgument(f"substeps must be a whole number >= 1, got {substeps!r}")
         self.task = task
         self.robot = bundled_robot(robot)
         if task.uses_gripper and not self.robot.has_gripper:
@@ -117,7 +140,15 @@ class BridgeEnv(gym.Env):
                                   "none (use robot='panda')")
         self.backend, self.control, self.reward_type = backend, control, reward
         self.render_mode = render_mode
-        self.render_size = tuple(int(v) for v in render_size)
+        try:
+            size = tuple(render_size)
+        except TypeError:
+            size = ()
+        if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                                     and 16 <= v <= 2048 for v in size):
+            raise InvalidArgument(f"render_size must be (width, height) in whole pixels, "
+                                  f"16..2048 each, got {render_size!r}")
+        self.render_size = tuple(int(v) for v in size)
         self.substeps = int(substeps)
         self.randomization = rz.Randomization.from_arg(randomize)
         self.engine = pb.make_engine(backend, self.robot.path, objects=task.objects(self.robot),
@@ -203,6 +234,7 @@ class BridgeEnv(gym.Env):
 
     # ----- gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        spread = _reset_spread(options)
         super().reset(seed=seed)
         rng = self.np_random
         # The parameters come from their own stream, drawn first whether or not randomisation
@@ -218,7 +250,6 @@ class BridgeEnv(gym.Env):
             self._randomized_last = False
         self.state = self._reset_engine()
         start = self.home
-        spread = float((options or {}).get("joint_spread", 0.0))
         if spread > 0:
             # drawn from the parameter stream so the goal is the one the seed gives anyway
             start = self.home.copy()
@@ -239,9 +270,19 @@ class BridgeEnv(gym.Env):
         return obs, self._info(result)
 
     def step(self, action):
-        action = np.clip(np.asarray(action, dtype=float).reshape(self.action_space.shape), -1, 1)
-        if not np.all(np.isfinite(action)):
+        shape = self.action_space.shape
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidArgument(f"action must be {shape[0]} numbers in [-1, 1], got "
+                                  f"{action!r}") from None
+        if action.size != shape[0]:
+            raise InvalidArgument(f"action must be {shape[0]} numbers in [-1, 1] ({self.control}"
+                                  f"), got shape {action.shape}")
+        # checked before clipping, which would turn inf into a valid ±1
+        if not np.isfinite(action).all():
             raise InvalidArgument(f"action contains NaN or inf: {action}")
+        action = np.clip(action.reshape(shape), -1, 1)
         self._queue.append(action)
         action = self._queue.popleft()
         q_des, dq_des = self._targets(action)
