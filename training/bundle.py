@@ -17,19 +17,23 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from physics_bridge.errors import InvalidArgument, ModelLoadError
+from physics_bridge.errors import InvalidArgument, ModelLoadError, describe
+from physics_bridge.outputs import write_file
 
 FORMAT = "physics_bridge.policy/1"
 MANIFEST, ACTOR, NORM, ONNX = "manifest.json", "actor.pt", "obs_norm.json", "policy.onnx"
 ACTIVATIONS = ("tanh", "relu")
+# Sizes a manifest may declare: beyond them it is damaged or hostile (a declared observation
+# size of 1e9 would make torch allocate a 256 GB first layer before any check could fail).
+MAX_SIZE = 65_536
+MAX_LAYERS = 16
 
 
 class PolicyFileError(ModelLoadError):
@@ -68,8 +72,8 @@ class ObsNormalizer:
             return cls(np.asarray(data["mean"], dtype=np.float64),
                        np.asarray(data["var"], dtype=np.float64), float(data["clip"]),
                        float(data["epsilon"]))
-        except (KeyError, TypeError, ValueError, InvalidArgument) as exc:
-            raise PolicyFileError(path, f"not valid normalisation statistics ({exc})",
+        except (KeyError, TypeError, ValueError, OverflowError, InvalidArgument) as exc:
+            raise PolicyFileError(path, f"not valid normalisation statistics ({describe(exc)})",
                                   hint="Expected JSON with mean, var, clip and epsilon; "
                                   "re-export the policy") from None
 
@@ -107,26 +111,40 @@ class Manifest:
         except FileNotFoundError:
             raise PolicyFileError(folder, f"no {MANIFEST}: not a policy bundle",
                                   hint=_CONVERT_HINT) from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise PolicyFileError(path, f"unreadable manifest ({exc})",
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+            raise PolicyFileError(path, f"unreadable manifest ({describe(exc)})",
                                   hint="Re-export or re-train the policy") from None
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise PolicyFileError(path, f"format {data.get('format') if isinstance(data, dict) else None!r}"
                                   f" is not {FORMAT!r}", hint=_CONVERT_HINT)
         try:
-            m = cls(str(data["env"]), data.get("robot"), data.get("control"),
-                    int(data["obs_size"]), int(data["action_size"]),
-                    tuple(float(v) for v in data["action_low"]),
-                    tuple(float(v) for v in data["action_high"]),
-                    tuple(int(v) for v in data["net_arch"]), str(data["activation"]),
-                    bool(data["normalized"]), dict(data["files"]), dict(data.get("provenance", {})))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise PolicyFileError(path, f"manifest field missing or malformed ({exc})",
+            m = cls(_text(data["env"]), _optional_text(data.get("robot")),
+                    _optional_text(data.get("control")),
+                    _whole(data["obs_size"]), _whole(data["action_size"]),
+                    tuple(_number(v) for v in _items(data["action_low"])),
+                    tuple(_number(v) for v in _items(data["action_high"])),
+                    tuple(_whole(v) for v in _items(data["net_arch"])), _text(data["activation"]),
+                    _flag(data["normalized"]), _files(data["files"]),
+                    dict(data.get("provenance", {})))
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise PolicyFileError(path, f"manifest field missing or malformed ({describe(exc)})",
                                   hint="Re-export or re-train the policy") from None
-        if m.activation not in ACTIVATIONS or min(m.obs_size, m.action_size) < 1 \
-                or len(m.action_low) != m.action_size or len(m.action_high) != m.action_size \
-                or not all(0 < n <= 4096 for n in m.net_arch):
-            raise PolicyFileError(path, "manifest sizes, bounds or activation are inconsistent",
+        problems = []
+        if m.activation not in ACTIVATIONS:
+            problems.append(f"activation {m.activation!r} is not one of {ACTIVATIONS}")
+        if not (1 <= m.obs_size <= MAX_SIZE and 1 <= m.action_size <= MAX_SIZE):
+            problems.append(f"obs_size {m.obs_size} and action_size {m.action_size} must be in "
+                            f"1..{MAX_SIZE}")
+        if len(m.action_low) != m.action_size or len(m.action_high) != m.action_size:
+            problems.append(f"action bounds have {len(m.action_low)} and {len(m.action_high)} "
+                            f"values for {m.action_size} actions")
+        elif not all(lo < hi for lo, hi in zip(m.action_low, m.action_high)):
+            problems.append("an action's low bound is not below its high bound")
+        if not (len(m.net_arch) <= MAX_LAYERS and all(0 < n <= 4096 for n in m.net_arch)):
+            problems.append(f"net_arch {list(m.net_arch)[:8]} must be at most {MAX_LAYERS} layers "
+                            "of 1..4096 units")
+        if problems:
+            raise PolicyFileError(path, "inconsistent manifest: " + "; ".join(problems),
                                   hint="Re-export or re-train the policy")
         return m
 
@@ -156,6 +174,48 @@ class Manifest:
                                   "trained for")
 
 
+def _text(v) -> str:
+    if not isinstance(v, str):
+        raise TypeError(f"expected a string, got {type(v).__name__}")
+    return v
+
+
+def _optional_text(v) -> str | None:
+    return None if v is None else _text(v)
+
+
+def _whole(v) -> int:
+    # JSON's 1e400 is inf and true is a number to Python: neither is a size
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(f"expected a whole number, got {v!r}")
+    return v
+
+
+def _number(v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _items(v) -> list:
+    if not isinstance(v, list):
+        raise TypeError(f"expected a list, got {type(v).__name__}")
+    return v
+
+
+def _flag(v) -> bool:
+    if not isinstance(v, bool):
+        raise TypeError(f"expected true or false, got {v!r}")
+    return v
+
+
+def _files(v) -> dict:
+    if not isinstance(v, dict) or not all(isinstance(k, str) and isinstance(d, str)
+                                          for k, d in v.items()):
+        raise TypeError("files must map file names to sha256 strings")
+    return dict(v)
+
+
 _CONVERT_HINT = ("A folder from `physics-bridge train` holds manifest.json; an older SB3 run "
                  "(policy.zip + vecnormalize.pkl) can be converted once with `physics-bridge "
                  "convert-policy DIR`, which trusts its input")
@@ -178,27 +238,6 @@ def verify_files(folder: Path, manifest: Manifest, names) -> None:
                                   "was changed or damaged)", hint="Re-export the policy")
 
 
-def default_mode() -> int:
-    """The mode a plain open() would give a new file (mkstemp's 0600 otherwise sticks)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary name beside `path`, then rename into place."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_bundle(folder: Path, actor_state: dict, manifest: Manifest,
                  normalizer: ObsNormalizer | None) -> Path:
     """Write actor.pt, obs_norm.json and manifest.json (last, with the sha256 of the others)."""
@@ -210,16 +249,16 @@ def write_bundle(folder: Path, actor_state: dict, manifest: Manifest,
     folder.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu().clone() for k, v in actor_state.items()}, buf)
-    write_atomic(folder / ACTOR, buf.getvalue())
+    write_file(folder / ACTOR, buf.getvalue())
     files = {ACTOR: sha256(folder / ACTOR)}
     if normalizer is not None:
-        write_atomic(folder / NORM, (json.dumps(normalizer.to_json(), indent=1) + "\n").encode())
+        write_file(folder / NORM, (json.dumps(normalizer.to_json(), indent=1) + "\n").encode())
         files[NORM] = sha256(folder / NORM)
     if (folder / ONNX).is_file() and ONNX in manifest.files:
         files[ONNX] = sha256(folder / ONNX)
     final = Manifest(**{**manifest.__dict__, "files": files,
                         "normalized": normalizer is not None})
-    write_atomic(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
+    write_file(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
     return folder
 
 
@@ -228,7 +267,7 @@ def add_file(folder: Path, name: str) -> None:
     manifest = Manifest.read(folder)
     files = {**manifest.files, name: sha256(folder / name)}
     final = Manifest(**{**manifest.__dict__, "files": files})
-    write_atomic(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
+    write_file(folder / MANIFEST, (json.dumps(final.to_json(), indent=2) + "\n").encode())
 
 
 def read_normalizer(folder: Path, manifest: Manifest) -> ObsNormalizer | None:
@@ -238,8 +277,9 @@ def read_normalizer(folder: Path, manifest: Manifest) -> ObsNormalizer | None:
     verify_files(folder, manifest, [NORM])
     try:
         data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PolicyFileError(path, f"unreadable ({exc})", hint="Re-export the policy") from None
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise PolicyFileError(path, f"unreadable ({describe(exc)})",
+                              hint="Re-export the policy") from None
     norm = ObsNormalizer.from_json(data, path)
     if norm.mean.shape != (manifest.obs_size,):
         raise PolicyFileError(path, f"statistics for {norm.mean.size} observations, the "

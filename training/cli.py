@@ -7,10 +7,10 @@ parser builds, and `--help` works, without the training extra installed.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from physics_bridge import available_backends
-from physics_bridge.errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument, OutputError
+from physics_bridge.outputs import output_file, replacing, write_file
 
 
 def _backends(text: str) -> list[str]:
@@ -25,15 +25,34 @@ def _backends(text: str) -> list[str]:
     return names
 
 
-def _write_json(path: str, data: dict) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(data, indent=2) + "\n")
+def _policy_inputs(policy: str) -> list:
+    """The files a POLICY argument reads, so that no output is written over one of them."""
+    from .policy import resolve
+
+    src = resolve(policy)
+    return [p for p in src.iterdir() if p.is_file()] if src.is_dir() else [src]
+
+
+def _outputs(args, inputs, *options: str) -> dict:
+    """Check every output option before the work starts; two options may not name one file."""
+    paths = {}
+    for option in options:
+        value = getattr(args, option)
+        if value:
+            flag = f"--{option}"
+            path = output_file(value, inputs, flag)
+            for other, seen in paths.items():
+                if seen == path:
+                    raise OutputError(f"{flag} and --{other} are the same file {path}; give "
+                                      "each its own name")
+            paths[option] = path
+    return paths
 
 
 def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
-    cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
+    cfg = config_for(args.env, **({} if args.lr is None else {"learning_rate": args.lr}))
     env_kwargs = {}
     if args.randomize:
         try:
@@ -61,25 +80,29 @@ def cmd_validate(args) -> int:
             raise InvalidArgument(f"--perturb takes BACKEND:NAME with BACKEND in {backends}, "
                                   f"got {item!r}")
         wrappers.setdefault(backend, []).append(perturbation(name))
+    outputs = _outputs(args, _policy_inputs(args.policy), "json", "plot")
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
                       show_progress=not args.no_progress)
     print(format_report(result))
-    if args.json:
-        _write_json(args.json, result)
-    if args.plot:
-        plot(result, args.plot)
+    if "json" in outputs:
+        write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
+    if "plot" in outputs:
+        with replacing(outputs["plot"]) as tmp:
+            plot(result, tmp)
     return 1 if result["transfer_failure"] else 0
 
 
 def cmd_robustness(args) -> int:
     from .robustness import format_table, robustness
 
-    result = robustness(args.policy, args.env, _backends(args.backend), args.episodes, args.seed,
+    backends = _backends(args.backend)
+    outputs = _outputs(args, _policy_inputs(args.policy), "json")
+    result = robustness(args.policy, args.env, backends, args.episodes, args.seed,
                         show_progress=not args.no_progress)
     print(format_table(result))
-    if args.json:
-        _write_json(args.json, result)
+    if "json" in outputs:
+        write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
     return 0
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from physics_bridge.errors import InvalidArgument
 
-from .bundle import MANIFEST, Manifest, ObsNormalizer, PolicyFileError, write_bundle
+from .bundle import ACTOR, MANIFEST, NORM, Manifest, ObsNormalizer, PolicyFileError, write_bundle
 
 __all__ = ["bundle_from_model", "convert_policy", "actor_state"]
 
@@ -84,6 +84,10 @@ def convert_policy(src, out=None) -> Path:
     if (folder / MANIFEST).exists():
         raise PolicyFileError(folder, "already holds a policy bundle",
                               hint="Choose another --out folder")
+    taken = [name for name in (ACTOR, NORM) if (folder / name).exists()]
+    if taken:  # someone else's files of the same names: never written over
+        raise PolicyFileError(folder, f"already holds {', '.join(taken)}, which the bundle "
+                              "would replace", hint="Choose another --out folder")
     model = PPO.load(str(zip_path), device="cpu")
     norm_path = zip_path.parent / "vecnormalize.pkl"
     vecnormalize = None

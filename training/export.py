@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -19,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from physics_bridge.errors import InvalidArgument
+from physics_bridge.errors import InvalidArgument, OutputError
+from physics_bridge.outputs import output_file, register, replacing, same_file
 
 from . import require_rl
-from .bundle import ONNX, PolicyFileError, add_file, default_mode
+from .bundle import MANIFEST, ONNX, add_file
 
 log = logging.getLogger(__name__)
 
@@ -67,23 +66,23 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
 
     from .policy import TorchPolicy, resolve
 
-    if int(n_check) < 1:
-        raise InvalidArgument(f"--n-check must be >= 1 observation, got {n_check}")
+    if isinstance(n_check, bool) or not isinstance(n_check, (int, np.integer)) or n_check < 1:
+        raise InvalidArgument(f"--n-check must be a whole number >= 1 of observations, got "
+                              f"{n_check!r}")
     src = resolve(policy_path)
     if src.suffix == ".onnx":
         raise InvalidArgument(f"{src} is already ONNX; export takes a policy bundle")
-    policy = TorchPolicy(src)
     out = Path(onnx_path) if onnx_path else src / ONNX
     if out.suffix != ".onnx":
         raise InvalidArgument(f"{out}: the output must end in .onnx")
-    if out.exists() and out.resolve() in {p.resolve() for p in src.iterdir()} \
-            and out.name != ONNX:
-        raise PolicyFileError(out, "is a file of the policy bundle itself",
-                              hint="Choose another --onnx path")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".onnx", dir=out.parent)
-    os.close(fd)
-    try:
+    into_bundle = same_file(out.parent, src) and out.name == ONNX
+    inputs = [p for p in src.iterdir() if p.is_file() and not (into_bundle and p.name == ONNX)]
+    out = output_file(out, inputs, "--onnx")
+    if not into_bundle and (out.parent / MANIFEST).is_file():
+        raise OutputError(f"--onnx {out} is inside another policy bundle ({out.parent}); its "
+                          "manifest would no longer match it. Choose a folder outside bundles")
+    policy = TorchPolicy(src)
+    with replacing(out) as tmp:
         module = policy.module
         dummy = torch.zeros(1, policy.obs_dim, dtype=torch.float32)
         # The TorchScript exporter needs no onnxscript and handles an MLP exactly; torch marks
@@ -91,10 +90,11 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", FutureWarning)
-            torch.onnx.export(module, (dummy,), tmp, input_names=["obs"], output_names=["action"],
+            torch.onnx.export(module, (dummy,), str(tmp), input_names=["obs"],
+                              output_names=["action"],
                               dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
                               opset_version=OPSET, dynamo=False)
-        model = onnx.load(tmp)
+        model = onnx.load(str(tmp))
         for key, value in (("action_low", json.dumps(policy.low.tolist())),
                            ("action_high", json.dumps(policy.high.tolist())),
                            ("source", src.name),
@@ -102,14 +102,14 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
             entry = model.metadata_props.add()
             entry.key, entry.value = key, value
         onnx.checker.check_model(model)
-        onnx.save(model, tmp)
+        onnx.save(model, str(tmp))
 
         obs = sample_observations(policy, int(n_check), seed)
         torch_actions = policy.mean_action(obs)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
-        session = ort.InferenceSession(tmp, opts, providers=["CPUExecutionProvider"])
+        session = ort.InferenceSession(str(tmp), opts, providers=["CPUExecutionProvider"])
         (onnx_actions,) = session.run(None, {"obs": obs})
         # also one at a time, the way a controller calls it
         single = np.concatenate([session.run(None, {"obs": obs[i:i + 1]})[0]
@@ -123,12 +123,7 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
         for _ in range(timing_steps):
             session.run(None, {"obs": one})
         per_step = (time.perf_counter() - t0) / timing_steps
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    if out.parent.resolve() == src.resolve() and out.name == ONNX:
+    if into_bundle:
         add_file(src, ONNX)  # the bundle's manifest records the ONNX file's sha256
+        register(src, "train", ONNX)  # and a train output folder counts it as its own
     return ExportResult(out, diff, int(n_check), per_step * 1e6, out.stat().st_size)

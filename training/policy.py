@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from physics_bridge.errors import BackendNotAvailable, InvalidArgument
+from physics_bridge.errors import BackendNotAvailable, InvalidArgument, describe
 
 from .bundle import (ACTOR, MANIFEST, ONNX, Manifest, ObsNormalizer, PolicyFileError,
                      bundled_policy, read_normalizer, verify_files)
@@ -139,8 +139,8 @@ class TorchPolicy(Policy):
         try:
             state = torch.load(folder / ACTOR, map_location="cpu", weights_only=True)
         except Exception as exc:  # torch raises many types on a damaged or hostile file
-            raise PolicyFileError(folder / ACTOR, f"not a plain tensor state_dict ({exc})",
-                                  hint="Re-export the policy") from None
+            raise PolicyFileError(folder / ACTOR, f"not a plain tensor state_dict "
+                                  f"({describe(exc)})", hint="Re-export the policy") from None
         # The MLP alone acts here, after the normalisation in float64 (as VecNormalize does it,
         # so actions match SB3's bit for bit); `module` holds both, in float32, for export.
         self.mlp = actor_module(manifest.net_arch, manifest.obs_size, manifest.action_size,
@@ -151,9 +151,12 @@ class TorchPolicy(Policy):
             for module in (self.mlp, self.module):
                 module.load_state_dict(state)
                 module.eval()
-        except (RuntimeError, TypeError, AttributeError) as exc:
+        except (RuntimeError, TypeError, AttributeError, ValueError) as exc:
             raise PolicyFileError(folder / ACTOR, f"weights do not fit the manifest's network "
-                                  f"({exc})", hint="Re-export the policy") from None
+                                  f"({describe(exc)})", hint="Re-export the policy") from None
+        if not all(bool(torch.isfinite(v).all()) for v in self.mlp.state_dict().values()):
+            raise PolicyFileError(folder / ACTOR, "holds NaN or infinite weights",
+                                  hint="Re-export the policy from a run that did not diverge")
         self._torch = torch
         super().__init__(folder, manifest, np.array(manifest.action_low),
                          np.array(manifest.action_high), manifest.obs_size)
@@ -190,9 +193,18 @@ class OnnxPolicy(Policy):
             inputs = self.session.get_inputs()
             self.input_name = inputs[0].name
             obs_dim = int(inputs[0].shape[1])
+            if low.ndim != 1 or low.shape != high.shape or not np.all(low < high):
+                raise ValueError("action_low/action_high metadata are not matching bounds")
+            # one call now, so that a graph whose shapes contradict its metadata fails here,
+            # naming the file, and not in the middle of an episode
+            (probe,) = self.session.run(None, {self.input_name: np.zeros((1, obs_dim),
+                                                                         np.float32)})
+            if np.shape(probe) != (1, low.size):
+                raise ValueError(f"the graph maps ({1}, {obs_dim}) to {np.shape(probe)}, not "
+                                 f"(1, {low.size}) actions")
         except Exception as exc:  # onnxruntime raises its own types on a damaged model
             raise PolicyFileError(path, f"not an ONNX policy from `physics-bridge export` "
-                                  f"({type(exc).__name__}: {exc})",
+                                  f"({type(exc).__name__}: {describe(exc)})",
                                   hint="Export it again from its bundle") from None
         super().__init__(path, manifest, low, high, obs_dim)
 

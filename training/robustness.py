@@ -27,7 +27,7 @@ import numpy as np
 
 from physics_bridge import available_backends
 from physics_bridge.errors import CapabilityMissing, InvalidArgument
-from .validate import HELD_OUT_SEED, evaluate, wilson_interval
+from .validate import HELD_OUT_SEED, check_seeds, evaluate, wilson_interval
 
 # Offsets keep the wrappers' draws independent of the env's own generator.
 _SEED_SALT = 7_919
@@ -196,6 +196,7 @@ def robustness(policy, env: str, backends: Sequence[str] | None = None,
 
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    check_seeds(seed, episodes)
     pol = policy if isinstance(policy, Policy) else load_policy(policy)
     backends = list(available_backends() if backends is None else backends)
     seeds = list(range(seed, seed + episodes))

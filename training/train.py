@@ -8,6 +8,7 @@ and PPO samples from its own seeded generators.
 from __future__ import annotations
 
 import logging
+import math
 import platform
 import shlex
 import sys
@@ -16,8 +17,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.outputs import OutputFolder, sha256
 from . import env_id, make_env, require_rl
-from .bundle import MANIFEST, PolicyFileError
+from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -47,6 +49,14 @@ class PPOConfig:
             raise InvalidArgument(f"PPO sizes must be >= 2 (epochs >= 1), got {self}")
         if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
             raise InvalidArgument(f"gamma and gae_lambda must be in (0, 1], got {self}")
+        # NaN passes no comparison, so each of these also refuses NaN
+        if not 0 < self.learning_rate < math.inf:
+            raise InvalidArgument(f"the learning rate (--lr) must be a finite number > 0, got "
+                                  f"{self.learning_rate}")
+        if not (0 < self.clip_range < math.inf and 0 <= self.ent_coef < math.inf
+                and 0 <= self.vf_coef < math.inf and 0 < self.max_grad_norm < math.inf
+                and math.isfinite(self.log_std_init) and 0 < self.clip_obs < math.inf):
+            raise InvalidArgument(f"PPO coefficients must be finite and positive, got {self}")
 
 
 # Per-task settings that differ from PPOConfig's defaults (tuned on this project's tasks).
@@ -93,26 +103,28 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
     `training.bundle`), checkpoints/ (SB3 zips with VecNormalize statistics every
     steps/checkpoints steps, for resuming: they unpickle code, load only your own) and tb/
     (TensorBoard). A folder that already holds a policy is refused unless `force`: it may hold
-    hours of work.
+    hours of work; so is any other non-empty folder that is not an earlier train output. With
+    `force`, the files of the replaced run (its checkpoints, its policy.onnx) are removed, and
+    nothing else.
     """
     require_rl()
     if steps < 1 or n_envs < 1:
         raise InvalidArgument(f"--steps and --n-envs must be >= 1, got {steps}, {n_envs}")
     if vec not in ("dummy", "subproc"):
         raise InvalidArgument(f"vec must be 'dummy' or 'subproc', got {vec!r}")
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
-
-    cfg = config or config_for(env)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**32 - 1 - n_envs:
+        raise InvalidArgument(f"--seed must be a whole number in 0..{2**32 - 1 - n_envs} (the "
+                              f"{n_envs} envs take seed..seed+{n_envs - 1}), got {seed!r}")
     out = Path(out)
     if (out / MANIFEST).exists() and not force:
         raise PolicyFileError(out, "already holds a trained policy",
                               hint="Choose another --out folder, or pass --force to replace it")
-    out.mkdir(parents=True, exist_ok=True)
+    folder = OutputFolder(out, "train", force=force, what="--out")
+    replaced = _bundle_files(out) if force else {}
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+
+    cfg = config or config_for(env)
     torch.set_num_threads(1)
     set_random_seed(seed)
     full = env_id(env)
@@ -121,6 +133,44 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
     env_info = {"env": full, "robot": getattr(getattr(probe.unwrapped, "robot", None), "name", None),
                 "control": getattr(probe.unwrapped, "control", None)}
     probe.close()
+    folder.prepare()
+    try:
+        result = _run_ppo(out, full, backend, kwargs, steps, seed, n_envs, cfg, vec,
+                          checkpoints, progress_bar, command, env_info)
+    except BaseException:
+        # what an interrupted run wrote (checkpoints) is kept and recorded as this command's,
+        # so that the next run may refresh it; a folder left empty is removed
+        if folder.new_files():
+            folder.commit(direct=folder.new_files(), prune=False)
+        else:
+            folder.discard()
+        raise
+    # the replaced policy's policy.onnx belongs to that policy, not to this one
+    stale = out / ONNX
+    if ONNX in replaced and stale.is_file() and sha256(stale) == replaced[ONNX]:
+        stale.unlink()
+    bundle = [name for name in (MANIFEST, ACTOR, NORM) if (out / name).is_file()]
+    folder.commit(direct=sorted(set(folder.new_files()) | set(bundle)))
+    return result
+
+
+def _bundle_files(out: Path) -> dict[str, str]:
+    """name -> sha256 of the files of the policy bundle in `out` (empty when there is none or
+    its manifest is unreadable): what a forced run replaces."""
+    try:
+        return dict(Manifest.read(out).files)
+    except PolicyFileError:
+        return {}
+
+
+def _run_ppo(out: Path, full: str, backend: str, kwargs: dict, steps: int, seed: int,
+             n_envs: int, cfg: PPOConfig, vec: str, checkpoints: int, progress_bar: bool,
+             command: str | None, env_info: dict) -> TrainResult:
+    """The training run itself; writes the bundle, checkpoints/ and tb/ into `out`."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
                         vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)

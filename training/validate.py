@@ -68,6 +68,13 @@ class EngineReport:
                 "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
 
 
+def check_seeds(seed: int, episodes: int) -> None:
+    """Episode seeds seed..seed+episodes-1 must be valid reset seeds (whole numbers >= 0)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0 \
+            or seed + episodes > 2**63:
+        raise InvalidArgument(f"--seed must be a whole number >= 0, got {seed!r}")
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval of a binomial proportion (well-behaved at 0% and 100%)."""
     if n <= 0:
@@ -273,6 +280,9 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         raise InvalidArgument("validate needs at least one backend")
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    check_seeds(seed, episodes)
+    if divergence_episodes is not None and divergence_episodes < 0:
+        raise InvalidArgument(f"--divergence-episodes must be >= 0, got {divergence_episodes}")
     pol = policy if isinstance(policy, Policy) else load_policy(policy)
     wrappers = wrappers or {}
     unknown = set(wrappers) - set(backends)
