@@ -142,6 +142,9 @@ LIMIT_TOLERANCE = 1e-6
 LIMIT_BREACH = 0.1
 
 MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
+# [m/s²] about 10 g; a larger gravity is a units mistake (9810 is mm/s²), and the engines blow
+# up under it
+MAX_GRAVITY = 100.0
 
 
 def _real(value, what: str) -> float:
@@ -166,6 +169,14 @@ def vector(value, n: int, what: str) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise InvalidArgument(f"{what} contains NaN or inf: {arr}")
     return arr
+
+
+def _gravity(value) -> np.ndarray:
+    g = vector(value, 3, "gravity [m/s²]")
+    if np.linalg.norm(g) > MAX_GRAVITY:
+        raise InvalidArgument(f"gravity {g.tolist()} m/s² is stronger than {MAX_GRAVITY:g} m/s² "
+                              "(10 g); is it in mm/s²? Earth's is (0, 0, -9.81)")
+    return g
 
 
 def unit_quaternion(value, what: str) -> np.ndarray:
@@ -194,7 +205,7 @@ class BasePhysicsEngine(abc.ABC):
             raise InvalidArgument(f"dt must be in (0, {MAX_DT}] s, got {dt}")
         self.model = model
         self.dt = dt
-        self.gravity = vector(gravity, 3, "gravity [m/s²]")
+        self.gravity = _gravity(gravity)
         self.fixed_base = bool(fixed_base)
         self.ground = bool(ground)
         self.self_collision = bool(self_collision)
@@ -484,7 +495,7 @@ class BasePhysicsEngine(abc.ABC):
     def set_gravity(self, gravity) -> None:
         """World gravity vector in [m/s²]; a tilted vector models a mis-mounted base."""
         self._check_open()
-        self.gravity = vector(gravity, 3, "gravity [m/s²]")
+        self.gravity = _gravity(gravity)
         self._set_gravity(self.gravity)
 
     def set_friction(self, body: str, friction: float) -> None:

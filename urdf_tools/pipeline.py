@@ -134,12 +134,15 @@ def fix(path, outdir=None, options: FixOptions | None = None, force: bool = Fals
         t1 = time.perf_counter()
         validation = validate(urdf_path, info.path)
         timings["validate"] = time.perf_counter() - t1
+        residual = check(load(urdf_path)).findings
         failed = [f for f in validation.findings if f.code == "ENGINE_LOAD_FAILED"]
         if failed:
-            raise ModelLoadError(loaded.path, "the repaired model does not load: "
-                                 + "; ".join(f.message for f in failed),
+            # name what is left to fix: the engines' own messages rarely say
+            left = [f"{f.element}: {f.message}" for f in residual if f.severity == "error"]
+            raise ModelLoadError(loaded.path, "the repaired model does not load ("
+                                 + "; ".join(f.message for f in failed) + ")"
+                                 + ("; it still has " + "; ".join(left) if left else ""),
                                  hint="Fix this defect in the input")
-        residual = check(load(urdf_path)).findings
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,

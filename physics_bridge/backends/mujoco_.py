@@ -295,7 +295,14 @@ class MujocoEngine(BasePhysicsEngine):
         else:  # BADQACC/BADQVEL report a dof, BADQPOS a qpos address
             index = np.flatnonzero((self._dadr if warning != mujoco.mjtWarning.mjWARN_BADQPOS
                                     else self._qadr) == info)
-        joint = self.joint_names[int(index[0])] if index.size else f"index {info}"
+        if index.size:
+            joint = self.joint_names[int(index[0])]
+        else:  # the free joint of an object: name the object
+            qpos = warning == mujoco.mjtWarning.mjWARN_BADQPOS
+            joint = next((f"object {name}" for name, (qadr, dadr) in self._obj_qadr.items()
+                          if qadr is not None
+                          and 0 <= info - (qadr if qpos else dadr) < (7 if qpos else 6)),
+                         f"index {info}")
         return SimulationDiverged(time, joint, float("nan"), self.backend)
 
     # ----- scene queries --------------------------------------------------------------------
