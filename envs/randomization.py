@@ -17,7 +17,11 @@ from physics_bridge import InvalidArgument
 
 
 def _range(value, what: str, low_bound: float = 0.0) -> tuple[float, float]:
-    lo, hi = (float(v) for v in value)
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise InvalidArgument(f"randomisation {what} must be two numbers lo, hi, got "
+                              f"{value!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi) and low_bound <= lo <= hi):
         raise InvalidArgument(f"randomisation {what} must be a range lo <= hi with lo >= "
                               f"{low_bound}, got {value!r}")
@@ -50,11 +54,16 @@ class Randomization:
                 raise InvalidArgument(f"randomisation {name} must be > 0, got {getattr(self, name)}")
             object.__setattr__(self, name, _range(getattr(self, name), name))
         object.__setattr__(self, "joint_damping", _range(self.joint_damping, "joint_damping"))
-        lat = tuple(int(v) for v in self.latency_steps)
+        try:
+            lat = tuple(int(v) for v in self.latency_steps)
+        except (TypeError, ValueError):
+            lat = ()
         if len(lat) != 2 or not 0 <= lat[0] <= lat[1]:
             raise InvalidArgument(f"latency_steps must be 0 <= lo <= hi, got {self.latency_steps}")
         object.__setattr__(self, "latency_steps", lat)
-        if not (np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
+        if isinstance(self.obs_noise_std, bool) \
+                or not isinstance(self.obs_noise_std, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
             raise InvalidArgument(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
 
     @classmethod

@@ -62,9 +62,10 @@ class Policy:
             obs = int(np.prod(env.observation_space.shape))
             act = int(np.prod(env.action_space.shape))
             if obs != self.obs_dim or act != self.low.size:
-                raise PolicyFileError(self.path, f"expects observations of size {self.obs_dim} "
-                                      f"and actions of size {self.low.size}; the env has {obs} "
-                                      f"and {act}", hint="Use the env it was trained on")
+                raise PolicyFileError(self.path, f"does not fit the env: observation size "
+                                      f"{obs} (policy: {self.obs_dim}); action size {act} "
+                                      f"(policy: {self.low.size})",
+                                      hint="Use the env it was trained on")
 
     def act(self, obs) -> np.ndarray:
         """Action for one observation (shape (obs_dim,)) or a batch (shape (n, obs_dim))."""

@@ -1,0 +1,437 @@
+"""Hostile input to train, validate, robustness, export and convert-policy: damaged and malicious
+policy files, bad options, and output paths that would destroy a policy. Each case asserts the
+exit code, that the message names the file or option, that the inputs are byte-identical
+afterwards, that nothing stray is left, and that no traceback is printed (tests/hostile.py)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import physics_bridge as pb
+from commands.cli import main
+from tests.hostile import assert_error, assert_ok, cases, cli, tree, unwritable
+from training.bundle import bundled_policy
+
+SOURCE = bundled_policy("reach_pybullet")
+
+
+@pytest.fixture
+def bundle(tmp_path):
+    """A copy of a bundled policy, in a folder of its own."""
+    folder = tmp_path / "policy"
+    shutil.copytree(SOURCE, folder)
+    return folder
+
+
+def _rehash(folder: Path, name: str) -> None:
+    """Make the manifest vouch for the file as it is now (an attacker can do that too)."""
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["files"][name] = hashlib.sha256((folder / name).read_bytes()).hexdigest()
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+
+
+def _edit_manifest(folder: Path, **fields) -> None:
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest.update(fields)
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+
+
+class _Payload:
+    """Unpickling this runs a shell command that creates `marker`."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+def _validate(policy, *extra):
+    return ["validate", policy, "--env", "Reach", "--episodes", "1", "--no-progress", *extra]
+
+
+# ----- code execution ------------------------------------------------------------------------
+@pytest.mark.hostile("code_execution")
+def test_actor_weights_holding_a_pickled_command_are_refused(bundle, tmp_path, capsys):
+    import torch
+
+    marker = tmp_path / "PWNED"
+    torch.save({"policy_net.0.weight": _Payload(marker)}, bundle / "actor.pt")
+    _rehash(bundle, "actor.pt")
+    before = tree(tmp_path)
+    assert_error(cli(main, _validate(bundle), capsys), "actor.pt", "not a plain tensor")
+    assert not marker.exists() and tree(tmp_path) == before
+
+
+@pytest.mark.hostile("code_execution")
+def test_a_pickle_beside_the_bundle_is_never_read(bundle, tmp_path, capsys):
+    """validate once unpickled vecnormalize.pkl from a policy folder, running what it held."""
+    marker = tmp_path / "PWNED"
+    (bundle / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    before = tree(tmp_path)
+    outcome = cli(main, _validate(bundle), capsys)
+    assert_ok(outcome)
+    assert not marker.exists() and tree(tmp_path) == before
+
+
+@pytest.mark.hostile("code_execution")
+@pytest.mark.parametrize("name", ["policy.zip", "vecnormalize.pkl"])
+def test_sb3_files_are_refused_with_the_conversion_command(name, tmp_path, capsys):
+    marker = tmp_path / "PWNED"
+    path = tmp_path / name
+    if name.endswith(".zip"):
+        with zipfile.ZipFile(path, "w") as zf:
+            zf.writestr("data", pickle.dumps(_Payload(marker)))
+    else:
+        path.write_bytes(pickle.dumps(_Payload(marker)))
+    before = tree(tmp_path)
+    assert_error(cli(main, _validate(path), capsys), name, "convert-policy")
+    assert_error(cli(main, ["export", path], capsys), name)
+    assert not marker.exists() and tree(tmp_path) == before
+
+
+# ----- damaged bundles -----------------------------------------------------------------------
+def _damage(kind: str, folder: Path) -> None:
+    import torch
+
+    if kind == "manifest_size_inf":
+        (folder / "manifest.json").write_text((folder / "manifest.json").read_text()
+                                              .replace('"obs_size": 36', '"obs_size": 1e400'))
+    elif kind == "manifest_size_true":
+        _edit_manifest(folder, obs_size=True)
+    elif kind == "manifest_size_huge":
+        _edit_manifest(folder, obs_size=10**9)
+    elif kind == "manifest_bound_nan":
+        (folder / "manifest.json").write_text((folder / "manifest.json").read_text()
+                                              .replace("-1.0", "NaN", 1))
+    elif kind == "manifest_bounds_inverted":
+        _edit_manifest(folder, action_low=[1.0] * 7, action_high=[-1.0] * 7)
+    elif kind == "manifest_layers":
+        _edit_manifest(folder, net_arch=[64] * 100)
+    elif kind == "manifest_activation":
+        _edit_manifest(folder, activation="__import__('os')")
+    elif kind == "manifest_not_json":
+        (folder / "manifest.json").write_text("{not json")
+    elif kind == "manifest_a_list":
+        (folder / "manifest.json").write_text("[1, 2, 3]")
+    elif kind == "manifest_deep":
+        (folder / "manifest.json").write_text("[" * 100_000 + "]" * 100_000)
+    elif kind == "manifest_binary":
+        (folder / "manifest.json").write_bytes(b"\xff\xfe\x00\x00garbage")
+    elif kind == "manifest_missing":
+        (folder / "manifest.json").unlink()
+    elif kind == "actor_truncated":
+        data = (folder / "actor.pt").read_bytes()
+        (folder / "actor.pt").write_bytes(data[: len(data) // 2])
+        _rehash(folder, "actor.pt")
+    elif kind == "actor_changed":
+        with open(folder / "actor.pt", "ab") as fh:
+            fh.write(b"x")
+    elif kind == "actor_missing":
+        (folder / "actor.pt").unlink()
+    elif kind == "actor_wrong_shapes":
+        state = torch.load(folder / "actor.pt", weights_only=True)
+        state["action_net.weight"] = torch.zeros(3, 64)
+        torch.save(state, folder / "actor.pt")
+        _rehash(folder, "actor.pt")
+    elif kind == "actor_nan_weights":
+        state = torch.load(folder / "actor.pt", weights_only=True)
+        state["action_net.bias"] = torch.full_like(state["action_net.bias"], float("nan"))
+        torch.save(state, folder / "actor.pt")
+        _rehash(folder, "actor.pt")
+    elif kind == "actor_a_tensor":
+        torch.save(torch.zeros(3), folder / "actor.pt")
+        _rehash(folder, "actor.pt")
+    elif kind == "norm_garbage":
+        (folder / "obs_norm.json").write_text("garbage")
+        _rehash(folder, "obs_norm.json")
+    elif kind == "norm_wrong_size":
+        norm = json.loads((folder / "obs_norm.json").read_text())
+        norm["mean"], norm["var"] = norm["mean"][:5], norm["var"][:5]
+        (folder / "obs_norm.json").write_text(json.dumps(norm))
+        _rehash(folder, "obs_norm.json")
+    elif kind == "norm_negative_var":
+        norm = json.loads((folder / "obs_norm.json").read_text())
+        norm["var"][0] = -1.0
+        (folder / "obs_norm.json").write_text(json.dumps(norm))
+        _rehash(folder, "obs_norm.json")
+    else:
+        raise AssertionError(kind)
+
+
+# id -> (file named in the message, what it says, failure class)
+DAMAGED = {
+    "manifest_size_inf": ("manifest.json", "whole number", "traceback"),
+    "manifest_size_true": ("manifest.json", "whole number", "silent_wrong"),
+    "manifest_size_huge": ("manifest.json", "1..65536", "crash"),
+    "manifest_bound_nan": ("manifest.json", "finite", "silent_wrong"),
+    "manifest_bounds_inverted": ("manifest.json", "low bound", "silent_wrong"),
+    "manifest_layers": ("manifest.json", "layers", "crash"),
+    "manifest_activation": ("manifest.json", "activation", "traceback"),
+    "manifest_not_json": ("manifest.json", "unreadable", "traceback"),
+    "manifest_a_list": ("manifest.json", "format", "traceback"),
+    "manifest_deep": ("manifest.json", "unreadable", "crash"),
+    "manifest_binary": ("manifest.json", "unreadable", "traceback"),
+    "manifest_missing": ("policy", "no manifest.json", "traceback"),
+    "actor_truncated": ("actor.pt", "not a plain tensor", "traceback"),
+    "actor_changed": ("actor.pt", "sha256", "silent_wrong"),
+    "actor_missing": ("actor.pt", "missing", "traceback"),
+    "actor_wrong_shapes": ("actor.pt", "do not fit", "traceback"),
+    "actor_nan_weights": ("actor.pt", "NaN", "silent_wrong"),
+    "actor_a_tensor": ("actor.pt", "do not fit", "traceback"),
+    "norm_garbage": ("obs_norm.json", "unreadable", "traceback"),
+    "norm_wrong_size": ("obs_norm.json", "observations", "silent_wrong"),
+    "norm_negative_var": ("obs_norm.json", "var", "silent_wrong"),
+}
+
+
+@pytest.mark.parametrize("case", cases(DAMAGED))
+@pytest.mark.parametrize("command", ["validate", "export"])
+def test_damaged_bundles_exit_2_naming_the_file(case, command, bundle, tmp_path, capsys):
+    """A broken file is bad input (exit 2), not validate's transfer failure (exit 1) with a
+    traceback."""
+    _damage(case, bundle)
+    name, says, _cls = DAMAGED[case]
+    before = tree(tmp_path)
+    argv = _validate(bundle) if command == "validate" else ["export", bundle, "--onnx",
+                                                           tmp_path / "out.onnx"]
+    assert_error(cli(main, argv, capsys), name, says)
+    assert tree(tmp_path) == before
+
+
+ONNX_FILES = {
+    "garbage": (b"\x08\x01garbage", "not an ONNX policy"),
+    "empty": (b"", "not an ONNX policy"),
+}
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("case", sorted(ONNX_FILES))
+def test_damaged_onnx_exits_2(case, tmp_path, capsys):
+    path = tmp_path / "p.onnx"
+    path.write_bytes(ONNX_FILES[case][0])
+    before = tree(tmp_path)
+    assert_error(cli(main, _validate(path), capsys), "p.onnx", ONNX_FILES[case][1])
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+def test_onnx_without_our_metadata_exits_2(tmp_path, capsys):
+    import warnings
+
+    import torch
+
+    path = tmp_path / "plain.onnx"
+    with warnings.catch_warnings():  # torch calls its TorchScript exporter deprecated
+        warnings.simplefilter("ignore")
+        torch.onnx.export(torch.nn.Linear(36, 7), (torch.zeros(1, 36),), str(path),
+                          dynamo=False)
+    assert_error(cli(main, _validate(path), capsys), "plain.onnx", "not an ONNX policy")
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("source", ["bundle", "onnx"])
+def test_a_policy_for_another_env_exits_2_before_any_episode(source, bundle, capsys):
+    policy = bundle / "policy.onnx" if source == "onnx" else bundle
+    outcome = cli(main, ["validate", policy, "--env", "Pick", "--episodes", "1",
+                         "--no-progress"], capsys)
+    assert_error(outcome, "does not fit", "observation")
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("argv,names", [
+    (["--episodes", "0"], ["--episodes"]),
+    (["--episodes", "-3"], ["--episodes"]),
+    (["--seed", "-1"], ["--seed"]),
+    (["--divergence-episodes", "-1"], ["--divergence-episodes"]),
+    (["--backends", "gazebo"], ["--backends", "gazebo"]),
+    (["--backends", "mujoco,mujoco"], ["twice"]),
+    (["--perturb", "mujoco:gravity_x2"], ["gravity_x2", "damping_x10"]),
+    (["--perturb", "nowhere"], ["--perturb"]),
+], ids=["episodes_zero", "episodes_negative", "seed_negative", "divergence_negative",
+        "backend_unknown", "backend_twice", "perturbation_unknown", "perturbation_malformed"])
+def test_bad_validate_options_exit_2(argv, names, bundle, tmp_path, capsys):
+    before = tree(tmp_path)
+    outcome = cli(main, ["validate", bundle, "--env", "Reach", "--no-progress", *argv], capsys)
+    assert_error(outcome, *names)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("what,names", [("env", ["Fly"]), ("path", ["nope", "not found"]),
+                                        ("text", ["notes.txt", "not a policy"])])
+def test_bad_policy_arguments_exit_2(what, names, tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("hello")
+    policy = {"env": SOURCE, "path": tmp_path / "nope" / "p", "text": tmp_path / "notes.txt"}
+    outcome = cli(main, ["validate", policy[what], "--env", "Fly" if what == "env" else "Reach",
+                         "--episodes", "1", "--no-progress"], capsys)
+    assert_error(outcome, *names)
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("obs,says", [(np.zeros(10), "size 36"), (np.full(36, np.nan), "NaN"),
+                                      (["a"] * 36, "not numeric"), (np.zeros((2, 3, 36)), "36")],
+                         ids=["wrong_size", "nan", "strings", "three_dims"])
+def test_policy_act_refuses_what_it_cannot_read(obs, says):
+    """The size check never ran for a single observation: the reshape failed first."""
+    from training.policy import load_policy
+
+    with pytest.raises(pb.InvalidArgument, match=says):
+        load_policy(SOURCE).act(obs)
+
+
+# ----- outputs that would destroy a policy ---------------------------------------------------
+def _never(*args, **kwargs):
+    raise AssertionError("the work started although an output path was bad")
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("target", ["manifest", "actor_hardlink", "actor_symlink", "folder",
+                                    "same_as_plot", "under_a_file", "unwritable"])
+def test_validate_outputs_are_checked_before_any_episode(target, bundle, tmp_path, capsys,
+                                                         monkeypatch):
+    """`--json <the bundle's manifest>` overwrote it; `--json <folder>` failed after the work."""
+    import training.validate
+
+    monkeypatch.setattr(training.validate, "validate", _never)
+    if target == "actor_hardlink":
+        os.link(bundle / "actor.pt", tmp_path / "v.json")
+    elif target == "actor_symlink":
+        (tmp_path / "v.json").symlink_to(bundle / "actor.pt")
+    json_path, extra, says = {
+        "manifest": (bundle / "manifest.json", [], "is an input"),
+        "actor_hardlink": (tmp_path / "v.json", [], "is an input"),
+        "actor_symlink": (tmp_path / "v.json", [], "is an input"),
+        "folder": (tmp_path, [], "is a folder"),
+        "same_as_plot": (tmp_path / "v.json", ["--plot", tmp_path / "v.json"], "same file"),
+        "under_a_file": (bundle / "actor.pt" / "v.json", [], "is a file, not a folder"),
+        "unwritable": (tmp_path / "locked" / "v.json", [], "no permission"),
+    }[target]
+    if target == "unwritable":
+        with unwritable(tmp_path / "locked"):
+            before = tree(tmp_path)
+            assert_error(cli(main, _validate(bundle, "--json", json_path, *extra), capsys),
+                         says)
+            assert tree(tmp_path) == before
+        return
+    before = tree(tmp_path)
+    assert_error(cli(main, _validate(bundle, "--json", json_path, *extra), capsys), says)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+def test_robustness_output_is_checked_before_any_episode(bundle, tmp_path, capsys, monkeypatch):
+    import training.robustness
+
+    monkeypatch.setattr(training.robustness, "robustness", _never)
+    before = tree(tmp_path)
+    outcome = cli(main, ["robustness", bundle, "--env", "Reach", "--json",
+                         bundle / "obs_norm.json"], capsys)
+    assert_error(outcome, "obs_norm.json", "is an input")
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("target", ["actor_as_onnx_symlink", "folder", "other_bundle",
+                                    "n_check_zero", "not_onnx"])
+def test_export_never_writes_over_a_policy(target, bundle, tmp_path, capsys):
+    """`export pol/policy.zip --onnx pol/policy.zip` replaced the trained policy and said ok."""
+    other = tmp_path / "other"
+    shutil.copytree(SOURCE, other)
+    if target == "actor_as_onnx_symlink":
+        (tmp_path / "a.onnx").symlink_to(bundle / "actor.pt")
+    argv, says = {
+        "actor_as_onnx_symlink": (["--onnx", tmp_path / "a.onnx"], "is an input"),
+        "folder": (["--onnx", tmp_path], "end in .onnx"),
+        "other_bundle": (["--onnx", other / "policy.onnx"], "another policy bundle"),
+        "n_check_zero": (["--n-check", "0"], "--n-check"),
+        "not_onnx": (["--onnx", bundle / "manifest.json"], ".onnx"),
+    }[target]
+    before = tree(tmp_path)
+    assert_error(cli(main, ["export", bundle, *argv], capsys), says)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+def test_export_into_its_bundle_keeps_the_bundle_consistent(bundle, tmp_path, capsys):
+    before = tree(bundle)
+    assert_ok(cli(main, ["export", bundle, "--n-check", "5"], capsys))
+    after = tree(bundle)
+    assert {k for k in after if after[k] != before[k]} == {"policy.onnx", "manifest.json"}
+    from training.policy import load_policy
+    load_policy(bundle)  # its manifest vouches for the new policy.onnx
+
+
+# ----- train ---------------------------------------------------------------------------------
+def _train(out, *extra):
+    return ["train", "Reach", "--backend", "mujoco", "--steps", "64", "--n-envs", "1",
+            "--vec", "dummy", "--no-progress", "--out", out, *extra]
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("argv,names", [
+    (["--lr", "nan"], ["--lr", "nan"]), (["--lr", "0"], ["--lr"]), (["--lr", "-1"], ["--lr"]),
+    (["--lr", "inf"], ["--lr"]), (["--seed", "-1"], ["--seed"]),
+    (["--seed", str(2**40)], ["--seed"]), (["--randomize", "{bad json"], ["--randomize"]),
+    (["--randomize", '{"latency_steps": "many"}'], ["latency_steps"]),
+    (["--randomize", '{"friction_scale": 3}'], ["friction_scale"]),
+    (["--randomize", '{"obs_noise_std": "loud"}'], ["obs_noise_std"]),
+    (["--randomize", '{"gravity": 1}'], ["gravity", "latency_steps"]),
+], ids=["lr_nan", "lr_zero", "lr_negative", "lr_inf", "seed_negative", "seed_too_large",
+        "randomize_not_json", "randomize_bad_field", "randomize_not_a_range",
+        "randomize_noise_string", "randomize_unknown_field"])
+def test_bad_train_options_exit_2_and_write_nothing(argv, names, tmp_path, capsys):
+    """`train --lr nan` gave a torch traceback; `--lr 0` was silently ignored."""
+    before = tree(tmp_path)
+    assert_error(cli(main, _train(tmp_path / "run", *argv), capsys), *names)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("target", ["policy", "foreign", "file"])
+def test_train_never_replaces_what_is_there(target, bundle, tmp_path, capsys):
+    if target == "foreign":
+        (tmp_path / "mine").mkdir()
+        (tmp_path / "mine" / "data.csv").write_text("1,2,3\n")
+    out, says = {"policy": (bundle, "already holds a trained policy"),
+                 "foreign": (tmp_path / "mine", "--force"),
+                 "file": (bundle / "manifest.json", "is a file")}[target]
+    before = tree(tmp_path)
+    assert_error(cli(main, _train(out), capsys), says)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+def test_forced_retraining_removes_the_old_runs_files_and_nothing_else(tmp_path, capsys):
+    """train --out <a policy> --force left the old policy.onnx beside the new policy."""
+    run = tmp_path / "run"
+    assert_ok(cli(main, _train(run), capsys))
+    assert_ok(cli(main, ["export", run, "--n-check", "5"], capsys))
+    (run / "NOTES.txt").write_text("why this run\n")
+    old_tb = sorted(p.name for p in (run / "tb").iterdir())
+    assert_ok(cli(main, _train(run, "--force", "--seed", "1"), capsys))
+    assert (run / "NOTES.txt").read_text() == "why this run\n"
+    assert not (run / "policy.onnx").exists()
+    assert sorted(p.name for p in (run / "tb").iterdir()) != old_tb
+    from training.policy import load_policy
+    load_policy(run)
+
+
+@pytest.mark.hostile("data_loss")
+def test_convert_never_writes_over_files_of_the_same_name(tmp_path, capsys):
+    folder = tmp_path / "sb3"
+    folder.mkdir()
+    (folder / "policy.zip").write_bytes(b"not read")
+    (folder / "actor.pt").write_bytes(b"someone's weights")
+    before = tree(tmp_path)
+    assert_error(cli(main, ["convert-policy", folder], capsys), "actor.pt")
+    assert tree(tmp_path) == before
