@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -106,6 +107,11 @@ def print_report(result: dict, console) -> None:
 def _run(args) -> int:
     from rich.console import Console
 
+    from physics_bridge.outputs import output_file, write_file
+
+    # checked before the battery runs; the robot file is the one input it must not replace
+    robot = Path(args.robot) if Path(args.robot).exists() else None
+    out = output_file(args.json, [robot], "--json") if args.json and args.json != "-" else None
     console = Console(stderr=args.json is not None and args.json == "-")
     with console.status("checking") as status:
         result = run_check(args.robot, dt=args.dt, duration=args.duration,
@@ -115,8 +121,7 @@ def _run(args) -> int:
         if args.json == "-":
             print(text)
         else:
-            with open(args.json, "w") as fh:
-                fh.write(text)
+            write_file(out, text)
     if args.json != "-":
         print_report(result, console)
     return 0 if result["all_passed"] else 1

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.outputs import OutputFolder
 from physics_bridge.robots import bundled_robot
 
 POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
@@ -150,12 +151,28 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
     return path
 
 
-def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict:
+def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None,
+             force: bool = False) -> dict:
+    """Every stage, writing into `out`: an earlier demo output is refreshed, any other
+    non-empty folder needs `force` (nothing in it is deleted)."""
     from rich.console import Console
 
     console = console or Console()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    folder = OutputFolder(out, "demo", force=force, what="--out")
+    out = folder.prepare()
+    try:
+        results = _run_stages(out, seed, episodes, console)
+    except BaseException:
+        if folder.new_files():  # what the stages wrote stays, recorded as the demo's
+            folder.commit(direct=folder.new_files(), prune=False)
+        else:
+            folder.discard()
+        raise
+    folder.commit(direct=folder.new_files())
+    return results
+
+
+def _run_stages(out: Path, seed: int, episodes: int, console) -> dict:
     panda = bundled_robot("panda")
     started = time.perf_counter()
     results: dict = {}
@@ -185,8 +202,10 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
     except PhysicsBridgeError as exc:
         raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
-    except Exception as exc:  # a stage's bug must still name the stage, not dump a traceback
-        raise StageFailed(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
+    except OSError as exc:  # the system refused a path (permission, disk full): not a bug
+        raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
+    except Exception as exc:  # a stage's bug: named, and reported as internal (exit 3)
+        raise RuntimeError(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
     console.rule("5/5 report")
     console.print(f"wrote {report} (with agreement.png, validation.png, diagnosis.md) "
                   f"in {results['seconds']:.0f} s")
@@ -202,7 +221,7 @@ def _jsonable(obj):
 
 
 def _run(args) -> int:
-    run_demo(Path(args.out), seed=args.seed, episodes=args.episodes)
+    run_demo(Path(args.out), seed=args.seed, episodes=args.episodes, force=args.force)
     return 0
 
 
@@ -210,7 +229,11 @@ def add_commands(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo", help="repair, agreement, policy validation and sim-to-real diagnosis on the Panda",
         description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="physics_bridge_demo", help="report folder")
+    parser.add_argument("--out", default="physics_bridge_demo", help="report folder (an earlier "
+                        "demo output is refreshed; any other non-empty folder needs --force)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a non-empty folder that is not a demo output (nothing "
+                        "in it is deleted)")
     parser.add_argument("--seed", type=int, default=3, help="draws the hidden effect")
     parser.add_argument("--episodes", type=int, default=50, help="policy episodes per engine")
     parser.set_defaults(func=_run)

@@ -29,8 +29,8 @@ from typing import Iterable, Iterator
 
 from .errors import OutputError
 
-__all__ = ["MANIFEST", "default_mode", "same_file", "output_file", "replacing", "write_file",
-           "OutputFolder", "register", "sha256"]
+__all__ = ["MANIFEST", "default_mode", "same_file", "output_file", "replacing", "install",
+           "write_file", "OutputFolder", "register", "sha256"]
 
 MANIFEST = ".physics_bridge-outputs.json"
 _FORMAT = "physics_bridge.outputs/1"
@@ -127,17 +127,24 @@ def replacing(path) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
-        try:
-            mode = stat.S_IMODE(os.stat(path).st_mode)
-        except OSError:
-            mode = default_mode()
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
+        install(Path(tmp), path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         _remove_if_empty(created)
         raise
+
+
+def install(src: Path, path: Path, mode: int | None = None) -> None:
+    """Rename a finished file over `path` (same file system), with the mode of the file it
+    replaces, or `mode`, or the umask's."""
+    if mode is None:
+        try:
+            mode = stat.S_IMODE(os.stat(path).st_mode)
+        except OSError:
+            mode = default_mode()
+    os.chmod(src, mode)
+    os.replace(src, path)
 
 
 def write_file(path, data: bytes | str) -> Path:

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 import logging
+import tempfile
 from pathlib import Path
 
 from physics_bridge import available_backends
+from physics_bridge.errors import OutputError
+from physics_bridge.outputs import install, output_file, write_file
 
 log = logging.getLogger(__name__)
 
@@ -20,31 +23,67 @@ def _progress(description):
     return wrap
 
 
+def _check_outputs(args, inputs) -> dict:
+    """Every file diagnose will write, checked before the work: none is an input, a folder or
+    unwritable, and no two are the same (the report writes two PNGs beside itself)."""
+    wanted = {}
+    if args.json:
+        wanted["--json"] = args.json
+    if args.report:
+        report = Path(args.report)
+        wanted["--report"] = report
+        for suffix in ("residual", "gap"):  # the names sim2real.report gives its plots
+            wanted[f"--report's plot {report.stem}_{suffix}.png"] = \
+                report.with_name(f"{report.stem}_{suffix}.png")
+    paths = {}
+    for what, path in wanted.items():
+        path = output_file(path, inputs, what)
+        for other, seen in paths.items():
+            if seen == path:
+                raise OutputError(f"{what} and {other} are the same file {path}; give each its "
+                                  "own name")
+        paths[what] = path
+    return paths
+
+
+def _write_report(d, path: Path) -> Path:
+    """The report and its plots, built in a temporary folder beside them and moved in place."""
+    from .report import write_report
+
+    with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
+        write_report(d, Path(tmp) / path.name)
+        for item in Path(tmp).iterdir():
+            install(item, path.parent / item.name)
+    return path
+
+
 def _diagnose(args) -> int:
     from .diagnose import Settings, diagnose
-    from .report import summary_lines, write_report
+    from .report import summary_lines
     settings = Settings(holdout=args.holdout)
+    outputs = _check_outputs(args, [args.model, args.log])
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
                  progress=_progress("fitting effects"))
     for line in summary_lines(d):
         print(line)
     print(f"diagnosed in {d.runtime:.1f} s")
     if args.json:
-        Path(args.json).write_text(json.dumps(d.to_json(), indent=2))
+        write_file(outputs["--json"], json.dumps(d.to_json(), indent=2))
         print(f"wrote {args.json}")
     if args.report:
-        print(f"wrote {write_report(d, args.report)}")
+        print(f"wrote {_write_report(d, outputs['--report'])}")
     return 0
 
 
 def _benchmark(args) -> int:
     from .benchmark import format_scores, run_benchmark
     robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
+    out = output_file(args.json, (), "--json") if args.json else None
     s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, duration=args.duration,
                       backend=args.backend, progress=_progress("s2r cases"))
     print(format_scores(s))
-    if args.json:
-        Path(args.json).write_text(json.dumps(s, indent=2, default=float))
+    if out is not None:
+        write_file(out, json.dumps(s, indent=2, default=float))
         print(f"wrote {args.json}")
     return 0
 

@@ -1,0 +1,250 @@
+"""Hostile output paths for diagnose, s2r-benchmark, check and demo, and the output rules
+themselves (physics_bridge.outputs): a log, a model or a robot file given as an output, folders
+given for files, unwritable places, and manifests edited to point outside their folder. Each
+case asserts the exit code, the message, and that every input is byte-identical afterwards."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import pytest
+
+from commands.cli import main
+from physics_bridge.errors import OutputError
+from physics_bridge.outputs import MANIFEST, OutputFolder, output_file, replacing, write_file
+from tests.hostile import PENDULUM, assert_error, cli, tree, unwritable
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("the work started although an output path was bad")
+
+
+@pytest.fixture
+def inputs(tmp_path):
+    """A model and a log in a folder of their own (the log needs not be valid: output paths
+    are checked before it is read)."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "robot.urdf").write_text(PENDULUM)
+    (folder / "log.csv").write_text("time,hinge.q,hinge.tau\n0,0,0\n")
+    return folder
+
+
+@pytest.fixture
+def no_diagnosis(monkeypatch):
+    import sim2real.diagnose
+
+    monkeypatch.setattr(sim2real.diagnose, "diagnose", _never)
+
+
+DIAGNOSE_OUTPUTS = {
+    "json_is_the_log": (["--json", "{in}/log.csv"], ["--json", "is an input"], "data_loss"),
+    "json_is_the_model": (["--json", "{in}/robot.urdf"], ["is an input"], "data_loss"),
+    "report_is_the_log": (["--report", "{in}/log.csv"], ["--report", "is an input"],
+                          "data_loss"),
+    "json_is_the_report": (["--json", "{out}/r.md", "--report", "{out}/r.md"], ["same file"],
+                           "data_loss"),
+    "json_is_a_report_plot": (["--json", "{out}/r_gap.png", "--report", "{out}/r.md"],
+                              ["same file", "r_gap.png"], "data_loss"),
+    "json_is_a_folder": (["--json", "{out}"], ["--json", "is a folder"], "traceback"),
+    "report_under_a_file": (["--report", "{in}/log.csv/r.md"], ["is a file, not a folder"],
+                            "traceback"),
+}
+
+
+@pytest.mark.parametrize("case", [pytest.param(k, marks=pytest.mark.hostile(v[-1]), id=k)
+                                  for k, v in sorted(DIAGNOSE_OUTPUTS.items())])
+def test_diagnose_outputs_are_checked_before_the_log_is_read(case, inputs, tmp_path, capsys,
+                                                             no_diagnosis):
+    """`diagnose MODEL log.csv --json log.csv` overwrote the log; `--json <folder>` failed only
+    after the whole diagnosis."""
+    argv, names, _cls = DIAGNOSE_OUTPUTS[case]
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = [a.format(**{"in": inputs, "out": out}) for a in argv]
+    before = tree(tmp_path)
+    outcome = cli(main, ["diagnose", inputs / "robot.urdf", inputs / "log.csv", *argv], capsys)
+    assert_error(outcome, *names)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+def test_diagnose_unwritable_report_fails_before_the_work(inputs, tmp_path, capsys,
+                                                          no_diagnosis):
+    with unwritable(tmp_path / "locked") as locked:
+        before = tree(tmp_path)
+        outcome = cli(main, ["diagnose", inputs / "robot.urdf", inputs / "log.csv", "--report",
+                             locked / "r.md"], capsys)
+        assert_error(outcome, "--report", "no permission")
+        assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("argv,names", [
+    (["{in}/robot.urdf", "{in}/nope.csv"], ["nope.csv", "not found"]),
+    (["{in}/nope.urdf", "{in}/log.csv"], ["nope.urdf", "not found"]),
+    (["{in}/robot.urdf", "{in}/log.csv", "--holdout", "2"], ["holdout"]),
+    (["{in}/robot.urdf", "{in}/log.csv", "--holdout", "nan"], ["holdout"]),
+    (["{in}/robot.urdf", "{in}/wrong.csv"], ["elbow", "hinge"]),
+], ids=["log_missing", "model_missing", "holdout_out_of_range", "holdout_nan",
+        "log_unknown_joint"])
+def test_diagnose_bad_input_exits_2(argv, names, inputs, tmp_path, capsys):
+    (inputs / "wrong.csv").write_text("time,elbow.q,elbow.tau\n" +
+                                      "".join(f"{i / 100},0,0\n" for i in range(300)))
+    before = tree(tmp_path)
+    outcome = cli(main, ["diagnose", *[a.format(**{"in": inputs}) for a in argv]], capsys)
+    assert_error(outcome, *names)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+def test_s2r_benchmark_output_is_checked_before_the_cases(tmp_path, capsys, monkeypatch):
+    import sim2real.benchmark
+
+    monkeypatch.setattr(sim2real.benchmark, "run_benchmark", _never)
+    assert_error(cli(main, ["s2r-benchmark", "--cases", "1", "--json", tmp_path], capsys),
+                 "--json", "is a folder")
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("target", ["the_robot", "a_folder"])
+def test_check_json_is_checked_before_the_battery(target, inputs, tmp_path, capsys,
+                                                  monkeypatch):
+    import commands.check
+
+    monkeypatch.setattr(commands.check, "run_check", _never)
+    robot = inputs / "robot.urdf"
+    json_path = robot if target == "the_robot" else tmp_path
+    before = tree(tmp_path)
+    outcome = cli(main, ["check", robot, "--json", json_path], capsys)
+    assert_error(outcome, "--json", "is an input" if target == "the_robot" else "is a folder")
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("target", ["foreign_folder", "a_file"])
+def test_demo_output_is_checked_before_any_stage(target, tmp_path, capsys, monkeypatch):
+    import commands.demo
+
+    monkeypatch.setattr(commands.demo, "_run_stages", _never)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "paper.pdf").write_bytes(b"%PDF")
+    out = mine if target == "foreign_folder" else mine / "paper.pdf"
+    before = tree(tmp_path)
+    outcome = cli(main, ["demo", "--out", out], capsys)
+    assert_error(outcome, "--out", "--force" if target == "foreign_folder" else "is a file")
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+def test_an_internal_error_in_a_command_exits_3(tmp_path, capsys, monkeypatch):
+    """physics-bridge had no last line of defence: a bug printed a traceback (exit 1), or, in
+    urdf-fix, passed for bad input (exit 2)."""
+    import commands.check
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("injected")
+
+    monkeypatch.setattr(commands.check, "run_check", broken)
+    outcome = cli(main, ["check", "panda"], capsys)
+    assert outcome.rc == 3 and "Traceback" not in outcome.err
+    assert outcome.err.startswith("internal error: ZeroDivisionError: injected")
+
+
+# ----- the rules, through the module every command uses ---------------------------------------
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("link", ["hardlink", "symlink", "same_path_spelled_otherwise"])
+def test_an_input_is_recognised_however_it_is_named(link, tmp_path):
+    src = tmp_path / "data.csv"
+    src.write_text("precious")
+    alias = tmp_path / "alias.json"
+    if link == "hardlink":
+        os.link(src, alias)
+    elif link == "symlink":
+        alias.symlink_to(src)
+    else:
+        alias = tmp_path / "sub" / ".." / "data.csv"
+        (tmp_path / "sub").mkdir()
+    with pytest.raises(OutputError, match="is an input"):
+        output_file(alias, [src], "--json")
+    assert src.read_text() == "precious"
+
+
+@pytest.mark.hostile("data_loss")
+def test_an_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    path = tmp_path / "result.json"
+    path.write_text("old")
+    path.chmod(0o640)
+    with pytest.raises(KeyboardInterrupt):
+        with replacing(path) as tmp:
+            tmp.write_text("half of the n")
+            raise KeyboardInterrupt
+    assert path.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == \
+        ["result.json"]
+    write_file(path, "new")
+    assert path.read_text() == "new" and stat.S_IMODE(path.stat().st_mode) == 0o640
+
+
+@pytest.mark.hostile("data_loss")
+def test_an_edited_manifest_cannot_make_a_refresh_delete_outside_its_folder(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    staged = OutputFolder(out, "urdf-fix")
+    folder = staged.stage()
+    (folder / "a.txt").write_text("ours")
+    staged.commit(folder)
+    record = json.loads((out / MANIFEST).read_text())
+    import hashlib
+    digest = hashlib.sha256(b"precious").hexdigest()
+    record["files"].update({"../victim.txt": digest, str(victim): digest})
+    (out / MANIFEST).write_text(json.dumps(record))
+    again = OutputFolder(out, "urdf-fix")
+    folder = again.stage()
+    (folder / "b.txt").write_text("ours too")
+    again.commit(folder)
+    assert victim.read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "b.txt"]
+
+
+@pytest.mark.hostile("data_loss")
+def test_another_commands_folder_is_not_its_own(tmp_path):
+    """A urdf-fix output is not a train output: train may not refresh it without --force."""
+    out = tmp_path / "out"
+    staged = OutputFolder(out, "urdf-fix")
+    folder = staged.stage()
+    (folder / "robot.urdf").write_text("x")
+    staged.commit(folder)
+    with pytest.raises(OutputError, match="not written by train"):
+        OutputFolder(out, "train")
+
+
+@pytest.mark.slow
+@pytest.mark.hostile("data_loss")
+def test_diagnose_replaces_its_outputs_whole(tmp_path, capsys):
+    """A real diagnosis over earlier outputs: each file is replaced by a rename (keeping its
+    mode), the log is untouched, and no temporary file is left."""
+    from sim2real.benchmark import robot_path
+    from sim2real.proxy import run_proxy
+
+    model = robot_path("panda")
+    log = tmp_path / "log.csv"
+    run_proxy(model, [], duration=4.0, seed=5, out=log)
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("d.json", "r.md", "r_residual.png", "r_gap.png"):
+        (out / name).write_text("old")
+        (out / name).chmod(0o640)
+    before = tree(tmp_path)["log.csv"]
+    outcome = cli(main, ["diagnose", model, log, "--json", out / "d.json", "--report",
+                         out / "r.md"], capsys)
+    assert outcome.rc == 0, outcome.err
+    assert tree(tmp_path)["log.csv"] == before
+    assert sorted(p.name for p in out.iterdir()) == ["d.json", "r.md", "r_gap.png",
+                                                     "r_residual.png"]
+    for p in out.iterdir():
+        assert p.read_bytes() != b"old" and stat.S_IMODE(p.stat().st_mode) == 0o640
+    assert json.loads((out / "d.json").read_text())["gap"]["total"] >= 0
