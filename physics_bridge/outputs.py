@@ -29,7 +29,8 @@ from typing import Iterable, Iterator
 
 from .errors import OutputError
 
-__all__ = ["MANIFEST", "default_mode", "same_file", "output_file", "replacing", "install",
+__all__ = ["MANIFEST", "default_mode", "same_file", "output_file", "output_files", "replacing",
+           "install",
            "write_file", "OutputFolder", "register", "sha256"]
 
 MANIFEST = ".physics_bridge-outputs.json"
@@ -98,6 +99,22 @@ def output_file(path, inputs: Iterable = (), what: str = "output") -> Path:
         raise OutputError(f"{what} {p} is read-only; choose another file name or make it "
                           "writable")
     return p
+
+
+def output_files(wanted: dict, inputs: Iterable = ()) -> dict[str, Path]:
+    """output_file() for each {name in messages: path} (None: not asked for), and no two of
+    them the same file; returns {name: absolute Path} for those asked for."""
+    paths: dict[str, Path] = {}
+    for what, path in wanted.items():
+        if not path:
+            continue
+        path = output_file(path, inputs, what)
+        for other, seen in paths.items():
+            if seen == path:
+                raise OutputError(f"{what} and {other} are the same file {path}; give each its "
+                                  "own name")
+        paths[what] = path
+    return paths
 
 
 def _make_dirs(folder: Path) -> list[Path]:

@@ -8,8 +8,7 @@ import tempfile
 from pathlib import Path
 
 from physics_bridge import available_backends
-from physics_bridge.errors import OutputError
-from physics_bridge.outputs import install, output_file, write_file
+from physics_bridge.outputs import install, output_file, output_files, write_file
 
 log = logging.getLogger(__name__)
 
@@ -35,15 +34,7 @@ def _check_outputs(args, inputs) -> dict:
         for suffix in ("residual", "gap"):  # the names sim2real.report gives its plots
             wanted[f"--report's plot {report.stem}_{suffix}.png"] = \
                 report.with_name(f"{report.stem}_{suffix}.png")
-    paths = {}
-    for what, path in wanted.items():
-        path = output_file(path, inputs, what)
-        for other, seen in paths.items():
-            if seen == path:
-                raise OutputError(f"{what} and {other} are the same file {path}; give each its "
-                                  "own name")
-        paths[what] = path
-    return paths
+    return output_files(wanted, inputs)
 
 
 def _write_report(d, path: Path) -> Path:

@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 
 from physics_bridge import available_backends
-from physics_bridge.errors import InvalidArgument, OutputError
-from physics_bridge.outputs import output_file, replacing, write_file
+from physics_bridge.errors import InvalidArgument
+from physics_bridge.outputs import output_files, replacing, write_file
 
 
 def _backends(text: str) -> list[str]:
@@ -35,18 +35,8 @@ def _policy_inputs(policy: str) -> list:
 
 def _outputs(args, inputs, *options: str) -> dict:
     """Check every output option before the work starts; two options may not name one file."""
-    paths = {}
-    for option in options:
-        value = getattr(args, option)
-        if value:
-            flag = f"--{option}"
-            path = output_file(value, inputs, flag)
-            for other, seen in paths.items():
-                if seen == path:
-                    raise OutputError(f"{flag} and --{other} are the same file {path}; give "
-                                      "each its own name")
-            paths[option] = path
-    return paths
+    found = output_files({f"--{o}": getattr(args, o) for o in options}, inputs)
+    return {what[2:]: path for what, path in found.items()}
 
 
 def cmd_train(args) -> int:
