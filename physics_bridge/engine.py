@@ -232,6 +232,10 @@ class BasePhysicsEngine(abc.ABC):
         self._upper = model.upper + LIMIT_TOLERANCE
         self._breach_lower = model.lower - LIMIT_BREACH
         self._breach_upper = model.upper + LIMIT_BREACH
+        # (q, dq) bounds of a physical state, stacked so that one test covers both
+        speed = np.full(self._n_joints, DIVERGENCE_SPEED)
+        self._state_lo = np.concatenate((self._breach_lower, -speed))
+        self._state_hi = np.concatenate((self._breach_upper, speed))
         self._closed = False
         self._check_pose(self._joint_vector(model.home, "home"), "home")
 
@@ -347,9 +351,10 @@ class BasePhysicsEngine(abc.ABC):
 
     def _check_state(self, time: float, q: np.ndarray, dq: np.ndarray) -> None:
         """Raise SimulationDiverged when (q, dq) at `time` is not a physical state."""
-        # NaN fails every comparison, so these bound checks cover NaN, inf, speed and limits
-        if (np.abs(dq).max() < DIVERGENCE_SPEED and (q >= self._breach_lower).all()
-                and (q <= self._breach_upper).all()):
+        # on every step() (and every PyBullet substep): kept to one test over (q, dq) stacked;
+        # NaN propagates through maximum and fails the comparison, so it is caught too
+        x = np.concatenate((q, dq))
+        if np.maximum(self._state_lo - x, x - self._state_hi).max() < 0.0:
             return
         bad = ~np.isfinite(q) | ~(np.abs(dq) < DIVERGENCE_SPEED)
         if bad.any():
@@ -357,6 +362,8 @@ class BasePhysicsEngine(abc.ABC):
             value = q[i] if not np.isfinite(q[i]) else dq[i]
             raise SimulationDiverged(time, self.joint_names[i], float(value), self.backend)
         below, above = q < self._breach_lower, q > self._breach_upper
+        if not (below | above).any():
+            return  # exactly on a bound
         i = int(np.flatnonzero(below | above)[0])
         limit = self.model.lower[i] if below[i] else self.model.upper[i]
         raise SimulationDiverged(
