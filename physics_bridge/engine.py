@@ -173,7 +173,7 @@ def vector(value, n: int, what: str) -> np.ndarray:
 
 def _gravity(value) -> np.ndarray:
     g = vector(value, 3, "gravity [m/s²]")
-    if np.linalg.norm(g) > MAX_GRAVITY:
+    if np.abs(g).max() > MAX_GRAVITY or np.linalg.norm(g) > MAX_GRAVITY:
         raise InvalidArgument(f"gravity {g.tolist()} m/s² is stronger than {MAX_GRAVITY:g} m/s² "
                               "(10 g); is it in mm/s²? Earth's is (0, 0, -9.81)")
     return g
@@ -181,11 +181,12 @@ def _gravity(value) -> np.ndarray:
 
 def unit_quaternion(value, what: str) -> np.ndarray:
     quat = vector(value, 4, f"{what} (w, x, y, z)")
-    norm = float(np.linalg.norm(quat))
-    if norm < 1e-9:
+    if np.abs(quat).max() < 1e-9:
         raise InvalidArgument(f"{what} is the zero quaternion; expected a rotation such as "
                               "(1, 0, 0, 0)")
-    return quat / norm
+    # scaled first: with entries of 1e308 the norm overflows, and quat / inf would be zero
+    quat = quat / np.abs(quat).max()
+    return quat / np.linalg.norm(quat)
 
 
 class BasePhysicsEngine(abc.ABC):

@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import pytest
-import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -190,6 +189,15 @@ def test_bad_call_arguments_are_invalid_arguments(case, engine):
     assert np.array_equal(before.q, after.q) and before.time == after.time
 
 
+@pytest.mark.hostile("silent_wrong")
+def test_a_huge_quaternion_is_normalised_not_zeroed(engine):
+    """(1e308, 1e308, 0, 0) is a 90° turn about x; its norm overflows to inf, and dividing by it
+    gave the zero quaternion (the fuzz found it)."""
+    engine.set_object_pose("cube", [1, 0, 0.5], [1e308, 1e308, 0, 0])
+    quat = engine.object_pose("cube").quaternion
+    assert np.allclose(np.abs(quat), [np.sqrt(0.5), np.sqrt(0.5), 0, 0], atol=1e-6)
+
+
 # ----- every call after close() --------------------------------------------------------------
 AFTER_CLOSE = {
     "sync_state": lambda e: e.sync_state(),
@@ -241,8 +249,9 @@ def _mesh_robot(tmp_path, name: str, data: bytes | str, role: str = "collision")
 BAD_MESHES = {
     "empty_stl": ("m.stl", b"", "is empty"),
     "garbage_stl": ("m.stl", b"\x00garbage" * 50, "not an STL"),
-    "ascii_stl": ("m.stl", trimesh.exchange.stl.export_stl_ascii(
-        trimesh.creation.box(extents=(0.1, 0.1, 0.1))).encode(), "ASCII STL"),
+    "ascii_stl_without_triangles": ("m.stl", b"solid x\nendsolid x\n", "no triangles"),
+    "ascii_stl_with_garbage_vertices": ("m.stl", b"solid x\nfacet normal 0 0 1\nouter loop\n"
+                                        b"vertex a b c\n", "not three numbers"),
     "obj_without_faces": ("m.obj", b"v 0 0 0\nv 1 0 0\n", "no faces"),
     "flat_obj": ("m.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n", "one plane"),
     "flat_visual_obj": ("m.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "one plane"),

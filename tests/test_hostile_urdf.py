@@ -39,9 +39,10 @@ def box_obj() -> str:
     return trimesh.exchange.obj.export_obj(trimesh.creation.box(extents=(0.1, 0.1, 0.1)))
 
 
-def ascii_stl() -> bytes:
-    return trimesh.exchange.stl.export_stl_ascii(
-        trimesh.creation.box(extents=(0.1, 0.1, 0.1))).encode()
+def flat_ascii_stl() -> bytes:
+    flat = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]],
+                           faces=[[0, 1, 2], [1, 3, 2]], process=False)
+    return trimesh.exchange.stl.export_stl_ascii(flat).encode()
 
 
 def chain(n: int) -> str:
@@ -141,8 +142,12 @@ BAD_INPUT = {
                        ["link[arm]/collision[0]/mesh", "is empty"], [], "silent_wrong"),
     "mesh_garbage_stl": ({"in.urdf": with_mesh("g.stl"), "g.stl": b"\x00garbage" * 50},
                          ["link[arm]/collision[0]/mesh", "not an STL"], [], "silent_wrong"),
-    "mesh_ascii_stl": ({"in.urdf": with_mesh("a.stl"), "a.stl": ascii_stl()},
-                       ["link[arm]/collision[0]/mesh", "ASCII STL"], [], "silent_wrong"),
+    "mesh_ascii_stl_without_triangles": ({"in.urdf": with_mesh("a.stl"),
+                                          "a.stl": b"solid empty\nendsolid empty\n"},
+                                         ["link[arm]/collision[0]/mesh", "no triangles"], [],
+                                         "silent_wrong"),
+    "mesh_flat_ascii_stl": ({"in.urdf": with_mesh("a.stl"), "a.stl": flat_ascii_stl()},
+                            ["link[arm]/collision[0]/mesh", "one plane"], [], "silent_wrong"),
     "mesh_obj_without_faces": ({"in.urdf": with_mesh("n.obj"), "n.obj": "v 0 0 0\nhello\n"},
                                ["link[arm]/collision[0]/mesh", "no faces"], [], "silent_wrong"),
     "mesh_flat_obj": ({"in.urdf": with_mesh("f.obj"),

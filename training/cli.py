@@ -43,7 +43,7 @@ def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
     cfg = config_for(args.env, **({} if args.lr is None else {"learning_rate": args.lr}))
-    env_kwargs = {}
+    env_kwargs = {"robot": args.robot} if args.robot else {}
     if args.randomize:
         try:
             env_kwargs["randomize"] = json.loads(args.randomize)
@@ -72,6 +72,7 @@ def cmd_validate(args) -> int:
         wrappers.setdefault(backend, []).append(perturbation(name))
     outputs = _outputs(args, _policy_inputs(args.policy), "json", "plot")
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
+                      env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
                       show_progress=not args.no_progress)
     print(format_report(result))
@@ -116,6 +117,13 @@ def cmd_convert(args) -> int:
     return 0
 
 
+def robot_argument(parser) -> None:
+    parser.add_argument("--robot", default=None, metavar="ROBOT",
+                        help="a bundled robot (panda, iiwa, xarm6) or any model file that both "
+                             "engines load; its task spec is derived from the model "
+                             "(default: the env's, panda)")
+
+
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
     from .validate import HELD_OUT_SEED
@@ -129,6 +137,7 @@ def add_commands(subparsers) -> None:
                               "checkpoints/ and tb/.")
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
     p.add_argument("--backend", required=True, choices=available_backends())
+    robot_argument(p)
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
@@ -150,6 +159,7 @@ def add_commands(subparsers) -> None:
                               "transfer failure.")
     p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")
     p.add_argument("--env", required=True)
+    robot_argument(p)
     p.add_argument("--backends", default=",".join(available_backends()),
                    help="comma-separated; the first is the open-loop reference")
     p.add_argument("--episodes", type=int, default=100)

@@ -19,6 +19,7 @@ from physics_bridge.errors import describe
 from physics_bridge.model.findings import SEVERITIES, Finding
 from physics_bridge.model.inertia import (geometry_inertial, geometry_solids, load_mesh,
                                           principal_moments, triangle_margin)
+from physics_bridge.model.meshes import MUJOCO_FORMATS, is_ascii_stl
 from physics_bridge.model.urdf import LOAD_FATAL, MOVABLE_TYPES, UrdfJoint, UrdfLink
 
 from .load import LoadedURDF
@@ -29,7 +30,7 @@ __all__ = ["Finding", "CheckResult", "check", "FATAL_CODES", "SEVERITIES", "MOVA
            "READABLE_MESH"]
 
 MOVABLE = MOVABLE_TYPES
-READABLE_MESH = ("obj", "stl")
+READABLE_MESH = tuple(sorted(MUJOCO_FORMATS))  # what both engines read
 FATAL_CODES = LOAD_FATAL
 # An inertia whose trace differs from the one of the link's geometry (at the same mass) by more
 # than this factor is taken for a placeholder.
@@ -71,6 +72,10 @@ def _check_meshes(loaded: LoadedURDF, add):
             add("MESH_FORMAT", "warning", where, f"{m.format.upper()} is not read by MuJoCo "
                 "(and poorly by PyBullet); it will be converted to OBJ", m.ref, m.element,
                 m.link)
+        elif m.ref.strip() and m.exists and is_ascii_stl(m.path):
+            add("MESH_FORMAT", "warning", where, "ASCII STL: MuJoCo refuses it and PyBullet "
+                "loads it without its collision shape; it will be converted to binary STL",
+                m.ref, m.element, m.link)
 
 
 def _mesh_units(info: UrdfLink, loaded, add):
@@ -237,6 +242,12 @@ def check(loaded: LoadedURDF) -> CheckResult:
                 "them, they will be removed", len(elems), elems[0])
     for j in joints.values():
         _check_joint(j, add)
+    first = loaded.root.find("link")
+    if root_link and first is not None and first.get("name") != root_link:
+        add("LINK_ORDER", "warning", f"link[{root_link}]", f"the root link {root_link!r} is not "
+            "the first <link> of the file; PyBullet 3.2.7 corrupts its memory loading such a "
+            "file with URDF_MAINTAIN_LINK_ORDER (the written URDF lists it first)", root_link,
+            links[root_link].element, root_link)
     # links whose meshes the reader could not use are not read again (one finding each)
     missing_mesh = {f.name for f in findings
                     if f.code in ("MESH_MISSING", "MESH_UNREADABLE", "GEOMETRY_INVALID")}

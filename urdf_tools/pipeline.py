@@ -91,7 +91,7 @@ def lint(path, options: FixOptions | None = None) -> Report:
     timings: dict = {}
     loaded, result = _inspect(path, options, timings)
     report = build_report(safe_name(loaded.name), loaded.path, result.findings, (),
-                          timings=timings)
+                          timings=timings, packages=loaded.resolver.found)
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal, report)
     return report
@@ -111,7 +111,8 @@ def fix(path, outdir=None, options: FixOptions | None = None, force: bool = Fals
     folder = OutputFolder(outdir, "urdf-fix", inputs=inputs, force=force, what="-o")
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal,
-                            build_report(name, loaded.path, result.findings, (), timings=timings))
+                            build_report(name, loaded.path, result.findings, (), timings=timings,
+                                         packages=loaded.resolver.found))
     t1 = time.perf_counter()
     repaired = repair(loaded, result, RepairOptions(density=options.density,
                                                     profile=options.profile,
@@ -151,13 +152,13 @@ def fix(path, outdir=None, options: FixOptions | None = None, force: bool = Fals
         compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
                                          f"engine warning: {line}", line)
                                  for line in compile_output)
-        # what the exit code is about: the errors the written model still has
         # what the exit code is about: the errors the written model still has, including a
         # repair refused because its result would have been implausible
         produced = repaired.findings + validation.findings + compile_findings
         remaining = tuple(f for f in residual + produced if f.severity == "error")
         report = build_report(name, loaded.path, result.findings + produced, repaired.changes,
-                              residual, validation, outputs, timings, remaining=remaining)
+                              residual, validation, outputs, timings, loaded.resolver.found,
+                              remaining=remaining)
         report.write(tmp / "report.json")
         folder.commit(tmp)
     except BaseException:

@@ -20,6 +20,8 @@ class Report:
     validation: dict | None = None
     outputs: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    # package name -> {"folder", "rule"}: where each package:// package was found, and how
+    packages: dict = field(default_factory=dict)
     # the findings of severity error that the written model still has (exit code 1)
     remaining: tuple[dict, ...] = ()
 
@@ -27,7 +29,8 @@ class Report:
         return {"robot": self.robot, "input": self.input, "findings": list(self.findings),
                 "changes": list(self.changes), "validation": self.validation,
                 "outputs": self.outputs, "timings_s": self.timings,
-                "remaining_errors": list(self.remaining), "summary": self.summary()}
+                "packages": self.packages, "remaining_errors": list(self.remaining),
+                "summary": self.summary()}
 
     def summary(self) -> dict:
         counts = {}
@@ -48,7 +51,7 @@ def _key(code: str, element: str) -> tuple[str, str]:
 
 
 def build_report(robot: str, input_path, findings, changes, residual=None, validation=None,
-                 outputs=None, timings=None, remaining=()) -> Report:
+                 outputs=None, timings=None, packages=None, remaining=()) -> Report:
     """Findings get `fixed` (a change addresses them and the re-check no longer reports them)."""
     changed = {_key(c.code, c.element) for c in changes}
     still = {_key(f.code, f.element) for f in (residual or ())}
@@ -61,7 +64,8 @@ def build_report(robot: str, input_path, findings, changes, residual=None, valid
         rows.append(row)
     return Report(robot, str(input_path), tuple(rows), tuple(c.to_dict() for c in changes),
                   validation.to_dict() if validation is not None else None, outputs or {},
-                  timings or {}, tuple(f.to_dict() for f in remaining))
+                  timings or {}, {n: loc.to_dict() for n, loc in (packages or {}).items()},
+                  tuple(f.to_dict() for f in remaining))
 
 
 def print_summary(report: Report, console=None, verbose: bool = False) -> None:
@@ -83,6 +87,9 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
                       escape(f["element"]), str(f["line"] or ""),
                       "" if fixed is None else ("yes" if fixed else "no"), escape(f["message"]))
     console.print(table)
+    for name, where in report.packages.items():
+        console.print(escape(f"package://{name} -> {where['folder'] or 'not found'} "
+                             f"({where['rule']})"))
     if verbose and report.changes:
         ct = Table(title="changes")
         for col in ("code", "element", "action"):
