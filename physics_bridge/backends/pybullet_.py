@@ -11,9 +11,10 @@ Python loop, re-applying the held torque or re-evaluating the PD law (and g(q) w
 every physics step, clipped to the URDF effort.
 
 PyBullet integrates joint damping explicitly (v' = v (1 - h d / M_eff)), which is unstable
-whatever the controller once h d / M_eff >= 2; MuJoCo's Euler step integrates it implicitly. On
-models where some joint crosses that bound at the engine's dt (xArm6/7 wrists, the Z1's gripper
-at 1 ms), the adapter integrates damping and Coulomb friction itself, as MuJoCo does: it solves
+whatever the controller once h d / M_eff >= 2, and is far off from 1; MuJoCo's Euler step
+integrates it implicitly. On models where some joint reaches 1 at the engine's dt (xArm6/7
+wrists, the Z1's gripper at 1 ms, the iiwa's wrist at 2 ms), the adapter integrates damping and
+Coulomb friction itself, as MuJoCo does: it solves
 (M + hD)(v' - v)/h = tau - b(q, v) - D v + friction, the friction a box constraint
 |f_i| <= F_i (projected Gauss-Seidel), and applies the torque that makes PyBullet's own step
 land on v'. That costs about three times PyBullet's step, so other models keep PyBullet's
@@ -30,8 +31,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pybullet as p
 
-from ..engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
-                      Contact, Feature, JointState, Pose)
+from ..engine import (DIVERGENCE_SPEED, EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine,
+                      Capabilities, Contact, Feature, JointState, Pose)
 from ..errors import ModelLoadError
 from ..frames import wxyz, xyzw
 from ..model import Inertial
@@ -40,8 +41,15 @@ from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
-# h d / M_eff at or above which PyBullet's explicit damping diverges whatever the PD gains
-EXPLICIT_DAMPING_BOUND = 2.0
+# PyBullet's dynamics queries (calculateInverseDynamics, calculateMassMatrix, calculateJacobian)
+# take at most this many degrees of freedom (MAX_DEGREE_OF_FREEDOM in its shared-memory API) and
+# silently return wrong values beyond: on a 140-joint chain gravity torques are off by 3.8 N·m.
+MAX_DOF = 128
+# h d / M_eff at or above which the adapter integrates damping itself. PyBullet's explicit
+# update diverges at 2; already at 1 it removes a joint's whole velocity in one step where the
+# implicit step keeps half of it, and the engines part (the iiwa's wrist at the tasks' 2 ms step:
+# Reach observations 2.0e-3 apart with the bound at 2, 2e-8 at 1).
+EXPLICIT_DAMPING_BOUND = 1.0
 STABILITY_POSES = 64        # random poses (plus home) over which the smallest M_eff is taken
 FRICTION_SWEEPS = 30        # Gauss-Seidel sweeps of the friction box constraint, at most
 
@@ -81,8 +89,8 @@ class PyBulletEngine(BasePhysicsEngine):
         notes={
             Feature.INERTIA_FROM_FILE: "URDF_USE_INERTIA_FROM_FILE; links without <inertial> "
                                        "get 0 kg",
-            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable once "
-                                   "dt d / M_eff >= 2); on models past that bound the adapter "
+            Feature.JOINT_DAMPING: "PyBullet's jointDamping, integrated explicitly (unstable from "
+                                   "dt d / M_eff = 2, far off from 1); past 1 the adapter "
                                    "integrates damping implicitly, as MuJoCo does",
             Feature.JOINT_FRICTION: "zero-velocity motor with force capped at the Coulomb torque; "
                                     "with implicit damping, a box constraint in the same solve",
@@ -100,6 +108,10 @@ class PyBulletEngine(BasePhysicsEngine):
         if model.format != "urdf":
             raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
                                  hint="Convert the MJCF to URDF or use backend='mujoco'")
+        if len(model.joints) > MAX_DOF:
+            raise ModelLoadError(model.path, f"the robot has {len(model.joints)} movable joints; "
+                                 f"PyBullet's dynamics queries handle at most {MAX_DOF} and "
+                                 "return wrong values beyond", hint="Use backend='mujoco'")
         bad = model.invalid_inertias()
         if bad:
             # PyBullet would print a warning and simulate these links with zero inertia.
@@ -317,8 +329,7 @@ class PyBulletEngine(BasePhysicsEngine):
         return body
 
     # ----- state ----------------------------------------------------------------------------
-    @property
-    def time(self) -> float:
+    def _current_time(self) -> float:
         return self._time
 
     def _reset(self, q, dq) -> None:
@@ -347,7 +358,7 @@ class PyBulletEngine(BasePhysicsEngine):
         states = p.getJointStates(self.body, self._jidx, physicsClientId=self.cid)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def sync_state(self) -> JointState:
+    def _sync_state(self) -> JointState:
         q, dq = self._read()
         return JointState(self._time, q, dq, self._tau.copy())
 
@@ -371,20 +382,28 @@ class PyBulletEngine(BasePhysicsEngine):
         return np.array(g) if self._dofs_in_order else np.asarray(g)[self._dof_of_joint]
 
     def _step(self, n: int) -> None:
-        # The hot loop: one read, the PD law, one write and one step per physics step.
+        # The hot loop: one read, the PD law, one write and one step per physics step. PyBullet
+        # clamps joint speeds at 100 rad/s without a word, so a blow-up in the middle of a batch
+        # would end in a calm state: the speed read at every step is checked here (the state
+        # after the last step is checked by the caller). Torque mode needs no read for the law,
+        # so it reads only inside a batch.
         body, cid, idx, lim, neg_lim = self.body, self.cid, self._jidx, self.effort_limit, \
             -self.effort_limit
         mode = self._mode
         torque_mode = mode[0] == "torque"
         implicit = self._implicit
-        for _ in range(n):
+        for k in range(n):
             if torque_mode:
                 tau = mode[1]
-                if implicit:
+                if implicit or k:
                     q, dq = self._read()
+                    if not np.abs(dq).max() < DIVERGENCE_SPEED:
+                        self._check_state(self._time, q, dq)
             else:
                 _, bias, kp, kd, gravcomp = mode
                 q, dq = self._read()
+                if not np.abs(dq).max() < DIVERGENCE_SPEED:
+                    self._check_state(self._time, q, dq)
                 tau = bias - kp * q - kd * dq
                 if gravcomp:
                     tau += self._gravity_at(q)
