@@ -63,6 +63,14 @@ class OutputError(PhysicsBridgeError):
     where a file is expected, a folder holding someone else's files, or no write permission."""
 
 
+class DamagedInstallation(PhysicsBridgeError):
+    """A file this installation ships (a bundled policy, a profile) is missing or altered."""
+
+    def __init__(self, path, problem: str, fix: str):
+        self.path, self.fix = str(path), fix
+        super().__init__(f"{self.path}: {problem}; the installation is damaged. {fix}")
+
+
 def describe(exc: BaseException, limit: int = 300) -> str:
     """The first line of another library's exception message, for one-line errors: torch,
     onnxruntime and trimesh put pages of advice in theirs."""
