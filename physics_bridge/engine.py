@@ -468,6 +468,15 @@ class BasePhysicsEngine(abc.ABC):
                target=(0.0, 0.0, 0.4), fovy: float = 45.0) -> np.ndarray:
         """An RGB image (height, width, 3) uint8 from a camera at `eye` [m] looking at `target`
         with vertical field of view `fovy` [deg]."""
+        return self._render(*self._camera_args(width, height, eye, target, fovy))
+
+    def robot_mask(self, width: int = 320, height: int = 240, eye=(1.3, 1.3, 1.0),
+                   target=(0.0, 0.0, 0.4), fovy: float = 45.0) -> np.ndarray:
+        """A boolean image (height, width): True where the robot is seen from the camera of
+        `render` with the same arguments (objects and the ground are False)."""
+        return self._robot_mask(*self._camera_args(width, height, eye, target, fovy))
+
+    def _camera_args(self, width, height, eye, target, fovy) -> tuple:
         self._check_open()
         w, h = _real(width, "width"), _real(height, "height")
         if not (16 <= w <= 2048 and 16 <= h <= 2048 and w == int(w) and h == int(h)):
@@ -479,10 +488,13 @@ class BasePhysicsEngine(abc.ABC):
         fovy = _real(fovy, "fovy")
         if not 1.0 <= fovy <= 170.0:
             raise InvalidArgument(f"fovy must be in [1, 170] degrees, got {fovy}")
-        return self._render(int(w), int(h), eye, target, fovy)
+        return int(w), int(h), eye, target, fovy
 
     @abc.abstractmethod
     def _render(self, width, height, eye, target, fovy) -> np.ndarray: ...
+
+    @abc.abstractmethod
+    def _robot_mask(self, width, height, eye, target, fovy) -> np.ndarray: ...
 
     def close(self) -> None:
         """Free the engine's resources; every later call raises InvalidArgument."""

@@ -110,6 +110,9 @@ class MujocoEngine(BasePhysicsEngine):
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
         spec.visual.global_.offwidth = 2048
         spec.visual.global_.offheight = 2048
+        # MuJoCo's default 4096² shadow map dominates a frame on a software renderer (Mesa
+        # llvmpipe under EGL); 1024² keeps the shadows and made a 480x360 frame 1.7x faster here.
+        spec.visual.quality.shadowsize = 1024
 
         robot_bodies = [b for b in spec.bodies if b.name in model.link_names]
         for body in robot_bodies:
@@ -430,7 +433,20 @@ class MujocoEngine(BasePhysicsEngine):
         self.m.geom_friction[geoms, 0] = friction
 
     def _render(self, width, height, eye, target, fovy) -> np.ndarray:
-        self._ensure_forward()
+        return self._draw(width, height, eye, target, fovy).copy()
+
+    def _robot_mask(self, width, height, eye, target, fovy) -> np.ndarray:
+        self._renderer_for(width, height).enable_segmentation_rendering()
+        try:
+            seg = self._draw(width, height, eye, target, fovy)
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        ids, types = seg[:, :, 0], seg[:, :, 1]
+        robot_geom = np.isin(self.m.geom_bodyid, self._robot_bodies)
+        geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
+        return geom & robot_geom[np.where(geom, ids, 0)]
+
+    def _renderer_for(self, width, height) -> mujoco.Renderer:
         if self._renderer is None or self._renderer_size != (width, height):
             if self._renderer is not None:
                 self._renderer.close()
@@ -442,6 +458,11 @@ class MujocoEngine(BasePhysicsEngine):
                     "(apt-get install libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or "
                     "install libosmesa6 and set MUJOCO_GL=osmesa") from None
             self._renderer_size = (width, height)
+        return self._renderer
+
+    def _draw(self, width, height, eye, target, fovy) -> np.ndarray:
+        self._ensure_forward()
+        renderer = self._renderer_for(width, height)
         offset = eye - target
         cam = mujoco.MjvCamera()
         cam.lookat[:] = target
@@ -449,8 +470,8 @@ class MujocoEngine(BasePhysicsEngine):
         cam.azimuth = float(np.degrees(np.arctan2(offset[1], offset[0]))) + 180.0
         cam.elevation = -float(np.degrees(np.arcsin(offset[2] / cam.distance)))
         self.m.vis.global_.fovy = fovy
-        self._renderer.update_scene(self.d, camera=cam)
-        return self._renderer.render().copy()
+        renderer.update_scene(self.d, camera=cam)
+        return renderer.render()
 
     def _close(self) -> None:
         if getattr(self, "_renderer", None) is not None:

@@ -439,12 +439,22 @@ class PyBulletEngine(BasePhysicsEngine):
                              physicsClientId=self.cid)
 
     def _render(self, width, height, eye, target, fovy) -> np.ndarray:
+        rgba, _ = self._camera_image(width, height, eye, target, fovy)
+        return rgba[:, :, :3].copy()
+
+    def _robot_mask(self, width, height, eye, target, fovy) -> np.ndarray:
+        _, seg = self._camera_image(width, height, eye, target, fovy)
+        return seg == self.body
+
+    def _camera_image(self, width, height, eye, target, fovy):
         view = p.computeViewMatrix(list(eye), list(target), [0, 0, 1], physicsClientId=self.cid)
         proj = p.computeProjectionMatrixFOV(fovy, width / height, 0.01, 20.0,
                                             physicsClientId=self.cid)
-        _, _, rgba, _, _ = p.getCameraImage(width, height, view, proj,
-                                            renderer=p.ER_TINY_RENDERER, physicsClientId=self.cid)
-        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+        _, _, rgba, _, seg = p.getCameraImage(width, height, view, proj,
+                                              renderer=p.ER_TINY_RENDERER,
+                                              physicsClientId=self.cid)
+        return (np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
+                np.asarray(seg, dtype=np.int64).reshape(height, width))
 
     def _close(self) -> None:
         for attr in ("cid", "_dyn_cid"):
