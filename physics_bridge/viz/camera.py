@@ -61,7 +61,7 @@ class Camera:
     def project(self, points) -> np.ndarray:
         """Pixel coordinates (n, 2) as (column, row) of world points (n, 3); points behind the
         camera get NaN."""
-        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
         eye, target = np.array(self.eye), np.array(self.target)
         forward = (target - eye) / np.linalg.norm(target - eye)
         up = np.array([0.0, 0.0, 1.0])
