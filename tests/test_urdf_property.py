@@ -90,7 +90,8 @@ def run_case(tmp: Path, text: str, extra=()):
 @given(ops=OPS)
 def test_mutated_small_urdf(ops, tmp_path_factory, capsys):
     tmp = tmp_path_factory.mktemp("m")
-    rc = run_case(tmp, mutate(BASE, ops))
+    # the picture is covered by the fixtures and the Panda cases; 500 of them would cost minutes
+    rc = run_case(tmp, mutate(BASE, ops), ("--no-picture",))
     err = capsys.readouterr().err
     assert "Traceback" not in err
     if rc == 2:

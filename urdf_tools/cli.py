@@ -27,6 +27,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="YAML/JSON with per-joint damping, frictionloss, armature")
     parser.add_argument("--density", type=float, default=1000.0, metavar="KG_M3",
                         help="density for inertials computed from geometry [kg/m³]")
+    parser.add_argument("--no-picture", action="store_true",
+                        help="skip picture.png (the repaired robot drawn in both engines)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show info findings, "
                         "changes and debug logs")
@@ -84,7 +86,7 @@ def _run(args) -> int:
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
                          density=args.density, decompose=args.decompose,
-                         progress=sys.stderr.isatty())
+                         progress=sys.stderr.isatty(), picture=not args.no_picture)
     if args.check:
         try:
             report = lint(args.input, options)

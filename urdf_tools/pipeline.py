@@ -7,6 +7,7 @@ ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into e
 
 from __future__ import annotations
 
+import logging
 import re
 import shutil
 import tempfile
@@ -15,15 +16,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-from physics_bridge.errors import ModelLoadError
+from physics_bridge.errors import ModelLoadError, PhysicsBridgeError
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
 from .mjcf import to_mjcf, write_urdf
 from .profiles import Profile
 from .repairs import RepairOptions, repair
-from .report import Report, build_report
+from .report import Report, build_report, write_markdown
 from .validate import captured_output, validate
+
+log = logging.getLogger(__name__)
 
 __all__ = ["FixOptions", "FixResult", "FatalFindings", "lint", "fix", "safe_name"]
 
@@ -51,6 +54,7 @@ class FixOptions:
     density: float = 1000.0
     decompose: bool = False
     progress: bool = False
+    picture: bool = True   # draw picture.png (both engines, collision geometry, inertias)
 
     def __post_init__(self):
         if not (self.density > 0 and self.density < float("inf")):
@@ -60,12 +64,14 @@ class FixOptions:
 
 @dataclass(frozen=True)
 class FixResult:
-    """What `fix` wrote: the folder, the repaired URDF and MJCF, and the report."""
+    """What `fix` wrote: the folder, the repaired URDF and MJCF, the report, and the picture
+    (None when it was not drawn; report.md says why)."""
 
     outdir: Path
     urdf: Path
     mjcf: Path
     report: Report
+    picture: Path | None = None
 
 
 def safe_name(name: str) -> str:
@@ -107,9 +113,29 @@ def _replace_dir(tmp: Path, outdir: Path) -> None:
         tmp.rename(outdir)
 
 
+def _picture(urdf_path: Path, loaded: LoadedURDF, changes, home, folder: Path,
+             options: FixOptions, timings: dict):
+    """(Picture or None, why not) for the repaired robot, drawn into `folder`. A machine
+    without offscreen OpenGL still gets its repair: the reason goes into report.md."""
+    if not options.picture:
+        return None, "not drawn (--no-picture)"
+    from .picture import PICTURE_FILE, draw_picture
+
+    t0 = time.perf_counter()
+    try:
+        return draw_picture(urdf_path, folder / PICTURE_FILE, loaded.description,
+                            [c.to_dict() for c in changes], home), ""
+    except PhysicsBridgeError as exc:
+        log.warning("no picture of the repaired robot: %s", exc)
+        return None, str(exc)
+    finally:
+        timings["picture"] = time.perf_counter() - t0
+
+
 def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
-    """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/` and `report.json` into
-    `outdir` (default ./<robot>_fixed/), through a temporary folder; the input is untouched."""
+    """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/`, `report.json`,
+    `report.md` and `picture.png` into `outdir` (default ./<robot>_fixed/), through a temporary
+    folder; the input is untouched."""
     options = options or FixOptions()
     timings: dict = {}
     t0 = time.perf_counter()
@@ -151,8 +177,11 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
                                  + "; ".join(f.message for f in failed),
                                  hint="Fix this defect in the input")
         residual = check(load(urdf_path)).findings
+        picture, why_not = _picture(urdf_path, loaded, repaired.changes, info.home, tmp,
+                                    options, timings)
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
+                   "report_md": "report.md", "picture": picture.path.name if picture else None,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,
                    "excluded_pairs": [list(p) for p in info.excluded_pairs],
                    "equalities": info.equalities, "home": list(info.home)}
@@ -163,8 +192,10 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
                               result.findings + validation.findings + compile_findings,
                               repaired.changes, residual, validation, outputs, timings)
         report.write(tmp / "report.json")
+        write_markdown(report, tmp / "report.md", picture, why_not)
         _replace_dir(tmp, outdir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)
+    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report,
+                     outdir / picture.path.name if picture else None)

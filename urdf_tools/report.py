@@ -1,4 +1,5 @@
-"""Report stage: a JSON document with every finding and change, and a terminal summary."""
+"""Report stage: a JSON document with every finding and change, the same as Markdown beside the
+picture of the repaired robot, and a terminal summary."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 
-__all__ = ["Report", "build_report", "print_summary"]
+__all__ = ["Report", "build_report", "print_summary", "summary_line", "write_markdown"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,11 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
         for c in report.changes:
             ct.add_row(c["code"], c["element"], c["action"])
         console.print(ct)
+    console.print(summary_line(report))
+
+
+def summary_line(report: Report) -> str:
+    """One line: finding counts, what was fixed, and the engines' verdict."""
     s = report.summary()
     line = (f"{report.robot}: {s['findings']} findings ({s.get('error', 0)} errors, "
             f"{s.get('warning', 0)} warnings, {s.get('info', 0)} info), {s['fixed']} fixed, "
@@ -97,4 +103,61 @@ def print_summary(report: Report, console=None, verbose: bool = False) -> None:
                  f"{len(v['warnings'])} engine warnings, max mass gap "
                  f"{v['max_mass_error_kg']:.2g} kg, max gravity-torque gap "
                  f"{v['gravity_torque_max_error_Nm']:.2g} N·m")
-    console.print(line)
+    return line
+
+
+def _value(v) -> str:
+    """A change's before/after value, short enough for a table cell."""
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "(" + ", ".join(_value(x) for x in v) + ")"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} {_value(x)}" for k, x in v.items())
+    return str(v)
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def write_markdown(report: Report, path, picture=None, picture_note: str = "") -> Path:
+    """report.md: the summary, the picture of the repaired robot (a `urdf_tools.picture.Picture`,
+    or None with `picture_note` saying why), the change list and the findings."""
+    lines = [f"# urdf-fix: {report.robot}", "", f"Input: `{report.input}`", "",
+             summary_line(report), ""]
+    if picture is not None:
+        lines += [f"![{report.robot} in {' and '.join(picture.backends)}]({picture.path.name})",
+                  "", "Rows: " + "; ".join(picture.rows) + ". Each link has one colour in "
+                  "every row; the ellipsoids are the uniform solids with the link's mass and "
+                  "inertia.", ""]
+        if picture.ellipsoids:
+            lines += ["| link | ellipsoid semi-axes before [m] | after [m] |", "|---|---|---|"]
+            for link, axes in picture.ellipsoids.items():
+                before, after = axes.get("before"), axes.get("after")
+                none = "none (massless or not physical)"
+                lines.append(f"| {link} | {_value(before) if before else none} | "
+                             f"{_value(after) if after else none} |")
+            lines.append("")
+    elif picture_note:
+        lines += [f"No picture: {picture_note}", ""]
+    lines += [f"## Changes ({len(report.changes)})", ""]
+    if report.changes:
+        lines += ["| code | element | action | before | after |", "|---|---|---|---|---|"]
+        lines += [f"| {c['code']} | {_cell(c['element'])} | {_cell(c['action'])} | "
+                  f"{_cell(_value(c['before']))} | {_cell(_value(c['after']))} |"
+                  for c in report.changes]
+    else:
+        lines.append("None.")
+    lines += ["", f"## Findings ({len(report.findings)})", "",
+              "| severity | code | element | line | fixed | message |", "|---|---|---|---|---|---|"]
+    for f in report.findings:
+        fixed = f.get("fixed")
+        lines.append(f"| {f['severity']} | {f['code']} | {_cell(f['element'])} | "
+                     f"{f['line'] or ''} | {'' if fixed is None else ('yes' if fixed else 'no')} "
+                     f"| {_cell(f['message'])} |")
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n")
+    return path
