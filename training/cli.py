@@ -61,6 +61,9 @@ def cmd_validate(args) -> int:
             raise InvalidArgument(f"--perturb takes BACKEND:NAME with BACKEND in {backends}, "
                                   f"got {item!r}")
         wrappers.setdefault(backend, []).append(perturbation(name))
+    if args.video:
+        from physics_bridge.viz import check_video_path
+        check_video_path(args.video, "--video")  # before the episodes, not after
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
                       show_progress=not args.no_progress)
@@ -69,7 +72,26 @@ def cmd_validate(args) -> int:
         _write_json(args.json, result)
     if args.plot:
         plot(result, args.plot)
+    if args.video:
+        _video(args, backends)
     return 1 if result["transfer_failure"] else 0
+
+
+def _video(args, backends) -> None:
+    from physics_bridge.progress import progress
+
+    from .video import record
+
+    if len(backends) < 2:
+        raise InvalidArgument("--video shows engines side by side: give two --backends")
+    if args.video_episodes < 1:
+        raise InvalidArgument(f"--video-episodes must be >= 1, got {args.video_episodes}")
+    with progress(args.video_episodes, "recording video", not args.no_progress) as tick:
+        rec = record(args.policy, args.env, backends[:2], args.video_episodes, args.seed,
+                     args.video, progress=tick)
+    w, h = rec.size
+    print(f"wrote {rec.path} ({len(rec.frames)} frames, {w}x{h}, {len(rec.seeds)} episodes "
+          f"in {', '.join(rec.backends)}) in {rec.seconds:.1f} s")
 
 
 def cmd_robustness(args) -> int:
@@ -137,6 +159,11 @@ def add_commands(subparsers) -> None:
                    "obs_noise_5mm, init_spread); repeatable")
     p.add_argument("--divergence-episodes", type=int, default=None,
                    help="episodes replayed open loop (default: all)")
+    p.add_argument("--video", metavar="OUT.mp4|OUT.gif",
+                   help="the first two engines side by side on the first seeds (MP4 needs the "
+                   "video extra)")
+    p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video "
+                   "(default 3)")
     common(p)
     p.set_defaults(func=cmd_validate)
 
