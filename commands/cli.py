@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "training.cli",
     "sim2real.cli",
     "commands.demo",
+    "commands.view",
 )
 
 

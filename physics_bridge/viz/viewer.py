@@ -1,0 +1,375 @@
+"""The engines' own interactive windows on physics_bridge engines.
+
+- MuJoCo: `mujoco.viewer.launch_passive` on the engine's own model and data, so the window
+  shows the simulation itself and mouse perturbations act on it. (MuJoCo 4's Studio viewer,
+  `mujoco.studio`, needs Python >= 3.12 for its Filament renderer, and under Xvfb it ran only
+  with software OpenGL; its web viewer serves the model to any host on the network.)
+- PyBullet: its GUI in a separate physics client that mirrors the engine's joint positions and
+  object poses after every step; the physics stays in the engine's own DIRECT client, so what is
+  drawn is exactly what the engine computed. PyBullet allows one GUI per process, so
+  `RemoteWindow` runs a window in a child process fed through a pipe.
+
+Every window starts at the shared `Camera` pose, shows text lines and marker points (a goal),
+and reports whether the user has closed it.
+"""
+
+from __future__ import annotations
+
+import abc
+import multiprocessing as mp
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import CapabilityMissing, PhysicsBridgeError
+from ..frames import xyzw
+from .camera import Camera
+
+__all__ = ["NoDisplay", "Scene", "Snapshot", "Window", "MujocoWindow", "PyBulletWindow",
+           "RemoteWindow", "require_display", "open_window"]
+
+MARKER_RGBA = (0.9, 0.1, 0.1, 0.8)
+MARKER_RADIUS = 0.02  # [m]
+
+
+class NoDisplay(PhysicsBridgeError):
+    """An interactive window was asked for where there is no display to show it on."""
+
+
+def require_display() -> None:
+    """Raise NoDisplay unless an X display (or macOS's window server) can be opened."""
+    if sys.platform == "darwin":
+        return
+    display = os.environ.get("DISPLAY", "")
+    reason = "DISPLAY is not set" if not display else None
+    if reason is None:
+        import glfw
+
+        # glfw opens the X connection MuJoCo's viewer will use; it fails fast on a dead one
+        if not glfw.init():
+            reason = f"cannot open the display DISPLAY={display!r}"
+    if reason:
+        raise NoDisplay(f"no display for an interactive viewer: {reason}. Pass --offscreen "
+                        "OUTDIR to write the frames to a folder instead, or run under a virtual "
+                        "display (xvfb-run)")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a mirroring window loads: the robot's URDF text (absolute mesh paths), its base,
+    joints and objects. Picklable, so a child process can build the window."""
+
+    urdf_text: str
+    name: str
+    fixed_base: bool
+    joint_names: tuple
+    objects: tuple
+    ground: bool
+
+    @classmethod
+    def of(cls, engine) -> "Scene":
+        return cls(engine.model.source_text, engine.model.name, engine.fixed_base,
+                   tuple(engine.joint_names), tuple(engine.objects.values()), engine.ground)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The state a window shows: joint positions [rad], object poses (position, wxyz), marker
+    points [m] and text lines."""
+
+    q: np.ndarray
+    objects: dict = field(default_factory=dict)
+    markers: tuple = ()
+    texts: tuple = ()
+
+    @classmethod
+    def of(cls, engine, markers=(), texts=()) -> "Snapshot":
+        poses = {n: tuple(np.asarray(v, dtype=float) for v in engine.object_pose(n))
+                 for n in engine.objects}
+        return cls(engine.sync_state().q.copy(), poses,
+                   tuple(np.asarray(m, dtype=float) for m in markers), tuple(texts))
+
+
+class Window(abc.ABC):
+    """One engine's interactive window."""
+
+    #: seconds from the call that opened the window until its first frame was shown
+    open_seconds: float = 0.0
+
+    def wait_open(self) -> "Window":
+        """Block until the window is up (a window in a child process opens in parallel)."""
+        return self
+
+    @abc.abstractmethod
+    def show(self, snapshot: Snapshot) -> None:
+        """Draw the state (a window on the engine's own data reads only markers and texts)."""
+
+    @abc.abstractmethod
+    def is_open(self) -> bool:
+        """False once the user has closed the window."""
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _orbit(camera: Camera) -> tuple[np.ndarray, float, float, float]:
+    """(look-at point, distance [m], azimuth [deg], elevation [deg]) of the camera, the
+    parameters both engines' free cameras take."""
+    eye, target = np.array(camera.eye), np.array(camera.target)
+    offset = eye - target
+    distance = float(np.linalg.norm(offset))
+    azimuth = float(np.degrees(np.arctan2(offset[1], offset[0])))
+    elevation = -float(np.degrees(np.arcsin(offset[2] / distance)))
+    return target, distance, azimuth, elevation
+
+
+class MujocoWindow(Window):
+    """MuJoCo's passive viewer on the engine's own model and data (the simulation itself)."""
+
+    def __init__(self, engine, camera: Camera):
+        import mujoco
+        import mujoco.viewer
+
+        self._mujoco = mujoco
+        started = time.perf_counter()
+        try:
+            self._viewer = mujoco.viewer.launch_passive(engine.m, engine.d, show_left_ui=False,
+                                                        show_right_ui=False)
+        except Exception as exc:  # GLFW reports a missing or broken display in many ways
+            raise NoDisplay(f"MuJoCo's viewer could not open a window ({exc}). Pass "
+                            "--offscreen OUTDIR to write the frames instead") from None
+        target, distance, azimuth, elevation = _orbit(camera)
+        with self._viewer.lock():
+            cam = self._viewer.cam
+            cam.lookat[:] = target
+            cam.distance, cam.azimuth, cam.elevation = distance, azimuth + 180.0, elevation
+        self._viewer.sync()
+        self.open_seconds = time.perf_counter() - started
+
+    def show(self, snapshot: Snapshot) -> None:
+        mujoco, viewer = self._mujoco, self._viewer
+        with viewer.lock():
+            scn = viewer.user_scn
+            scn.ngeom = 0
+            for point in snapshot.markers[:scn.maxgeom]:
+                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                                    np.full(3, MARKER_RADIUS), np.asarray(point, dtype=float),
+                                    np.eye(3).reshape(-1), np.array(MARKER_RGBA, dtype=np.float32))
+                scn.ngeom += 1
+        if snapshot.texts:
+            viewer.set_texts((None, mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                              "\n".join(snapshot.texts), None))
+        viewer.sync()
+
+    def is_open(self) -> bool:
+        return self._viewer.is_running()
+
+    def close(self) -> None:
+        if getattr(self, "_viewer", None) is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+class PyBulletWindow(Window):
+    """PyBullet's GUI showing a mirror of an engine's robot and objects (see module doc)."""
+
+    TEXT_EVERY = 0.25  # [s] between text updates: each one is a round trip to the GUI thread
+
+    def __init__(self, scene: Scene, camera: Camera):
+        import pybullet as p
+
+        self._p = p
+        started = time.perf_counter()
+        self.cid = p.connect(p.GUI, options=f"--width={camera.width} --height={camera.height}")
+        if self.cid < 0:
+            raise NoDisplay("PyBullet could not open its GUI window. Pass --offscreen OUTDIR "
+                            "to write the frames instead")
+        cid = self.cid
+        try:
+            # drawing while loading costs seconds on a software renderer: load, then draw
+            for flag in (p.COV_ENABLE_RENDERING, p.COV_ENABLE_GUI, p.COV_ENABLE_SHADOWS):
+                p.configureDebugVisualizer(flag, 0, physicsClientId=cid)
+            self.body = self._load(scene)
+            n = p.getNumJoints(self.body, physicsClientId=cid)
+            index = {p.getJointInfo(self.body, i, physicsClientId=cid)[1].decode(): i
+                     for i in range(n)}
+            self._joints = [index[name] for name in scene.joint_names]
+            if scene.ground:
+                plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+                p.createMultiBody(0, plane, physicsClientId=cid)
+            self._objects = {o.name: self._object(o) for o in scene.objects}
+            self._markers: list[int] = []
+            self._text_id, self._text_at = -1, 0.0
+            target, distance, azimuth, elevation = _orbit(camera)
+            # PyBullet's yaw 0 looks along +y where MuJoCo's azimuth 0 looks along +x
+            p.resetDebugVisualizerCamera(distance, azimuth - 90.0, elevation, target.tolist(),
+                                         physicsClientId=cid)
+            p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=cid)
+        except BaseException:
+            self.close()
+            raise
+        self.open_seconds = time.perf_counter() - started
+
+    def _load(self, scene: Scene) -> int:
+        p = self._p
+        fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix=f"{scene.name}_view_")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(scene.urdf_text)
+            return p.loadURDF(tmp, useFixedBase=scene.fixed_base,
+                              flags=p.URDF_MAINTAIN_LINK_ORDER, physicsClientId=self.cid)
+        except p.error as exc:
+            raise CapabilityMissing(f"PyBullet's GUI cannot load {scene.name}: {exc}") from None
+        finally:
+            os.unlink(tmp)
+
+    def _object(self, obj) -> int:
+        p, cid = self._p, self.cid
+        if obj.kind == "box":
+            shape = p.createVisualShape(p.GEOM_BOX, halfExtents=list(obj.half_size()),
+                                        rgbaColor=list(obj.rgba), physicsClientId=cid)
+        else:
+            shape = p.createVisualShape(p.GEOM_SPHERE, radius=obj.half_size()[0],
+                                        rgbaColor=list(obj.rgba), physicsClientId=cid)
+        return p.createMultiBody(0, -1, shape, list(obj.position), xyzw(obj.orientation),
+                                 physicsClientId=cid)
+
+    def _marker(self) -> int:
+        p, cid = self._p, self.cid
+        shape = p.createVisualShape(p.GEOM_SPHERE, radius=MARKER_RADIUS,
+                                    rgbaColor=list(MARKER_RGBA), physicsClientId=cid)
+        return p.createMultiBody(0, -1, shape, [0, 0, 0], physicsClientId=cid)
+
+    def show(self, snapshot: Snapshot) -> None:
+        p, cid = self._p, self.cid
+        p.resetJointStatesMultiDof(self.body, self._joints, [[float(v)] for v in snapshot.q],
+                                   physicsClientId=cid)
+        for name, (pos, quat) in snapshot.objects.items():
+            p.resetBasePositionAndOrientation(self._objects[name], list(pos), xyzw(quat),
+                                              physicsClientId=cid)
+        while len(self._markers) < len(snapshot.markers):
+            self._markers.append(self._marker())
+        for body, point in zip(self._markers, snapshot.markers):
+            p.resetBasePositionAndOrientation(body, list(point), [0, 0, 0, 1],
+                                              physicsClientId=cid)
+        now = time.monotonic()
+        if snapshot.texts and now - self._text_at >= self.TEXT_EVERY:
+            self._text_at = now
+            self._text_id = p.addUserDebugText("   ".join(snapshot.texts), [0, 0, 1.2],
+                                               textColorRGB=[0, 0, 0], textSize=1.2,
+                                               replaceItemUniqueId=self._text_id,
+                                               physicsClientId=cid)
+
+    def is_open(self) -> bool:
+        return self.cid is not None and self._p.isConnected(self.cid)
+
+    def close(self) -> None:
+        cid, self.cid = getattr(self, "cid", None), None
+        if cid is not None:
+            try:
+                self._p.disconnect(cid)
+            except self._p.error:
+                pass  # the user closed the window first
+
+
+def _serve(scene: Scene, camera: Camera, conn) -> None:
+    """A child process's loop: open the window, then show each snapshot until told to stop."""
+    try:
+        window = PyBulletWindow(scene, camera)
+    except PhysicsBridgeError as exc:
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("open", window.open_seconds))
+    try:
+        while window.is_open():
+            message = conn.recv()
+            if message is None:
+                break
+            window.show(message)
+            conn.send(("shown", window.is_open()))
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):
+        pass
+    finally:
+        window.close()
+
+
+class RemoteWindow(Window):
+    """A PyBulletWindow in a child process: a second GUI beside one in this process.
+
+    The child starts loading at once; `wait_open` waits for it, so other windows can open
+    meanwhile. `show` waits until the child has drawn the snapshot, so the windows stay in
+    step."""
+
+    def __init__(self, scene: Scene, camera: Camera, timeout: float = 60.0):
+        self._started, self._timeout = time.perf_counter(), timeout
+        ctx = mp.get_context("spawn")  # a fork would copy this process's viewer threads
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_serve, args=(scene, camera, child), daemon=True)
+        self._process.start()
+        child.close()
+        self._open = False
+
+    def wait_open(self) -> "RemoteWindow":
+        if self._open:
+            return self
+        if not self._conn.poll(self._timeout):
+            self.close()
+            raise NoDisplay(f"PyBullet's GUI did not open within {self._timeout:.0f} s")
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
+            self.close()
+            raise NoDisplay("PyBullet's GUI process ended before its window opened") from None
+        if kind == "error":
+            self.close()
+            raise NoDisplay(value)
+        self._open = True
+        self.open_seconds = time.perf_counter() - self._started
+        return self
+
+    def show(self, snapshot: Snapshot) -> None:
+        if not self._open:
+            return
+        try:
+            self._conn.send(snapshot)
+            _, self._open = self._conn.recv()
+        except (EOFError, BrokenPipeError, ConnectionResetError):
+            self._open = False
+
+    def is_open(self) -> bool:
+        return self._open and self._process.is_alive()
+
+    def close(self) -> None:
+        process = getattr(self, "_process", None)
+        if process is None:
+            return
+        try:
+            self._conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        process.join(10.0)
+        if process.is_alive():
+            process.terminate()
+            process.join(5.0)
+        self._conn.close()
+        self._process, self._open = None, False
+
+
+def open_window(engine, camera: Camera, in_child: bool = False) -> Window:
+    """The engine's own window on it; `in_child` puts a PyBullet GUI in a child process."""
+    if engine.backend == "mujoco":
+        return MujocoWindow(engine, camera)
+    if engine.backend == "pybullet":
+        scene = Scene.of(engine)
+        return RemoteWindow(scene, camera) if in_child else PyBulletWindow(scene, camera)
+    raise CapabilityMissing(f"no interactive viewer for backend {engine.backend!r}")
