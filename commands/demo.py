@@ -5,7 +5,8 @@
 3. evaluate the bundled Reach policy in both engines (success, open-loop divergence);
 4. record a log on the hardware proxy with an effect hidden by the seed, diagnose it, and only
    then reveal the truth next to the finding;
-5. write report.md with PNG plots of the agreement, the validation and the diagnosis.
+5. write report.md with PNG plots of the agreement, the validation and the diagnosis, a short
+   side-by-side GIF of the policy in both engines and a still of each.
 """
 
 from __future__ import annotations
@@ -49,13 +50,16 @@ def _agreement(urdf: str, panda, console) -> dict:
     return result
 
 
+def _policy_file() -> Path:
+    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
+        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
+    return POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
+
+
 def _validation(episodes: int, seed: int, console) -> dict:
     from training.validate import format_report, validate
 
-    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
-        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
-    policy = POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
-    result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
+    result = validate(_policy_file(), "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
                       seed=seed, divergence_episodes=min(episodes, 10))
     console.print(format_report(result))
     return result
@@ -114,10 +118,23 @@ def _agreement_plot(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def _rollout_media(out: Path, seed: int) -> dict:
+    """reach.gif (two episodes, the engines side by side) and a still of each engine."""
+    from physics_bridge.viz import write_image
+    from training.video import record
+
+    rec = record(_policy_file(), "Reach", ("mujoco", "pybullet"), episodes=2, seed=seed,
+                 path=out / "reach.gif", width=320, height=240)
+    stills = {b: write_image(out / f"{b}.png", image).name for b, image in rec.stills.items()}
+    return {"gif": rec.path.name, "stills": stills, "frames": len(rec.frames),
+            "seconds": rec.seconds, "max_gap_mm": max(max(g) for g in rec.gaps_mm)}
+
+
 def _write_report(out: Path, results: dict, agreement: dict, validation: dict, diagnosis) -> Path:
     from sim2real.report import write_report
     from training.validate import plot as validation_plot
 
+    media = results["media"]
     _agreement_plot(agreement, out / "agreement.png")
     validation_plot(validation, out / "validation.png")
     write_report(diagnosis, out / "diagnosis.md")
@@ -128,6 +145,9 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
     lines = [
         "# physics_bridge demo: Franka Panda (pybullet_data)", "",
         "## 1. Repair", "", f"urdf-fix: {results['repair']['summary']}", "",
+        "The repaired Panda in both engines, its collision geometry and inertia ellipsoids "
+        "([panda_fixed/report.md](panda_fixed/report.md) lists every change):", "",
+        "![repaired Panda](panda_fixed/picture.png)", "",
         "## 2. Agreement of the repaired model", "",
         "| check | measured | target |", "|---|---|---|",
         *[f"| {k} | {m[k]:.2e} | ≤ {agreement['targets'][k]:.0e} |" for k in m], "",
@@ -136,6 +156,12 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
         *[f"- {b}: success {r:.0%}" for b, r in rates.items()],
         f"- transfer failure flagged: {validation['transfer_failure']}", "",
         "![validation](validation.png)", "",
+        f"Two held-out episodes, MuJoCo left and PyBullet right, from one camera (goal: red "
+        f"ring; largest end-effector gap {media['max_gap_mm']:.3f} mm):", "",
+        f"![Reach in both engines]({media['gif']})", "",
+        "| MuJoCo | PyBullet |", "|---|---|",
+        f"| ![MuJoCo]({media['stills']['mujoco']}) | ![PyBullet]({media['stills']['pybullet']}) |",
+        "",
         "## 4. Sim-to-real diagnosis on the hardware proxy", "",
         f"- truth (hidden from the diagnosis): {truth['effect']} at {truth['where']}, "
         f"{truth['params']}",
@@ -178,6 +204,8 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         with console.status("recording the proxy log and diagnosing it"):
             results["diagnosis"], diagnosis = _diagnosis(seed, out, console)
         stage = STAGES[4]
+        with console.status("recording the policy in both engines"):
+            results["media"] = _rollout_media(out, 1000 + seed)
         results["seconds"] = time.perf_counter() - started
         report = _write_report(out, results, agreement, validation, diagnosis)
         (out / "demo.json").write_text(json.dumps(results, indent=2, default=_jsonable))
@@ -188,8 +216,8 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
     except Exception as exc:  # a stage's bug must still name the stage, not dump a traceback
         raise StageFailed(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
     console.rule("5/5 report")
-    console.print(f"wrote {report} (with agreement.png, validation.png, diagnosis.md) "
-                  f"in {results['seconds']:.0f} s")
+    console.print(f"wrote {report} (with agreement.png, validation.png, reach.gif, "
+                  f"diagnosis.md) in {results['seconds']:.0f} s")
     return results
 
 
