@@ -20,7 +20,7 @@ import numpy as np
 from physics_bridge.errors import PhysicsBridgeError
 from physics_bridge.robots import bundled_robot
 
-POLICY = Path(__file__).resolve().parents[1] / "assets" / "policies" / "reach_pybullet"
+POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
 STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
 
 
@@ -50,16 +50,16 @@ def _agreement(urdf: str, panda, console) -> dict:
     return result
 
 
-def _policy_file() -> Path:
-    if not (POLICY / "policy.zip").is_file() and not (POLICY / "policy.onnx").is_file():
-        raise StageFailed(f"bundled policy not found in {POLICY}; reinstall from a full checkout")
-    return POLICY / ("policy.onnx" if (POLICY / "policy.onnx").is_file() else "policy.zip")
+def _policy() -> Path:
+    from training.bundle import bundled_policy
+
+    return bundled_policy(POLICY)  # a damaged install fails here, naming the reinstall
 
 
 def _validation(episodes: int, seed: int, console) -> dict:
     from training.validate import format_report, validate
 
-    result = validate(_policy_file(), "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
+    result = validate(_policy(), "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
                       seed=seed, divergence_episodes=min(episodes, 10))
     console.print(format_report(result))
     return result
@@ -123,7 +123,7 @@ def _rollout_media(out: Path, seed: int) -> dict:
     from physics_bridge.viz import write_image
     from training.video import record
 
-    rec = record(_policy_file(), "Reach", ("mujoco", "pybullet"), episodes=2, seed=seed,
+    rec = record(_policy(), "Reach", ("mujoco", "pybullet"), episodes=2, seed=seed,
                  path=out / "reach.gif", width=320, height=240)
     stills = {b: write_image(out / f"{b}.png", image).name for b, image in rec.stills.items()}
     return {"gif": rec.path.name, "stills": stills, "frames": len(rec.frames),

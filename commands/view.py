@@ -115,6 +115,7 @@ class PolicyRun:
         self.envs = []
         for b in backends:
             self.envs.append(make_env(env, b, robot=target.spec.name))
+            self.policy.check_env(self.envs[-1])
         self.engines = [e.unwrapped.engine for e in self.envs]
         self.seed, self.episode, self.successes = int(seed), 0, 0
         self._reset()

@@ -115,6 +115,7 @@ def record(policy, env: str = "Reach", backends: Sequence[str] = ("mujoco", "pyb
             envs.append(make_env(env, b, **(env_kwargs or {})))
         for e in envs:
             _bridge(e)
+            pol.check_env(e)  # before any episode: a policy for another env fails here
         fps = 1.0 / control_dt(envs[0])
         camera = _camera(envs, seeds, width, height)
         frames, stills, gaps = [], {}, []
