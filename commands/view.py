@@ -33,6 +33,7 @@ SWAY_PERIOD = 4.0           # [s]
 SWAY_AMPLITUDE = 0.3        # [rad] at most, and at most a quarter of the joint's range
 OMEGA = 20.0                # [rad/s] PD bandwidth for a robot without registry gains
 OFFSCREEN_SECONDS = 2.0     # [s] of frames written by --offscreen when --seconds is not given
+HOLD_STEPS = 12             # control steps an episode's end stays on screen (0.5 s)
 
 
 @dataclass(frozen=True)
@@ -64,8 +65,12 @@ class Sway:
 
     def __init__(self, target: Target, backends):
         self.engines = []
-        for b in backends:
-            self.engines.append(pb.make_engine(b, target.path, home=target.home))
+        try:
+            for b in backends:
+                self.engines.append(pb.make_engine(b, target.path, home=target.home))
+        except BaseException:
+            self.close()
+            raise
         eng = self.engines[0]
         self.substeps = max(1, round(CONTROL_DT / eng.dt))
         self.home = eng.reset().q.copy()
@@ -113,11 +118,16 @@ class PolicyRun:
                                   f"({', '.join(n for n, r in ROBOTS.items() if r.kp)}), not a file")
         self.policy = load_policy(policy_path)
         self.envs = []
-        for b in backends:
-            self.envs.append(make_env(env, b, robot=target.spec.name))
-            self.policy.check_env(self.envs[-1])
+        try:
+            for b in backends:
+                self.envs.append(make_env(env, b, robot=target.spec.name))
+                self.policy.check_env(self.envs[-1])
+        except BaseException:
+            self.close()
+            raise
         self.engines = [e.unwrapped.engine for e in self.envs]
         self.seed, self.episode, self.successes = int(seed), 0, 0
+        self._holding, self._line = 0, []
         self._reset()
 
     def _reset(self):
@@ -128,6 +138,12 @@ class PolicyRun:
                 self.obs, self.goal = obs, info.get("goal")
 
     def advance(self) -> list[str]:
+        if self._holding:  # the episode's end stays on screen before the next one starts
+            self._holding -= 1
+            if not self._holding:
+                self.episode += 1
+                self._reset()
+            return self._line
         action = self.policy.act(self.obs)
         outcomes = []
         for k, e in enumerate(self.envs):
@@ -137,15 +153,14 @@ class PolicyRun:
                 self.obs = obs
         self.steps += 1
         done, success = outcomes[0]
-        line = (f"episode {self.episode + 1} (seed {self.seed + self.episode})  step "
-                f"{self.steps}  " + "  ".join(f"{e.unwrapped.backend} "
-                                              f"{'success' if s else '...'}"
-                                              for e, (_, s) in zip(self.envs, outcomes)))
+        self._line = [f"episode {self.episode + 1} (seed {self.seed + self.episode})  step "
+                      f"{self.steps}  " + "  ".join(f"{e.unwrapped.backend} "
+                                                    f"{'success' if s else '...'}"
+                                                    for e, (_, s) in zip(self.envs, outcomes))]
         if done:
             self.successes += success
-            self.episode += 1
-            self._reset()
-        return [line]
+            self._holding = HOLD_STEPS
+        return self._line
 
     def markers(self):
         return () if self.goal is None else (self.goal,)
@@ -182,13 +197,12 @@ def run_windows(run, seconds: float | None, width: int, height: int) -> dict:
     windows = []
     loaded = time.perf_counter()
     try:
-        # PyBullet allows one GUI per process: beside another window it gets a child
-        # process, started first so that it loads while the other window opens
+        # PyBullet's GUI lives in a child process: started first, it loads while the other
+        # window opens
         order = sorted(range(len(run.engines)), key=lambda k: run.engines[k].backend != "pybullet")
         opened = {}
         for k in order:
-            windows.append(open_window(run.engines[k], camera, in_child=len(run.engines) > 1
-                                       and run.engines[k].backend == "pybullet"))
+            windows.append(open_window(run.engines[k], camera))
             opened[k] = windows[-1]
         windows = [opened[k].wait_open() for k in range(len(run.engines))]
         texts = _texts(run.engines, [])

@@ -6,8 +6,10 @@
   with software OpenGL; its web viewer serves the model to any host on the network.)
 - PyBullet: its GUI in a separate physics client that mirrors the engine's joint positions and
   object poses after every step; the physics stays in the engine's own DIRECT client, so what is
-  drawn is exactly what the engine computed. PyBullet allows one GUI per process, so
-  `RemoteWindow` runs a window in a child process fed through a pipe.
+  drawn is exactly what the engine computed. The GUI runs in a child process fed through a pipe
+  (`RemoteWindow`): PyBullet allows one GUI per process, and in a process that already holds
+  DIRECT clients its debug-visualizer calls on the GUI client returned zeros (camera distance 0,
+  a blank window), where in a fresh process the GUI is client 0 and they work.
 
 Every window starts at the shared `Camera` pose, shows text lines and marker points (a goal),
 and reports whether the user has closed it.
@@ -16,6 +18,8 @@ and reports whether the user has closed it.
 from __future__ import annotations
 
 import abc
+import contextlib
+import math
 import multiprocessing as mp
 import os
 import sys
@@ -133,6 +137,36 @@ def _orbit(camera: Camera) -> tuple[np.ndarray, float, float, float]:
     return target, distance, azimuth, elevation
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Send the C library's own stdout to /dev/null: PyBullet's GUI prints its OpenGL setup
+    and thread teardown there, line after line."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _text_anchor(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """(world point near the top left of the camera's view at the target's depth, the view's
+    up direction scaled to one text line): where both windows write their text."""
+    eye, target = np.array(camera.eye), np.array(camera.target)
+    distance = float(np.linalg.norm(target - eye))
+    forward = (target - eye) / distance
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    half = distance * math.tan(math.radians(camera.fovy) / 2)
+    anchor = target + 0.85 * half * up - 0.9 * half * camera.width / camera.height * right
+    return anchor, 0.08 * half * up
+
+
 class MujocoWindow(Window):
     """MuJoCo's passive viewer on the engine's own model and data (the simulation itself)."""
 
@@ -149,6 +183,7 @@ class MujocoWindow(Window):
             raise NoDisplay(f"MuJoCo's viewer could not open a window ({exc}). Pass "
                             "--offscreen OUTDIR to write the frames instead") from None
         target, distance, azimuth, elevation = _orbit(camera)
+        self._anchor, self._line = _text_anchor(camera)
         with self._viewer.lock():
             cam = self._viewer.cam
             cam.lookat[:] = target
@@ -158,17 +193,21 @@ class MujocoWindow(Window):
 
     def show(self, snapshot: Snapshot) -> None:
         mujoco, viewer = self._mujoco, self._viewer
+        eye = np.eye(3).reshape(-1)
         with viewer.lock():
             scn = viewer.user_scn
             scn.ngeom = 0
-            for point in snapshot.markers[:scn.maxgeom]:
-                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                                    np.full(3, MARKER_RADIUS), np.asarray(point, dtype=float),
-                                    np.eye(3).reshape(-1), np.array(MARKER_RGBA, dtype=np.float32))
+            shapes = [(mujoco.mjtGeom.mjGEOM_SPHERE, p, "") for p in snapshot.markers]
+            # text as label geoms: Handle.set_texts waits for a rendered frame (0.36 s here)
+            shapes += [(mujoco.mjtGeom.mjGEOM_LABEL, self._anchor - k * self._line, text)
+                       for k, text in enumerate(snapshot.texts)]
+            for kind, point, label in shapes[:scn.maxgeom]:
+                geom = scn.geoms[scn.ngeom]
+                mujoco.mjv_initGeom(geom, kind, np.full(3, MARKER_RADIUS),
+                                    np.asarray(point, dtype=float), eye,
+                                    np.array(MARKER_RGBA, dtype=np.float32))
+                geom.label = label
                 scn.ngeom += 1
-        if snapshot.texts:
-            viewer.set_texts((None, mujoco.mjtGridPos.mjGRID_TOPLEFT,
-                              "\n".join(snapshot.texts), None))
         viewer.sync()
 
     def is_open(self) -> bool:
@@ -190,7 +229,9 @@ class PyBulletWindow(Window):
 
         self._p = p
         started = time.perf_counter()
-        self.cid = p.connect(p.GUI, options=f"--width={camera.width} --height={camera.height}")
+        with _quiet_stdout():
+            self.cid = p.connect(p.GUI,
+                                 options=f"--width={camera.width} --height={camera.height}")
         if self.cid < 0:
             raise NoDisplay("PyBullet could not open its GUI window. Pass --offscreen OUTDIR "
                             "to write the frames instead")
@@ -211,9 +252,16 @@ class PyBulletWindow(Window):
             self._markers: list[int] = []
             self._text_id, self._text_at = -1, 0.0
             target, distance, azimuth, elevation = _orbit(camera)
-            # PyBullet's yaw 0 looks along +y where MuJoCo's azimuth 0 looks along +x
-            p.resetDebugVisualizerCamera(distance, azimuth - 90.0, elevation, target.tolist(),
-                                         physicsClientId=cid)
+            # PyBullet's camera yaw is the azimuth of the eye plus 90° (checked against
+            # computeViewMatrix of the same eye and target). Its GUI has its own, wider field
+            # of view (90° here), so the distance is scaled for the sphere the Camera was
+            # framed on to fit it the same way (camera_for_points: distance ∝ 1/sin(fovy/2)).
+            proj = p.getDebugVisualizerCamera(physicsClientId=cid)[3]
+            gui_half = math.atan(1.0 / proj[5])  # proj[5] = 1/tan(fovy/2)
+            scale = math.sin(math.radians(camera.fovy) / 2) / math.sin(gui_half)
+            p.resetDebugVisualizerCamera(distance * scale, azimuth + 90.0, elevation,
+                                         target.tolist(), physicsClientId=cid)
+            self._text_at_xyz = _text_anchor(camera)[0].tolist()
             p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=cid)
         except BaseException:
             self.close()
@@ -265,7 +313,7 @@ class PyBulletWindow(Window):
         now = time.monotonic()
         if snapshot.texts and now - self._text_at >= self.TEXT_EVERY:
             self._text_at = now
-            self._text_id = p.addUserDebugText("   ".join(snapshot.texts), [0, 0, 1.2],
+            self._text_id = p.addUserDebugText("   ".join(snapshot.texts), self._text_at_xyz,
                                                textColorRGB=[0, 0, 0], textSize=1.2,
                                                replaceItemUniqueId=self._text_id,
                                                physicsClientId=cid)
@@ -277,13 +325,17 @@ class PyBulletWindow(Window):
         cid, self.cid = getattr(self, "cid", None), None
         if cid is not None:
             try:
-                self._p.disconnect(cid)
+                with _quiet_stdout():
+                    self._p.disconnect(cid)
             except self._p.error:
                 pass  # the user closed the window first
 
 
 def _serve(scene: Scene, camera: Camera, conn) -> None:
     """A child process's loop: open the window, then show each snapshot until told to stop."""
+    # the child speaks through the pipe only; PyBullet's console chatter goes nowhere
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
     try:
         window = PyBulletWindow(scene, camera)
     except PhysicsBridgeError as exc:
@@ -304,7 +356,7 @@ def _serve(scene: Scene, camera: Camera, conn) -> None:
 
 
 class RemoteWindow(Window):
-    """A PyBulletWindow in a child process: a second GUI beside one in this process.
+    """A PyBulletWindow in a child process (see the module doc).
 
     The child starts loading at once; `wait_open` waits for it, so other windows can open
     meanwhile. `show` waits until the child has drawn the snapshot, so the windows stay in
@@ -365,11 +417,10 @@ class RemoteWindow(Window):
         self._process, self._open = None, False
 
 
-def open_window(engine, camera: Camera, in_child: bool = False) -> Window:
-    """The engine's own window on it; `in_child` puts a PyBullet GUI in a child process."""
+def open_window(engine, camera: Camera) -> Window:
+    """The engine's own window on it (call `wait_open` before the first `show`)."""
     if engine.backend == "mujoco":
         return MujocoWindow(engine, camera)
     if engine.backend == "pybullet":
-        scene = Scene.of(engine)
-        return RemoteWindow(scene, camera) if in_child else PyBulletWindow(scene, camera)
+        return RemoteWindow(Scene.of(engine), camera)
     raise CapabilityMissing(f"no interactive viewer for backend {engine.backend!r}")
