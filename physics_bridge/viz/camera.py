@@ -22,6 +22,7 @@ AZIMUTH_DEG = 40.0
 ELEVATION_DEG = 22.0
 FOVY_DEG = 45.0
 MARGIN = 1.25  # the bounding sphere fills 1/MARGIN of the vertical field of view
+FIT_STEP, FIT_TRIES = 1.25, 4  # how camera_for_engine backs off a robot cut by the frame
 
 
 @dataclass(frozen=True)
@@ -100,10 +101,28 @@ def camera_for_points(points, width: int = 400, height: int = 300, fovy: float =
     return Camera(tuple(centre + distance * direction), tuple(centre), fovy, width, height)
 
 
-def camera_for_engine(engine, width: int = 400, height: int = 300, extra_points=()) -> Camera:
+def _widened(camera: Camera, factor: float) -> Camera:
+    eye, target = np.array(camera.eye), np.array(camera.target)
+    return Camera(tuple(target + factor * (eye - target)), camera.target, camera.fovy,
+                  camera.width, camera.height)
+
+
+def camera_for_engine(engine, width: int = 400, height: int = 300, extra_points=(),
+                      fit: bool = True) -> Camera:
     """The camera for the robot loaded in `engine`: it frames the link origins in the current
-    pose and `extra_points` (n, 3) [m], e.g. the goals the robot will reach for."""
+    pose and `extra_points` (n, 3) [m], e.g. the goals the robot will reach for.
+
+    Link origins do not bound the geometry (a link's mesh reaches past its child's origin),
+    so with `fit` the camera backs off until the robot's mask, drawn small, leaves a border."""
     points = [np.array([engine.link_pose(name).position for name in engine.link_names])]
     if len(extra_points):
         points.append(np.atleast_2d(np.asarray(extra_points, dtype=float)))
-    return camera_for_points(np.concatenate(points), width, height)
+    camera = camera_for_points(np.concatenate(points), width, height)
+    if fit:
+        small = camera.resized(max(16, width // 4), max(16, height // 4))
+        for _ in range(FIT_TRIES):
+            mask = engine.robot_mask(**small.kwargs())
+            if not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()):
+                break
+            small, camera = _widened(small, FIT_STEP), _widened(camera, FIT_STEP)
+    return camera
