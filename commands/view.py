@@ -24,7 +24,7 @@ import physics_bridge as pb
 from physics_bridge import viz
 from physics_bridge.errors import InvalidArgument, ModelLoadError
 from physics_bridge.robots import ROBOTS
-from physics_bridge.viz.viewer import Snapshot, open_window, require_display
+from physics_bridge.viz.viewer import Snapshot, open_window, prestart, require_display
 
 BACKEND_CHOICES = ("mujoco", "pybullet", "both")
 MANIFEST = "frames.json"
@@ -190,20 +190,24 @@ def _camera(run, width, height) -> viz.Camera:
     return viz.camera_for_engine(run.engines[0], width, height, extra_points=run.markers())
 
 
-def run_windows(run, seconds: float | None, width: int, height: int) -> dict:
+def run_windows(run, seconds: float | None, width: int, height: int, loaded: float,
+                started: dict | None = None) -> dict:
     """Open one window per engine, step them in real time until a window is closed (or for
-    `seconds`), and return the measured figures."""
+    `seconds`), and return the measured figures. `loaded` is when the model had loaded
+    (perf_counter); `started` holds windows opened before that (`prestart`)."""
     camera = _camera(run, width, height)
-    windows = []
-    loaded = time.perf_counter()
+    started = dict(started or {})
+    windows = list(started.values())
     try:
-        # PyBullet's GUI lives in a child process: started first, it loads while the other
-        # window opens
-        order = sorted(range(len(run.engines)), key=lambda k: run.engines[k].backend != "pybullet")
+        # PyBullet's window (in its own process) gets its scene first and loads it while the
+        # other window opens here
         opened = {}
-        for k in order:
-            windows.append(open_window(run.engines[k], camera))
-            opened[k] = windows[-1]
+        for k in sorted(range(len(run.engines)),
+                        key=lambda k: run.engines[k].backend != "pybullet"):
+            engine = run.engines[k]
+            opened[k] = open_window(engine, camera, started.pop(engine.backend, None))
+            if opened[k] not in windows:
+                windows.append(opened[k])
         windows = [opened[k].wait_open() for k in range(len(run.engines))]
         texts = _texts(run.engines, [])
         for w, e in zip(windows, run.engines):
@@ -212,9 +216,9 @@ def run_windows(run, seconds: float | None, width: int, height: int) -> dict:
         print(f"viewer open {open_s:.2f} s after the model loaded "
               f"({', '.join(f'{e.backend} {w.open_seconds:.2f} s' for e, w in zip(run.engines, windows))})",
               flush=True)
-        started, steps = time.perf_counter(), 0
+        t0, steps = time.perf_counter(), 0
         while all(w.is_open() for w in windows):
-            if seconds is not None and time.perf_counter() - started >= seconds:
+            if seconds is not None and time.perf_counter() - t0 >= seconds:
                 break
             lines = run.advance()
             steps += 1
@@ -222,10 +226,10 @@ def run_windows(run, seconds: float | None, width: int, height: int) -> dict:
             for w, e in zip(windows, run.engines):
                 w.show(Snapshot.of(e, run.markers(), texts))
             # real time: wait for the next control tick (a slow renderer just runs slower)
-            lag = started + steps * CONTROL_DT - time.perf_counter()
+            lag = t0 + steps * CONTROL_DT - time.perf_counter()
             if lag > 0:
                 time.sleep(lag)
-        elapsed = time.perf_counter() - started
+        elapsed = time.perf_counter() - t0
     finally:
         for w in windows:
             w.close()
@@ -299,8 +303,17 @@ def _run(args) -> int:
     if target.path.suffix.lower() == ".xml" and "pybullet" in backends:
         raise ModelLoadError(target.path, "PyBullet loads URDF only",
                              hint="Use --backend mujoco for an MJCF file")
-    run = (PolicyRun(target, backends, args.policy, args.env, args.seed) if args.policy
-           else Sway(target, backends))
+    # PyBullet's window process starts now, so that it opens while the model loads here
+    early = {} if args.offscreen is not None else {
+        b: w for b in backends if (w := prestart(b, args.width, args.height)) is not None}
+    try:
+        run = (PolicyRun(target, backends, args.policy, args.env, args.seed) if args.policy
+               else Sway(target, backends))
+    except BaseException:
+        for w in early.values():
+            w.close()
+        raise
+    loaded = time.perf_counter()
     try:
         if args.offscreen is not None:
             r = run_offscreen(run, Path(args.offscreen), args.seconds or OFFSCREEN_SECONDS,
@@ -308,7 +321,7 @@ def _run(args) -> int:
             print(f"wrote {r['frames']} frames of {', '.join(backends)} to {r['outdir']} in "
                   f"{r['seconds']:.1f} s")
         else:
-            r = run_windows(run, args.seconds, args.width, args.height)
+            r = run_windows(run, args.seconds, args.width, args.height, loaded, early)
             print(f"stepped {r['simulated_seconds']:.2f} s of simulation in {r['seconds']:.2f} s "
                   f"({r['steps']} control steps); closed")
     finally:

@@ -25,6 +25,7 @@ import os
 import sys
 import tempfile
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +35,7 @@ from ..frames import xyzw
 from .camera import Camera
 
 __all__ = ["NoDisplay", "Scene", "Snapshot", "Window", "MujocoWindow", "PyBulletWindow",
-           "RemoteWindow", "require_display", "open_window"]
+           "RemoteWindow", "require_display", "prestart", "open_window"]
 
 MARKER_RGBA = (0.9, 0.1, 0.1, 0.8)
 MARKER_RADIUS = 0.02  # [m]
@@ -224,22 +225,25 @@ class PyBulletWindow(Window):
 
     TEXT_EVERY = 0.25  # [s] between text updates: each one is a round trip to the GUI thread
 
-    def __init__(self, scene: Scene, camera: Camera):
+    def __init__(self, width: int, height: int):
+        """Open the (empty) window; `load` puts a scene in it."""
         import pybullet as p
 
         self._p = p
-        started = time.perf_counter()
+        self._started = time.perf_counter()
         with _quiet_stdout():
-            self.cid = p.connect(p.GUI,
-                                 options=f"--width={camera.width} --height={camera.height}")
+            self.cid = p.connect(p.GUI, options=f"--width={int(width)} --height={int(height)}")
         if self.cid < 0:
             raise NoDisplay("PyBullet could not open its GUI window. Pass --offscreen OUTDIR "
                             "to write the frames instead")
-        cid = self.cid
+        # drawing while loading costs seconds on a software renderer: load, then draw
+        for flag in (p.COV_ENABLE_RENDERING, p.COV_ENABLE_GUI, p.COV_ENABLE_SHADOWS):
+            p.configureDebugVisualizer(flag, 0, physicsClientId=self.cid)
+
+    def load(self, scene: Scene, camera: Camera) -> "PyBulletWindow":
+        p, cid = self._p, self.cid
+        loading = time.perf_counter()
         try:
-            # drawing while loading costs seconds on a software renderer: load, then draw
-            for flag in (p.COV_ENABLE_RENDERING, p.COV_ENABLE_GUI, p.COV_ENABLE_SHADOWS):
-                p.configureDebugVisualizer(flag, 0, physicsClientId=cid)
             self.body = self._load(scene)
             n = p.getNumJoints(self.body, physicsClientId=cid)
             index = {p.getJointInfo(self.body, i, physicsClientId=cid)[1].decode(): i
@@ -266,14 +270,22 @@ class PyBulletWindow(Window):
         except BaseException:
             self.close()
             raise
-        self.open_seconds = time.perf_counter() - started
+        self.load_seconds = time.perf_counter() - loading
+        self.open_seconds = time.perf_counter() - self._started
+        return self
 
     def _load(self, scene: Scene) -> int:
         p = self._p
+        # the window only draws: without <collision> PyBullet builds no collision shapes,
+        # which took 1.5 of the Panda's 2.3 s load here
+        root = ET.fromstring(scene.urdf_text)
+        for link in root.findall("link"):
+            for collision in link.findall("collision"):
+                link.remove(collision)
         fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix=f"{scene.name}_view_")
         try:
             with os.fdopen(fd, "w") as fh:
-                fh.write(scene.urdf_text)
+                fh.write(ET.tostring(root, encoding="unicode"))
             return p.loadURDF(tmp, useFixedBase=scene.fixed_base,
                               flags=p.URDF_MAINTAIN_LINK_ORDER, physicsClientId=self.cid)
         except p.error as exc:
@@ -331,45 +343,57 @@ class PyBulletWindow(Window):
                 pass  # the user closed the window first
 
 
-def _serve(scene: Scene, camera: Camera, conn) -> None:
-    """A child process's loop: open the window, then show each snapshot until told to stop."""
+def _serve(width: int, height: int, conn) -> None:
+    """A child process's loop: open the window at once, load the scene when it arrives, then
+    show each snapshot until told to stop."""
     # the child speaks through the pipe only; PyBullet's console chatter goes nowhere
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
+    window = None
     try:
-        window = PyBulletWindow(scene, camera)
-    except PhysicsBridgeError as exc:
-        conn.send(("error", str(exc)))
-        return
-    conn.send(("open", window.open_seconds))
-    try:
+        window = PyBulletWindow(width, height)
+        message = conn.recv()
+        if message is None:
+            return
+        window.load(*message)
+        conn.send(("open", window.load_seconds))
         while window.is_open():
             message = conn.recv()
             if message is None:
                 break
             window.show(message)
             conn.send(("shown", window.is_open()))
+    except PhysicsBridgeError as exc:
+        conn.send(("error", str(exc)))
     except (EOFError, BrokenPipeError, KeyboardInterrupt):
         pass
     finally:
-        window.close()
+        if window is not None:
+            window.close()
 
 
 class RemoteWindow(Window):
     """A PyBulletWindow in a child process (see the module doc).
 
-    The child starts loading at once; `wait_open` waits for it, so other windows can open
-    meanwhile. `show` waits until the child has drawn the snapshot, so the windows stay in
+    The process starts, and opens its window, as soon as this object is made, so that it can
+    be made before the model loads; `load` hands it the scene and `wait_open` waits until it
+    is drawn. `show` waits until the child has drawn the snapshot, so the windows stay in
     step."""
 
-    def __init__(self, scene: Scene, camera: Camera, timeout: float = 60.0):
-        self._started, self._timeout = time.perf_counter(), timeout
+    def __init__(self, width: int, height: int, timeout: float = 60.0):
+        self._timeout = timeout
         ctx = mp.get_context("spawn")  # a fork would copy this process's viewer threads
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(scene, camera, child), daemon=True)
+        self._process = ctx.Process(target=_serve, args=(int(width), int(height), child),
+                                    daemon=True)
         self._process.start()
         child.close()
         self._open = False
+
+    def load(self, scene: Scene, camera: Camera) -> "RemoteWindow":
+        self._loading = time.perf_counter()
+        self._conn.send((scene, camera))
+        return self
 
     def wait_open(self) -> "RemoteWindow":
         if self._open:
@@ -386,7 +410,7 @@ class RemoteWindow(Window):
             self.close()
             raise NoDisplay(value)
         self._open = True
-        self.open_seconds = time.perf_counter() - self._started
+        self.open_seconds = time.perf_counter() - self._loading
         return self
 
     def show(self, snapshot: Snapshot) -> None:
@@ -417,10 +441,18 @@ class RemoteWindow(Window):
         self._process, self._open = None, False
 
 
-def open_window(engine, camera: Camera) -> Window:
-    """The engine's own window on it (call `wait_open` before the first `show`)."""
+def prestart(backend: str, width: int, height: int) -> Window | None:
+    """A window to open before the model loads (PyBullet's, in its child process), or None
+    for a backend whose window needs the loaded engine."""
+    return RemoteWindow(width, height) if backend == "pybullet" else None
+
+
+def open_window(engine, camera: Camera, started: Window | None = None) -> Window:
+    """The engine's own window on it (call `wait_open` before the first `show`); `started`
+    is that backend's window from `prestart`."""
     if engine.backend == "mujoco":
         return MujocoWindow(engine, camera)
     if engine.backend == "pybullet":
-        return RemoteWindow(Scene.of(engine), camera)
+        window = started or RemoteWindow(camera.width, camera.height)
+        return window.load(Scene.of(engine), camera)
     raise CapabilityMissing(f"no interactive viewer for backend {engine.backend!r}")
