@@ -186,8 +186,9 @@ def _texts(engines, lines) -> tuple:
                            f"{gap:.3f} mm"] if gap is not None else []))
 
 
-def _camera(run, width, height) -> viz.Camera:
-    return viz.camera_for_engine(run.engines[0], width, height, extra_points=run.markers())
+def _camera(run, width, height, fit: bool) -> viz.Camera:
+    return viz.camera_for_engine(run.engines[0], width, height, extra_points=run.markers(),
+                                 fit=fit)
 
 
 def run_windows(run, seconds: float | None, width: int, height: int, loaded: float,
@@ -195,7 +196,9 @@ def run_windows(run, seconds: float | None, width: int, height: int, loaded: flo
     """Open one window per engine, step them in real time until a window is closed (or for
     `seconds`), and return the measured figures. `loaded` is when the model had loaded
     (perf_counter); `started` holds windows opened before that (`prestart`)."""
-    camera = _camera(run, width, height)
+    # no fitting by offscreen masks: MuJoCo's offscreen context alone took a second here, and
+    # the user moves a window's camera at will
+    camera = _camera(run, width, height, fit=False)
     started = dict(started or {})
     windows = list(started.values())
     try:
@@ -258,7 +261,7 @@ def run_offscreen(run, outdir: Path, seconds: float, width: int, height: int) ->
     if outdir.exists() and not outdir.is_dir():
         raise InvalidArgument(f"--offscreen {outdir} is a file; give a folder")
     outdir.parent.mkdir(parents=True, exist_ok=True)
-    camera = _camera(run, width, height)
+    camera = _camera(run, width, height, fit=True)
     n = max(1, int(round(seconds / CONTROL_DT)))
     tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
     mask = os.umask(0)

@@ -89,14 +89,15 @@ def _panel(env, camera, title, status, color, goal) -> np.ndarray:
 
 
 def record(policy, env: str = "Reach", backends: Sequence[str] = ("mujoco", "pybullet"),
-           episodes: int = 3, seed: int = HELD_OUT_SEED, path=None, width: int = 400,
-           height: int = 300, env_kwargs: dict | None = None,
+           episodes: int = 3, seed: int = HELD_OUT_SEED, path=None, width: int = 320,
+           height: int = 240, env_kwargs: dict | None = None,
            progress: Callable | None = None) -> Recording:
     """Run `episodes` episodes (seeds seed, seed+1, ...) of `policy` in every backend side by
     side and, if `path` (.mp4 or .gif) is given, write the video there.
 
-    `policy` is a Policy or a path for `training.policy.load_policy`; `progress` is called once
-    per episode."""
+    `policy` is a Policy or a path for `training.policy.load_policy`; width and height are one
+    engine's panel [px] (each frame costs one render per engine, the bulk of the time on a
+    software renderer); `progress` is called once per episode."""
     from .policy import Policy, load_policy
 
     backends = tuple(backends)

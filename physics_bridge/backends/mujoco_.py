@@ -450,6 +450,10 @@ class MujocoEngine(BasePhysicsEngine):
         if self._renderer is None or self._renderer_size != (width, height):
             if self._renderer is not None:
                 self._renderer.close()
+            # the offscreen buffer is allocated at the model's offwidth x offheight: at the
+            # spec's 2048² a software renderer took 0.6-2 s to make the context, at the
+            # image's own size 0.2-0.3 s (rendering options only; no effect on the physics)
+            self.m.vis.global_.offwidth, self.m.vis.global_.offheight = width, height
             try:
                 self._renderer = mujoco.Renderer(self.m, height, width)
             except Exception as exc:  # GL context creation fails in many backend-specific ways

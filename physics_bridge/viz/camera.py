@@ -113,16 +113,16 @@ def camera_for_engine(engine, width: int = 400, height: int = 300, extra_points=
     pose and `extra_points` (n, 3) [m], e.g. the goals the robot will reach for.
 
     Link origins do not bound the geometry (a link's mesh reaches past its child's origin),
-    so with `fit` the camera backs off until the robot's mask, drawn small, leaves a border."""
+    so with `fit` the camera backs off until the robot's mask leaves a border. The masks are
+    drawn at the camera's own size: a renderer of another size costs a new GL context."""
     points = [np.array([engine.link_pose(name).position for name in engine.link_names])]
     if len(extra_points):
         points.append(np.atleast_2d(np.asarray(extra_points, dtype=float)))
     camera = camera_for_points(np.concatenate(points), width, height)
     if fit:
-        small = camera.resized(max(16, width // 4), max(16, height // 4))
         for _ in range(FIT_TRIES):
-            mask = engine.robot_mask(**small.kwargs())
+            mask = engine.robot_mask(**camera.kwargs())
             if not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()):
                 break
-            small, camera = _widened(small, FIT_STEP), _widened(camera, FIT_STEP)
+            camera = _widened(camera, FIT_STEP)
     return camera
