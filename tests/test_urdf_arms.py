@@ -22,7 +22,8 @@ def fixed(tmp_path_factory):
         src = ROBOTS[name].path
         before = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
         folder = tmp_path_factory.mktemp(name) / "out"
-        rc = main([str(src), "-o", str(folder), "--json"])
+        # the Panda's picture is drawn by the demo test; here the repair is under test
+        rc = main([str(src), "-o", str(folder), "--json", "--no-picture"])
         after = (hashlib.sha256(src.read_bytes()).hexdigest(), src.stat().st_mtime_ns)
         stem = json.loads((folder / "report.json").read_text())["robot"] if rc == 0 else name
         out[name] = (rc, folder, before == after, stem)

@@ -96,7 +96,8 @@ def test_outcome(name, tmp_path, capsys):
     src = FIX / f"{name}.urdf"
     before = fingerprint(src)
     out = tmp_path / "out"
-    rc = main([str(src), "-o", str(out), "--json"])
+    # the repair is under test here; tests/test_urdf_picture.py draws pictures of odd fixtures
+    rc = main([str(src), "-o", str(out), "--json", "--no-picture"])
     captured = capsys.readouterr()
     assert fingerprint(src) == before
     assert "Traceback" not in captured.err

@@ -43,30 +43,36 @@ def test_placeholder_inertia_is_drawn_before_and_after(tmp_path, capsys):
     assert strong(before) > 3 * strong(after) > 0
     md = (out / "report.md").read_text()
     assert "![" in md and "(picture.png)" in md
-    assert "| link2 | (0.5, 0.5, 0.5) |" in md
+    # before: a 0.5 m ball; after: the 0.06 x 0.06 x 0.2 m box's ellipsoid, sqrt(5/12) of it
+    row = next(line for line in md.splitlines() if line.startswith("| link2 |"))
+    before, after = (np.array([float(v) for v in cell.strip(" ()").split(",")])
+                     for cell in row.split("|")[2:4])
+    assert before == pytest.approx([0.5] * 3, rel=1e-3)
+    assert sorted(after) == pytest.approx(np.sqrt(5 / 12) * np.array([0.06, 0.06, 0.2]),
+                                          rel=1e-3)
     for change in report["changes"]:
         assert change["code"] in md
 
 
-def test_ellipsoid_after_repair_is_the_collision_box():
+@pytest.mark.parametrize("name", ["no_collision", "mimic", "missing_inertial", "two_roots"])
+def test_odd_fixtures_still_get_a_picture_or_a_reason(name, tmp_path, capsys):
+    """Robots without collision geometry, with mimic joints or inferred inertials: the repair
+    succeeds and report.md either shows the picture or says why there is none."""
     need_two_backends()
-    from urdf_tools.load import load
-    from urdf_tools.pipeline import FixOptions, fix
-
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as tmp:
-        result = fix(FIX / "placeholder_inertia.urdf", Path(tmp) / "o",
-                     FixOptions(picture=False))
-        from urdf_tools.picture import draw_picture
-
-        pic = draw_picture(result.urdf, Path(tmp) / "p.png",
-                           load(FIX / "placeholder_inertia.urdf").description,
-                           result.report.changes)
-    axes = pic.ellipsoids["link2"]
-    assert np.allclose(axes["before"], [0.5] * 3)
-    assert sorted(axes["after"]) == pytest.approx(np.sqrt(5 / 12) * np.array([0.06, 0.06, 0.2]),
-                                                  rel=1e-3)
+    out = tmp_path / "o"
+    rc = main([str(FIX / f"{name}.urdf"), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    if rc == 2:  # a defect no repair fixes: nothing written
+        assert not out.exists()
+        return
+    assert rc == 0
+    md = (out / "report.md").read_text()
+    picture = json.loads((out / "report.json").read_text())["outputs"]["picture"]
+    if picture:
+        assert (out / picture).is_file() and f"({picture})" in md
+    else:
+        assert "No picture:" in md
 
 
 def test_no_picture_says_so_and_triangle_before_has_no_ellipsoid(tmp_path, capsys):

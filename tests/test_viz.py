@@ -133,8 +133,8 @@ def _lengths(policy, seeds):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
-def test_side_by_side_video_frame_count_and_size(suffix, tmp_path):
+@pytest.mark.parametrize("suffix,episodes", [(".gif", 1), (".mp4", 2)])
+def test_side_by_side_video_frame_count_and_size(suffix, episodes, tmp_path):
     need_two_backends()
     if suffix == ".mp4":
         imageio = pytest.importorskip("imageio.v2", reason="MP4 needs the video extra")
@@ -144,7 +144,7 @@ def test_side_by_side_video_frame_count_and_size(suffix, tmp_path):
     from training.video import HOLD_S, record
 
     policy = load_policy(bundled_policy("reach_pybullet"))
-    seed, episodes, w, h = 1_000_000, 2, 160, 120
+    seed, w, h = 1_000_000, 160, 120
     rec = record(policy, "Reach", ("mujoco", "pybullet"), episodes, seed,
                  tmp_path / f"reach{suffix}", width=w, height=h)
     lengths = _lengths(policy, range(seed, seed + episodes))
