@@ -172,8 +172,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("--divergence-episodes", type=int, default=None,
                    help="episodes replayed open loop (default: all)")
     p.add_argument("--video", metavar="OUT.mp4|OUT.gif",
-                   help="the first two engines side by side on the first seeds (MP4 needs the "
-                   "video extra)")
+                   help="the first two engines side by side on the first seeds, without "
+                   "--perturb (MP4 needs the video extra)")
     p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video "
                    "(default 3)")
     common(p)

@@ -137,9 +137,10 @@ def record(policy, env: str = "Reach", backends: Sequence[str] = ("mujoco", "pyb
                     state = ("success" if ok[i] else "failed" if done[i] else "running")
                     color = OK_COLOR if ok[i] else FAIL_COLOR if done[i] else RUN_COLOR
                     panels.append(_panel(e, camera, NAMES.get(b, b), state, color, goal[i]))
-                banner = (f"{env_id(env)}  episode {k + 1}/{len(seeds)} (seed {s})  step {step}"
-                          + (f"  end-effector gap {backends[0]}-{backends[1]} {gap_mm:.3f} mm"
-                             if gap_mm is not None else ""))
+                banner = (f"{env_id(env).split('/')[-1]}  episode {k + 1}/{len(seeds)} "
+                          f"(seed {s})  step {step}"
+                          + (f"  end-effector gap {gap_mm:.3f} mm" if gap_mm is not None
+                             else ""))
                 row = viz.side_by_side(panels)
                 frames.append(viz.stack([viz.label_bar(row.shape[1], banner), row], gap=0))
                 if all(done):

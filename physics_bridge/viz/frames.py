@@ -66,12 +66,16 @@ def stack(rows: Sequence[np.ndarray], gap: int = GAP) -> np.ndarray:
 
 
 def label_bar(width: int, text: str, size: int = 14) -> np.ndarray:
-    """A white strip `width` wide holding one line of text: a panel's title."""
+    """A white strip `width` wide holding one line of text: a panel's title. The font shrinks
+    (down to 9 px) for a long line to fit; the strip's height stays that of `size`."""
     from PIL import Image, ImageDraw
 
-    font = _font(size)
     bar = Image.new("RGB", (int(width), size + 8), BACKGROUND)
-    ImageDraw.Draw(bar).text((6, 3), text, fill=TEXT, font=font)
+    draw = ImageDraw.Draw(bar)
+    fit = size
+    while fit > 9 and draw.textlength(text, font=_font(fit)) > width - 12:
+        fit -= 1
+    draw.text((6, 3 + (size - fit) // 2), text, fill=TEXT, font=_font(fit))
     return np.asarray(bar)
 
 

@@ -346,6 +346,8 @@ class PyBulletWindow(Window):
 def _serve(width: int, height: int, conn) -> None:
     """A child process's loop: open the window at once, load the scene when it arrives, then
     show each snapshot until told to stop."""
+    import pybullet
+
     # the child speaks through the pipe only; PyBullet's console chatter goes nowhere
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
@@ -361,7 +363,11 @@ def _serve(width: int, height: int, conn) -> None:
             message = conn.recv()
             if message is None:
                 break
-            window.show(message)
+            try:
+                window.show(message)
+            except pybullet.error:  # the user closed the window between two frames
+                conn.send(("shown", False))
+                break
             conn.send(("shown", window.is_open()))
     except PhysicsBridgeError as exc:
         conn.send(("error", str(exc)))
