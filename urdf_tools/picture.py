@@ -114,7 +114,9 @@ def draw_picture(urdf: Path, path: Path, before=None, changes: Sequence[dict] = 
             rows = [[_panel(img, f"{NAMES.get(b, b)}: collision geometry")
                      for b, img in zip(backends, collision)]]
             titles = ["collision geometry"]
-            framed = {label: viz.camera_for_engine(engines[0], *PANEL,
+            # framed on the ellipsoids' boxes; no fitting to the robot, which is only the
+            # dimmed background of these rows (each fitting try is one more render)
+            framed = {label: viz.camera_for_engine(engines[0], *PANEL, fit=False,
                                                    extra_points=_extent(engines[0], found))
                       for label, found in shapes.items() if found}
             bases = {label: _render(engines, cam) for label, cam in framed.items()}

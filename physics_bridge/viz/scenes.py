@@ -89,14 +89,17 @@ def link_colors(root: ET.Element) -> dict[str, tuple]:
 
 
 def collision_view(urdf_text: str) -> ET.Element:
-    """The URDF with every link's visuals replaced by copies of its collision shapes, one
-    palette colour per link. Mesh paths must already be absolute (RobotModel.source_text)."""
+    """The URDF with every link's collision shapes turned into its visuals, one palette colour
+    per link, and no collision left: a scene to draw, whose loading builds no collision
+    shapes (hulls in MuJoCo, shapes in PyBullet). Mesh paths must already be absolute
+    (RobotModel.source_text)."""
     root = _parse(urdf_text)
     colors = link_colors(root)
     for link in root.findall("link"):
         for visual in link.findall("visual"):
             link.remove(visual)
         for collision in link.findall("collision"):
+            link.remove(collision)
             visual = ET.SubElement(link, "visual")
             for child in collision:
                 if child.tag in ("origin", "geometry"):
