@@ -22,8 +22,8 @@ import numpy as np
 
 import physics_bridge as pb
 from physics_bridge import viz
-from physics_bridge.errors import InvalidArgument, ModelLoadError
-from physics_bridge.robots import ROBOTS
+from physics_bridge.errors import InvalidArgument, ModelLoadError, PhysicsBridgeError
+from physics_bridge.robots import ROBOTS, bundled_robot, robot_spec
 from physics_bridge.viz.viewer import Snapshot, open_window, prestart, require_display
 
 BACKEND_CHOICES = ("mujoco", "pybullet", "both")
@@ -38,8 +38,10 @@ HOLD_STEPS = 12             # control steps an episode's end stays on screen (0.
 
 @dataclass(frozen=True)
 class Target:
-    """What to load: the model file, and the registry entry when ROBOT is a bundled name."""
+    """What to load: the ROBOT argument, the model file, and the robot's spec (home, gains,
+    arm joints) when one can be had: the registry's, or one derived from a URDF."""
 
+    arg: str
     path: Path
     spec: object | None
 
@@ -50,14 +52,19 @@ class Target:
 
 def resolve(robot: str) -> Target:
     if robot in ROBOTS:
-        return Target(ROBOTS[robot].path, ROBOTS[robot])
+        spec = bundled_robot(robot)
+        return Target(robot, spec.path, spec)
     path = Path(robot)
     if not path.is_file():
         raise ModelLoadError(robot, "not a bundled robot name nor a file",
                              hint=f"Give one of {', '.join(ROBOTS)}, a URDF or an MJCF file")
     if path.suffix.lower() not in (".urdf", ".xml"):
         raise ModelLoadError(robot, "expected a .urdf or an MJCF .xml file")
-    return Target(path, None)
+    try:
+        spec = robot_spec(path) if path.suffix.lower() == ".urdf" else None
+    except PhysicsBridgeError:  # no spec to derive (e.g. PyBullet refuses it): view it as is
+        spec = None
+    return Target(robot, path, spec)
 
 
 class Sway:
@@ -78,7 +85,9 @@ class Sway:
                         eng.model.upper - eng.model.lower, 2 * math.pi)
         self.amplitude = np.minimum(SWAY_AMPLITUDE, span / 4)
         if target.spec is not None and target.spec.kp:
-            self.amplitude[target.spec.arm_joints:] = 0.0  # fingers stay where they are
+            arm = set(target.spec.arm_joints)
+            # fingers (and any joint off the arm) stay where they are
+            self.amplitude[[name not in arm for name in eng.joint_names]] = 0.0
             self.kp, self.kd = target.spec.gains()
         else:
             # critically damped at OMEGA on each joint's own inertia at home
@@ -114,13 +123,14 @@ class PolicyRun:
         from training.policy import load_policy
 
         if target.spec is None:
-            raise InvalidArgument("--policy runs a task env, which takes a bundled robot name "
-                                  f"({', '.join(n for n, r in ROBOTS.items() if r.kp)}), not a file")
+            raise InvalidArgument(f"--policy runs a task env, which needs a robot it can "
+                                  f"derive a spec for (a bundled name or a URDF); {target.arg} "
+                                  "is neither")
         self.policy = load_policy(policy_path)
         self.envs = []
         try:
             for b in backends:
-                self.envs.append(make_env(env, b, robot=target.spec.name))
+                self.envs.append(make_env(env, b, robot=target.arg))
                 self.policy.check_env(self.envs[-1])
         except BaseException:
             self.close()
