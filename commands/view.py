@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +20,12 @@ import numpy as np
 import physics_bridge as pb
 from physics_bridge import viz
 from physics_bridge.errors import InvalidArgument, ModelLoadError, PhysicsBridgeError
+from physics_bridge.outputs import OutputFolder
 from physics_bridge.robots import ROBOTS, bundled_robot, robot_spec
 from physics_bridge.viz.viewer import Snapshot, open_window, prestart, require_display
 
 BACKEND_CHOICES = ("mujoco", "pybullet", "both")
-MANIFEST = "frames.json"
+FRAMES = "frames.json"  # the frames, their rate and the camera
 CONTROL_DT = 0.04           # [s] one control step, the envs' 25 Hz
 SWAY_PERIOD = 4.0           # [s]
 SWAY_AMPLITUDE = 0.3        # [rad] at most, and at most a quarter of the joint's range
@@ -250,33 +248,13 @@ def run_windows(run, seconds: float | None, width: int, height: int, loaded: flo
             "simulated_seconds": steps * CONTROL_DT}
 
 
-def _replace(tmp: Path, outdir: Path) -> None:
-    """Move the finished folder into place; an old folder is replaced only if view wrote it."""
-    if outdir.exists():
-        if not (outdir / MANIFEST).is_file():
-            raise InvalidArgument(f"--offscreen {outdir} exists and was not written by view; "
-                                  "choose another folder or remove it")
-        old = outdir.with_name(f"{outdir.name}.old-{time.time_ns()}")
-        outdir.rename(old)
-        tmp.rename(outdir)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(outdir)
-
-
-def run_offscreen(run, outdir: Path, seconds: float, width: int, height: int) -> dict:
+def run_offscreen(run, folder: OutputFolder, seconds: float, width: int, height: int) -> dict:
     """Step like the windows would for `seconds` and write one PNG per control step, the
-    engines side by side, through a temporary folder beside OUTDIR."""
-    outdir = Path(outdir).resolve()
-    if outdir.exists() and not outdir.is_dir():
-        raise InvalidArgument(f"--offscreen {outdir} is a file; give a folder")
-    outdir.parent.mkdir(parents=True, exist_ok=True)
+    engines side by side, plus frames.json, into `folder` (made before the model loads, so a
+    bad --offscreen path fails at once)."""
     camera = _camera(run, width, height, fit=True)
     n = max(1, int(round(seconds / CONTROL_DT)))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    tmp.chmod(0o777 & ~mask)  # mkdtemp's folder is private; the result is an ordinary folder
+    tmp = folder.stage()
     try:
         started = time.perf_counter()
         names, lines = [], []
@@ -294,12 +272,13 @@ def run_offscreen(run, outdir: Path, seconds: float, width: int, height: int) ->
         manifest = {"backends": [e.backend for e in run.engines], "frames": names,
                     "fps": 1 / CONTROL_DT, "camera": {"eye": camera.eye, "target": camera.target,
                                                      "fovy": camera.fovy}}
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
-        _replace(tmp, outdir)
+        (tmp / FRAMES).write_text(json.dumps(manifest, indent=2) + "\n")
+        folder.commit(tmp)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        folder.discard()
         raise
-    return {"frames": len(names), "seconds": time.perf_counter() - started, "outdir": outdir}
+    return {"frames": len(names), "seconds": time.perf_counter() - started,
+            "outdir": folder.path}
 
 
 def _run(args) -> int:
@@ -312,6 +291,9 @@ def _run(args) -> int:
         raise InvalidArgument("--policy and --env go together: --policy DIR --env Reach")
     if args.offscreen is None:
         require_display()  # before loading anything: the user learns about --offscreen at once
+        folder = None
+    else:
+        folder = OutputFolder(args.offscreen, "view", force=args.force, what="--offscreen")
     target = resolve(args.robot)
     if target.path.suffix.lower() == ".xml" and "pybullet" in backends:
         raise ModelLoadError(target.path, "PyBullet loads URDF only",
@@ -329,8 +311,8 @@ def _run(args) -> int:
     loaded = time.perf_counter()
     try:
         if args.offscreen is not None:
-            r = run_offscreen(run, Path(args.offscreen), args.seconds or OFFSCREEN_SECONDS,
-                              args.width, args.height)
+            r = run_offscreen(run, folder, args.seconds or OFFSCREEN_SECONDS, args.width,
+                              args.height)
             print(f"wrote {r['frames']} frames of {', '.join(backends)} to {r['outdir']} in "
                   f"{r['seconds']:.1f} s")
         else:
@@ -360,6 +342,8 @@ def add_commands(subparsers) -> None:
                    f"{OFFSCREEN_SECONDS:g} s with --offscreen)")
     p.add_argument("--offscreen", metavar="OUTDIR", help="write PNG frames to OUTDIR instead "
                    "of opening windows (no display needed)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --offscreen "
+                   "folder that view did not write (nothing in it is deleted)")
     p.add_argument("--width", type=int, default=640, help="window or frame width [px]")
     p.add_argument("--height", type=int, default=480, help="window or frame height [px]")
     p.set_defaults(func=_run)

@@ -167,3 +167,17 @@ def test_side_by_side_video_frame_count_and_size(suffix, episodes, tmp_path):
         assert frames[0].shape == (height + height % 2, width + width % 2, 3)
     assert rec.success == {b: [True] * episodes for b in ("mujoco", "pybullet")}
     assert max(max(g) for g in rec.gaps_mm) < 1.0  # the engines agree on this policy
+
+
+def test_validate_video_argument_fails_before_any_episode(tmp_path, capsys):
+    from commands.cli import main
+
+    for bad in (tmp_path / "v.avi", tmp_path):  # a format we do not write; a folder
+        assert main(["validate", "reach_pybullet", "--env", "Reach", "--episodes", "50",
+                     "--video", str(bad)]) == 2
+    assert main(["validate", "reach_pybullet", "--env", "Reach", "--backends", "mujoco",
+                 "--video", str(tmp_path / "v.gif")]) == 2
+    out, err = capsys.readouterr()
+    assert "--video" in err and "Traceback" not in err
+    assert "success" not in out  # no validation report: no episode ran
+    assert list(tmp_path.iterdir()) == []

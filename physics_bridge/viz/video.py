@@ -1,17 +1,17 @@
 """Writing frames: MP4 through imageio's ffmpeg plugin (the `video` extra), GIF and PNG through
-Pillow. Every file is written under a temporary name beside its destination and renamed, so an
-interrupted run leaves no half-written video behind."""
+Pillow. Every file goes through `physics_bridge.outputs` (checked first, written under a
+temporary name beside its destination and renamed), so an interrupted run leaves no
+half-written video behind."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
 from ..errors import CapabilityMissing, InvalidArgument
+from ..outputs import output_file, replacing
 
 __all__ = ["VIDEO_SUFFIXES", "check_video_path", "write_video", "write_image"]
 
@@ -22,14 +22,12 @@ VIDEO_EXTRA_HINT = 'install the video extra: pip install "physics-bridge[video]"
 def check_video_path(path, what: str = "video") -> Path:
     """`path` as a Path if its suffix is one we write and, for MP4, the writer is installed;
     raises before any episode runs, so a bad argument costs nothing."""
-    p = Path(path)
-    suffix = p.suffix.lower()
+    suffix = Path(str(path)).suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise InvalidArgument(f"{what} {str(path)!r} must end in .mp4 or .gif")
+    p = output_file(path, what=what)  # a folder, a read-only file, no permission: now
     if suffix == ".mp4":
         _imageio()
-    if p.is_dir():
-        raise InvalidArgument(f"{what} {str(path)!r} is a folder; give a file name")
     return p
 
 
@@ -49,20 +47,6 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), constant_values=255)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _temporary(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    # mkstemp makes the file private (0600); the finished file gets the usual permissions
-    os.chmod(tmp, 0o666 & ~_umask())
-    return Path(tmp)
-
-
 def write_video(path, frames: Iterable[np.ndarray], fps: float) -> Path:
     """Write RGB uint8 frames of one size to `path` (.mp4 or .gif) at `fps` frames per second."""
     path = check_video_path(path)
@@ -74,9 +58,7 @@ def write_video(path, frames: Iterable[np.ndarray], fps: float) -> Path:
                               f"{sorted({f.shape for f in frames})}")
     if not fps > 0:
         raise InvalidArgument(f"fps must be > 0, got {fps}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary(path)
-    try:
+    with replacing(path) as tmp:
         if path.suffix.lower() == ".gif":
             from PIL import Image
 
@@ -91,10 +73,6 @@ def write_video(path, frames: Iterable[np.ndarray], fps: float) -> Path:
                                     ffmpeg_log_level="error") as writer:
                 for f in frames:
                     writer.append_data(_even(f))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -103,12 +81,6 @@ def write_image(path, image: np.ndarray) -> Path:
     from PIL import Image
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary(path)
-    try:
+    with replacing(path) as tmp:
         Image.fromarray(np.asarray(image)).save(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
