@@ -99,7 +99,8 @@ def run_case(tmp: Path, text: str, capsys, extra=()):
 @settings(max_examples=500, deadline=None, suppress_health_check=list(HealthCheck))
 @given(ops=OPS)
 def test_mutated_small_urdf(ops, tmp_path_factory, capsys):
-    run_case(tmp_path_factory.mktemp("m"), mutate(BASE, ops), capsys)
+    # the picture is covered by the fixtures and the Panda cases; 500 of them would cost minutes
+    run_case(tmp_path_factory.mktemp("m"), mutate(BASE, ops), capsys, ("--no-picture",))
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=list(HealthCheck))
