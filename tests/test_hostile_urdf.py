@@ -370,7 +370,7 @@ def test_refresh_keeps_user_files_and_the_folder_mode(tmp_path, capsys):
     # the first run's meshes were its own and are gone; the files listed are the second run's
     assert not (out / "meshes").exists()
     listed = json.loads((out / MANIFEST).read_text())["files"]
-    assert sorted(listed) == ["arm.urdf", "arm.xml", "report.json"]
+    assert sorted(listed) == ["arm.urdf", "arm.xml", "picture.png", "report.json", "report.md"]
 
 
 @pytest.mark.hostile("data_loss")
