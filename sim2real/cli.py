@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
+import tempfile
 from pathlib import Path
 
 from physics_bridge import available_backends
+from physics_bridge.drive_profile import profile_path
+from physics_bridge.outputs import install, output_file, output_files, write_file
 
 log = logging.getLogger(__name__)
 
@@ -29,47 +31,58 @@ def _progress(description):
     return wrap
 
 
+def _check_outputs(args, inputs) -> dict:
+    """Every file diagnose will write, checked before the work: none is an input, a folder or
+    unwritable, and no two are the same (the report writes two PNGs beside itself)."""
+    wanted = {}
+    if args.json:
+        wanted["--json"] = args.json
+    if args.report:
+        report = Path(args.report)
+        wanted["--report"] = report
+        for suffix in ("residual", "gap"):  # the names sim2real.report gives its plots
+            wanted[f"--report's plot {report.stem}_{suffix}.png"] = \
+                report.with_name(f"{report.stem}_{suffix}.png")
+    if args.write_model:
+        from .write_model import check_output
+        model = check_output(args.model, args.write_model)
+        wanted["--write-model"] = model
+        wanted["--write-model's drive profile"] = profile_path(model)
+    return output_files(wanted, inputs)
+
+
+def _write_report(d, path: Path) -> Path:
+    """The report and its plots, built in a temporary folder beside them and moved in place."""
+    from .report import write_report
+
+    with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
+        write_report(d, Path(tmp) / path.name)
+        for item in Path(tmp).iterdir():
+            install(item, path.parent / item.name)
+    return path
+
+
 def _diagnose(args) -> int:
     from .diagnose import Settings, diagnose
-    from .report import summary_lines, write_report
+    from .report import summary_lines
     settings = Settings(holdout=args.holdout)
-    with _writing():  # fail on an unwritable output before a long diagnosis, not after it
-        for out in (args.json, args.report, args.write_model):
-            if out:
-                Path(out).parent.mkdir(parents=True, exist_ok=True)
+    outputs = _check_outputs(args, [args.model, args.log])
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
                  progress=_progress("fitting effects"), read_progress=_read_progress(args.log))
     for line in summary_lines(d):
         print(line)
     print(f"diagnosed in {d.runtime:.1f} s")
-    with _writing():
-        if args.json:
-            _write(args.json, json.dumps(d.to_json(), indent=2))
-            print(f"wrote {args.json}")
-        if args.report:
-            print(f"wrote {write_report(d, args.report)}")
-        if args.write_model:
-            from .write_model import write_model
-            model, profile = write_model(args.model, d, args.write_model)
-            print(f"wrote {model} and its drive profile {profile}")
+    if args.json:
+        write_file(outputs["--json"], json.dumps(d.to_json(), indent=2))
+        print(f"wrote {args.json}")
+    if args.report:
+        print(f"wrote {_write_report(d, outputs['--report'])}")
+    if args.write_model:
+        from .write_model import write_model
+        model, profile = write_model(args.model, d, outputs["--write-model"])
+        print(f"wrote {model} and its drive profile {profile}")
     # exit 0: the model explains the log; 1: it does not (findings, or a gap nothing explains)
     return 1 if d.findings or d.misfit else 0
-
-
-def _write(path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-
-
-@contextlib.contextmanager
-def _writing():
-    """An output that cannot be written is a bad argument (exit 2), not a traceback."""
-    from physics_bridge.errors import InvalidArgument
-    try:
-        yield
-    except OSError as exc:
-        raise InvalidArgument(f"cannot write {exc.filename}: {exc.strerror}") from None
 
 
 def _read_progress(path):
@@ -93,6 +106,7 @@ def _read_progress(path):
 def _benchmark(args) -> int:
     from .benchmark import PLANTS, format_scores, run_benchmark
     robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
+    out_path = output_file(args.json, (), "--json") if args.json else None
     plants = PLANTS if args.plant == "both" else (args.plant,)
     out = {}
     for plant in plants:
@@ -102,9 +116,8 @@ def _benchmark(args) -> int:
                           progress=_progress(f"{plant} cases"))
         print(format_scores(s, f"== plant {plant} (seed {args.seed}, {', '.join(robots)}) =="))
         out[plant] = s
-    if args.json:
-        with _writing():
-            _write(args.json, json.dumps(out, indent=2, default=float))
+    if out_path is not None:
+        write_file(out_path, json.dumps(out, indent=2, default=float))
         print(f"wrote {args.json}")
     return 0
 

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from physics_bridge.drive_profile import find_profile, profile_path
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.model.inertia import nearest_valid_inertia
 from physics_bridge.model.urdf import write_inertial
+from physics_bridge.outputs import write_file
 from .findings_profile import profile_from_findings
 from .log_io import LogError
 
@@ -132,22 +134,33 @@ def _mjcf(model, findings, out_dir: Path) -> str:
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
+def check_output(model_path, out) -> Path:
+    """The calibrated model's path, checked before any work: it keeps the input's format and
+    is not the input model."""
+    out = Path(out)
+    suffix = ".urdf" if load_robot_model(model_path).format == "urdf" else ".xml"
+    if out.suffix.lower() not in (suffix, ".urdf" if suffix == ".urdf" else ".mjcf"):
+        raise LogError(f"--write-model {out}: the calibrated model keeps the input's format; "
+                       f"name it *{suffix}")
+    if out.resolve() == Path(model_path).resolve():
+        raise LogError(f"--write-model {out}: refusing to overwrite the input model; choose "
+                       "another name")
+    return out
+
+
 def write_model(model_path, diagnosis, out) -> tuple[Path, Path]:
     """Write the model with `diagnosis`'s findings to `out` (same format as the input) and its
-    drive profile beside it; returns (model file, profile file)."""
+    drive profile beside it, each through a temporary file and a rename; returns (model file,
+    profile file)."""
+    out = check_output(model_path, out)
     model = load_robot_model(model_path)
-    out = Path(out)
-    suffix = ".urdf" if model.format == "urdf" else ".xml"
-    if out.suffix.lower() not in (suffix, ".urdf" if suffix == ".urdf" else ".mjcf"):
-        raise LogError(f"{out}: the calibrated model keeps the input's format; name it "
-                       f"*{suffix}")
-    if out.resolve() == Path(model_path).resolve():
-        raise LogError(f"{out}: refusing to overwrite the input model; choose another name")
     findings = diagnosis.findings
     text = _urdf(model, findings) if model.format == "urdf" else _mjcf(model, findings,
                                                                       out.parent)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
+    write_file(out, text)
     base = find_profile(model_path) if Path(model_path).is_file() else None
     profile = profile_from_findings(findings, base, diagnosis.gap.get("alignment", 0.0))
-    return out, profile.save(profile_path(out))
+    path = profile_path(out)
+    write_file(path, json.dumps(profile.to_dict(), indent=2) + "\n")
+    return out, path

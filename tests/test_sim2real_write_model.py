@@ -79,7 +79,9 @@ def test_an_unwritable_output_is_a_bad_argument(calibrated, tmp_path, capsys):
     blocker.write_text("not a folder")
     assert main(["diagnose", PANDA, str(log), "--write-model", str(blocker / "x.urdf")]) == 2
     err = capsys.readouterr().err
-    assert "cannot write" in err and "Traceback" not in err
+    # checked before the log is read, by the output rules every command follows
+    assert "--write-model" in err and "is a file, not a folder" in err
+    assert "Traceback" not in err
 
 
 def test_make_engine_steps_the_written_model_through_its_profile(calibrated):

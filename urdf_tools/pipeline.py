@@ -3,27 +3,34 @@
 `lint` checks only; `fix` runs every stage and writes the output folder. Both raise
 `FatalFindings` (a ModelLoadError) when the input has a defect no repair can fix, and
 ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into exit code 2.
+`Report.remaining` lists the errors left after repair (exit code 1).
+
+The output folder is written through `physics_bridge.outputs.OutputFolder`: built in a
+temporary folder, then moved into place file by file; an earlier urdf-fix output is refreshed
+(only its own files), any other non-empty folder needs `force`, and inputs are never written.
 """
 
 from __future__ import annotations
 
+import logging
 import re
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-from physics_bridge.errors import ModelLoadError
+from physics_bridge.errors import ModelLoadError, PhysicsBridgeError
+from physics_bridge.outputs import OutputFolder
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
 from .mjcf import to_mjcf, write_urdf
 from .profiles import Profile
 from .repairs import RepairOptions, repair
-from .report import Report, build_report
+from .report import Report, build_report, write_markdown
 from .validate import captured_output, validate
+
+log = logging.getLogger(__name__)
 
 __all__ = ["FixOptions", "FixResult", "FatalFindings", "lint", "fix", "safe_name"]
 
@@ -51,6 +58,7 @@ class FixOptions:
     density: float = 1000.0
     decompose: bool = False
     progress: bool = False
+    picture: bool = True   # draw picture.png (both engines, collision geometry, inertias)
 
     def __post_init__(self):
         if not (self.density > 0 and self.density < float("inf")):
@@ -60,12 +68,14 @@ class FixOptions:
 
 @dataclass(frozen=True)
 class FixResult:
-    """What `fix` wrote: the folder, the repaired URDF and MJCF, and the report."""
+    """What `fix` wrote: the folder, the repaired URDF and MJCF, the report, and the picture
+    (None when it was not drawn; report.md says why)."""
 
     outdir: Path
     urdf: Path
     mjcf: Path
     report: Report
+    picture: Path | None = None
 
 
 def safe_name(name: str) -> str:
@@ -93,28 +103,38 @@ def lint(path, options: FixOptions | None = None) -> Report:
     return report
 
 
-def _replace_dir(tmp: Path, outdir: Path) -> None:
-    """Move the finished temp folder into place; an old output is replaced only if it is ours."""
-    if outdir.exists():
-        if not (outdir / "report.json").is_file():
-            raise ModelLoadError(outdir, "output folder exists and is not a urdf-fix output",
-                                 hint="Choose another -o OUTDIR or remove it")
-        backup = outdir.with_name(outdir.name + f".old-{time.time_ns()}")
-        outdir.rename(backup)
-        tmp.rename(outdir)
-        shutil.rmtree(backup, ignore_errors=True)
-    else:
-        tmp.rename(outdir)
+def _picture(urdf_path: Path, loaded: LoadedURDF, changes, home, folder: Path,
+             options: FixOptions, timings: dict):
+    """(Picture or None, why not) for the repaired robot, drawn into `folder`. A machine
+    without offscreen OpenGL still gets its repair: the reason goes into report.md."""
+    if not options.picture:
+        return None, "not drawn (--no-picture)"
+    from .picture import PICTURE_FILE, draw_picture
+
+    t0 = time.perf_counter()
+    try:
+        return draw_picture(urdf_path, folder / PICTURE_FILE, loaded.description,
+                            [c.to_dict() for c in changes], home), ""
+    except PhysicsBridgeError as exc:
+        log.warning("no picture of the repaired robot: %s", exc)
+        return None, str(exc)
+    finally:
+        timings["picture"] = time.perf_counter() - t0
 
 
-def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
-    """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/` and `report.json` into
-    `outdir` (default ./<robot>_fixed/), through a temporary folder; the input is untouched."""
+def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
+    """Repair `path` and write `<robot>.urdf`, `<robot>.xml`, `meshes/`, `report.json`,
+    `report.md` and `picture.png` into `outdir` (default ./<robot>_fixed/); the input is
+    untouched. `force` allows a non-empty folder that is not an earlier urdf-fix output
+    (nothing in it is deleted)."""
     options = options or FixOptions()
     timings: dict = {}
     t0 = time.perf_counter()
     loaded, result = _inspect(path, options, timings)
     name = safe_name(loaded.name)
+    outdir = Path(outdir) if outdir else Path.cwd() / f"{name}_fixed"
+    inputs = [loaded.path, *(m.path for m in loaded.meshes if m.exists)]
+    folder = OutputFolder(outdir, "urdf-fix", inputs=inputs, force=force, what="-o")
     if result.fatal:
         raise FatalFindings(loaded.path, result.fatal,
                             build_report(name, loaded.path, result.findings, (), timings=timings,
@@ -125,12 +145,7 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
                                                     decompose=options.decompose,
                                                     progress=options.progress))
     timings["repair"] = time.perf_counter() - t1
-    outdir = (Path(outdir) if outdir else Path.cwd() / f"{name}_fixed").resolve()
-    if loaded.path.is_relative_to(outdir):
-        raise ModelLoadError(outdir, "the output folder contains the input",
-                             hint="Choose another -o OUTDIR")
-    outdir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
+    tmp = folder.stage()
     try:
         t1 = time.perf_counter()
         urdf_path, moves = write_urdf(repaired, tmp, name)
@@ -146,27 +161,39 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
         t1 = time.perf_counter()
         validation = validate(urdf_path, info.path)
         timings["validate"] = time.perf_counter() - t1
+        residual = check(load(urdf_path)).findings
         failed = [f for f in validation.findings if f.code == "ENGINE_LOAD_FAILED"]
         if failed:
-            raise ModelLoadError(loaded.path, "the repaired model does not load: "
-                                 + "; ".join(f.message for f in failed),
+            # name what is left to fix: the engines' own messages rarely say
+            left = [f"{f.element}: {f.message}" for f in residual if f.severity == "error"]
+            raise ModelLoadError(loaded.path, "the repaired model does not load ("
+                                 + "; ".join(f.message for f in failed) + ")"
+                                 + ("; it still has " + "; ".join(left) if left else ""),
                                  hint="Fix this defect in the input")
-        residual = check(load(urdf_path)).findings
+        picture, why_not = _picture(urdf_path, loaded, repaired.changes, info.home, tmp,
+                                    options, timings)
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
+                   "report_md": "report.md", "picture": picture.path.name if picture else None,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,
                    "excluded_pairs": [list(p) for p in info.excluded_pairs],
                    "equalities": info.equalities, "home": list(info.home)}
         compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
                                          f"engine warning: {line}", line)
                                  for line in compile_output)
-        report = build_report(name, loaded.path,
-                              result.findings + validation.findings + compile_findings,
-                              repaired.changes, residual, validation, outputs, timings,
-                              loaded.resolver.found)
+        # what the exit code is about: the errors the written model still has, including a
+        # repair refused because its result would have been implausible
+        produced = repaired.findings + validation.findings + compile_findings
+        remaining = tuple(f for f in residual + produced if f.severity == "error")
+        report = build_report(name, loaded.path, result.findings + produced, repaired.changes,
+                              residual, validation, outputs, timings, loaded.resolver.found,
+                              remaining=remaining)
         report.write(tmp / "report.json")
-        _replace_dir(tmp, outdir)
+        write_markdown(report, tmp / "report.md", picture, why_not)
+        folder.commit(tmp)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        folder.discard()
         raise
-    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)
+    outdir = folder.path
+    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report,
+                     outdir / picture.path.name if picture else None)
