@@ -127,3 +127,23 @@ def test_an_unexplained_gap_is_reported_and_exits_1(clean, tmp_path, capsys):
     assert main(["diagnose", PANDA, str(write_log(tmp_path / "flip.csv", flipped))]) == 1
     out = capsys.readouterr().out
     assert "no physical effect of the catalogue explains the gap on panda_joint2" in out
+
+
+def test_readings_a_little_past_a_joint_limit_are_diagnosed(payload, tmp_path):
+    """A measured angle just past a stop (encoder noise or an offset at the limit) is a normal
+    log: the diagnosis must not stop on the engine's refusal to reset outside the limits.
+    The model's limit is moved to 3 mrad inside the logged range of panda_joint4."""
+    import xml.etree.ElementTree as ET
+
+    tree = ET.parse(PANDA)
+    for link in tree.iter("link"):   # the copy lives elsewhere; dynamics need no meshes
+        for shape in link.findall("visual") + link.findall("collision"):
+            link.remove(shape)
+    joint = next(j for j in tree.iter("joint") if j.get("name") == "panda_joint4")
+    low = float(payload.q[:, payload.joint_names.index("panda_joint4")].min()) + 3e-3
+    joint.find("limit").set("lower", f"{low:.6f}")
+    model = tmp_path / "panda_tight.urdf"
+    tree.write(model)
+    d = diagnose_log(str(model), payload)
+    assert [f["effect"] for f in d.findings] == ["payload_mass"]
+    assert d.findings[0]["params"]["mass"] == pytest.approx(1.0, rel=0.1)

@@ -36,9 +36,13 @@ def _payload_phi(ctx):
     n = ctx.n
     jac = np.empty((n, 6, e.n_joints))
     rot = np.empty((n, 3, 3))
+    # a measured angle can sit a little past a limit (encoder noise or offset at a stop), where
+    # the engine refuses a reset; the link's orientation is taken at the nearest pose inside,
+    # off by that excess only
+    inside = np.clip(ctx.Q, e.model.lower, e.model.upper)
     for k in range(n):
         jac[k] = e.jacobian(link, ctx.Q[k])
-        e.reset(ctx.Q[k])
+        e.reset(inside[k])
         rot[k] = Rotation.from_quat(e.link_pose(link).quaternion, scalar_first=True).as_matrix()
     v = np.einsum("nij,nj->ni", jac[:, :3], ctx.DQ)
     w = np.einsum("nij,nj->ni", jac[:, 3:], ctx.DQ)

@@ -81,7 +81,9 @@ def rollout_error(sim: EffectSimulator, t, q, dq, tau, joint_index, starts, hori
         q0, dq0 = np.zeros(n), np.zeros(n)
         q0[joint_index] = q[k] - sim.offset[joint_index]
         dq0[joint_index] = dq[k]
-        sim.reset(q0, dq0)
+        # a reading a little past a stop starts the rollout at the stop (the engine refuses a
+        # reset outside the limits)
+        sim.reset(np.clip(q0, sim.model.lower, sim.model.upper), dq0)
         for s in range(steps):
             cmd = np.zeros(n)
             cmd[joint_index] = tau[k + s]
