@@ -185,6 +185,9 @@ class BridgeEnv(gym.Env):
         self.steps = 0
         self.state = None
         self._contacts = None
+        # info flags that only reports read (ground_contact) cost a contact query per step;
+        # training's vector env turns them off (training.vec)
+        self.report_info = True
 
     # ----- state the tasks read -------------------------------------------------------------
     @property
@@ -374,7 +377,8 @@ class BridgeEnv(gym.Env):
 
     def _info(self, result: StepResult) -> dict[str, Any]:
         info = {"is_success": bool(result.success), "distance": float(result.distance),
-                "ground_contact": bool(self.robot_contacts_with(GROUND)),
                 "latency_steps": int(self.params.latency)}
+        if self.report_info or self._contacts is not None:  # free once the task queried them
+            info["ground_contact"] = bool(self.robot_contacts_with(GROUND))
         info.update(result.info)
         return info

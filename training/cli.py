@@ -30,10 +30,30 @@ def _write_json(path: str, data: dict) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + "\n")
 
 
+def _json_object(text: str | None, option: str, example: str) -> dict:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidArgument(f"{option} must be a JSON object, e.g. '{example}': {exc}") from None
+    if not isinstance(value, dict):
+        raise InvalidArgument(f"{option} must be a JSON object, e.g. '{example}'")
+    return value
+
+
 def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
-    cfg = config_for(args.env, **({"learning_rate": args.lr} if args.lr else {}))
+    overrides = _json_object(args.ppo, "--ppo", '{"gamma": 0.98, "net_arch": [128, 128]}')
+    if args.lr:
+        overrides["learning_rate"] = args.lr
+    if "net_arch" in overrides:
+        overrides["net_arch"] = tuple(overrides["net_arch"])
+    try:
+        cfg = config_for(args.env, **overrides)
+    except TypeError as exc:
+        raise InvalidArgument(f"--ppo: {exc}; the fields are those of training.train.PPOConfig")
     env_kwargs = {"robot": args.robot} if args.robot else {}
     if args.randomize:
         try:
@@ -113,6 +133,7 @@ def robot_argument(parser) -> None:
 
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
+    from .train import DEFAULT_N_ENVS, VECS
     from .validate import HELD_OUT_SEED
 
     def common(p):
@@ -128,9 +149,16 @@ def add_commands(subparsers) -> None:
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
-    p.add_argument("--n-envs", type=int, default=2, help="parallel envs (default 2)")
-    p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
-                   help="vector env: subproc steps envs in worker processes (default)")
+    p.add_argument("--n-envs", type=int, default=DEFAULT_N_ENVS,
+                   help=f"envs stepped together (default {DEFAULT_N_ENVS}); each PPO rollout "
+                   "is split between them")
+    p.add_argument("--vec", choices=VECS, default="batched",
+                   help="vector env: batched steps every env in this process (default; "
+                   "training.vec), dummy wraps each in SB3's DummyVecEnv, subproc runs them in "
+                   "worker processes")
+    p.add_argument("--ppo", metavar="JSON", default=None,
+                   help='PPO settings over the task\'s (training.train.PPOConfig fields), e.g. '
+                   '\'{"gamma": 0.98, "rollout": 2048}\'')
     p.add_argument("--lr", type=float, default=None, help="override the learning rate")
     p.add_argument("--force", action="store_true",
                    help="replace a policy already in --out (it may hold hours of work)")

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
-from . import env_id, make_env, require_rl
+from . import env_id, is_bridge_env, make_env, require_rl
 from .bundle import MANIFEST, PolicyFileError
 from .convert import bundle_from_model
 
@@ -25,9 +25,11 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters; n_steps is per env, so one rollout is n_steps * n_envs steps."""
+    """PPO hyperparameters. One rollout (the samples of one update) is `rollout` env steps,
+    `rollout // n_envs` per env, unless n_steps (per env) is given."""
 
-    n_steps: int = 512
+    rollout: int = 1024
+    n_steps: int | None = None
     batch_size: int = 256
     n_epochs: int = 10
     learning_rate: float = 1e-3
@@ -42,8 +44,16 @@ class PPOConfig:
     clip_obs: float = 10.0
     norm_reward: bool = True
 
+    def n_steps_per_env(self, n_envs: int) -> int:
+        n = self.n_steps if self.n_steps is not None else self.rollout // n_envs
+        if n < 2:
+            raise InvalidArgument(f"a rollout of {self.rollout} steps gives {n} per env with "
+                                  f"{n_envs} envs; PPO needs >= 2: use fewer envs")
+        return n
+
     def __post_init__(self):
-        if self.n_steps < 2 or self.batch_size < 2 or self.n_epochs < 1:
+        if (self.n_steps is not None and self.n_steps < 2) or self.rollout < 2 \
+                or self.batch_size < 2 or self.n_epochs < 1:
             raise InvalidArgument(f"PPO sizes must be >= 2 (epochs >= 1), got {self}")
         if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
             raise InvalidArgument(f"gamma and gae_lambda must be in (0, 1], got {self}")
@@ -53,8 +63,13 @@ class PPOConfig:
 TASK_CONFIGS: dict[str, dict] = {
     "physics_bridge/Reach-v0": {},
     "physics_bridge/ReachAvoid-v0": {"gamma": 0.97},
-    "physics_bridge/Pick-v0": {"gamma": 0.98, "n_steps": 1024, "learning_rate": 5e-4},
+    "physics_bridge/Pick-v0": {"gamma": 0.98, "rollout": 2048, "learning_rate": 5e-4},
 }
+
+VECS = ("batched", "dummy", "subproc")
+# 32 envs in one process: 1800-2000 steps per CPU-second on MuJoCo Reach against 1500-1700
+# for 16 and 530-620 for 2 worker processes (bench/train_throughput.py)
+DEFAULT_N_ENVS = 32
 
 
 @dataclass(frozen=True)
@@ -83,8 +98,9 @@ def _versions() -> dict:
     return out
 
 
-def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_envs: int = 2,
-          config: PPOConfig | None = None, vec: str = "dummy", checkpoints: int = 5,
+def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
+          n_envs: int = DEFAULT_N_ENVS, config: PPOConfig | None = None, vec: str = "batched",
+          checkpoints: int = 5,
           progress_bar: bool = True, env_kwargs: dict | None = None,
           command: str | None = None, force: bool = False) -> TrainResult:
     """Train PPO on `env` in `backend` for `steps` env steps and save the policy in `out`.
@@ -98,8 +114,8 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
     require_rl()
     if steps < 1 or n_envs < 1:
         raise InvalidArgument(f"--steps and --n-envs must be >= 1, got {steps}, {n_envs}")
-    if vec not in ("dummy", "subproc"):
-        raise InvalidArgument(f"vec must be 'dummy' or 'subproc', got {vec!r}")
+    if vec not in VECS:
+        raise InvalidArgument(f"vec must be one of {', '.join(VECS)}, got {vec!r}")
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -122,13 +138,20 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
                 "control": getattr(probe.unwrapped, "control", None)}
     probe.close()
 
-    venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
-                        vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
+    n_steps = cfg.n_steps_per_env(n_envs)
+    if vec == "batched" and is_bridge_env(full):
+        from .vec import BridgeVecEnv
+
+        venv = BridgeVecEnv(full, backend, n_envs, kwargs)
+        venv.seed(seed)
+    else:
+        venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
+                            vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
                         gamma=cfg.gamma)
     model = PPO(
         "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=str(out / "tb"),
-        n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        n_steps=n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
         learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
         clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
         max_grad_norm=cfg.max_grad_norm,
@@ -154,7 +177,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
         venv.close()
     meta = {
         "env": full, "backend": backend, "steps": int(model.num_timesteps), "requested_steps": steps,
-        "seed": seed, "n_envs": n_envs, "vec": vec, "wall_time_s": round(wall, 1),
+        "seed": seed, "n_envs": n_envs, "n_steps_per_env": n_steps, "vec": vec, "wall_time_s": round(wall, 1),
         "episodes_cut_by_divergence": divergences,
         "env_kwargs": kwargs, "ppo": asdict(cfg),
         "training_reset_seeds": f"{seed}..{seed + n_envs - 1} (first reset of each env; later "
