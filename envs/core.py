@@ -74,6 +74,12 @@ class Task(abc.ABC):
     uses_gripper: bool = False
     # the task part of the observation, after the robot part (envs.observation)
     obs_fields: tuple = ()
+    # dense reward: minus this times the mean squared change of the commanded action, for
+    # smooth joint motion (0: no penalty)
+    action_rate_weight: float = 0.0
+    # info keys holding whether something went wrong in the episode so far (a collision, a
+    # dropped object); validation reports the share of episodes that end with each one set
+    outcome_flags: tuple = ()
 
     def objects(self, robot: RobotSpec) -> list[pb.SceneObject]:
         return []
@@ -185,6 +191,7 @@ class BridgeEnv(gym.Env):
         self.steps = 0
         self.state = None
         self._contacts = None
+        self._link_set = frozenset(eng.link_names)
         # info flags that only reports read (ground_contact) cost a contact query per step;
         # training's vector env turns them off (training.vec)
         self.report_info = True
@@ -222,12 +229,18 @@ class BridgeEnv(gym.Env):
 
     def robot_contacts_with(self, body: str) -> list[pb.Contact]:
         """Contacts between a robot link and `body` (an object name or 'ground')."""
-        links = set(self.engine.link_names)
+        links = self._link_set
         out = []
         for c in self.contacts():
             if c.body_a == body and c.body_b in links or c.body_b == body and c.body_a in links:
                 out.append(c)
         return out
+
+    def robot_touches(self, body: str) -> frozenset:
+        """The robot links in contact with `body` (an object name or 'ground'); empty if none.
+        Cheaper than `robot_contacts_with`: no contact forces are computed."""
+        return self.cached(f"touching:{body}",
+                           lambda: self.engine.touching(body) & self._link_set)
 
     # ----- gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -258,6 +271,8 @@ class BridgeEnv(gym.Env):
         self.steps = 0
         self._contacts = None
         self._cache = {}
+        self._last_action = np.zeros(self.action_space.shape)
+        self.action_change = np.zeros(self.action_space.shape)
         self.task.reset(self, rng)
         self._contacts = None
         self._cache = {}
@@ -270,6 +285,8 @@ class BridgeEnv(gym.Env):
         action = np.clip(np.asarray(action, dtype=float).reshape(self.action_space.shape), -1, 1)
         if not np.all(np.isfinite(action)):
             raise InvalidArgument(f"action contains NaN or inf: {action}")
+        self.action_change = action - self._last_action
+        self._last_action = action
         self._queue.append(action)
         action = self._queue.popleft()
         q_des, dq_des = self._targets(action)
@@ -284,6 +301,9 @@ class BridgeEnv(gym.Env):
         if self.reward_type == "dense":
             reward = -(result.distance if result.shaped_distance is None
                        else result.shaped_distance)
+            if self.task.action_rate_weight:
+                change = self.action_change
+                reward -= self.task.action_rate_weight * float(change.dot(change)) / change.size
         else:
             reward = 0.0 if result.success else -1.0
         reward += result.penalty
@@ -378,7 +398,7 @@ class BridgeEnv(gym.Env):
     def _info(self, result: StepResult) -> dict[str, Any]:
         info = {"is_success": bool(result.success), "distance": float(result.distance),
                 "latency_steps": int(self.params.latency)}
-        if self.report_info or self._contacts is not None:  # free once the task queried them
-            info["ground_contact"] = bool(self.robot_contacts_with(GROUND))
+        if self.report_info:
+            info["ground_contact"] = bool(self.robot_touches(GROUND))
         info.update(result.info)
         return info

@@ -78,8 +78,7 @@ class PickTask(Task):
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
         cube = env.engine.object_pose(CUBE).position
-        touching = {c.body_a if c.body_b == CUBE else c.body_b
-                    for c in env.robot_contacts_with(CUBE)}
+        touching = env.robot_touches(CUBE)
         grasped = set(env.robot.finger_links) <= touching
         lifted = cube[2] - self.rest_position[2] >= LIFT_HEIGHT
         if env.steps == 0:

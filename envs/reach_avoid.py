@@ -1,6 +1,9 @@
-"""ReachAvoid: reach a target while a kinematic ball crosses the workspace on a random path."""
+"""ReachAvoid: reach a target past two obstacles, a ball that crosses the workspace on a random
+path and a static one beside the direct route, keeping clear of both and moving smoothly."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -10,33 +13,89 @@ from . import observation as ob
 from .core import BridgeEnv, StepResult
 from .reach import ReachTask, SUCCESS_DISTANCE
 
-OBSTACLE = "obstacle"
+OBSTACLE = "obstacle"  # the moving ball
+POST = "post"          # the static ball
 OBSTACLE_RADIUS = 0.05  # [m]
+POST_RADIUS = 0.04  # [m]
 SPEED_RANGE = (0.15, 0.35)  # [m/s]
+CLIMB_RANGE = (-0.3, 0.3)  # [rad] elevation of the ball's path over the horizontal
 CROSSING_TIME_RANGE = (0.4, 1.4)  # [s] when the ball passes its crossing point
 MIN_HEIGHT = OBSTACLE_RADIUS + 0.03  # [m] the ball never touches the ground
-COLLISION_PENALTY = -10.0
 # [m] from the ball's surface to every link origin of the robot over the first START_STEPS
 # steps: link origins sit up to ~12 cm from the surfaces of the Panda's links
 START_CLEARANCE = 0.15
 START_STEPS = 3
+# [m] the ball's centre keeps this far from the vertical axis of the arm's base up to the
+# shoulder: the links there cannot move out of its way, so such a path tests nothing
+BASE_CLEARANCE = OBSTACLE_RADIUS + 0.15
+POST_ROUTE = (0.35, 0.75)  # where along the direct route the post stands (fraction)
+POST_OFFSET = (0.0, 0.07)  # [m] its centre's distance from the route
+POST_WIDEN = 0.15  # [m] added to the largest offset, gradually, when draws keep failing
+POST_PARKED = (2.0, -2.0, 2.0)  # [m] out of every arm's reach
+# [m] from the post's centre to the goal and to the 15 cm of hand above it (the hand reaches
+# the goal from above), and from its surface to every link origin at the start
+POST_GOAL_CLEARANCE = POST_RADIUS + 0.07
+POST_HAND_HEIGHT = 0.15
+POST_START_CLEARANCE = 0.15
 MAX_PATH_DRAWS = 50
+# Reward. Contact ends the episode with COLLISION_PENALTY plus the distance cost the
+# remaining steps would have paid at the current distance, so that ending an episode on an
+# obstacle never pays better than staying out of its way.
+COLLISION_PENALTY = -10.0
+CLEARANCE_MARGIN = 0.10  # [m] from an obstacle's surface to the arm's centre line
+CLEARANCE_WEIGHT = 0.3   # reward per step at zero clearance, per obstacle, falling linearly
+ACTION_RATE_WEIGHT = 0.05
+
+
+def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.ndarray]:
+    """Distance [m] from `centre` to the polyline through `points` (k, 3), and the nearest
+    point on it."""
+    a = points[:-1]
+    ab = points[1:] - a
+    if not len(ab):
+        d = centre - points[0]
+        return math.sqrt(d.dot(d)), points[0]
+    length2 = (ab * ab).sum(axis=1)
+    length2[length2 == 0.0] = 1.0
+    t = ((centre - a) * ab).sum(axis=1) / length2
+    near = a + np.clip(t, 0.0, 1.0, out=t)[:, None] * ab
+    gap = near - centre
+    d2 = (gap * gap).sum(axis=1)
+    k = int(d2.argmin())
+    return math.sqrt(d2[k]), near[k]
+
+
+def points_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances [m] from each of `points` (k, 3) to the segment a-b."""
+    ab = b - a
+    length2 = float(ab.dot(ab)) or 1.0
+    t = np.clip((points - a) @ ab / length2, 0.0, 1.0)
+    gap = a + t[:, None] * ab - points
+    return np.sqrt((gap * gap).sum(axis=1))
 
 
 class ReachAvoidTask(ReachTask):
-    """A Reach target plus a static (mass 0) ball moved along a line every control step.
+    """A Reach target, a static (mass 0) ball moved along a line every control step, and a
+    static ball ("post") standing beside the direct route.
 
-    The path is a straight line at constant speed through a crossing point drawn on the
-    segment between the end effector's home position and the goal, in a random horizontal
-    direction, so the ball cuts the direct route at a random time.
+    The moving ball's path is a straight line at constant speed through a crossing point drawn
+    near the segment between the end effector's start and the goal, in a random direction
+    (up to 17 degrees off the horizontal), so the ball cuts the direct route at a random time.
+    Every draw comes from the episode's seeded generator, so each seed is one layout.
     """
 
     name = "ReachAvoid"
     max_episode_steps = 75  # 3 s at 25 Hz
+    action_rate_weight = ACTION_RATE_WEIGHT
+    outcome_flags = ("collided",)
     obs_fields = ReachTask.obs_fields + (
-        ob.ObsField("obstacle - end effector", 3, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("obstacle velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
-        ob.ObsField("obstacle clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("ball - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("ball velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
+        ob.ObsField("ball - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("ball clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
     )
 
     def __init__(self):
@@ -44,83 +103,158 @@ class ReachAvoidTask(ReachTask):
         self.crossing = np.array([0.4, 0.0, 0.4])
         self.velocity = np.zeros(3)
         self.crossing_time = 1.0
+        self.post = np.array(POST_PARKED)
         self.collided = False
 
     def objects(self, robot):
         return [pb.Sphere(OBSTACLE, mass=0.0, position=(2.0, 2.0, 2.0), radius=OBSTACLE_RADIUS,
-                          rgba=(0.2, 0.4, 0.9, 1.0))]
+                          rgba=(0.2, 0.4, 0.9, 1.0)),
+                pb.Sphere(POST, mass=0.0, position=POST_PARKED, radius=POST_RADIUS,
+                          rgba=(0.9, 0.6, 0.1, 1.0))]
 
     def obstacle_position(self, t: float) -> np.ndarray:
         pos = self.crossing + self.velocity * (t - self.crossing_time)
         pos[2] = max(pos[2], MIN_HEIGHT)
         return pos
 
+    # ----- layout ---------------------------------------------------------------------------
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
         super().reset(env, rng)
         start, _ = env.ee_pose()
-        links = [env.engine.link_pose(n).position for n in env.engine.link_names]
+        links = np.array([env.engine.link_pose(n).position for n in env.engine.link_names])
+        self._draw_ball(env, rng, start, links)
+        self._draw_post(rng, start, links)
+        self.collided = False
+        env.engine.set_object_pose(OBSTACLE, self.obstacle_position(0.0))
+        env.engine.set_object_pose(POST, self.post)
+
+    def _draw_ball(self, env, rng, start, links) -> None:
         # A path whose start lies inside the arm would drop the static ball into a link at the
-        # first step: the contact solver then throws the arm away (and the run diverges). Draw
-        # again until the ball starts clear; the draws stay on the seeded stream.
+        # first step: the contact solver then throws the arm away (and the run diverges); one
+        # through the base column cannot be avoided. Draw again until neither holds; the
+        # draws stay on the seeded stream.
+        column = self.base_column(env)
+        times = np.arange(0, self.max_episode_steps + 1, 3) * env.dt_control
         for _ in range(MAX_PATH_DRAWS):
             frac = rng.uniform(0.3, 0.7)
             self.crossing = start + frac * (self.goal - start) + rng.uniform(-0.03, 0.03, size=3)
             angle = rng.uniform(0.0, 2.0 * np.pi)
+            climb = rng.uniform(*CLIMB_RANGE)
             speed = rng.uniform(*SPEED_RANGE)
-            self.velocity = speed * np.array([np.cos(angle), np.sin(angle), 0.0])
+            self.velocity = speed * np.array([np.cos(angle) * np.cos(climb),
+                                              np.sin(angle) * np.cos(climb), np.sin(climb)])
             self.crossing_time = rng.uniform(*CROSSING_TIME_RANGE)
-            early = [self.obstacle_position(k * env.dt_control) for k in range(START_STEPS + 1)]
-            if min(np.linalg.norm(p - b) for p in links for b in early) - OBSTACLE_RADIUS \
-                    > START_CLEARANCE:
+            early = np.array([self.obstacle_position(k * env.dt_control)
+                              for k in range(START_STEPS + 1)])
+            gap = np.sqrt(((links[:, None] - early[None]) ** 2).sum(axis=2)).min()
+            path = self.crossing + self.velocity * (times[:, None] - self.crossing_time)
+            path[:, 2] = np.maximum(path[:, 2], MIN_HEIGHT)
+            near_base = float(points_to_segment(path, column[0], column[1]).min())
+            if gap - OBSTACLE_RADIUS > START_CLEARANCE and near_base > BASE_CLEARANCE:
                 break
-        self.collided = False
-        env.engine.set_object_pose(OBSTACLE, self.obstacle_position(0.0))
+
+    @staticmethod
+    def base_column(env: BridgeEnv) -> np.ndarray:
+        """From the root link's origin to the shoulder: the origin of the link the second arm
+        joint moves, which lies on that joint's axis and so stays put whatever the arm does."""
+        model = env.engine.model
+        arm = [j for j in model.joints if j.name in env.robot.arm_joints]
+        shoulder = arm[min(1, len(arm) - 1)].child
+        return np.array([env.engine.link_pose(model.root_link).position,
+                         env.engine.link_pose(shoulder).position])
+
+    def _draw_post(self, rng, start, links) -> None:
+        """Beside the direct route; on a route too short to hold it clear of the start and the
+        goal, further out on later draws, and parked out of reach if none fits."""
+        route = self.goal - start
+        length = float(np.linalg.norm(route))
+        axis = route / length if length > 1e-9 else np.array([1.0, 0.0, 0.0])
+        hand = np.array([self.goal, self.goal + [0.0, 0.0, POST_HAND_HEIGHT]])
+        for k in range(MAX_PATH_DRAWS):
+            side = rng.normal(size=3)
+            side -= side.dot(axis) * axis
+            side /= max(float(np.linalg.norm(side)), 1e-9)
+            widen = POST_WIDEN * k / MAX_PATH_DRAWS
+            self.post = (start + rng.uniform(*POST_ROUTE) * route
+                         + rng.uniform(POST_OFFSET[0], POST_OFFSET[1] + widen) * side)
+            self.post[2] = max(self.post[2], POST_RADIUS + 0.03)
+            clear_start = np.sqrt(((links - self.post) ** 2).sum(axis=1)).min() - POST_RADIUS
+            if segment_distance(hand, self.post)[0] > POST_GOAL_CLEARANCE \
+                    and clear_start > POST_START_CLEARANCE:
+                return
+        self.post = np.array(POST_PARKED)
 
     def before_physics(self, env: BridgeEnv) -> None:
         # the ball sits where it will be at the end of the control step
         env.engine.set_object_pose(OBSTACLE, self.obstacle_position((env.steps + 1)
                                                                      * env.dt_control))
 
-    def clearance(self, env: BridgeEnv) -> float:
-        """Distance [m] from the ball's surface to the nearest arm link origin or the EE."""
-        return env.cached("obstacle_clearance", lambda: self._clearance(env))
-
-    def _clearance(self, env: BridgeEnv) -> float:
-        centre = env.engine.object_pose(OBSTACLE).position
+    # ----- what the arm sees ----------------------------------------------------------------
+    def arm_line(self, env: BridgeEnv) -> np.ndarray:
+        """The arm's centre line: the origins of the robot's clearance links, base to hand."""
         links = env.robot.clearance_links or (env.robot.ee_link,)
-        positions = np.array([env.engine.link_pose(n).position for n in links])
-        return float(np.sqrt(((positions - centre) ** 2).sum(axis=1).min())) - OBSTACLE_RADIUS
+        return env.cached("arm_line", lambda: env.engine.link_positions(links))
+
+    def clearance(self, env: BridgeEnv, body: str = OBSTACLE) -> tuple[float, np.ndarray]:
+        """(distance [m] from the surface of `body` to the arm's centre line, the vector from
+        the nearest point of that line to the body's centre)."""
+        def compute():
+            centre = env.engine.object_pose(body).position
+            radius = OBSTACLE_RADIUS if body == OBSTACLE else POST_RADIUS
+            distance, near = segment_distance(self.arm_line(env), centre)
+            return distance - radius, centre - near
+        return env.cached(f"clearance:{body}", compute)
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
-        centre = env.engine.object_pose(OBSTACLE).position
+        ball = env.engine.object_pose(OBSTACLE).position
+        ball_gap, ball_dir = self.clearance(env, OBSTACLE)
+        post_gap, post_dir = self.clearance(env, POST)
         return np.concatenate([super().observation(env),
-                               (centre - pos) / ob.RELATIVE_SCALE,
+                               (ball - pos) / ob.RELATIVE_SCALE,
                                self.velocity / ob.LINEAR_VELOCITY_SCALE,
-                               [self.clearance(env) / ob.RELATIVE_SCALE]])
+                               ball_dir / ob.RELATIVE_SCALE, [ball_gap / ob.RELATIVE_SCALE],
+                               (self.post - pos) / ob.RELATIVE_SCALE,
+                               post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE]])
 
+    # ----- scoring --------------------------------------------------------------------------
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
-        distance = float(np.linalg.norm(self.goal - pos))
-        contact = bool(env.robot_contacts_with(OBSTACLE))
-        self.collided = self.collided or (contact and env.steps > 0)
+        d = self.goal - pos
+        distance = math.sqrt(d.dot(d))
+        touching = bool(env.robot_touches(OBSTACLE) or env.robot_touches(POST))
+        hit = touching and env.steps > 0
+        self.collided = self.collided or hit
         success = distance < SUCCESS_DISTANCE and not self.collided
+        ball_gap, _ = self.clearance(env, OBSTACLE)
+        post_gap, _ = self.clearance(env, POST)
+        penalty = -CLEARANCE_WEIGHT * (max(0.0, 1.0 - ball_gap / CLEARANCE_MARGIN)
+                                       + max(0.0, 1.0 - post_gap / CLEARANCE_MARGIN))
+        if hit:
+            remaining = env.max_episode_steps - env.steps
+            per_step = distance if env.reward_type == "dense" else 1.0
+            penalty += COLLISION_PENALTY - remaining * per_step
         return StepResult(distance=distance, success=success,
-                          terminated=success or self.collided,
-                          penalty=COLLISION_PENALTY if contact and env.steps > 0 else 0.0,
-                          info={"goal": self.goal.copy(), "obstacle_contact": contact,
-                                "clearance": self.clearance(env)})
+                          terminated=success or self.collided, penalty=penalty,
+                          info={"goal": self.goal.copy(), "obstacle_contact": touching,
+                                "collided": self.collided, "clearance": min(ball_gap, post_gap)})
 
 
 class ReachAvoidEnv(BridgeEnv):
-    """Reach a random target (2 cm) while a 5 cm-radius ball crosses the direct route.
+    """Reach a random target (2 cm) past a 5 cm-radius ball crossing the direct route and a
+    4 cm-radius static ball beside it, without touching either.
 
     Observation (float32, clipped to +-10): Reach's 36 values (robot part, goal - EE, goal),
-    then obstacle - EE / 0.25 m (3), obstacle velocity / 0.5 m/s (3) and the clearance between
-    the ball's surface and the nearest arm link origin / 0.25 m (1); 43 in all for the Panda.
-    Action and reward as Reach; robot-obstacle contact ends the episode with a -10 penalty.
-    Success (ends the episode): the target reached with no contact. Time limit: 75 steps (3 s).
-    The ball is static (mass 0) and moved kinematically with set_object_pose every step.
+    then for the moving ball: ball - EE / 0.25 m (3), its velocity / 0.5 m/s (3), the vector
+    from the nearest point of the arm's centre line (the clearance links' origins) to it and
+    its surface's clearance to that line / 0.25 m (3 + 1); for the static ball: post - EE,
+    post - nearest arm point, its clearance (3 + 3 + 1); 53 in all for the Panda.
+    Action as Reach. Reward (dense): -distance to the goal [m], minus 0.3 per obstacle whose
+    clearance is below 10 cm (linearly to 0 at 10 cm), minus 0.05 x the mean squared change of
+    the action; contact with either obstacle ends the episode with -10 plus the distance cost
+    of the remaining steps. Success (ends the episode): the target reached with no contact.
+    Time limit: 75 steps (3 s). Both balls are static (mass 0); the moving one is placed
+    kinematically with set_object_pose every step.
     """
 
     task_class = ReachAvoidTask

@@ -61,15 +61,17 @@ class IKController:
                                   and self.env.n_arm >= 7)
 
     def _avoiding_waypoint(self) -> np.ndarray:
-        """The goal, pushed away from the ball when it comes within 20 cm of the hand."""
+        """The goal, pushed away from each ball (the moving one where it will be two steps on)
+        that comes within 20 cm of the hand."""
         env, task = self.env, self.env.task
         pos, _ = env.ee_pose()
         ball = env.engine.object_pose("obstacle").position + task.velocity * 2 * env.dt_control
-        away = pos - ball
-        gap = np.linalg.norm(away)
         target = task.goal.copy()
-        if gap < 0.20:
-            target = pos + (target - pos) * 0.3 + away / gap * 0.06
+        for centre in (ball, task.post):
+            away = pos - centre
+            gap = np.linalg.norm(away)
+            if gap < 0.20:
+                target = pos + (target - pos) * 0.3 + away / gap * 0.06
         return target
 
     def _pick(self) -> np.ndarray:

@@ -327,10 +327,36 @@ class BasePhysicsEngine(abc.ABC):
     def _contacts(self) -> list[Contact]:
         """Every contact, body names filled in, normal from body_a to body_b."""
 
+    def touching(self, body: str) -> frozenset:
+        """The bodies (links, objects, 'ground') in contact with `body`: the other side of
+        every contact `contact_forces(body)` reports, found without computing any force (a
+        per-step check costs a fraction of the full query)."""
+        self._check_name(body, self._bodies, "body")
+        return self._touching(body)
+
+    def _touching(self, body: str) -> frozenset:
+        found = set()
+        for c in self._contacts():
+            if c.body_a == body:
+                found.add(c.body_b)
+            elif c.body_b == body:
+                found.add(c.body_a)
+        return frozenset(found)
+
     def link_pose(self, name: str) -> Pose:
         """The URDF link frame of `name` in the world."""
         self._check_name(name, self._links, "link")
         return self._link_pose(name)
+
+    def link_positions(self, names: Sequence[str]) -> np.ndarray:
+        """(k, 3) world positions [m] of the named link frames' origins, in one read."""
+        names = tuple(names)
+        for name in names:
+            self._check_name(name, self._links, "link")
+        return self._link_positions(names)
+
+    def _link_positions(self, names: tuple) -> np.ndarray:
+        return np.array([self._link_pose(n).position for n in names]).reshape(-1, 3)
 
     def object_pose(self, name: str) -> Pose:
         self._check_name(name, self.objects, "object")

@@ -1,4 +1,4 @@
-"""ReachAvoid specifics on real engines: the moving kinematic obstacle and contact."""
+"""ReachAvoid specifics on real engines: the moving ball, the post, contact, and the reward."""
 
 from __future__ import annotations
 
@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import envs
-from envs.reach_avoid import COLLISION_PENALTY, OBSTACLE
+from envs.reach_avoid import (ACTION_RATE_WEIGHT, BASE_CLEARANCE, COLLISION_PENALTY, OBSTACLE, OBSTACLE_RADIUS,
+                              POST, POST_GOAL_CLEARANCE, POST_PARKED, points_to_segment,
+                              segment_distance)
 
 
 @pytest.fixture
@@ -19,31 +21,43 @@ def avoid(backend):
 
 def test_obstacle_follows_its_path(avoid):
     obs, _ = avoid.reset(seed=4)
-    assert obs.shape == (43,)
+    assert obs.shape == (avoid.obs_layout.size,) == (53,)
     for _ in range(5):
         avoid.step(np.zeros(7))
     expected = avoid.task.obstacle_position(5 * avoid.dt_control)
     assert np.allclose(avoid.engine.object_pose(OBSTACLE).position, expected, atol=1e-9)
+    assert np.allclose(avoid.engine.object_pose(POST).position, avoid.task.post, atol=1e-9)
 
 
-def test_contact_ends_the_episode_with_penalty(avoid):
+def test_contact_ends_the_episode_charging_the_remaining_steps(avoid):
     avoid.reset(seed=0)
     hand = avoid.engine.link_pose("panda_hand").position
     # park the ball on its path right through the hand: stationary at the hand
     avoid.task.crossing, avoid.task.velocity = hand.copy(), np.zeros(3)
     _, reward, terminated, _, info = avoid.step(np.zeros(7))
-    assert info["obstacle_contact"] and terminated and not info["is_success"]
-    assert reward <= COLLISION_PENALTY
+    assert info["obstacle_contact"] and info["collided"] and terminated and not info["is_success"]
+    # ending on the ball must cost more than waiting out the episode at this distance
+    remaining = avoid.max_episode_steps - 1
+    assert reward <= COLLISION_PENALTY - remaining * info["distance"] + 1e-9
 
 
-def test_ball_never_starts_inside_the_arm(backend):
-    """Paths whose start overlaps the arm used to throw the arm off (SimulationDiverged 40 ms
-    after a reset); 300 seeds measured 0 early contacts after the fix, 7 before."""
+def test_layouts_leave_a_way_to_the_goal(backend):
+    """Over 60 seeds: the ball never starts touching the arm nor passes through the base
+    column, and the post stands clear of the goal and of the arm at the start."""
     env = envs.ReachAvoidEnv(backend=backend)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
-    early = 0
+    early, posts = 0, 0
     for seed in range(60):
         env.reset(seed=seed)
+        task = env.task
+        column = task.base_column(env)
+        times = np.arange(task.max_episode_steps + 1) * env.dt_control
+        path = np.array([task.obstacle_position(t) for t in times])
+        assert points_to_segment(path, column[0], column[1]).min() > BASE_CLEARANCE, seed
+        if not np.allclose(task.post, POST_PARKED):
+            posts += 1
+            hand = np.array([task.goal, task.goal + [0.0, 0.0, 0.15]])
+            assert segment_distance(hand, task.post)[0] > POST_GOAL_CLEARANCE, seed
         for _ in range(3):
             _, _, _, _, info = env.step(zero)
             if info["obstacle_contact"]:
@@ -51,3 +65,30 @@ def test_ball_never_starts_inside_the_arm(backend):
                 break
     env.close()
     assert early == 0
+    assert posts >= 55  # parked only where the route is too short to hold it
+
+
+def test_clearance_is_the_distance_to_the_arm_line(avoid):
+    avoid.reset(seed=7)
+    line = np.array([avoid.engine.link_pose(n).position for n in avoid.robot.clearance_links])
+    centre = avoid.engine.object_pose(OBSTACLE).position
+    # densely sampled centre line, 1e4 points per segment
+    t = np.linspace(0.0, 1.0, 10001)[:, None]
+    dense = np.concatenate([a + t * (b - a) for a, b in zip(line[:-1], line[1:])])
+    expected = np.linalg.norm(dense - centre, axis=1).min() - OBSTACLE_RADIUS
+    gap, direction = avoid.task.clearance(avoid, OBSTACLE)
+    assert gap == pytest.approx(expected, abs=1e-5)
+    assert np.linalg.norm(direction) == pytest.approx(gap + OBSTACLE_RADIUS, abs=1e-9)
+
+
+def test_action_changes_are_charged(avoid):
+    """The same episode with and without the action-rate term: the rewards differ by the
+    weight times the mean squared action change, step by step."""
+    actions = [np.full(7, 0.2), np.full(7, -0.2), np.full(7, -0.2)]
+    rewards = {}
+    for weight in (ACTION_RATE_WEIGHT, 0.0):
+        avoid.task.action_rate_weight = weight
+        avoid.reset(seed=11)
+        rewards[weight] = [avoid.step(a)[1] for a in actions]
+    charged = np.subtract(rewards[0.0], rewards[ACTION_RATE_WEIGHT])
+    assert charged == pytest.approx(ACTION_RATE_WEIGHT * np.array([0.04, 0.16, 0.0]), abs=1e-9)

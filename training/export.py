@@ -132,3 +132,35 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
     if out.parent.resolve() == src.resolve() and out.name == ONNX:
         add_file(src, ONNX)  # the bundle's manifest records the ONNX file's sha256
     return ExportResult(out, diff, int(n_check), per_step * 1e6, out.stat().st_size)
+
+
+def check_onnx(policy_path, n_check: int = 1000, seed: int = 0,
+               timing_steps: int = 2000) -> dict | None:
+    """Parity and cost of a bundle's own policy.onnx against its torch actor, without writing
+    anything: {"max_abs_diff", "n_checked", "us_per_step", "parity_ok"}, or None when the
+    bundle has no ONNX file (or torch or onnxruntime is missing)."""
+    try:
+        import onnxruntime as ort  # noqa: F401
+        import torch  # noqa: F401
+    except ModuleNotFoundError:
+        return None
+    from .bundle import verify_files
+    from .policy import OnnxPolicy, TorchPolicy, resolve
+
+    src = resolve(policy_path)
+    if src.suffix == ".onnx" or not (src / ONNX).is_file():
+        return None
+    torch_policy = TorchPolicy(src)
+    verify_files(src, torch_policy.manifest, [ONNX])
+    onnx_policy = OnnxPolicy(src / ONNX, torch_policy.manifest)
+    obs = sample_observations(torch_policy, int(n_check), seed)
+    diff = float(np.abs(onnx_policy.mean_action(obs) - torch_policy.mean_action(obs)).max())
+    one = obs[:1]
+    for _ in range(100):
+        onnx_policy.mean_action(one)
+    t0 = time.perf_counter()
+    for _ in range(timing_steps):
+        onnx_policy.mean_action(one)
+    per_step = (time.perf_counter() - t0) / timing_steps
+    return {"max_abs_diff": diff, "n_checked": int(n_check), "us_per_step": per_step * 1e6,
+            "parity_ok": diff <= PARITY_TOLERANCE}

@@ -116,12 +116,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
         raise InvalidArgument(f"--steps and --n-envs must be >= 1, got {steps}, {n_envs}")
     if vec not in VECS:
         raise InvalidArgument(f"vec must be one of {', '.join(VECS)}, got {vec!r}")
-    import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     cfg = config or config_for(env)
     out = Path(out)
@@ -129,8 +124,6 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
         raise PolicyFileError(out, "already holds a trained policy",
                               hint="Choose another --out folder, or pass --force to replace it")
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
-    set_random_seed(seed)
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     probe = make_env(full, backend, **kwargs)  # fail fast, with our error, on a bad env/backend
@@ -138,25 +131,8 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
                 "control": getattr(probe.unwrapped, "control", None)}
     probe.close()
 
-    n_steps = cfg.n_steps_per_env(n_envs)
-    if vec == "batched" and is_bridge_env(full):
-        from .vec import BridgeVecEnv
-
-        venv = BridgeVecEnv(full, backend, n_envs, kwargs)
-        venv.seed(seed)
-    else:
-        venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
-                            vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
-    venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
-                        gamma=cfg.gamma)
-    model = PPO(
-        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=str(out / "tb"),
-        n_steps=n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-        max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init},
-    )
+    model, venv = build_ppo(full, backend, n_envs, cfg, seed, vec, kwargs, str(out / "tb"))
+    n_steps = model.n_steps
     callbacks = []
     if checkpoints > 0:
         every = max(steps // checkpoints // n_envs, 1)
@@ -187,6 +163,43 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
     }
     bundle_from_model(model, venv, out, env_info, meta)
     return TrainResult(out, wall, int(model.num_timesteps), meta)
+
+
+def build_ppo(full: str, backend: str, n_envs: int, cfg: PPOConfig, seed: int,
+              vec: str = "batched", env_kwargs: dict | None = None, tensorboard: str | None = None):
+    """The vector env (under VecNormalize) and the PPO model that `train` runs; also what
+    bench/train_throughput.py times."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    # one thread: a 64x64 MLP on 256-sample batches updates twice as slowly on two (the
+    # threads' overhead exceeds the work), and intra-op threads can reorder float sums
+    torch.set_num_threads(1)
+    set_random_seed(seed)
+    kwargs = dict(env_kwargs or {})
+    n_steps = cfg.n_steps_per_env(n_envs)
+    if vec == "batched" and is_bridge_env(full):
+        from .vec import BridgeVecEnv
+
+        venv = BridgeVecEnv(full, backend, n_envs, kwargs)
+        venv.seed(seed)
+    else:
+        venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
+                            vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
+                        gamma=cfg.gamma)
+    model = PPO(
+        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
+        n_steps=n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init},
+    )
+    return model, venv
 
 
 class _EnvFactory:

@@ -43,6 +43,26 @@ class Episode:
     q: np.ndarray | None = None
     ee: np.ndarray | None = None
     diverged: bool = False  # the physics blew up and the episode was cut (counted as failure)
+    # the task's outcome flags (Task.outcome_flags: collided, dropped) at the episode's end
+    flags: dict = field(default_factory=dict)
+    dt: float = 1.0  # [s] per step, for the jerk
+    arm: np.ndarray | None = None  # the arm joints' columns of q (None: every joint)
+
+    @property
+    def mean_action_change(self) -> float:
+        """Mean |a_t - a_(t-1)| over the episode's steps and action entries."""
+        if len(self.actions) < 2:
+            return 0.0
+        return float(np.abs(np.diff(self.actions, axis=0)).mean())
+
+    @property
+    def peak_jerk(self) -> float | None:
+        """Largest |d³q/dt³| [rad/s³] of an arm joint, by third differences at the control
+        rate; None without a joint record or with fewer than 4 states."""
+        if self.q is None or len(self.q) < 4:
+            return None
+        q = self.q if self.arm is None else self.q[:, self.arm]
+        return float(np.abs(np.diff(q, n=3, axis=0)).max() / self.dt ** 3)
 
 
 @dataclass
@@ -61,11 +81,24 @@ class EngineReport:
         returns = np.array([e.ret for e in self.episodes])
         lengths = np.array([e.length for e in self.episodes])
         lo, hi = wilson_interval(int(s.sum()), len(s))
-        return {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
-                "successes": int(s.sum()), "episodes": len(s),
-                "mean_return": float(returns.mean()), "std_return": float(returns.std()),
-                "mean_length": float(lengths.mean()), "std_length": float(lengths.std()),
-                "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
+        out = {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
+               "successes": int(s.sum()), "episodes": len(s),
+               "mean_return": float(returns.mean()), "std_return": float(returns.std()),
+               "mean_length": float(lengths.mean()), "std_length": float(lengths.std()),
+               "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
+        flags = sorted({k for e in self.episodes for k in e.flags})
+        out["outcomes"] = {}
+        for k in flags:
+            n = sum(bool(e.flags.get(k)) for e in self.episodes)
+            out["outcomes"][k] = {"rate": n / len(s), "ci95": list(wilson_interval(n, len(s))),
+                                  "episodes": n}
+        jerks = [e.peak_jerk for e in self.episodes if e.peak_jerk is not None]
+        out["smoothness"] = {
+            "mean_abs_action_change": float(np.mean([e.mean_action_change
+                                                     for e in self.episodes])),
+            "peak_joint_jerk_median": float(np.median(jerks)) if jerks else None,
+            "peak_joint_jerk_max": float(np.max(jerks)) if jerks else None}
+        return out
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -149,8 +182,12 @@ def run_episode(env, policy, seed: int, actions: np.ndarray | None = None,
             q, ee = _probe(env)
             qs.append(q)
             ees.append(ee)
+    task = getattr(env.unwrapped, "task", None)
+    flags = {k: bool(info.get(k, False)) for k in getattr(task, "outcome_flags", ())}
+    arm = getattr(env.unwrapped, "arm_index", None)
     return Episode(int(seed), success, ret, t, np.array(acts),
-                   np.array(qs) if qs else None, np.array(ees) if ees else None, diverged)
+                   np.array(qs) if qs else None, np.array(ees) if ees else None, diverged,
+                   flags, control_dt(env), arm)
 
 
 def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: dict | None = None,
@@ -282,13 +319,17 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
     n_div = episodes if divergence_episodes is None else min(divergence_episodes, episodes)
     total = episodes * len(backends) + n_div * (len(backends) - 1)
     with progress(total, "validating", show_progress) as tick:
+        # every engine records its joints (for the jerk); the first one's also for the replay
         reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
-                            record=(i == 0), progress=tick) for i, b in enumerate(backends)]
+                            record=True, progress=tick) for b in backends]
         replays = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
                                         max_episodes=n_div, progress=tick)
                    for b in backends[1:]]
     diffs = compare(reports, seed=seed)
     divergence = [summary for summary, _ in replays]
+    from .export import check_onnx
+
+    onnx = check_onnx(pol.path) if getattr(pol, "kind", "") == "torch" else None
     return ValidationResult({
         "env": env_id(env), "policy": str(getattr(pol, "path", policy)), "backends": list(backends),
         "episodes": episodes, "seeds": [seeds[0], seeds[-1]],
@@ -298,6 +339,7 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         "per_backend": {r.backend: r.summary() for r in reports},
         "differences": diffs,
         "open_loop": divergence,
+        "onnx": onnx,
         "transfer_failure": any(d["transfer_failure"] for d in diffs),
         "transfer_failure_rule": (f"paired bootstrap 95% CI of the success-rate gap entirely "
                                   f"beyond ±{100 * TRANSFER_GAP:.0f} points"),
@@ -317,6 +359,16 @@ def format_report(result: dict) -> str:
                                                           if pert else "")
                      + (f"  [{s['diverged_episodes']} episodes cut: simulation diverged]"
                         if s["diverged_episodes"] else ""))
+        for name, o in s.get("outcomes", {}).items():
+            lines.append(f"  {'':9s} {name} {100 * o['rate']:5.1f}% [{100 * o['ci95'][0]:.1f}, "
+                         f"{100 * o['ci95'][1]:.1f}] of episodes")
+        sm = s.get("smoothness")
+        if sm:
+            jerk = sm["peak_joint_jerk_median"]
+            lines.append(f"  {'':9s} smoothness: mean |action change| "
+                         f"{sm['mean_abs_action_change']:.3f}"
+                         + (f", peak joint jerk median {jerk:.0f} rad/s³ (max "
+                            f"{sm['peak_joint_jerk_max']:.0f})" if jerk is not None else ""))
     for d in result["differences"]:
         lo, hi = d["success_gap_ci95"]
         verdict = ("TRANSFER FAILURE" if d["transfer_failure"] else
@@ -335,6 +387,12 @@ def format_report(result: dict) -> str:
                      f"{100 * o['diverged_fraction']:.0f}% of episodes"
                      + (f" (median {med:.2f} s)" if med is not None else "")
                      + f"; max EE gap {1000 * o['max_ee_gap_m']:.1f} mm")
+    onnx = result.get("onnx")
+    if onnx:
+        lines.append(f"  ONNX: max |onnx - torch| {onnx['max_abs_diff']:.1e} over "
+                     f"{onnx['n_checked']} observations "
+                     f"({'ok' if onnx['parity_ok'] else 'FAILED'}); "
+                     f"{onnx['us_per_step']:.0f} µs per step (batch 1, 1 thread)")
     return "\n".join(lines)
 
 

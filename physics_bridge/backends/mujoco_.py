@@ -89,6 +89,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._index_model()
         self._kinematics_stale = True
         self._forward_stale = True
+        self._collision_stale = True
         self._renderer, self._renderer_size = None, None
         self.reset()
 
@@ -201,6 +202,11 @@ class MujocoEngine(BasePhysicsEngine):
             bid = m.geom_bodyid[g]
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bid)
             self._geom_owner[g] = GROUND if bid == 0 else name
+        self._owner_names = sorted(set(self._geom_owner.values()))
+        self._owner_index = {n: i for i, n in enumerate(self._owner_names)}
+        self._geom_owner_id = np.array([self._owner_index[self._geom_owner[g]]
+                                        for g in range(m.ngeom)], dtype=int)
+        self._link_ids: dict = {}
         self._initial_qpos = self.d.qpos.copy()
         self._initial_mocap = (self.d.mocap_pos.copy(), self.d.mocap_quat.copy())
         self._jac = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -222,7 +228,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._set_torque(np.zeros(self.n_joints))
         mujoco.mj_forward(self.m, self.d)
         self.d.qfrc_actuator[:] = 0.0  # nothing has been applied yet
-        self._kinematics_stale = self._forward_stale = False
+        self._kinematics_stale = self._forward_stale = self._collision_stale = False
 
     def sync_state(self) -> JointState:
         d = self.d
@@ -252,7 +258,7 @@ class MujocoEngine(BasePhysicsEngine):
         warnings = self.d.warning
         before = warnings.number[_INSTABILITY_INDEX]
         mujoco.mj_step(self.m, self.d, nstep=n)
-        self._kinematics_stale = self._forward_stale = True
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
         # On NaN or huge values MuJoCo logs a warning and silently resets the state to qpos0;
         # that reset must surface as divergence, not pass for a valid state.
         changed = warnings.number[_INSTABILITY_INDEX] != before
@@ -275,12 +281,41 @@ class MujocoEngine(BasePhysicsEngine):
         # them to the current state without touching the state itself.
         if self._forward_stale:
             mujoco.mj_forward(self.m, self.d)
-            self._forward_stale = self._kinematics_stale = False
+            self._forward_stale = self._kinematics_stale = self._collision_stale = False
 
     def _ensure_kinematics(self) -> None:
         if self._kinematics_stale:
             mujoco.mj_kinematics(self.m, self.d)
             self._kinematics_stale = False
+
+    def _ensure_collisions(self) -> None:
+        # The contact set depends on the positions alone: kinematics plus collision detection
+        # find the same contacts as mj_forward (checked over Pick's grasps) at a third of
+        # its cost. It overwrites d.contact; the next full query runs mj_forward again.
+        if self._collision_stale:
+            self._ensure_kinematics()
+            mujoco.mj_collision(self.m, self.d)
+            self._collision_stale = False
+
+    def _touching(self, body: str) -> frozenset:
+        self._ensure_collisions()
+        n = self.d.ncon
+        if n == 0:
+            return frozenset()
+        geoms = self.d.contact.geom[:n]
+        a, b = self._geom_owner_id[geoms[:, 0]], self._geom_owner_id[geoms[:, 1]]
+        target = self._owner_index.get(body)
+        if target is None:  # a link without geometry touches nothing
+            return frozenset()
+        names = self._owner_names
+        return frozenset([names[i] for i in b[a == target]] + [names[i] for i in a[b == target]])
+
+    def _link_positions(self, names: tuple) -> np.ndarray:
+        ids = self._link_ids.get(names)
+        if ids is None:
+            ids = self._link_ids[names] = np.array([self._body[n] for n in names], dtype=int)
+        self._ensure_kinematics()
+        return self.d.xpos[ids]
 
     def _link_pose(self, name: str) -> Pose:
         bid = self._body[name]
@@ -316,7 +351,7 @@ class MujocoEngine(BasePhysicsEngine):
             self.d.qvel[dadr:dadr + 6] = 0.0
             if linear_velocity is not None:
                 self.d.qvel[dadr:dadr + 3] = linear_velocity
-        self._kinematics_stale = self._forward_stale = True
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
 
     def _contacts(self) -> list[Contact]:
         self._ensure_forward()

@@ -446,6 +446,25 @@ class PyBulletEngine(BasePhysicsEngine):
         owner = self._owner.get(body_id)
         return self._index_to_link[link] if owner is None else owner
 
+    def _touching(self, body: str) -> frozenset:
+        bid = self._obj_body.get(body)
+        if bid is None:  # a link or the ground: from the full list
+            return super()._touching(body)
+        found = set()
+        for c in p.getContactPoints(bodyA=bid, physicsClientId=self.cid):
+            if c[8] > 0.0 or self._static_pair(c[1], c[3], c[2], c[4]):
+                continue  # as in _contacts
+            found.add(self._body_name(c[2], c[4]))
+        return frozenset(found)
+
+    def _link_positions(self, names: tuple) -> np.ndarray:
+        idx = [self._link_index[n] for n in names]
+        if -1 in idx:
+            return super()._link_positions(names)
+        states = p.getLinkStates(self.body, idx, computeForwardKinematics=1,
+                                 physicsClientId=self.cid)
+        return np.array([s[4] for s in states])
+
     def _contacts(self) -> list[Contact]:
         out = []
         for c in p.getContactPoints(physicsClientId=self.cid):

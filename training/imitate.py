@@ -1,0 +1,203 @@
+"""Behaviour cloning from the scripted controller, with DAgger, into a PPO-shaped policy.
+
+The scripted IK controller (`envs.scripted`) solves Pick in every seed in both engines, so its
+actions are labels for a policy that needs no planner at run time. A policy that only copies
+the controller's own trajectories drifts into states it never saw, so the data grows in rounds
+(DAgger): round 0 runs the controller with Gaussian noise on the actions it sends (the labels
+stay the clean ones), and every later round runs the policy trained so far, while the
+controller, stepping beside it on the same states, labels each step. The policy is the actor
+of an SB3 PPO MLP policy (tanh layers, mean action), trained by least squares on observations
+normalised like VecNormalize does; the bundle is written by `convert.bundle_from_model`, so
+it loads, validates and exports like every PPO policy.
+
+Reproducible from the seed: demonstration episode k of round r uses seed + r * episodes + k,
+torch runs on one thread, and minibatches come from a seeded generator. Nothing here is
+bitwise the same across machines with another BLAS.
+"""
+
+from __future__ import annotations
+
+import logging
+import platform
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from physics_bridge.errors import InvalidArgument
+from physics_bridge.progress import progress
+
+from . import env_id, require_rl
+from .bundle import MANIFEST, PolicyFileError
+from .convert import bundle_from_model
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """rounds of DAgger after round 0, `episodes` per round; `noise` is the std of the
+    Gaussian added to the controller's actions in round 0; beta the probability that the
+    controller rather than the policy acts at a step of the later rounds."""
+
+    episodes: int = 200
+    rounds: int = 4
+    noise: float = 0.3
+    beta: float = 0.2
+    epochs: int = 30
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    net_arch: tuple = (128, 128)
+    clip_obs: float = 10.0
+
+    def __post_init__(self):
+        if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
+            raise InvalidArgument(f"imitation sizes must be positive, got {self}")
+        if not (0 <= self.noise < 2 and 0 <= self.beta <= 1 and self.learning_rate > 0):
+            raise InvalidArgument(f"noise must be in [0, 2), beta in [0, 1] and the learning "
+                                  f"rate > 0, got {self}")
+
+
+class _Student:
+    """The policy being trained: normalisation statistics plus the PPO model's actor."""
+
+    def __init__(self, model, venv, clip: float):
+        import torch
+
+        self.model, self.venv, self.clip = model, venv, clip
+        self.torch = torch
+        policy = model.policy
+        self.params = list(policy.mlp_extractor.policy_net.parameters()) + \
+            list(policy.action_net.parameters())
+
+    def set_statistics(self, obs: np.ndarray) -> None:
+        rms = self.venv.obs_rms
+        rms.mean = obs.mean(axis=0)
+        rms.var = obs.var(axis=0)
+        rms.count = float(len(obs))
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return self.venv.normalize_obs(obs).astype(np.float32)
+
+    def mean(self, x):
+        policy = self.model.policy
+        return policy.action_net(policy.mlp_extractor.policy_net(x))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with self.torch.no_grad():
+            x = self.torch.as_tensor(self.normalize(obs[None]))
+            return np.clip(self.mean(x).numpy()[0].astype(np.float64), -1.0, 1.0)
+
+    def fit(self, obs: np.ndarray, actions: np.ndarray, cfg: ImitationConfig,
+            rng: np.random.Generator) -> float:
+        """Least squares on the data set; returns the last epoch's mean loss."""
+        torch = self.torch
+        x = torch.as_tensor(self.normalize(obs))
+        y = torch.as_tensor(actions.astype(np.float32))
+        opt = torch.optim.Adam(self.params, lr=cfg.learning_rate)
+        n, loss_sum = len(x), 0.0
+        for epoch in range(cfg.epochs):
+            order = torch.as_tensor(rng.permutation(n))
+            loss_sum, batches = 0.0, 0
+            for start in range(0, n, cfg.batch_size):
+                idx = order[start:start + cfg.batch_size]
+                loss = ((self.mean(x[idx]) - y[idx]) ** 2).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                loss_sum += float(loss)
+                batches += 1
+            loss_sum /= max(batches, 1)
+        return loss_sum
+
+
+def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -> bool:
+    """One episode; appends (observation, controller action) pairs to data; returns success."""
+    obs, _ = env.reset(seed=int(seed))
+    expert.reset()
+    info = {}
+    while True:
+        label = expert.act()
+        if student is None:
+            action = np.clip(label + rng.normal(0.0, cfg.noise, size=label.shape), -1, 1) \
+                if cfg.noise > 0 else label
+        else:
+            action = label if rng.uniform() < cfg.beta else student.act(obs)
+        data[0].append(obs)
+        data[1].append(label)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return bool(info.get("is_success", False))
+
+
+def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
+            config: ImitationConfig | None = None, env_kwargs: dict | None = None,
+            progress_bar: bool = True, command: str | None = None, force: bool = False):
+    """Train a policy on `env` in `backend` by behaviour cloning the scripted controller with
+    DAgger, and write its bundle to `out`. Returns a train.TrainResult."""
+    require_rl()
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from envs.scripted import IKController
+
+    from .train import TrainResult, _versions
+    from .vec import BridgeVecEnv
+
+    cfg = config or ImitationConfig()
+    from pathlib import Path
+
+    out = Path(out)
+    if (out / MANIFEST).exists() and not force:
+        raise PolicyFileError(out, "already holds a trained policy",
+                              hint="Choose another --out folder, or pass --force to replace it")
+    full = env_id(env)
+    kwargs = dict(env_kwargs or {})
+    torch.set_num_threads(1)
+    set_random_seed(seed)
+    venv = BridgeVecEnv(full, backend, 1, kwargs, train_info=False)
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=cfg.clip_obs)
+    model = PPO("MlpPolicy", norm, seed=seed, device="cpu", verbose=0, n_steps=2,
+                batch_size=2, policy_kwargs={"net_arch": list(cfg.net_arch)})
+    student = _Student(model, norm, cfg.clip_obs)
+    env_ = venv.envs[0]
+    env_info = {"env": full, "robot": env_.robot.name, "control": env_.control}
+    expert = IKController(env_)
+    rng = np.random.default_rng(seed)
+    data: tuple[list, list] = ([], [])
+    rounds, steps = [], 0
+    t0 = time.perf_counter()
+    try:
+        with progress((cfg.rounds + 1) * cfg.episodes, "imitating", progress_bar) as tick:
+            for r in range(cfg.rounds + 1):
+                before = len(data[0])
+                wins = 0
+                for k in range(cfg.episodes):
+                    wins += _episode(env_, expert, seed + r * cfg.episodes + k,
+                                     None if r == 0 else student, cfg, rng, data)
+                    tick()
+                steps += len(data[0]) - before
+                obs, actions = np.array(data[0]), np.array(data[1])
+                student.set_statistics(obs)
+                loss = student.fit(obs, actions, cfg, rng)
+                rounds.append({"round": r, "acting": "controller + noise" if r == 0
+                               else f"policy (controller with p={cfg.beta:g})",
+                               "success": wins / cfg.episodes, "samples": int(len(obs)),
+                               "loss": round(loss, 6)})
+                log.info("round %d: %s acting, success %.2f, %d samples, loss %.5f", r,
+                         rounds[-1]["acting"], wins / cfg.episodes, len(obs), loss)
+    finally:
+        wall = time.perf_counter() - t0
+        venv.close()
+    meta = {"env": full, "backend": backend, "method": "behaviour cloning + DAgger from "
+            "envs.scripted.IKController", "steps": steps, "seed": seed,
+            "wall_time_s": round(wall, 1), "env_kwargs": kwargs, "imitation": asdict(cfg),
+            "rounds": rounds,
+            "training_reset_seeds": f"{seed}..{seed + (cfg.rounds + 1) * cfg.episodes - 1}",
+            "command": command or "training.imitate.imitate(...)", "versions": _versions(),
+            "cpu": platform.processor() or platform.machine()}
+    out.mkdir(parents=True, exist_ok=True)
+    bundle_from_model(model, norm, out, env_info, meta)
+    return TrainResult(out, wall, steps, meta)
