@@ -97,6 +97,14 @@ class Task(abc.ABC):
     def evaluate(self, env: "BridgeEnv") -> StepResult: ...
 
 
+def _contiguous(idx: np.ndarray):
+    """A slice when the indices are contiguous: slicing a small array costs far less than
+    fancy indexing, and the per-step code indexes joints several times."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 def _gripper_targets(model, gripper_idx: np.ndarray):
     """value -> per-gripper-joint targets: the leaders at value, each mimic follower where its
     leader puts it (the Panda's second finger follows the first one to one)."""
@@ -192,6 +200,8 @@ class BridgeEnv(gym.Env):
         self.state = None
         self._contacts = None
         self._link_set = frozenset(eng.link_names)
+        self._arm_ix, self._grip_ix = _contiguous(self._arm), _contiguous(self._gripper_idx)
+        self._obs_buf = np.zeros(self.obs_layout.size)
         # info flags that only reports read (ground_contact) cost a contact query per step;
         # training's vector env turns them off (training.vec)
         self.report_info = True
@@ -350,12 +360,15 @@ class BridgeEnv(gym.Env):
         commanded step per control period instead of lagging behind a PD held at q + step.
         """
         q = self.state.q
-        n, arm = self.n_arm, self._arm
+        n, arm = self.n_arm, self._arm_ix
         q_des = self._q_ref.copy()
         dq_des = np.zeros_like(q)
         if self.control == "joint_delta":
             step = self.robot.joint_delta * action[:n]
-            q_des[arm] = np.clip(q_des[arm], q[arm] - TARGET_LEAD, q[arm] + TARGET_LEAD) + step
+            qa = q[arm]
+            # np.minimum(np.maximum(...)) is np.clip's arithmetic without its Python wrapper
+            q_des[arm] = np.minimum(np.maximum(q_des[arm], qa - TARGET_LEAD),
+                                    qa + TARGET_LEAD) + step
             dq_des[arm] = step / self.dt_control
             grip = action[n] if self.task.uses_gripper else None
         else:
@@ -374,23 +387,26 @@ class BridgeEnv(gym.Env):
             dq_des[arm] = np.clip(feed, -limit, limit) / self.dt_control
             grip = action[3] if self.task.uses_gripper else None
         if self.robot.has_gripper:
+            gi = self._grip_ix
             if grip is None:
-                q_des[self._gripper_idx] = self.home[self._gripper_idx]
+                q_des[gi] = self.home[gi]
             else:
                 lo, hi = self.robot.gripper_range
-                q_des[self._gripper_idx] = self._gripper_targets(lo + (grip + 1.0) / 2.0
-                                                                 * (hi - lo))
-        clipped = np.clip(q_des, self.lower, self.upper)
+                q_des[gi] = self._gripper_targets(lo + (grip + 1.0) / 2.0 * (hi - lo))
+        clipped = np.minimum(np.maximum(q_des, self.lower), self.upper)
         dq_des[clipped != q_des] = 0.0  # no feed-forward into a joint limit
         return clipped, dq_des
 
     def _observe(self) -> np.ndarray:
-        arm = self._arm
+        # written into one buffer in the order of the layout (envs.observation.robot_fields,
+        # then the task's fields): the same values as concatenating the parts, fewer arrays
+        arm = self._arm_ix
         pos, rot = self.ee_pose()
+        buf = self._obs_buf
         grip = self.gripper_opening() if self.task.uses_gripper else None
-        obs = np.concatenate([ob.robot_observation(self.state.q[arm], self.state.dq[arm], pos,
-                                                   rot, grip),
-                              self.task.observation(self)])
+        k = ob.write_robot_part(buf, self.state.q[arm], self.state.dq[arm], pos, rot, grip)
+        buf[k:] = self.task.observation(self)
+        obs = buf
         if self.params.obs_noise_std > 0:
             obs = obs + self.np_random.normal(0.0, self.params.obs_noise_std, size=obs.shape)
         return ob.finalize(obs)

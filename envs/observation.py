@@ -108,15 +108,23 @@ def robot_fields(n_arm: int, with_gripper: bool) -> tuple[ObsField, ...]:
     return fields
 
 
-def robot_observation(q_arm, dq_arm, ee_pos, ee_rot, gripper_opening=None) -> np.ndarray:
-    """The robot part of the observation, in the order of `robot_fields`."""
-    parts = [np.sin(q_arm), np.cos(q_arm), np.asarray(dq_arm) / VELOCITY_SCALE,
-             np.asarray(ee_pos) / POSITION_SCALE, ee_rot[:, 0], ee_rot[:, 1]]
-    if gripper_opening is not None:
-        parts.append([gripper_opening])
-    return np.concatenate(parts)
+def write_robot_part(out: np.ndarray, q_arm, dq_arm, ee_pos, ee_rot,
+                     gripper_opening=None) -> int:
+    """Write the robot part of the observation, in the order of `robot_fields`, into the
+    start of `out`; returns how many entries it wrote."""
+    n = len(q_arm)
+    np.sin(q_arm, out=out[:n])
+    np.cos(q_arm, out=out[n:2 * n])
+    np.divide(dq_arm, VELOCITY_SCALE, out=out[2 * n:3 * n])
+    np.divide(ee_pos, POSITION_SCALE, out=out[3 * n:3 * n + 3])
+    out[3 * n + 3:3 * n + 6] = ee_rot[:, 0]
+    out[3 * n + 6:3 * n + 9] = ee_rot[:, 1]
+    if gripper_opening is None:
+        return 3 * n + 9
+    out[3 * n + 9] = gripper_opening
+    return 3 * n + 10
 
 
 def finalize(obs: np.ndarray) -> np.ndarray:
-    """Clip to the observation space and cast to its dtype."""
-    return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+    """Clip to the observation space and cast to its dtype (a new array)."""
+    return np.minimum(np.maximum(obs, -OBS_LIMIT), OBS_LIMIT).astype(np.float32)

@@ -19,6 +19,8 @@ CUBE_FRICTION = 1.0
 CUBE_HALF_EXTENT = np.array([0.1, 0.15])
 LIFT_HEIGHT = 0.10  # [m] above the resting height
 HOLD_TIME = 0.5  # [s]
+# A drop: the cube was lifted at least CARRIED [m] in a grasp, then fell back below LANDED [m]
+CARRIED, LANDED = 0.02, 0.01
 
 
 class PickTask(Task):
@@ -27,6 +29,7 @@ class PickTask(Task):
     name = "Pick"
     max_episode_steps = 100  # 4 s at 25 Hz
     uses_gripper = True
+    outcome_flags = ("dropped",)
     cube_name = CUBE
     obs_fields = (
         ob.ObsField("cube - end effector", 3, "m", ob.RELATIVE_SCALE),
@@ -40,6 +43,7 @@ class PickTask(Task):
         self.rest_position = np.array([0.5, 0.0, CUBE_SIZE / 2])
         self.held_steps = 0
         self.hold_steps_needed = 1
+        self.carried = self.dropped = False
 
     @property
     def goal(self) -> np.ndarray:
@@ -64,6 +68,7 @@ class PickTask(Task):
         env.engine.set_object_pose(CUBE, self.rest_position, (1.0, 0.0, 0.0, 0.0))
         self.held_steps = 0
         self.hold_steps_needed = int(np.ceil(HOLD_TIME / env.dt_control - 1e-9))
+        self.carried = self.dropped = False
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
@@ -88,12 +93,15 @@ class PickTask(Task):
         else:
             self.held_steps = 0
         success = self.held_steps >= self.hold_steps_needed
+        lift = float(cube[2] - self.rest_position[2])
+        self.carried = self.carried or (grasped and lift >= CARRIED)
+        self.dropped = self.dropped or (self.carried and lift < LANDED)
         to_goal = float(np.linalg.norm(self.goal - cube))
         reach = float(np.linalg.norm(cube - pos))
         return StepResult(distance=to_goal, success=success, terminated=success,
                           shaped_distance=reach + to_goal,
                           info={"cube_contact": bool(touching), "grasped": bool(grasped),
-                                "lift": float(cube[2] - self.rest_position[2]),
+                                "lift": lift, "dropped": self.dropped,
                                 "held_time": self.held_steps * env.dt_control})
 
 

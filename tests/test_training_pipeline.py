@@ -47,6 +47,22 @@ def test_short_training_runs_end_to_end_in_each_backend(runs):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("task", ["Pick", "ReachAvoid"])
+def test_short_training_of_each_task_end_to_end(task, backend, tmp_path):
+    r = train(task, backend, 512, seed=1, out=tmp_path / "run", n_envs=4,
+              config=config_for(task, rollout=256, batch_size=128, n_epochs=2), checkpoints=0,
+              progress_bar=False)
+    assert r.steps == 512 and r.meta["n_steps_per_env"] == 64 and r.meta["vec"] == "batched"
+    pol = load_policy(r.out)
+    assert (pol.manifest.env, pol.manifest.robot, pol.manifest.control) == (
+        f"physics_bridge/{task}-v0", "panda", "joint_delta")
+    v = validate(r.out, task, [backend], episodes=2, seed=1_000_000)
+    assert v["per_backend"][backend]["episodes"] == 2
+    flag = {"Pick": "dropped", "ReachAvoid": "collided"}[task]
+    assert flag in v["per_backend"][backend]["outcomes"]
+
+
+@pytest.mark.slow
 def test_same_seed_reproduces_the_run(runs, tmp_path):
     b = BACKENDS[0]
     again = train("Reach", b, STEPS, seed=3, out=tmp_path / "again", n_envs=2,
@@ -72,3 +88,25 @@ def test_onnx_policy_acts_like_the_sb3_policy_in_the_env(runs, tmp_path):
     ra, rb = a["per_backend"][BACKENDS[0]], b["per_backend"][BACKENDS[0]]
     assert ra["mean_length"] == rb["mean_length"]
     assert ra["mean_return"] == pytest.approx(rb["mean_return"], abs=1e-3)
+
+
+@pytest.mark.slow
+def test_imitation_end_to_end(tmp_path):
+    from training.imitate import ImitationConfig, imitate
+
+    cfg = ImitationConfig(episodes=3, rounds=1, epochs=3, net_arch=(32, 32))
+    r = imitate("Pick", BACKENDS[0], seed=5, out=tmp_path / "bc", config=cfg,
+                progress_bar=False)
+    rounds = r.meta["rounds"]
+    assert [x["round"] for x in rounds] == [0, 1]
+    assert rounds[1]["samples"] > rounds[0]["samples"] > 0  # DAgger adds the policy's states
+    pol = load_policy(r.out)
+    assert pol.manifest.net_arch == (32, 32) and pol.manifest.env == "physics_bridge/Pick-v0"
+    assert pol.normalizer is not None and pol.normalizer.var.max() > 0  # from the data
+    ex = export(r.out, tmp_path / "bc.onnx", n_check=50)
+    assert ex.max_abs_diff <= PARITY_TOLERANCE
+    again = imitate("Pick", BACKENDS[0], seed=5, out=tmp_path / "bc2", config=cfg,
+                    progress_bar=False)
+    a, b = load_policy(r.out), load_policy(again.out)
+    for (name, pa), (_, pb_) in zip(a.module.state_dict().items(), b.module.state_dict().items()):
+        assert np.array_equal(pa.numpy(), pb_.numpy()), name  # the seed reproduces the policy

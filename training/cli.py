@@ -69,6 +69,31 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_imitate(args) -> int:
+    from .imitate import ImitationConfig, imitate
+    from .train import command_line
+
+    fields = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
+                                ("noise", args.noise), ("beta", args.beta),
+                                ("epochs", args.epochs)) if v is not None}
+    if args.net_arch:
+        fields["net_arch"] = tuple(int(v) for v in args.net_arch.split(","))
+    env_kwargs = {"robot": args.robot} if args.robot else {}
+    randomize = _json_object(args.randomize, "--randomize", '{"latency_steps": [0, 1]}')
+    if args.randomize:
+        env_kwargs["randomize"] = randomize
+    result = imitate(args.env, args.backend, seed=args.seed, out=args.out,
+                     config=ImitationConfig(**fields), env_kwargs=env_kwargs,
+                     progress_bar=not args.no_progress, command=command_line(), force=args.force)
+    for r in result.meta["rounds"]:
+        print(f"round {r['round']}: {r['acting']}: success {100 * r['success']:.0f}%, "
+              f"{r['samples']} samples, loss {r['loss']:.4f}")
+    print(f"imitated the scripted controller on {result.meta['env']} in "
+          f"{result.meta['backend']}: {result.steps} steps in {result.wall_time_s:.0f} s "
+          f"-> {result.out}")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from .robustness import perturbation
     from .validate import format_report, plot, validate
@@ -167,6 +192,31 @@ def add_commands(subparsers) -> None:
                    'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
     common(p)
     p.set_defaults(func=cmd_train)
+
+    p = subparsers.add_parser(
+        "imitate", help="behaviour-clone the scripted controller (DAgger) into a policy",
+        description="Round 0 runs the scripted controller with action noise; every later round "
+        "runs the policy trained so far while the controller labels its states. Writes a policy "
+        "bundle like train's.")
+    p.add_argument("env", metavar="ENV", help="Pick, Reach or ReachAvoid")
+    p.add_argument("--backend", required=True, choices=available_backends())
+    robot_argument(p)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="runs/bc", help="output directory (default runs/bc)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per round (default 200)")
+    p.add_argument("--rounds", type=int, default=None, help="DAgger rounds after round 0 "
+                   "(default 4)")
+    p.add_argument("--noise", type=float, default=None,
+                   help="std of the noise on the controller's actions in round 0 (default 0.3)")
+    p.add_argument("--beta", type=float, default=None, help="probability that the controller "
+                   "acts in the later rounds (default 0.2)")
+    p.add_argument("--epochs", type=int, default=None, help="epochs per round (default 30)")
+    p.add_argument("--net-arch", default=None, metavar="N,N", help="hidden layers (default 128,128)")
+    p.add_argument("--randomize", metavar="JSON", default=None,
+                   help="domain randomisation while collecting, as for train")
+    p.add_argument("--force", action="store_true", help="replace a policy already in --out")
+    common(p)
+    p.set_defaults(func=cmd_imitate)
 
     p = subparsers.add_parser("validate", help="run a policy with the same seeds in each engine",
                               description="Success (95%% Wilson CI), return and length per "

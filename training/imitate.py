@@ -105,7 +105,7 @@ class _Student:
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
-                loss_sum += float(loss)
+                loss_sum += float(loss.detach())
                 batches += 1
             loss_sum /= max(batches, 1)
         return loss_sum
