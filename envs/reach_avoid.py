@@ -38,12 +38,14 @@ POST_GOAL_CLEARANCE = POST_RADIUS + 0.07
 POST_HAND_HEIGHT = 0.15
 POST_START_CLEARANCE = 0.15
 MAX_PATH_DRAWS = 50
-# Reward. Contact ends the episode with COLLISION_PENALTY plus the distance cost the
-# remaining steps would have paid at the current distance, so that ending an episode on an
-# obstacle never pays better than staying out of its way.
-COLLISION_PENALTY = -10.0
+# Reward. Contact costs COLLISION_PENALTY for every step it lasts and rules out success, but
+# does not end the episode: ending it there paid better than reaching (the -distance of the
+# remaining steps was saved), and a run trained that way stayed clear of everything, goal
+# included (2% success; later, 0 to 2% over 120k steps when the contact also cost the
+# remaining steps' distance).
+COLLISION_PENALTY = -2.0
 CLEARANCE_MARGIN = 0.10  # [m] from an obstacle's surface to the arm's centre line
-CLEARANCE_WEIGHT = 0.3   # reward per step at zero clearance, per obstacle, falling linearly
+CLEARANCE_WEIGHT = 0.1   # reward per step at zero clearance, per obstacle, falling linearly
 ACTION_RATE_WEIGHT = 0.05
 
 
@@ -231,11 +233,9 @@ class ReachAvoidTask(ReachTask):
         penalty = -CLEARANCE_WEIGHT * (max(0.0, 1.0 - ball_gap / CLEARANCE_MARGIN)
                                        + max(0.0, 1.0 - post_gap / CLEARANCE_MARGIN))
         if hit:
-            remaining = env.max_episode_steps - env.steps
-            per_step = distance if env.reward_type == "dense" else 1.0
-            penalty += COLLISION_PENALTY - remaining * per_step
-        return StepResult(distance=distance, success=success,
-                          terminated=success or self.collided, penalty=penalty,
+            penalty += COLLISION_PENALTY
+        return StepResult(distance=distance, success=success, terminated=success,
+                          penalty=penalty,
                           info={"goal": self.goal.copy(), "obstacle_contact": touching,
                                 "collided": self.collided, "clearance": min(ball_gap, post_gap)})
 
@@ -249,10 +249,10 @@ class ReachAvoidEnv(BridgeEnv):
     from the nearest point of the arm's centre line (the clearance links' origins) to it and
     its surface's clearance to that line / 0.25 m (3 + 1); for the static ball: post - EE,
     post - nearest arm point, its clearance (3 + 3 + 1); 53 in all for the Panda.
-    Action as Reach. Reward (dense): -distance to the goal [m], minus 0.3 per obstacle whose
+    Action as Reach. Reward (dense): -distance to the goal [m], minus 0.1 per obstacle whose
     clearance is below 10 cm (linearly to 0 at 10 cm), minus 0.05 x the mean squared change of
-    the action; contact with either obstacle ends the episode with -10 plus the distance cost
-    of the remaining steps. Success (ends the episode): the target reached with no contact.
+    the action, minus 2 for every step in contact with either obstacle. Success (ends the
+    episode): the target reached with no contact in the whole episode.
     Time limit: 75 steps (3 s). Both balls are static (mass 0); the moving one is placed
     kinematically with set_object_pose every step.
     """

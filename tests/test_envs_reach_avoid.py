@@ -29,16 +29,27 @@ def test_obstacle_follows_its_path(avoid):
     assert np.allclose(avoid.engine.object_pose(POST).position, avoid.task.post, atol=1e-9)
 
 
-def test_contact_ends_the_episode_charging_the_remaining_steps(avoid):
+def test_contact_costs_every_step_and_rules_out_success(avoid):
     avoid.reset(seed=0)
     hand = avoid.engine.link_pose("panda_hand").position
     # park the ball on its path right through the hand: stationary at the hand
     avoid.task.crossing, avoid.task.velocity = hand.copy(), np.zeros(3)
     _, reward, terminated, _, info = avoid.step(np.zeros(7))
-    assert info["obstacle_contact"] and info["collided"] and terminated and not info["is_success"]
-    # ending on the ball must cost more than waiting out the episode at this distance
-    remaining = avoid.max_episode_steps - 1
-    assert reward <= COLLISION_PENALTY - remaining * info["distance"] + 1e-9
+    assert info["obstacle_contact"] and info["collided"] and not terminated
+    assert not info["is_success"]
+    assert reward <= COLLISION_PENALTY - info["distance"] + 1e-9
+    # the ball gone and the goal kept at the end effector while the arm settles: reached,
+    # but never a success
+    avoid.task.crossing = hand + np.array([0.0, 0.0, 5.0])
+    distances = []
+    for _ in range(10):
+        avoid.task.goal = avoid.ee_pose()[0].copy()
+        _, reward, terminated, _, info = avoid.step(np.zeros(7))
+        distances.append(info["distance"])
+        assert not info["obstacle_contact"] and info["collided"]
+        assert not info["is_success"] and not terminated
+        assert reward > COLLISION_PENALTY  # the per-step charge stops with the contact
+    assert min(distances) < 0.02
 
 
 def test_layouts_leave_a_way_to_the_goal(backend):
