@@ -4,7 +4,11 @@ For each backend, the Panda from pybullet_data tracks a PD target at dt = 1 ms:
   interface  eng.apply_pd_control(...) once, then eng.step(N)
   per-step   eng.apply_pd_control(...) + eng.step() every physics step (a changing target)
   raw        a Python loop on the engine's own API with the same PD law, clip and dt
-All three run in the same process, interleaved, best of several repeats; the ratio is what
+and, on MuJoCo, a 1 kHz control loop as a controller runs it, against raw `mj_step` plus a
+copy of qpos and qvel (what a hand-written loop reads back):
+  loop       apply_pd_control(q, kp=400, kd=40, gravity_compensation=True) + step(1) + sync_state()
+  step+sync  step(1) + sync_state() alone
+All run in the same process, interleaved, best of several repeats; the ratio is what
 counts, since absolute times move with the machine's load.
 
     python bench/engine_overhead.py [--steps 5000] [--repeats 5]
@@ -70,6 +74,46 @@ def raw_pybullet_setup(robot, dt):
     return client, body, joints
 
 
+def control_loop_rows(robot, dt: float, n: int, repeats: int) -> None:
+    """The 1 kHz loop against raw mj_step + state copy, on MuJoCo, in the same run."""
+    import mujoco
+
+    eng = pb.make_engine("mujoco", robot.path, dt=dt, home=robot.home, ground=False)
+    q_des = np.array(robot.home) + 0.05
+    m, d = eng.m, eng.d
+
+    def raw():
+        eng.reset()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+            d.qpos.copy()
+            d.qvel.copy()
+
+    def loop():
+        eng.reset()
+        for _ in range(n):
+            eng.apply_pd_control(q_des, kp=KP, kd=KD, gravity_compensation=True)
+            eng.step(1)
+            eng.sync_state()
+
+    def step_sync():
+        eng.reset()
+        eng.apply_pd_control(q_des, kp=KP, kd=KD, gravity_compensation=True)
+        for _ in range(n):
+            eng.step(1)
+            eng.sync_state()
+
+    # interleaved rounds, best of each: the ratio is what the target (<= 2x) is about
+    t_raw, t_loop, t_ss = (best_of(f, repeats) for f in (raw, loop, step_sync))
+    us = 1e6 / n
+    print(f"\nMuJoCo 1 kHz control loop, {n} steps, best of {repeats}")
+    print(f"{'':<34}{'µs/step':>9}{'ratio':>8}")
+    print(f"{'raw mj_step + qpos/qvel copy':<34}{t_raw * us:>9.2f}{1.0:>8.2f}")
+    print(f"{'pd + step(1) + sync_state()':<34}{t_loop * us:>9.2f}{t_loop / t_raw:>8.2f}")
+    print(f"{'step(1) + sync_state()':<34}{t_ss * us:>9.2f}{t_ss / t_raw:>8.2f}")
+    eng.close()
+
+
 def best_of(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
@@ -121,6 +165,8 @@ def main(argv=None) -> None:
         print(f"{backend:<10}{t_raw * us:>13.2f}{t_if * us:>11.2f}{t_if / t_raw:>8.2f}"
               f"{t_ps * us:>10.2f}{t_ps / t_raw:>8.2f}")
         eng.close()
+    if "mujoco" in pb.available_backends():
+        control_loop_rows(robot, dt, n, args.repeats)
 
 
 if __name__ == "__main__":
