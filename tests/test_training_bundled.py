@@ -66,3 +66,41 @@ def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
     # a mismatch through the command line: exit 1 (findings), not 0
     assert main(["validate", str(path), "--env", "Reach", "--episodes", "20", "--no-progress",
                  "--divergence-episodes", "2", "--perturb", "mujoco:damping_x10"]) == 1
+
+
+def _bundles() -> list[str]:
+    return sorted(p.name for p in bundled_policy("reach_mujoco").parent.iterdir()
+                  if (p / "manifest.json").is_file())
+
+
+@pytest.mark.parametrize("name", _bundles())
+def test_each_bundle_onnx_matches_its_torch_actor(name):
+    pytest.importorskip("onnxruntime", reason="ONNX parity needs the rl extra (onnxruntime)")
+    from training.export import PARITY_TOLERANCE, check_onnx
+
+    r = check_onnx(bundled_policy(name), n_check=500, timing_steps=10)
+    assert r is not None, f"{name} ships no policy.onnx"
+    assert r["max_abs_diff"] <= PARITY_TOLERANCE, r
+
+
+PICK_EPISODES = 20  # the first 20 of the 100 held-out seeds in training/policies/README.md
+PICK_TARGET = 0.80
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in _bundles() if n.startswith("pick_")])
+def test_bundled_pick_policy_lifts_in_both_engines_also_with_latency(name):
+    need_two_backends()
+    from training.robustness import TESTS, robustness
+
+    both = ("pybullet", "mujoco")
+    r = validate(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES, seed=HELD_OUT_SEED,
+                 divergence_episodes=0)
+    for b in both:
+        assert r["success_rate"][b] >= PICK_TARGET, (b, r["per_backend"][b])
+    assert abs(r["success_rate"]["pybullet"] - r["success_rate"]["mujoco"]) <= 0.10
+    latency = [t for t in TESTS if t.name == "latency 1 step"]
+    late = robustness(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES // 2,
+                      tests=latency)
+    for b in both:
+        assert late["tests"][0][b]["success_rate"] >= PICK_TARGET, (b, late["tests"][0])
