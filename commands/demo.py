@@ -5,7 +5,8 @@
 3. evaluate the bundled Reach policy in both engines (success, open-loop divergence);
 4. record a log on the hardware proxy with an effect hidden by the seed, diagnose it, and only
    then reveal the truth next to the finding;
-5. write report.md with PNG plots of the agreement, the validation and the diagnosis.
+5. write report.md with PNG plots of the agreement, the validation and the diagnosis, a short
+   side-by-side GIF of the policy in both engines and a still of each.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.outputs import OutputFolder
 from physics_bridge.robots import bundled_robot
 
 POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
@@ -49,13 +51,16 @@ def _agreement(urdf: str, panda, console) -> dict:
     return result
 
 
+def _policy() -> Path:
+    from training.bundle import bundled_policy
+
+    return bundled_policy(POLICY)  # a damaged install fails here, naming the reinstall
+
+
 def _validation(episodes: int, seed: int, console) -> dict:
     from training.validate import format_report, validate
 
-    from training.bundle import bundled_policy
-
-    policy = bundled_policy(POLICY)  # a damaged install fails here, naming the reinstall
-    result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
+    result = validate(_policy(), "Reach", backends=("pybullet", "mujoco"), episodes=episodes,
                       seed=seed, divergence_episodes=min(episodes, 10))
     console.print(format_report(result))
     return result
@@ -114,10 +119,23 @@ def _agreement_plot(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def _rollout_media(out: Path, seed: int) -> dict:
+    """reach.gif (two episodes, the engines side by side) and a still of each engine."""
+    from physics_bridge.viz import write_image
+    from training.video import record
+
+    rec = record(_policy(), "Reach", ("mujoco", "pybullet"), episodes=2, seed=seed,
+                 path=out / "reach.gif", width=320, height=240)
+    stills = {b: write_image(out / f"{b}.png", image).name for b, image in rec.stills.items()}
+    return {"gif": rec.path.name, "stills": stills, "frames": len(rec.frames),
+            "seconds": rec.seconds, "max_gap_mm": max(max(g) for g in rec.gaps_mm)}
+
+
 def _write_report(out: Path, results: dict, agreement: dict, validation: dict, diagnosis) -> Path:
     from sim2real.report import write_report
     from training.validate import plot as validation_plot
 
+    media = results["media"]
     _agreement_plot(agreement, out / "agreement.png")
     validation_plot(validation, out / "validation.png")
     write_report(diagnosis, out / "diagnosis.md")
@@ -128,6 +146,9 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
     lines = [
         "# physics_bridge demo: Franka Panda (pybullet_data)", "",
         "## 1. Repair", "", f"urdf-fix: {results['repair']['summary']}", "",
+        "The repaired Panda in both engines, its collision geometry and inertia ellipsoids "
+        "([panda_fixed/report.md](panda_fixed/report.md) lists every change):", "",
+        "![repaired Panda](panda_fixed/picture.png)", "",
         "## 2. Agreement of the repaired model", "",
         "| check | measured | target |", "|---|---|---|",
         *[f"| {k} | {m[k]:.2e} | ≤ {agreement['targets'][k]:.0e} |" for k in m], "",
@@ -136,6 +157,12 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
         *[f"- {b}: success {r:.0%}" for b, r in rates.items()],
         f"- transfer failure flagged: {validation['transfer_failure']}", "",
         "![validation](validation.png)", "",
+        f"Two held-out episodes, MuJoCo left and PyBullet right, from one camera (goal: red "
+        f"ring; largest end-effector gap {media['max_gap_mm']:.3f} mm):", "",
+        f"![Reach in both engines]({media['gif']})", "",
+        "| MuJoCo | PyBullet |", "|---|---|",
+        f"| ![MuJoCo]({media['stills']['mujoco']}) | ![PyBullet]({media['stills']['pybullet']}) |",
+        "",
         "## 4. Sim-to-real diagnosis on the hardware proxy", "",
         f"- truth (hidden from the diagnosis): {truth['effect']} at {truth['where']}, "
         f"{truth['params']}",
@@ -150,12 +177,28 @@ def _write_report(out: Path, results: dict, agreement: dict, validation: dict, d
     return path
 
 
-def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict:
+def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None,
+             force: bool = False) -> dict:
+    """Every stage, writing into `out`: an earlier demo output is refreshed, any other
+    non-empty folder needs `force` (nothing in it is deleted)."""
     from rich.console import Console
 
     console = console or Console()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    folder = OutputFolder(out, "demo", force=force, what="--out")
+    out = folder.prepare()
+    try:
+        results = _run_stages(out, seed, episodes, console)
+    except BaseException:
+        if folder.new_files():  # what the stages wrote stays, recorded as the demo's
+            folder.commit(direct=folder.new_files(), prune=False)
+        else:
+            folder.discard()
+        raise
+    folder.commit(direct=folder.new_files())
+    return results
+
+
+def _run_stages(out: Path, seed: int, episodes: int, console) -> dict:
     panda = bundled_robot("panda")
     started = time.perf_counter()
     results: dict = {}
@@ -178,6 +221,8 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         with console.status("recording the proxy log and diagnosing it"):
             results["diagnosis"], diagnosis = _diagnosis(seed, out, console)
         stage = STAGES[4]
+        with console.status("recording the policy in both engines"):
+            results["media"] = _rollout_media(out, 1000 + seed)
         results["seconds"] = time.perf_counter() - started
         report = _write_report(out, results, agreement, validation, diagnosis)
         (out / "demo.json").write_text(json.dumps(results, indent=2, default=_jsonable))
@@ -185,11 +230,13 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None) -> dict
         raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
     except PhysicsBridgeError as exc:
         raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
-    except Exception as exc:  # a stage's bug must still name the stage, not dump a traceback
-        raise StageFailed(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
+    except OSError as exc:  # the system refused a path (permission, disk full): not a bug
+        raise StageFailed(f"demo stage '{stage}' failed: {exc}") from None
+    except Exception as exc:  # a stage's bug: named, and reported as internal (exit 3)
+        raise RuntimeError(f"demo stage '{stage}' failed: {type(exc).__name__}: {exc}") from None
     console.rule("5/5 report")
-    console.print(f"wrote {report} (with agreement.png, validation.png, diagnosis.md) "
-                  f"in {results['seconds']:.0f} s")
+    console.print(f"wrote {report} (with agreement.png, validation.png, reach.gif, "
+                  f"diagnosis.md) in {results['seconds']:.0f} s")
     return results
 
 
@@ -202,7 +249,7 @@ def _jsonable(obj):
 
 
 def _run(args) -> int:
-    run_demo(Path(args.out), seed=args.seed, episodes=args.episodes)
+    run_demo(Path(args.out), seed=args.seed, episodes=args.episodes, force=args.force)
     return 0
 
 
@@ -210,7 +257,11 @@ def add_commands(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo", help="repair, agreement, policy validation and sim-to-real diagnosis on the Panda",
         description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="physics_bridge_demo", help="report folder")
+    parser.add_argument("--out", default="physics_bridge_demo", help="report folder (an earlier "
+                        "demo output is refreshed; any other non-empty folder needs --force)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a non-empty folder that is not a demo output (nothing "
+                        "in it is deleted)")
     parser.add_argument("--seed", type=int, default=3, help="draws the hidden effect")
     parser.add_argument("--episodes", type=int, default=50, help="policy episodes per engine")
     parser.set_defaults(func=_run)

@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("torch", reason="the bundled policies need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="the bundled policies need the rl extra (sb3)")
 
-from training.bundle import bundled_policy
+from training.bundle import bundled_policies, bundled_policy
 from training.policy import load_policy
 from training.robustness import perturbation
 from training.validate import HELD_OUT_SEED, validate
@@ -69,8 +69,7 @@ def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
 
 
 def _bundles() -> list[str]:
-    return sorted(p.name for p in bundled_policy("reach_mujoco").parent.iterdir()
-                  if (p / "manifest.json").is_file())
+    return sorted(bundled_policies())
 
 
 @pytest.mark.parametrize("name", _bundles())

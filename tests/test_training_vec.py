@@ -54,15 +54,17 @@ def test_a_diverged_episode_ends_alone(backend):
     venv = BridgeVecEnv("Reach", backend, 2)
     venv.seed(0)
     venv.reset()
-    # a real blow-up: 10^4 g pulls the arm past the divergence speed within one step
-    venv.envs[1].engine.set_gravity([0.0, 0.0, -1e5])
+    # a real blow-up: a first joint spinning at 10^4 rad/s, far past the divergence speed
+    engine = venv.envs[1].engine
+    spin = np.zeros(engine.n_joints)
+    spin[0] = 1e4
+    engine.reset(engine.sync_state().q, spin)
     venv.step_async(np.zeros((2, 7), dtype=np.float32))
     _, _, dones, infos = venv.step_wait()
     assert list(dones) == [False, True]
     assert infos[1]["diverged"] and infos[1]["TimeLimit.truncated"]
     assert "episode" in infos[1] and "diverged" not in infos[0]
     assert venv.get_attr("divergences") == [0, 1]
-    venv.envs[1].engine.set_gravity([0.0, 0.0, -9.81])
     venv.step_async(np.zeros((2, 7), dtype=np.float32))
     _, _, dones, infos = venv.step_wait()  # the reset episode runs on
     assert not dones.any() and not any(i.get("diverged") for i in infos)

@@ -143,7 +143,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
 
     from envs.scripted import IKController
 
-    from .train import TrainResult, _versions
+    from .train import TrainResult, library_versions
     from .vec import BridgeVecEnv
 
     cfg = config or ImitationConfig()
@@ -196,7 +196,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
             "wall_time_s": round(wall, 1), "env_kwargs": kwargs, "imitation": asdict(cfg),
             "rounds": rounds,
             "training_reset_seeds": f"{seed}..{seed + (cfg.rounds + 1) * cfg.episodes - 1}",
-            "command": command or "training.imitate.imitate(...)", "versions": _versions(),
+            "command": command or "training.imitate.imitate(...)", "versions": library_versions(),
             "cpu": platform.processor() or platform.machine()}
     out.mkdir(parents=True, exist_ok=True)
     bundle_from_model(model, norm, out, env_info, meta)

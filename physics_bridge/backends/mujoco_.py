@@ -42,6 +42,9 @@ _INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
 
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
+# what a batch saves before it runs, to replay it step by step when it went unstable
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
 
 def _fast_index(idx: np.ndarray):
     """A slice when the indices are contiguous: slicing MuJoCo's arrays costs far less than
@@ -116,6 +119,9 @@ class MujocoEngine(BasePhysicsEngine):
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
         spec.visual.global_.offwidth = 2048
         spec.visual.global_.offheight = 2048
+        # MuJoCo's default 4096² shadow map dominates a frame on a software renderer (Mesa
+        # llvmpipe under EGL); 1024² keeps the shadows and made a 480x360 frame 1.7x faster here.
+        spec.visual.quality.shadowsize = 1024
 
         robot_bodies = [b for b in spec.bodies if b.name in model.link_names]
         for body in robot_bodies:
@@ -213,10 +219,10 @@ class MujocoEngine(BasePhysicsEngine):
         self._full_m = np.zeros((m.nv, m.nv))
         self._rne_out = np.zeros(m.nv)
         self._f6 = np.zeros(6)
+        self._saved = np.zeros(mujoco.mj_stateSize(m, _STATE))
 
     # ----- state ----------------------------------------------------------------------------
-    @property
-    def time(self) -> float:
+    def _current_time(self) -> float:
         return float(self.d.time)
 
     def _reset(self, q, dq) -> None:
@@ -230,7 +236,7 @@ class MujocoEngine(BasePhysicsEngine):
         self.d.qfrc_actuator[:] = 0.0  # nothing has been applied yet
         self._kinematics_stale = self._forward_stale = self._collision_stale = False
 
-    def sync_state(self) -> JointState:
+    def _sync_state(self) -> JointState:
         d = self.d
         return JointState(float(d.time), d.qpos[self._q_ix].copy(), d.qvel[self._d_ix].copy(),
                           d.qfrc_actuator[self._d_ix].copy())
@@ -255,25 +261,63 @@ class MujocoEngine(BasePhysicsEngine):
             self._gravcomp_on = on
 
     def _step(self, n: int) -> None:
-        warnings = self.d.warning
+        m, d = self.m, self.d
+        warnings = d.warning
         before = warnings.number[_INSTABILITY_INDEX]
-        mujoco.mj_step(self.m, self.d, nstep=n)
+        start = float(d.time)
+        if n > 1:  # kept to replay the batch if it fails (1-2 µs, against 6 µs per step)
+            mujoco.mj_getState(m, d, self._saved, _STATE)
+        mujoco.mj_step(m, d, nstep=n)
         self._kinematics_stale = self._forward_stale = self._collision_stale = True
-        # On NaN or huge values MuJoCo logs a warning and silently resets the state to qpos0;
-        # that reset must surface as divergence, not pass for a valid state.
+        # On NaN or huge values MuJoCo logs a warning, resets the state to qpos0 and time to 0,
+        # and carries on with the batch: that reset must surface as divergence, at the time of
+        # the first bad step (the end time would say t=1 for a blow-up at t=0 in step(500)).
         changed = warnings.number[_INSTABILITY_INDEX] != before
         if changed.any():
-            w = _INSTABILITY_WARNINGS[int(np.flatnonzero(changed)[0])]
-            self._raise_unstable(w, int(warnings[w].lastinfo))
+            raise (self._replay(n) if n > 1 else None) or self._unstable(changed, start)
 
-    def _raise_unstable(self, warning, info: int) -> None:
+    def _first_failure(self, n: int, exc):
+        # the batch ran in C: find its first bad step by running it again one step at a time
+        return (self._replay(n) if n > 1 else None) or exc
+
+    def _replay(self, n: int):
+        """Run the last batch again from its saved start, checking every step; the divergence
+        at the first bad one, or None if the replay does not fail."""
+        m, d = self.m, self.d
+        mujoco.mj_setState(m, d, self._saved, _STATE)
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
+        warnings = d.warning
+        for _ in range(n):
+            start = float(d.time)
+            before = warnings.number[_INSTABILITY_INDEX]
+            mujoco.mj_step(m, d)
+            changed = warnings.number[_INSTABILITY_INDEX] != before
+            if changed.any():
+                return self._unstable(changed, start)
+            try:
+                self._check_state(float(d.time), d.qpos[self._q_ix], d.qvel[self._d_ix])
+            except SimulationDiverged as exc:
+                return exc
+        return None
+
+    def _unstable(self, changed: np.ndarray, time: float) -> SimulationDiverged:
+        """The divergence MuJoCo's instability warnings report, at `time`."""
+        warning = _INSTABILITY_WARNINGS[int(np.flatnonzero(changed)[0])]
+        info = int(self.d.warning[warning].lastinfo)
         if warning == mujoco.mjtWarning.mjWARN_BADCTRL:
             index = np.flatnonzero(self._act == info)
         else:  # BADQACC/BADQVEL report a dof, BADQPOS a qpos address
             index = np.flatnonzero((self._dadr if warning != mujoco.mjtWarning.mjWARN_BADQPOS
                                     else self._qadr) == info)
-        joint = self.joint_names[int(index[0])] if index.size else f"index {info}"
-        raise SimulationDiverged(self.time, joint, float("nan"), self.backend)
+        if index.size:
+            joint = self.joint_names[int(index[0])]
+        else:  # the free joint of an object: name the object
+            qpos = warning == mujoco.mjtWarning.mjWARN_BADQPOS
+            joint = next((f"object {name}" for name, (qadr, dadr) in self._obj_qadr.items()
+                          if qadr is not None
+                          and 0 <= info - (qadr if qpos else dadr) < (7 if qpos else 6)),
+                         f"index {info}")
+        return SimulationDiverged(time, joint, float("nan"), self.backend)
 
     # ----- scene queries --------------------------------------------------------------------
     def _ensure_forward(self) -> None:
@@ -468,10 +512,27 @@ class MujocoEngine(BasePhysicsEngine):
         self.m.geom_friction[geoms, 0] = friction
 
     def _render(self, width, height, eye, target, fovy) -> np.ndarray:
-        self._ensure_forward()
+        return self._draw(width, height, eye, target, fovy).copy()
+
+    def _robot_mask(self, width, height, eye, target, fovy) -> np.ndarray:
+        self._renderer_for(width, height).enable_segmentation_rendering()
+        try:
+            seg = self._draw(width, height, eye, target, fovy)
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        ids, types = seg[:, :, 0], seg[:, :, 1]
+        robot_geom = np.isin(self.m.geom_bodyid, self._robot_bodies)
+        geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
+        return geom & robot_geom[np.where(geom, ids, 0)]
+
+    def _renderer_for(self, width, height) -> mujoco.Renderer:
         if self._renderer is None or self._renderer_size != (width, height):
             if self._renderer is not None:
                 self._renderer.close()
+            # the offscreen buffer is allocated at the model's offwidth x offheight: at the
+            # spec's 2048² a software renderer took 0.6-2 s to make the context, at the
+            # image's own size 0.2-0.3 s (rendering options only; no effect on the physics)
+            self.m.vis.global_.offwidth, self.m.vis.global_.offheight = width, height
             try:
                 self._renderer = mujoco.Renderer(self.m, height, width)
             except Exception as exc:  # GL context creation fails in many backend-specific ways
@@ -480,6 +541,11 @@ class MujocoEngine(BasePhysicsEngine):
                     "(apt-get install libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or "
                     "install libosmesa6 and set MUJOCO_GL=osmesa") from None
             self._renderer_size = (width, height)
+        return self._renderer
+
+    def _draw(self, width, height, eye, target, fovy) -> np.ndarray:
+        self._ensure_forward()
+        renderer = self._renderer_for(width, height)
         offset = eye - target
         cam = mujoco.MjvCamera()
         cam.lookat[:] = target
@@ -487,8 +553,8 @@ class MujocoEngine(BasePhysicsEngine):
         cam.azimuth = float(np.degrees(np.arctan2(offset[1], offset[0]))) + 180.0
         cam.elevation = -float(np.degrees(np.arcsin(offset[2] / cam.distance)))
         self.m.vis.global_.fovy = fovy
-        self._renderer.update_scene(self.d, camera=cam)
-        return self._renderer.render().copy()
+        renderer.update_scene(self.d, camera=cam)
+        return renderer.render()
 
     def _close(self) -> None:
         if getattr(self, "_renderer", None) is not None:
