@@ -55,7 +55,7 @@ def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
     overrides = _json_object(args.ppo, "--ppo", '{"gamma": 0.98, "net_arch": [128, 128]}')
-    if args.lr:
+    if args.lr is not None:  # --lr 0 is bad input, not "unset"
         overrides["learning_rate"] = args.lr
     if "net_arch" in overrides:
         overrides["net_arch"] = tuple(overrides["net_arch"])
