@@ -35,7 +35,8 @@ def run_guarded(func: Callable[[], int | None], prog: str) -> int:
         return int(func() or 0)
     except PhysicsBridgeError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        # a sweep whose failed jobs include a bug or a dead worker says so (parallel.SweepFailed)
+        return getattr(exc, "exit_code", EXIT_BAD_INPUT)
     except OSError as exc:  # a path the system refuses (permission, disk full, not a folder)
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or describe(exc)}", file=sys.stderr)

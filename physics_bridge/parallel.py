@@ -31,7 +31,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InvalidArgument, PhysicsBridgeError
+from .errors import InvalidArgument, PhysicsBridgeError, describe
+from .exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, INTERNAL_PREFIX
 
 log = logging.getLogger(__name__)
 
@@ -103,14 +104,16 @@ class JobFailure:
 
 @dataclass(frozen=True)
 class JobRecord:
-    """Where and how one job ran: attempts (2 after a worker died), its time on the worker
-    [s], the worker's process id and node (hostname, or Ray's node id), and the folder the
-    worker imported physics_bridge from."""
+    """Where and how one job ran: attempts (2 after a worker died), its wall and CPU time on
+    the worker [s] (the CPU time of the worker process, all its threads), the worker's process
+    id and node (hostname, or Ray's node id), and the folder the worker imported
+    physics_bridge from."""
 
     index: int
     job: str
     attempts: int
     seconds: float
+    cpu_seconds: float
     pid: int
     node: str
     code: str
@@ -151,6 +154,11 @@ class SweepFailed(PhysicsBridgeError):
         """True when a failure is not bad input: a bug, or a worker that died."""
         return any(not f.bad_input for f in self.failures)
 
+    @property
+    def exit_code(self) -> int:
+        """2 when every failure is bad input the messages explain, else 3."""
+        return EXIT_INTERNAL if self.internal else EXIT_BAD_INPUT
+
 
 def seed_ranges(first: int, count: int, per_job: int) -> list[list[int]]:
     """[first_seed, n] ranges covering seeds first..first+count-1, per_job seeds each: how
@@ -185,16 +193,18 @@ def attempt(fn: Callable, job: dict) -> dict:
     Exceptions are caught here rather than shipped: ours take structured constructor
     arguments, which pickling drops, and a worker's traceback is text the driver can log.
     """
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     out = {"pid": os.getpid(), "node": _node_name(), "code": code_root()}
     try:
         out["value"] = _json_checked(fn(job), f"the result of {fn.__name__}")
         out["ok"] = True
     except Exception as exc:  # noqa: BLE001 - every failure becomes a report of its job
-        out.update(ok=False, error=type(exc).__name__, message=str(exc) or type(exc).__name__,
-                   bad_input=isinstance(exc, PhysicsBridgeError),
+        ours = isinstance(exc, PhysicsBridgeError)
+        message = (str(exc) if ours else f"{INTERNAL_PREFIX}{type(exc).__name__}: "
+                   f"{describe(exc)} (a bug; rerun with -v for the worker's traceback)")
+        out.update(ok=False, error=type(exc).__name__, message=message, bad_input=ours,
                    details=traceback.format_exc())
-    out["seconds"] = time.perf_counter() - t0
+    out["seconds"], out["cpu_seconds"] = time.perf_counter() - t0, time.process_time() - cpu0
     return out
 
 
@@ -228,8 +238,8 @@ class Outcomes:
 
     def finished(self, i: int, out: dict) -> None:
         desc = self.describe(self.jobs[i])
-        self.records[i] = JobRecord(i, desc, self.attempts[i], out["seconds"], out["pid"],
-                                    out["node"], out["code"])
+        self.records[i] = JobRecord(i, desc, self.attempts[i], out["seconds"],
+                                    out["cpu_seconds"], out["pid"], out["node"], out["code"])
         if out["ok"]:
             self.results[i] = out["value"]
         else:
@@ -242,7 +252,8 @@ class Outcomes:
     def lost(self, i: int, error: str, message: str) -> None:
         """Job i ended without an outcome from its worker (an executor's own error)."""
         self.finished(i, {"ok": False, "error": error, "message": message, "bad_input": False,
-                          "details": "", "seconds": 0.0, "pid": 0, "node": "", "code": ""})
+                          "details": "", "seconds": 0.0, "cpu_seconds": 0.0, "pid": 0,
+                          "node": "", "code": ""})
 
     def died(self, i: int, how: str) -> bool:
         """A worker died running job i: True when it is to be run again."""
@@ -324,21 +335,22 @@ class _Slot:
             process.kill()
 
 
-def _worker_context():
-    """Workers forked from a forkserver that has imported physics_bridge (and the engines).
+def _worker_context(fn):
+    """Workers forked from a forkserver that has imported the engines and the job's module.
 
     Not a plain fork: a child of this process would inherit its engines, threads (torch, the
     progress bar) and locks. A forkserver is a fresh, single-threaded process started once
-    with this process's sys.path, so the workers run the same code, and a worker that dies is
-    replaced in milliseconds rather than the seconds a spawned interpreter takes to import.
+    with this process's sys.path, so the workers run the same code; the imports are paid
+    once, not once per worker, and a worker that dies is replaced in milliseconds. (The
+    preload list counts only for the process's first forkserver.)
     """
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["physics_bridge.parallel"])
+    context.set_forkserver_preload(["physics_bridge.parallel", fn.__module__])
     return context
 
 
 def _processes(fn, box: Outcomes, n: int) -> Sweep:
-    context = _worker_context()
+    context = _worker_context(fn)
     slots = [_Slot(context) for _ in range(n)]
     queue = list(range(len(box.jobs)))[::-1]
     running: dict = {}  # future -> (job index, slot)
