@@ -69,6 +69,15 @@ def _divergence_guard(env):
     return DivergenceGuard(env)
 
 
+def one_torch_thread() -> None:
+    """Run torch (when loaded) on one thread: a policy's actions then do not depend on how many
+    cores the worker it runs on has, and workers sharing a machine do not oversubscribe it."""
+    import sys
+
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
 def require_rl() -> None:
     """Raise BackendNotAvailable, naming the extra to install, when torch or SB3 is missing."""
     missing = []
@@ -81,4 +90,5 @@ def require_rl() -> None:
         raise BackendNotAvailable(f"{', '.join(missing)} not installed; {RL_EXTRA_HINT}")
 
 
-__all__ = ["RL_EXTRA_HINT", "TASKS", "env_id", "is_bridge_env", "make_env", "require_rl"]
+__all__ = ["RL_EXTRA_HINT", "TASKS", "env_id", "is_bridge_env", "make_env", "one_torch_thread",
+           "require_rl"]

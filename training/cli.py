@@ -11,6 +11,7 @@ import json
 from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.outputs import output_files, replacing, write_file
+from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 
 def _backends(text: str) -> list[str]:
@@ -50,11 +51,26 @@ def cmd_train(args) -> int:
         except json.JSONDecodeError as exc:
             raise InvalidArgument(f"--randomize must be a JSON object of envs.Randomization "
                                   f"fields, e.g. '{{\"latency_steps\": [0, 2]}}': {exc}") from None
+    if args.seeds is not None:
+        return _train_seeds(args, cfg, env_kwargs)
     result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
                    n_envs=args.n_envs, config=cfg, vec=args.vec, env_kwargs=env_kwargs,
                    progress_bar=not args.no_progress, command=command_line(), force=args.force)
     print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
           f"{result.wall_time_s:.0f} s -> {result.out}")
+    return 0
+
+
+def _train_seeds(args, cfg, env_kwargs) -> int:
+    from .seeds import parse_seeds, train_seeds
+    from .train import command_line
+
+    results = train_seeds(args.env, args.backend, args.steps, parse_seeds(args.seeds), args.out,
+                          args.n_envs, cfg, args.vec, env_kwargs, command=command_line(),
+                          force=args.force, executor=executor_from_args(args),
+                          show_progress=not args.no_progress)
+    for r in results:
+        print(f"seed {r['seed']}: {r['steps']} steps in {r['wall_time_s']:.0f} s -> {r['out']}")
     return 0
 
 
@@ -74,7 +90,7 @@ def cmd_validate(args) -> int:
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
-                      show_progress=not args.no_progress)
+                      show_progress=not args.no_progress, executor=executor_from_args(args))
     print(format_report(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -90,7 +106,7 @@ def cmd_robustness(args) -> int:
     backends = _backends(args.backend)
     outputs = _outputs(args, _policy_inputs(args.policy), "json")
     result = robustness(args.policy, args.env, backends, args.episodes, args.seed,
-                        show_progress=not args.no_progress)
+                        show_progress=not args.no_progress, executor=executor_from_args(args))
     print(format_table(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -140,6 +156,9 @@ def add_commands(subparsers) -> None:
     robot_argument(p)
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", metavar="S,S,...", default=None,
+                   help="one run per seed (e.g. 0,1,2), each into OUT/seed_<S>/, as jobs of "
+                   "--executor; replaces --seed")
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
     p.add_argument("--n-envs", type=int, default=2, help="parallel envs (default 2)")
     p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
@@ -151,6 +170,7 @@ def add_commands(subparsers) -> None:
                    help='domain randomisation during training, envs.Randomization fields as '
                    'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
     common(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_train)
 
     p = subparsers.add_parser("validate", help="run a policy with the same seeds in each engine",
@@ -173,6 +193,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--divergence-episodes", type=int, default=None,
                    help="episodes replayed open loop (default: all)")
     common(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_validate)
 
     p = subparsers.add_parser("robustness", help="success under parameter, sensing and "
@@ -185,6 +206,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED)
     p.add_argument("--json", metavar="OUT.json")
     common(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_robustness)
 
     p = subparsers.add_parser("export", help="export a policy to ONNX and check parity")

@@ -27,6 +27,8 @@ import numpy as np
 
 from physics_bridge import available_backends
 from physics_bridge.errors import CapabilityMissing, InvalidArgument
+from physics_bridge.parallel import Executor, run_jobs, seed_ranges
+from physics_bridge.progress import progress
 from .validate import HELD_OUT_SEED, check_seeds, evaluate, wilson_interval
 
 # Offsets keep the wrappers' draws independent of the env's own generator.
@@ -187,31 +189,92 @@ def perturbation(name: str) -> Callable:
     return wrap
 
 
+EPISODES_PER_JOB = 10  # one job: one test in one engine over this many seeds
+
+
+def test_named(name: str) -> RobustnessTest:
+    for test in TESTS:
+        if test.name == name:
+            return test
+    raise InvalidArgument(f"unknown robustness test {name!r}; valid: "
+                          f"{', '.join(t.name for t in TESTS)}")
+
+
+def robustness_jobs(policy: str, env: str, backends: Sequence[str], episodes: int, seed: int,
+                    tests: Sequence[str], per_job: int = EPISODES_PER_JOB) -> list[dict]:
+    """The sweep as jobs: every test in every engine, its seeds split into ranges."""
+    return [{"policy": policy, "env": env, "backend": b, "test": t, "seeds": r}
+            for t in tests for b in backends for r in seed_ranges(seed, episodes, per_job)]
+
+
+def robustness_job(job: dict) -> dict:
+    """One job (run on any worker): success and length of each episode of the job's seeds."""
+    from . import one_torch_thread
+    from .policy import load_policy
+
+    policy = load_policy(job["policy"])
+    one_torch_thread()
+    test = test_named(job["test"])
+    first, n = job["seeds"]
+    rep = evaluate(policy, job["env"], job["backend"], range(first, first + n), test.env_kwargs,
+                   test.wrappers)
+    return {"success": [bool(e.success) for e in rep.episodes],
+            "length": [int(e.length) for e in rep.episodes]}
+
+
+def _describe(job: dict) -> str:
+    first, n = job["seeds"]
+    return f"{job['test']} in {job['backend']}, seeds {first}..{first + n - 1}"
+
+
+def robustness_table(jobs: Sequence[dict], results: Sequence[dict], policy: str, env: str,
+                     backends: Sequence[str], episodes: int, seed: int) -> dict:
+    """The JSON result from the jobs' results (in job order)."""
+    cells: dict = {}
+    for job, res in zip(jobs, results):
+        cell = cells.setdefault((job["test"], job["backend"]), {"success": [], "length": []})
+        cell["success"] += res["success"]
+        cell["length"] += res["length"]
+    rows = []
+    for test in dict.fromkeys(job["test"] for job in jobs):
+        row = {"test": test}
+        for b in backends:
+            c = cells[(test, b)]
+            k = int(sum(c["success"]))
+            row[b] = {"success_rate": k / episodes, "success_ci95": wilson_interval(k, episodes),
+                      "mean_length": float(np.mean(c["length"]))}
+        rows.append(row)
+    return {"policy": policy, "env": env, "backends": list(backends), "episodes": episodes,
+            "seeds": [seed, seed + episodes - 1], "tests": rows}
+
+
 def robustness(policy, env: str, backends: Sequence[str] | None = None,
                episodes: int = 50, seed: int = HELD_OUT_SEED,
-               tests: Sequence[RobustnessTest] = TESTS, show_progress: bool = False) -> dict:
-    """Success of `policy` under each test, in each backend (seeds seed..seed+episodes-1)."""
+               tests: Sequence[RobustnessTest | str] = TESTS, show_progress: bool = False,
+               executor: Executor | None = None, episodes_per_job: int = EPISODES_PER_JOB) -> dict:
+    """Success of `policy` under each test, in each backend (seeds seed..seed+episodes-1).
+
+    The tests are those of TESTS (given by name or as the test); every (test, engine) cell is
+    split into jobs of `episodes_per_job` seeds that run on `executor` (default: serially, in
+    this process). The result does not depend on the executor or the split.
+    """
     from .policy import Policy, load_policy
-    from physics_bridge.progress import progress
+    from .validate import check_policy
 
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
     check_seeds(seed, episodes)
     pol = policy if isinstance(policy, Policy) else load_policy(policy)
     backends = list(available_backends() if backends is None else backends)
-    seeds = list(range(seed, seed + episodes))
-    rows = []
-    with progress(episodes * len(backends) * len(tests), "robustness", show_progress) as tick:
-        for test in tests:
-            row = {"test": test.name}
-            for b in backends:
-                rep = evaluate(pol, env, b, seeds, test.env_kwargs, test.wrappers, progress=tick)
-                k = int(rep.successes.sum())
-                row[b] = {"success_rate": k / episodes, "success_ci95": wilson_interval(k, episodes),
-                          "mean_length": float(np.mean([e.length for e in rep.episodes]))}
-            rows.append(row)
-    return {"policy": str(pol.path), "env": env, "backends": list(backends), "episodes": episodes,
-            "seeds": [seeds[0], seeds[-1]], "tests": rows}
+    names = [t if isinstance(t, str) else t.name for t in tests]
+    for name in names:
+        test_named(name)
+    check_policy(pol, env, backends[0])  # a policy for another env fails once, here
+    jobs = robustness_jobs(str(pol.path), env, backends, episodes, seed, names, episodes_per_job)
+    with progress(episodes * len(backends) * len(names), "robustness", show_progress) as tick:
+        sweep = run_jobs(robustness_job, jobs, executor, describe=_describe,
+                         weights=[job["seeds"][1] for job in jobs], tick=tick)
+    return robustness_table(jobs, sweep.results, str(pol.path), env, backends, episodes, seed)
 
 
 def format_table(result: dict) -> str:

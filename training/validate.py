@@ -16,6 +16,7 @@ import numpy as np
 
 from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.parallel import Executor, run_jobs, seed_ranges
 from physics_bridge.progress import progress
 from . import env_id, make_env
 
@@ -180,43 +181,68 @@ def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: d
         e.close()
 
 
-def open_loop_divergence(reference: EngineReport, env: str, backend: str,
-                         env_kwargs: dict | None = None, wrappers: Sequence[Wrapper] = (),
-                         max_episodes: int | None = None, progress: Callable | None = None) -> dict:
-    """Replay `reference`'s actions in `backend` from the same seeds and compare the paths.
+def check_policy(policy, env: str, backend: str, env_kwargs: dict | None = None) -> None:
+    """Raise PolicyFileError, before any job, when `policy` was not made for `env`."""
+    if not hasattr(policy, "check_env"):
+        return
+    e = make_env(env, backend, **(env_kwargs or {}))
+    try:
+        policy.check_env(e)
+    finally:
+        e.close()
+
+
+def replay(reference: EngineReport, env: str, backend: str, env_kwargs: dict | None = None,
+           wrappers: Sequence[Wrapper] = (), max_episodes: int | None = None,
+           progress: Callable | None = None) -> dict:
+    """Replay `reference`'s actions in `backend` from the same seeds, recording the paths.
+
+    Returns {"episodes": the replayed Episodes, or None when the reference has no joint
+    record, "dt": control period [s], "joint_names"}; `path_divergence` compares them.
+    """
+    e = make_env(env, backend, **(env_kwargs or {}))
+    for w in wrappers:
+        e = w(e)
+    out = {"episodes": [], "dt": control_dt(e),
+           "joint_names": list(getattr(_engine(e), "joint_names", ()))}
+    try:
+        for ep in reference.episodes[:max_episodes]:
+            if ep.q is None:
+                out["episodes"] = None
+                break
+            out["episodes"].append(run_episode(e, None, ep.seed, actions=ep.actions, record=True))
+            if progress:
+                progress()
+    finally:
+        e.close()
+    return out
+
+
+def path_divergence(reference: EngineReport, replayed: dict, backend: str) -> tuple[dict, list]:
+    """Compare `reference`'s paths with their replay in `backend` (from `replay`).
 
     Returns (summary, curves): per-joint RMS of q differences [rad] over all compared steps,
     and per episode the time [s] until the end effectors are more than DIVERGENCE_EE apart
     (None: never); curves holds each episode's end-effector gap [m] per step, for plots.
     """
-    e = make_env(env, backend, **(env_kwargs or {}))
-    for w in wrappers:
-        e = w(e)
-    dt = control_dt(e)
-    joint_names = list(getattr(_engine(e), "joint_names", ()))
-    try:
-        sq, count, times, max_gap, curves = None, 0, [], [], []
-        for ep in reference.episodes[:max_episodes]:
-            if ep.q is None:
-                return {"available": False,
-                        "reason": "the env exposes no physics_bridge engine or end-effector link"}
-            rep = run_episode(e, None, ep.seed, actions=ep.actions, record=True)
-            n = min(len(rep.q), len(ep.q))
-            dq = rep.q[:n] - ep.q[:n]
-            sq = (dq ** 2).sum(axis=0) + (0 if sq is None else sq)
-            count += n
-            gap = np.linalg.norm(rep.ee[:n] - ep.ee[:n], axis=1)
-            curves.append(gap)
-            max_gap.append(float(gap.max()))
-            over = np.flatnonzero(gap > DIVERGENCE_EE)
-            times.append(float(over[0] * dt) if over.size else None)
-            if progress:
-                progress()
-    finally:
-        e.close()
+    if replayed["episodes"] is None:
+        return {"available": False,
+                "reason": "the env exposes no physics_bridge engine or end-effector link"}, []
+    dt = replayed["dt"]
+    sq, count, times, max_gap, curves = None, 0, [], [], []
+    for ep, rep in zip(reference.episodes, replayed["episodes"]):
+        n = min(len(rep.q), len(ep.q))
+        dq = rep.q[:n] - ep.q[:n]
+        sq = (dq ** 2).sum(axis=0) + (0 if sq is None else sq)
+        count += n
+        gap = np.linalg.norm(rep.ee[:n] - ep.ee[:n], axis=1)
+        curves.append(gap)
+        max_gap.append(float(gap.max()))
+        over = np.flatnonzero(gap > DIVERGENCE_EE)
+        times.append(float(over[0] * dt) if over.size else None)
     diverged = [t for t in times if t is not None]
     sq = np.zeros(0) if sq is None else sq
-    names = joint_names or [f"j{i}" for i in range(len(sq))]
+    names = replayed["joint_names"] or [f"j{i}" for i in range(len(sq))]
     return {
         "available": True, "from": reference.backend, "to": backend, "episodes": len(times),
         "control_dt_s": dt,
@@ -227,6 +253,75 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
         "min_time_to_1cm_s": float(min(diverged)) if diverged else None,
         "max_ee_gap_m": float(max(max_gap)) if max_gap else 0.0,
     }, curves
+
+
+def open_loop_divergence(reference: EngineReport, env: str, backend: str,
+                         env_kwargs: dict | None = None, wrappers: Sequence[Wrapper] = (),
+                         max_episodes: int | None = None, progress: Callable | None = None) -> tuple:
+    """Replay `reference`'s actions in `backend` and compare the paths (`path_divergence`)."""
+    return path_divergence(reference, replay(reference, env, backend, env_kwargs, wrappers,
+                                        max_episodes, progress), backend)
+
+
+# ----- the sweep's jobs: a seed range each, every engine and every replay within the job -------
+EPISODES_PER_JOB = 10
+
+
+def _episode_data(e: Episode) -> dict:
+    """An Episode as plain data (floats survive exactly: a job's result is JSON-able)."""
+    def arr(a):
+        return None if a is None else a.tolist()
+    return {"seed": e.seed, "success": bool(e.success), "ret": float(e.ret), "length": e.length,
+            "actions": arr(e.actions), "q": arr(e.q), "ee": arr(e.ee),
+            "diverged": bool(e.diverged)}
+
+
+def _episode(d: dict) -> Episode:
+    def arr(a):
+        return None if a is None else np.array(a, dtype=np.float64)
+    return Episode(d["seed"], d["success"], d["ret"], d["length"], arr(d["actions"]),
+                   arr(d["q"]), arr(d["ee"]), d["diverged"])
+
+
+def perturbation_names(wrappers: dict | None) -> dict[str, list[str]]:
+    """The names of validate's per-engine wrappers: a job carries names, not functions."""
+    from .robustness import PERTURBATIONS
+
+    names: dict[str, list[str]] = {}
+    for backend, ws in (wrappers or {}).items():
+        for w in ws:
+            name = w if isinstance(w, str) else getattr(w, "label", None)
+            if name not in PERTURBATIONS:
+                raise InvalidArgument(f"wrappers for {backend} must be perturbations by name "
+                                      f"({', '.join(PERTURBATIONS)}) or robustness.perturbation"
+                                      f"(name), so that every worker can build them; got {w!r}")
+            names.setdefault(backend, []).append(name)
+    return names
+
+
+def validate_job(job: dict) -> dict:
+    """One seed range in every engine, and the first engine's actions replayed in the others."""
+    from . import one_torch_thread
+    from .policy import load_policy
+    from .robustness import perturbation
+
+    pol = load_policy(job["policy"])
+    one_torch_thread()
+    first, n = job["seeds"]
+    backends, env, kwargs = job["backends"], job["env"], job["env_kwargs"]
+    wrappers = {b: [perturbation(w) for w in ws] for b, ws in job["perturb"].items()}
+    reports = [evaluate(pol, env, b, range(first, first + n), kwargs, wrappers.get(b, ()),
+                        record=(i == 0)) for i, b in enumerate(backends)]
+    replays = [replay(reports[0], env, b, kwargs, wrappers.get(b, ()), job["replays"])
+               for b in backends[1:]]
+    return {"episodes": [[_episode_data(e) for e in r.episodes] for r in reports],
+            "replays": [dict(r, episodes=None if r["episodes"] is None else
+                             [_episode_data(e) for e in r["episodes"]]) for r in replays]}
+
+
+def _describe_job(job: dict) -> str:
+    first, n = job["seeds"]
+    return f"seeds {first}..{first + n - 1} in {', '.join(job['backends'])}"
 
 
 # ----- the whole comparison -------------------------------------------------------------------
@@ -266,12 +361,17 @@ class ValidationResult(dict):
 def validate(policy, env: str, backends: Sequence[str] | None = None,
              episodes: int = 100, seed: int = HELD_OUT_SEED, env_kwargs: dict | None = None,
              wrappers: dict | None = None, divergence_episodes: int | None = None,
-             show_progress: bool = False) -> dict:
+             show_progress: bool = False, executor: Executor | None = None,
+             episodes_per_job: int = EPISODES_PER_JOB) -> dict:
     """Evaluate `policy` (a Policy or a path) in every backend with seeds seed..seed+episodes-1.
 
     wrappers maps a backend to a list of gymnasium wrappers applied only there (for example a
     perturbation from `robustness.PERTURBATIONS` to check that a mismatch is caught).
     Returns a JSON-ready dict; `success_rate` maps backend -> rate.
+
+    The episodes run as jobs of `episodes_per_job` seeds on `executor` (default: serially, in
+    this process); each job runs its seeds in every engine and replays them, so the result does
+    not depend on the executor.
     """
     from .policy import Policy, load_policy
 
@@ -291,12 +391,24 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
     seeds = list(range(seed, seed + episodes))
     n_div = episodes if divergence_episodes is None else min(divergence_episodes, episodes)
     total = episodes * len(backends) + n_div * (len(backends) - 1)
+    check_policy(pol, env, backends[0], env_kwargs)  # a policy for another env fails once, here
+    jobs = [{"policy": str(pol.path), "env": env, "backends": backends,
+             "env_kwargs": env_kwargs or {}, "perturb": perturbation_names(wrappers),
+             "seeds": r, "replays": max(0, min(r[1], n_div - (r[0] - seed)))}
+            for r in seed_ranges(seed, episodes, episodes_per_job)]
+    weights = [j["seeds"][1] * len(backends) + j["replays"] * (len(backends) - 1) for j in jobs]
     with progress(total, "validating", show_progress) as tick:
-        reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
-                            record=(i == 0), progress=tick) for i, b in enumerate(backends)]
-        replays = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
-                                        max_episodes=n_div, progress=tick)
-                   for b in backends[1:]]
+        sweep = run_jobs(validate_job, jobs, executor, describe=_describe_job, weights=weights,
+                         tick=tick)
+    reports = [EngineReport(b, [_episode(d) for res in sweep.results for d in res["episodes"][i]])
+               for i, b in enumerate(backends)]
+    replays = []
+    for k, b in enumerate(backends[1:]):
+        parts = [res["replays"][k] for res in sweep.results]
+        unavailable = any(p["episodes"] is None for p in parts)
+        replayed = dict(parts[0], episodes=None if unavailable else
+                        [_episode(d) for p in parts for d in p["episodes"]])
+        replays.append(path_divergence(reports[0], replayed, b))
     diffs = compare(reports, seed=seed)
     divergence = [summary for summary, _ in replays]
     return ValidationResult({
