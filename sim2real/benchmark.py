@@ -127,41 +127,76 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, null_fraction: fl
 
 def run_benchmark(cases: int = 50, seed: int = 0, robots=("panda", "iiwa"),
                   duration: float = 12.0, null_fraction: float = 0.2, backend: str = "mujoco",
-                  settings: Settings | None = None, progress=None) -> dict:
-    """Run `cases` blind cases and return the scores and the per-case results."""
+                  settings: Settings | None = None, progress=None, executor=None) -> dict:
+    """Run `cases` blind cases and return the scores and the per-case results.
+
+    The cases are drawn here, in order, from one generator; each case's simulation and
+    diagnosis is a job on `executor` (physics_bridge.parallel; default serial), so the scores
+    do not depend on where the cases ran.
+    """
     import physics_bridge as pb
+    from dataclasses import asdict
+
+    from physics_bridge.parallel import run_jobs
     if cases < 1:
         raise InvalidArgument(f"--cases must be >= 1, got {cases}")
     rng = np.random.default_rng(seed)
-    results = []
-    iterator = range(cases)
-    if progress is not None:
-        iterator = progress(iterator)
-    for i in iterator:
+    jobs = []
+    for i in range(cases):
         robot = robots[i % len(robots)]
         urdf = robot_path(robot)
         case_seed = seed * 100003 + i
         excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
         case = draw_case(rng, robot, case_seed, null_fraction, excitation, duration)
-        effects = [case.effect] if case.effect else []
-        traj = run_proxy(urdf, effects, duration=duration, seed=case.seed, backend=backend,
-                         excitation=excitation)
-        diag = diagnose_log(urdf, traj, backend=backend, settings=settings or Settings())
-        top = diag.findings[0] if diag.findings else None
-        e = case.effect
-        where_true = None if e is None else (e.link if e.name == "link_mass_error" else e.joint)
-        where_found = None if top is None else (top["link"] if top["effect"] == "link_mass_error"
-                                                else top["joint"])
-        results.append({
-            "robot": robot, "truth": case.label, "truth_location": where_true,
-            "truth_params": e.params if e else {},
-            "found": top["effect"] if top else NULL, "found_location": where_found,
-            "found_params": top["params"] if top else {},
-            "reduction": top["reduction"] if top else None, "n_findings": len(diag.findings),
-            "runtime": round(diag.runtime, 2)})
-        log.info("case %d %s: truth %s@%s found %s@%s", i, robot, case.label, where_true,
-                 results[-1]["found"], where_found)
-    return score(results)
+        jobs.append({"case": i, "robot": robot, "seed": case.seed, "duration": duration,
+                     "backend": backend, "settings": asdict(settings or Settings()),
+                     "effect": _plain(asdict(case.effect)) if case.effect else None})
+    # `progress` wraps an iterable (a bar over the cases): one item taken per finished case
+    bar = iter(progress(range(cases)) if progress is not None else ())
+    sweep = run_jobs(benchmark_case, jobs, executor, tick=lambda n=1: next(bar, None),
+                     describe=lambda j: f"case {j['case']} ({j['robot']}, seed {j['seed']})")
+    for _ in bar:  # let the bar finish
+        pass
+    return score(sweep.results)
+
+
+def benchmark_case(job: dict) -> dict:
+    """One case (on any worker): the proxy's log with the case's hidden effect, diagnosed blind."""
+    import physics_bridge as pb
+
+    urdf = robot_path(job["robot"])
+    excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(job["seed"]))
+    e = HiddenEffect(**job["effect"]) if job["effect"] else None
+    traj = run_proxy(urdf, [e] if e else [], duration=job["duration"], seed=job["seed"],
+                     backend=job["backend"], excitation=excitation)
+    diag = diagnose_log(urdf, traj, backend=job["backend"], settings=Settings(**job["settings"]))
+    top = diag.findings[0] if diag.findings else None
+    where_true = None if e is None else (e.link if e.name == "link_mass_error" else e.joint)
+    where_found = None if top is None else (top["link"] if top["effect"] == "link_mass_error"
+                                            else top["joint"])
+    result = {
+        "robot": job["robot"], "truth": e.name if e else NULL, "truth_location": where_true,
+        "truth_params": e.params if e else {},
+        "found": top["effect"] if top else NULL, "found_location": where_found,
+        "found_params": top["params"] if top else {},
+        "reduction": top["reduction"] if top else None, "n_findings": len(diag.findings),
+        "runtime": round(diag.runtime, 2)}
+    log.info("case %d %s: truth %s@%s found %s@%s", job["case"], job["robot"], result["truth"],
+             where_true, result["found"], where_found)
+    return _plain(result)
+
+
+def _plain(value):
+    """numpy scalars and arrays as Python numbers and lists (a job's result is JSON-able)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def score(results: list) -> dict:

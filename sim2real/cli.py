@@ -9,6 +9,7 @@ from pathlib import Path
 
 from physics_bridge import available_backends
 from physics_bridge.outputs import install, output_file, output_files, write_file
+from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +72,8 @@ def _benchmark(args) -> int:
     robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
     out = output_file(args.json, (), "--json") if args.json else None
     s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, duration=args.duration,
-                      backend=args.backend, progress=_progress("s2r cases"))
+                      backend=args.backend, progress=_progress("s2r cases"),
+                      executor=executor_from_args(args))
     print(format_scores(s))
     if out is not None:
         write_file(out, json.dumps(s, indent=2, default=float))
@@ -102,4 +104,5 @@ def add_commands(subparsers) -> None:
     b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
     b.add_argument("--backend", default="mujoco", choices=available_backends())
     b.add_argument("--json", help="write the scores and per-case results here")
+    add_executor_arguments(b)
     b.set_defaults(func=_benchmark)
