@@ -11,8 +11,10 @@ import argparse
 import json
 import logging
 import sys
+from pathlib import Path
 
 from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
+from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 log = logging.getLogger(__name__)
 
@@ -20,8 +22,10 @@ __all__ = ["main", "add_commands", "build_parser", "run"]
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="INPUT", help="URDF or xacro file (never modified)")
-    parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/); an "
+    parser.add_argument("input", metavar="INPUT", help="URDF or xacro file, or a folder of them "
+                        "(each robot under it is one job; never modified)")
+    parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/; for a "
+                        "folder DIR, ./DIR_fixed/ with one subfolder per robot); an "
                         "earlier urdf-fix output is refreshed, any other non-empty folder is "
                         "refused without --force")
     parser.add_argument("--force", action="store_true",
@@ -42,6 +46,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE")
     parser.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
                         help="where to find package://NAME")
+    add_executor_arguments(parser)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,6 +82,8 @@ def _run(args) -> int:
     from .pipeline import FatalFindings, FixOptions, fix, lint
     from .profiles import load_profile
 
+    if Path(args.input).is_dir():
+        return _run_folder(args)
     options = FixOptions(packages=parse_package_args(args.package),
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
@@ -95,6 +102,20 @@ def _run(args) -> int:
     if not args.json:
         print(f"wrote {result.outdir}")
     return EXIT_FINDINGS if result.report.remaining else EXIT_OK
+
+
+def _run_folder(args) -> int:
+    from .folder import exit_code, fix_folder, format_table
+
+    rows = fix_folder(args.input, args.outdir, check=args.check, packages=args.package,
+                      xacro_args=args.xacro_arg, profile=args.profile, density=args.density,
+                      decompose=args.decompose, force=args.force,
+                      executor=executor_from_args(args), show_progress=sys.stderr.isatty())
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(format_table(rows))
+    return exit_code(rows)
 
 
 def main(argv=None) -> int:
