@@ -25,6 +25,7 @@ import logging
 import multiprocessing
 import os
 import socket
+import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -187,12 +188,26 @@ def code_root() -> str:
     return str(Path(__file__).resolve().parents[1])
 
 
+def _worker_logging() -> None:
+    """Log as the command line does (warnings, to this process's stderr) in a worker process.
+
+    Without a handler, Python writes warnings to whatever sys.stderr is at the time, and a job
+    that captures stderr (urdf-fix collects MuJoCo's compile messages so) would take the
+    project's own warnings for the engine's: a worker's result would differ from serial's.
+    """
+    root = logging.getLogger()
+    if not root.handlers:
+        logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
+                            format="%(levelname)s %(name)s: %(message)s")
+
+
 def attempt(fn: Callable, job: dict) -> dict:
     """Run one job on the worker and describe the outcome in plain, picklable values.
 
     Exceptions are caught here rather than shipped: ours take structured constructor
     arguments, which pickling drops, and a worker's traceback is text the driver can log.
     """
+    _worker_logging()
     t0, cpu0 = time.perf_counter(), time.process_time()
     out = {"pid": os.getpid(), "node": _node_name(), "code": code_root()}
     try:
@@ -403,4 +418,8 @@ def add_executor_arguments(parser) -> None:
 def executor_from_args(args) -> Executor:
     """The Executor that a command's parsed --executor/--address/--workers/--fail-fast ask for."""
     kind = args.executor or ("ray" if args.address else "serial")
-    return Executor(kind, args.address, args.workers, args.fail_fast)
+    executor = Executor(kind, args.address, args.workers, args.fail_fast)
+    if kind == "ray":  # a missing Ray is refused before any work, not after the set-up
+        from .ray_executor import import_ray
+        import_ray()
+    return executor

@@ -90,7 +90,8 @@ def cmd_validate(args) -> int:
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
-                      show_progress=not args.no_progress, executor=executor_from_args(args))
+                      show_progress=not args.no_progress, executor=executor_from_args(args),
+                      episodes_per_job=args.episodes_per_job)
     print(format_report(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -106,7 +107,8 @@ def cmd_robustness(args) -> int:
     backends = _backends(args.backend)
     outputs = _outputs(args, _policy_inputs(args.policy), "json")
     result = robustness(args.policy, args.env, backends, args.episodes, args.seed,
-                        show_progress=not args.no_progress, executor=executor_from_args(args))
+                        show_progress=not args.no_progress, executor=executor_from_args(args),
+                      episodes_per_job=args.episodes_per_job)
     print(format_table(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -142,10 +144,15 @@ def robot_argument(parser) -> None:
 
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
-    from .validate import HELD_OUT_SEED
+    from .validate import EPISODES_PER_JOB, HELD_OUT_SEED
 
     def common(p):
         p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    def per_job(p):
+        p.add_argument("--episodes-per-job", type=int, default=EPISODES_PER_JOB, metavar="N",
+                       help=f"seeds per job of --executor (default {EPISODES_PER_JOB}); the "
+                       "result does not depend on it")
 
     p = subparsers.add_parser("train", help="train a PPO policy in one engine",
                               description="PPO (stable-baselines3) on vector envs; saves "
@@ -193,6 +200,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--divergence-episodes", type=int, default=None,
                    help="episodes replayed open loop (default: all)")
     common(p)
+    per_job(p)
     add_executor_arguments(p)
     p.set_defaults(func=cmd_validate)
 
@@ -206,6 +214,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED)
     p.add_argument("--json", metavar="OUT.json")
     common(p)
+    per_job(p)
     add_executor_arguments(p)
     p.set_defaults(func=cmd_robustness)
 

@@ -29,7 +29,8 @@ from physics_bridge import available_backends
 from physics_bridge.errors import CapabilityMissing, InvalidArgument
 from physics_bridge.parallel import Executor, run_jobs, seed_ranges
 from physics_bridge.progress import progress
-from .validate import HELD_OUT_SEED, check_seeds, evaluate, wilson_interval
+from .validate import (EPISODES_PER_JOB, HELD_OUT_SEED, check_per_job, check_seeds,
+                       evaluate, wilson_interval)
 
 # Offsets keep the wrappers' draws independent of the env's own generator.
 _SEED_SALT = 7_919
@@ -189,9 +190,6 @@ def perturbation(name: str) -> Callable:
     return wrap
 
 
-EPISODES_PER_JOB = 10  # one job: one test in one engine over this many seeds
-
-
 def test_named(name: str) -> RobustnessTest:
     for test in TESTS:
         if test.name == name:
@@ -263,6 +261,7 @@ def robustness(policy, env: str, backends: Sequence[str] | None = None,
 
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    check_per_job(episodes_per_job)
     check_seeds(seed, episodes)
     pol = policy if isinstance(policy, Policy) else load_policy(policy)
     backends = list(available_backends() if backends is None else backends)

@@ -76,6 +76,13 @@ def check_seeds(seed: int, episodes: int) -> None:
         raise InvalidArgument(f"--seed must be a whole number >= 0, got {seed!r}")
 
 
+def check_per_job(episodes_per_job) -> None:
+    if isinstance(episodes_per_job, bool) or not isinstance(episodes_per_job, int) \
+            or episodes_per_job < 1:
+        raise InvalidArgument(f"--episodes-per-job must be a whole number >= 1, got "
+                              f"{episodes_per_job!r}")
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval of a binomial proportion (well-behaved at 0% and 100%)."""
     if n <= 0:
@@ -264,7 +271,7 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
 
 
 # ----- the sweep's jobs: a seed range each, every engine and every replay within the job -------
-EPISODES_PER_JOB = 10
+EPISODES_PER_JOB = 10  # seeds per job of a validate or robustness sweep
 
 
 def _episode_data(e: Episode) -> dict:
@@ -380,6 +387,7 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         raise InvalidArgument("validate needs at least one backend")
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    check_per_job(episodes_per_job)
     check_seeds(seed, episodes)
     if divergence_episodes is not None and divergence_episodes < 0:
         raise InvalidArgument(f"--divergence-episodes must be >= 0, got {divergence_episodes}")
