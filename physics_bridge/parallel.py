@@ -225,7 +225,6 @@ def attempt(fn: Callable, job: dict) -> dict:
 
 def _node_name() -> str:
     """Ray's node id inside a Ray worker, else the host name."""
-    import sys
     ray = sys.modules.get("ray")
     if ray is not None and ray.is_initialized():
         try:

@@ -1,6 +1,6 @@
 """The execution layer on a local Ray cluster (2 CPUs, one for the whole module), with real
 engines in the jobs: the same results as serial, failures and dead workers reported with their
-jobs, and the per-job overhead against a real job's time."""
+jobs. Ray's per-job overhead is measured by bench/sweep_scaling.py (no timed tests)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 
 from physics_bridge.parallel import Executor, SweepFailed, run_jobs
 
-from .sweep_jobs import die_always, die_once, empty, settle
+from .sweep_jobs import die_always, die_once, settle
 
 ray = pytest.importorskip("ray")
 
@@ -71,15 +71,3 @@ def test_a_job_that_kills_every_ray_worker_fails_alone_and_the_sweep_ends():
     err = info.value
     assert [f.index for f in err.failures] == [2] and err.failures[0].worker_died
     assert err.results == [0, 1, None, 3]
-
-
-def test_ray_overhead_per_job_is_under_5_percent_of_a_real_job():
-    warm = run_jobs(settle, JOBS, RAY)  # the workers import the engines once
-    job_s = sum(r.seconds for r in warm.records) / len(warm.records)
-    n = 200
-    empties = [{"i": i} for i in range(n)]
-    run_jobs(empty, empties[:20], RAY)
-    t0 = time.perf_counter()
-    assert run_jobs(empty, empties, RAY).results == list(range(n))
-    overhead = (time.perf_counter() - t0) / n  # driver-side wall per job, none in parallel
-    assert overhead <= 0.05 * job_s, f"{1e3 * overhead:.1f} ms per job vs {job_s:.3f} s jobs"
