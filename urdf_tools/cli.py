@@ -80,9 +80,12 @@ def run(args) -> int:
 def _run(args) -> int:
     from .load import parse_package_args, parse_xacro_args
     from .pipeline import FatalFindings, FixOptions, fix, lint
+    from .folder import SUFFIXES
     from .profiles import load_profile
 
-    if Path(args.input).is_dir():
+    # a folder of robots; a folder named like a robot file (x.urdf/) is the file meant, and
+    # gets the loader's "not a file"
+    if Path(args.input).is_dir() and Path(args.input).suffix not in SUFFIXES:
         return _run_folder(args)
     options = FixOptions(packages=parse_package_args(args.package),
                          xacro_args=parse_xacro_args(args.xacro_arg),
