@@ -127,6 +127,7 @@ def main(argv=None) -> None:
     job_cpu = serial["job_cpu"] / serial["jobs"]
     print()
     print(f"typical job (serial): {job_s:.3f} s wall, {job_cpu:.3f} s CPU")
+    print()
     print(f"Ray: local cluster start {over['start_s']:.1f} s; per-job overhead on empty jobs "
           f"{1e3 * over['per_job_s']:.2f} ms ({100 * over['per_job_s'] / job_s:.2f}% of a "
           f"typical job's wall, {100 * over['per_job_s'] / job_cpu:.2f}% of its CPU); serial "
@@ -135,6 +136,7 @@ def main(argv=None) -> None:
     print(f"PROJECTION (a model, not a measurement): {serial['jobs']} and 800 such jobs on N "
           f"nodes of {args.workers} CPUs, from the typical job's CPU time ({job_cpu:.3f} s, as "
           f"on an idle core), the overhead above and a connection of 1 s to a running cluster")
+    print()
     print(f"| nodes | {serial['jobs']} jobs: wall [s] | speed-up | 800 jobs: wall [s] | "
           "speed-up |")
     print("|---|---|---|---|---|")
