@@ -136,8 +136,8 @@ def test_urdf_fix_on_a_folder_is_the_same_under_every_executor(tmp_path, capsys,
     rows = {}
     for kind in ["serial", "processes"] + (["ray"] if ray is not None else []):
         out_dir = tmp_path / kind
-        code, out, err = run(["fix", str(robots), "-o", str(out_dir), "--json", "--executor",
-                              kind, "--workers", "2"], capsys)
+        code, out, err = run(["fix", str(robots), "-o", str(out_dir), "--json", "--no-picture",
+                              "--executor", kind, "--workers", "2"], capsys)
         assert code == 2, err  # cycle.urdf has a defect only its author can fix
         # each run writes below its own OUT: compare the rows with OUT for it
         rows[kind] = _without(json.loads(out.replace(str(out_dir), "OUT")), ("timings_s",))
@@ -153,7 +153,8 @@ def test_urdf_fix_on_a_folder_is_the_same_under_every_executor(tmp_path, capsys,
 def test_urdf_fix_folder_prints_one_table(tmp_path, capsys):
     for name in ("clean", "missing_inertial"):
         shutil.copy(FIXTURES / f"{name}.urdf", tmp_path / f"{name}.urdf")
-    code, out, err = run(["fix", str(tmp_path), "-o", str(tmp_path / "out")], capsys)
+    code, out, err = run(["fix", str(tmp_path), "-o", str(tmp_path / "out"), "--no-picture"],
+                         capsys)
     assert code == 0, err
     lines = out.splitlines()
     assert lines[0].split() == ["robot", "findings", "errors", "fixed", "left", "output"]

@@ -86,7 +86,14 @@ def cmd_validate(args) -> int:
             raise InvalidArgument(f"--perturb takes BACKEND:NAME with BACKEND in {backends}, "
                                   f"got {item!r}")
         wrappers.setdefault(backend, []).append(perturbation(name))
-    outputs = _outputs(args, _policy_inputs(args.policy), "json", "plot")
+    outputs = _outputs(args, _policy_inputs(args.policy), "json", "plot", "video")
+    if "video" in outputs:  # everything about the video is checked before the episodes
+        from physics_bridge.viz import check_video_path
+        check_video_path(outputs["video"], "--video")
+        if len(backends) < 2:
+            raise InvalidArgument("--video shows engines side by side: give two --backends")
+        if args.video_episodes < 1:
+            raise InvalidArgument(f"--video-episodes must be >= 1, got {args.video_episodes}")
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
@@ -98,7 +105,23 @@ def cmd_validate(args) -> int:
     if "plot" in outputs:
         with replacing(outputs["plot"]) as tmp:
             plot(result, tmp)
+    if "video" in outputs:
+        _video(args, backends, outputs["video"])
     return 1 if result["transfer_failure"] else 0
+
+
+def _video(args, backends, path) -> None:
+    from physics_bridge.progress import progress
+
+    from .video import record
+
+    with progress(args.video_episodes, "recording video", not args.no_progress) as tick:
+        rec = record(args.policy, args.env, backends[:2], args.video_episodes, args.seed,
+                     path, env_kwargs={"robot": args.robot} if args.robot else None,
+                     progress=tick)
+    w, h = rec.size
+    print(f"wrote {rec.path} ({len(rec.frames)} frames, {w}x{h}, {len(rec.seeds)} episodes "
+          f"in {', '.join(rec.backends)}) in {rec.seconds:.1f} s")
 
 
 def cmd_robustness(args) -> int:
@@ -199,6 +222,11 @@ def add_commands(subparsers) -> None:
                    "obs_noise_5mm, init_spread); repeatable")
     p.add_argument("--divergence-episodes", type=int, default=None,
                    help="episodes replayed open loop (default: all)")
+    p.add_argument("--video", metavar="OUT.mp4|OUT.gif",
+                   help="the first two engines side by side on the first seeds, without "
+                   "--perturb (MP4 needs the video extra)")
+    p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video "
+                   "(default 3)")
     common(p)
     per_job(p)
     add_executor_arguments(p)

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
+from physics_bridge.installation import version_text
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 log = logging.getLogger(__name__)
@@ -36,10 +37,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lint only: write nothing, exit 1 on errors, 0 when clean")
     parser.add_argument("--decompose", action="store_true",
                         help="convex decomposition of non-convex collision meshes (CoACD)")
-    parser.add_argument("--profile", metavar="FILE",
-                        help="YAML/JSON with per-joint damping, frictionloss, armature")
+    parser.add_argument("--profile", metavar="FILE|NAME",
+                        help="YAML/JSON with per-joint damping, frictionloss, armature, or a "
+                        "bundled profile by name (panda)")
     parser.add_argument("--density", type=float, default=1000.0, metavar="KG_M3",
                         help="density for inertials computed from geometry [kg/m³]")
+    parser.add_argument("--no-picture", action="store_true",
+                        help="skip picture.png (the repaired robot drawn in both engines)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show info findings, "
                         "changes and debug logs")
@@ -52,6 +56,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="urdf-fix", description="Repair a URDF so that it "
                                      "loads and behaves the same in MuJoCo and PyBullet.")
+    parser.add_argument("--version", action="version", version=version_text("urdf-fix"))
     _add_arguments(parser)
     return parser
 
@@ -91,7 +96,7 @@ def _run(args) -> int:
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
                          density=args.density, decompose=args.decompose,
-                         progress=sys.stderr.isatty())
+                         progress=sys.stderr.isatty(), picture=not args.no_picture)
     if args.check:
         try:
             report = lint(args.input, options)
@@ -112,7 +117,7 @@ def _run_folder(args) -> int:
 
     rows = fix_folder(args.input, args.outdir, check=args.check, packages=args.package,
                       xacro_args=args.xacro_arg, profile=args.profile, density=args.density,
-                      decompose=args.decompose, force=args.force,
+                      decompose=args.decompose, force=args.force, picture=not args.no_picture,
                       executor=executor_from_args(args), show_progress=sys.stderr.isatty())
     if args.json:
         print(json.dumps(rows, indent=2))

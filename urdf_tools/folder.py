@@ -49,7 +49,8 @@ def fix_job(job: dict) -> dict:
         options = FixOptions(packages=parse_package_args(job["packages"]),
                              xacro_args=parse_xacro_args(job["xacro_args"]),
                              profile=load_profile(job["profile"]) if job["profile"] else None,
-                             density=job["density"], decompose=job["decompose"])
+                             density=job["density"], decompose=job["decompose"],
+                             picture=job["picture"])
         if job["check"]:
             report = lint(job["input"], options)
         else:
@@ -65,7 +66,7 @@ def fix_job(job: dict) -> dict:
 
 def fix_folder(folder, outdir, *, check: bool = False, packages=(), xacro_args=(),
                profile: str | None = None, density: float = 1000.0, decompose: bool = False,
-               force: bool = False, executor: Executor | None = None,
+               force: bool = False, picture: bool = True, executor: Executor | None = None,
                show_progress: bool = False) -> list[dict]:
     """Fix (or, with check, lint) every robot under `folder`; rows in path order."""
     from physics_bridge.progress import progress
@@ -75,7 +76,8 @@ def fix_folder(folder, outdir, *, check: bool = False, packages=(), xacro_args=(
     files = robot_files(folder)
     jobs = [{"input": str(p), "outdir": str(out / output_name(folder, p)), "check": check,
              "packages": list(packages), "xacro_args": list(xacro_args), "profile": profile,
-             "density": density, "decompose": decompose, "force": force} for p in files]
+             "density": density, "decompose": decompose, "force": force, "picture": picture}
+            for p in files]
     with progress(len(jobs), "urdf-fix", show_progress) as tick:
         return run_jobs(fix_job, jobs, executor, tick=tick,
                         describe=lambda j: j["input"]).results
