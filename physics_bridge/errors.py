@@ -25,6 +25,12 @@ class ModelLoadError(PhysicsBridgeError):
         super().__init__(text)
 
 
+class MjcfConversionError(ModelLoadError):
+    """An MJCF robot has an element URDF cannot express (a free or ball joint, a tendon, a
+    plugin, a closed loop, no geometry): the message names the file, the element and what to
+    do, e.g. remove the element or let the converter weld or drop it."""
+
+
 class UnknownNameError(PhysicsBridgeError, KeyError):
     """A link, joint or object name that the model does not have."""
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-__all__ = ["quat_to_matrix", "xyzw", "wxyz", "rpy_matrix"]
+__all__ = ["quat_to_matrix", "xyzw", "wxyz", "rpy_matrix", "matrix_rpy"]
 
 
 def quat_to_matrix(quat) -> np.ndarray:
@@ -45,3 +45,17 @@ def rpy_matrix(rpy) -> np.ndarray:
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
+
+
+def matrix_rpy(rot) -> np.ndarray:
+    """URDF roll-pitch-yaw [rad] of a rotation matrix, the inverse of `rpy_matrix`.
+
+    Yaw is read first and removed; roll and pitch then come from Rz(yaw)^T R, whose entries
+    stay O(1) near pitch = ±90°, so the angles reproduce the matrix to ~1e-16 everywhere (the
+    textbook atan2 formulas lose digits as cos(pitch) goes to 0)."""
+    r = np.asarray(rot, dtype=float)
+    yaw = math.atan2(r[1, 0], r[0, 0]) if math.hypot(r[1, 0], r[0, 0]) > 1e-300 else 0.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    rest = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ r  # Ry(pitch) Rx(roll)
+    return np.array([math.atan2(-rest[1, 2], rest[1, 1]), math.atan2(-rest[2, 0], rest[0, 0]),
+                     yaw])

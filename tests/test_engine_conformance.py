@@ -284,22 +284,23 @@ MJCF_PENDULUM = """<mujoco model="pendulum">
 </mujoco>"""
 
 
-def test_mjcf_loads_in_mujoco_and_is_refused_clearly_by_pybullet(backend, tmp_path):
+def test_mjcf_loads_in_every_engine(backend, tmp_path, monkeypatch):
+    """PyBullet runs an MJCF robot as its URDF twin, converted on the fly and cached."""
+    monkeypatch.setenv("PHYSICS_BRIDGE_CACHE", str(tmp_path / "cache"))
     path = tmp_path / "pendulum.xml"
     path.write_text(MJCF_PENDULUM)
-    if backend == "pybullet":
-        with pytest.raises(pb.ModelLoadError, match="URDF only"):
-            pb.make_engine(backend, path)
-        return
     with pb.make_engine(backend, path, ground=False) as eng:
         assert eng.joint_names == ("hinge",)
+        assert "arm" in eng.link_names
         assert eng.model.effort_limits == pytest.approx([5.0])
         assert eng.model.damping == pytest.approx([0.1])
         # the file's own motor is replaced by the interface's actuator: no double actuation
         eng.apply_torque([100.0])
         assert eng.step().tau == pytest.approx([5.0])
-        # a 1 kg rod of 0.5 m hanging straight down has no gravity torque
+        # a 1 kg rod of 0.5 m hanging straight down has no gravity torque; at 90° it has 2.45
         assert eng.gravity_torques([0.0]) == pytest.approx([0.0], abs=1e-9)
+        assert abs(eng.gravity_torques([np.pi / 2])[0]) == pytest.approx(1.0 * 9.81 * 0.25,
+                                                                         rel=1e-9)
 
 
 def test_reset_after_contacts_is_bitwise_repeatable(backend, panda):

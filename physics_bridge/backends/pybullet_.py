@@ -67,10 +67,12 @@ class PyBulletEngine(BasePhysicsEngine):
         })
 
     def __init__(self, model, objects, dt, gravity, fixed_base, ground, self_collision):
+        # PyBullet's own loadMJCF ignores mesh assets, defaults, classes and most joint
+        # properties, so an MJCF robot runs as its URDF twin (converted once, cached)
+        if model.format == "mjcf":
+            from ..model.mjcf_twin import urdf_twin  # MuJoCo compiles the MJCF
+            model = urdf_twin(model)
         super().__init__(model, objects, dt, gravity, fixed_base, ground, self_collision)
-        if model.format != "urdf":
-            raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
-                                 hint="Convert the MJCF to URDF or use backend='mujoco'")
         bad = model.invalid_inertias()
         if bad:
             # PyBullet would print a warning and simulate these links with zero inertia.
@@ -78,10 +80,12 @@ class PyBulletEngine(BasePhysicsEngine):
                 model.path, "inertia is not physical (not positive definite or principal "
                 "moments break A + B >= C)", f"<link name={bad[0]!r}> <inertial>",
                 f"Links {bad}: run `urdf-fix` to project them onto the nearest valid tensor")
-        if np.any(model.armature > 0):
-            # Not silent: the capability table says so and the user is told here.
-            log.warning("%s: joint armature %s is not simulated by PyBullet", model.path,
-                        dict(zip(model.joint_names, model.armature)))
+        source = model.converted_from or model.path
+        for joint in model.joints:
+            if joint.armature > 0:
+                # Not silent: the capability table says so and the user is told, per joint.
+                log.warning("%s: armature %g on joint %r is not representable in PyBullet "
+                            "(not simulated)", source, joint.armature, joint.name)
         self.cid = self._dyn_cid = None
         self.cid = p.connect(p.DIRECT)
         try:

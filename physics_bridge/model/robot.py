@@ -52,6 +52,8 @@ class RobotModel:
     mesh_files: tuple[Path, ...] = field(default=())
     # link name -> Inertial (mass, COM, tensor about the COM in link axes) for links with one
     inertials: dict[str, Inertial] = field(default_factory=dict)
+    # the MJCF this URDF was converted from, for an engine that reads URDF only
+    converted_from: Path | None = None
 
     def weld_groups(self) -> dict[str, str]:
         """Each link -> the link at the root of the rigid group it is welded into by fixed
@@ -72,7 +74,8 @@ class RobotModel:
         link and its direct parent, so the Panda's hand, welded to link7 through link8, would
         touch link7 for ever.)"""
         groups = self.weld_groups()
-        adjacent = {(groups[j.parent], groups[j.child]) for j in self.joints}
+        # a joint may hang from a body that is not a link (an MJCF arm on MuJoCo's world)
+        adjacent = {(groups.get(j.parent, j.parent), groups[j.child]) for j in self.joints}
         adjacent |= {(b, a) for a, b in adjacent}
         pairs = []
         names = list(self.link_names)
