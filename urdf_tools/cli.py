@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
 
 from physics_bridge.errors import PhysicsBridgeError
+from physics_bridge.model.mjcf_to_urdf import DROPPABLE
 
 log = logging.getLogger(__name__)
 
@@ -17,7 +19,8 @@ EXIT_OK, EXIT_FINDINGS, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="INPUT", help="URDF or xacro file (never modified)")
+    parser.add_argument("input", metavar="INPUT", help="URDF, xacro or MJCF file (never "
+                        "modified); an MJCF robot is converted to URDF from its compiled model")
     parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/)")
     parser.add_argument("--check", action="store_true",
                         help="lint only: write nothing, exit 1 on errors, 0 when clean")
@@ -33,11 +36,16 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE")
     parser.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
                         help="where to find package://NAME")
+    parser.add_argument("--drop", action="append", default=[], choices=sorted(DROPPABLE),
+                        metavar="KIND", help="MJCF input: weld (free, ball) or leave out "
+                        "(tendon, equality, plugin) what URDF cannot express instead of "
+                        "refusing the file; recorded in the report")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="urdf-fix", description="Repair a URDF so that it "
-                                     "loads and behaves the same in MuJoCo and PyBullet.")
+                                     "loads and behaves the same in MuJoCo and PyBullet, or "
+                                     "convert an MJCF robot to one.")
     _add_arguments(parser)
     return parser
 
@@ -80,7 +88,8 @@ def _run(args) -> int:
     from .pipeline import FatalFindings, FixOptions, fix, lint
     from .profiles import load_profile
 
-    options = FixOptions(packages=parse_package_args(args.package),
+    options = FixOptions(mjcf=dataclasses.replace(FixOptions.mjcf, drop=frozenset(args.drop)),
+                         packages=parse_package_args(args.package),
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
                          density=args.density, decompose=args.decompose,

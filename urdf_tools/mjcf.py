@@ -18,10 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
+import numpy as np
+
 from physics_bridge.model import load_robot_model
 from physics_bridge.model.mujoco_spec import (DEFAULT_TIMESTEP, URDF_COMPILER,
                                               add_home_keyframe, add_torque_actuators,
-                                              apply_joint_properties,
+                                              apply_joint_properties, compile_spec,
                                               exclude_self_collision_pairs)
 
 from .checks import READABLE_MESH
@@ -29,7 +31,7 @@ from .repairs import RepairResult
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MjcfInfo", "write_urdf", "to_mjcf"]
+__all__ = ["MjcfInfo", "write_urdf", "to_mjcf", "with_full_precision"]
 _EE_NAMES = re.compile(r"(grasp|tcp|tool|ee|end_?effector|flange)", re.I)
 
 
@@ -174,6 +176,52 @@ def _ee_link(root) -> str | None:
     return max(pool, key=depth)
 
 
+def _text(values) -> str:
+    return " ".join("0" if float(v) == 0.0 else repr(float(v)) for v in np.ravel(values))
+
+
+def with_full_precision(xml: str, spec) -> str:
+    """MuJoCo's XML writer keeps 6 significant digits, which moves a link by ~1e-6 of its size
+    and its inertia by as much; the frames, inertials, joint axes and geom sizes are written
+    again here from the spec's doubles (only attributes the writer wrote, so defaults stay
+    implicit). Geoms are matched to the spec's in body order, bodies and joints by name."""
+    root = ET.fromstring(xml)
+
+    def put(el, attr, values):
+        # an unset spec value is NaN (fullinertia, fromto): the writer's text stays
+        if el is not None and el.get(attr) is not None and np.all(np.isfinite(values)):
+            el.set(attr, _text(values))
+
+    for el in root.iter("body"):
+        body = spec.body(el.get("name") or "")
+        if body is None:
+            continue
+        put(el, "pos", body.pos)
+        put(el, "quat", body.quat)
+        inertial = el.find("inertial")
+        if inertial is not None:
+            put(inertial, "pos", body.ipos)
+            put(inertial, "quat", body.iquat)
+            put(inertial, "mass", [body.mass])
+            put(inertial, "diaginertia", body.fullinertia[:3] if not np.any(body.inertia)
+                and np.all(np.isfinite(body.fullinertia)) else body.inertia)
+            put(inertial, "fullinertia", body.fullinertia)
+        for joint_el in el.findall("joint"):
+            joint = spec.joint(joint_el.get("name") or "")
+            if joint is not None:
+                put(joint_el, "pos", joint.pos)
+                put(joint_el, "axis", joint.axis)
+                put(joint_el, "range", joint.range)
+        geoms = el.findall("geom")
+        if len(geoms) == len(body.geoms):
+            for geom_el, geom in zip(geoms, body.geoms):
+                put(geom_el, "pos", geom.pos)
+                put(geom_el, "quat", geom.quat)
+                put(geom_el, "size", geom.size[:len(geom_el.get("size", "").split())])
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
 def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) -> MjcfInfo:
     """Convert the fixed URDF to MJCF by the engine's own rules (`model.mujoco_spec`): joint
     dynamics, limits and effort, a motor per driven joint, self-collision exclusions and a home
@@ -214,7 +262,7 @@ def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) ->
         spec.body(ee).add_site(name="end_effector", pos=[0, 0, 0], size=[0.005, 0.005, 0.005],
                                group=3)
     qpos = add_home_keyframe(spec, model)
-    spec.compile()
-    xml_path.write_text(spec.to_xml())
+    compile_spec(spec)
+    xml_path.write_text(with_full_precision(spec.to_xml(), spec))
     return MjcfInfo(xml_path, tuple(actuators), tuple(excluded), ee, len(spec.equalities),
                     tuple(qpos.tolist()))

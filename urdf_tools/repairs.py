@@ -28,9 +28,11 @@ from .load import LoadedURDF
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Change", "RepairOptions", "RepairResult", "repair", "STRUCTURE_REPAIRS"]
+__all__ = ["Change", "RepairOptions", "RepairResult", "repair", "STRUCTURE_REPAIRS", "JUDGED_INERTIA"]
 
 FRAME_MASS = 1e-3        # [kg] for a moving link with no geometry and no inertial
+# findings about a valid inertial that only look wrong next to the geometry
+JUDGED_INERTIA = frozenset({"MASS_IMPLAUSIBLE", "COM_OUTSIDE", "INERTIA_IMPLAUSIBLE"})
 FRAME_INERTIA = 1e-7     # [kg·m²]
 
 
@@ -40,6 +42,9 @@ class RepairOptions:
     profile: Any = None                           # profiles.Profile or None
     decompose: bool = False
     progress: bool = False
+    # the inertials are the reference (a URDF converted from an MJCF's compiled model): the
+    # judgements that would change a valid one (JUDGED_INERTIA) are reported, not applied
+    keep_inertials: bool = False
 
     def __post_init__(self):
         if not (math.isfinite(self.density) and self.density > 0):
@@ -225,6 +230,8 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
             by_link.setdefault(f.name, []).append(f)
     for name, fs in by_link.items():
         codes = {f.code for f in fs}
+        if options.keep_inertials:
+            codes -= JUDGED_INERTIA
         info = result.links.get(name)
         link = named_element(work.root, "link", name)
         if info is None or link is None:

@@ -25,8 +25,8 @@ from ..engine import (GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabiliti
 from ..errors import CapabilityMissing, ModelLoadError, SimulationDiverged
 from ..model import Inertial
 from ..model.mujoco_spec import (DEFAULT_FRICTION, actuator_name, add_torque_actuators,
-                                 apply_joint_properties, exclude_self_collision_pairs,
-                                 urdf_for_mujoco)
+                                 apply_joint_properties, compile_spec,
+                                 exclude_self_collision_pairs, urdf_for_mujoco)
 from ..objects import SceneObject
 
 # Collision bit masks. Robot geoms are type 1 and collide with type 2 (world, objects); objects
@@ -78,7 +78,7 @@ class MujocoEngine(BasePhysicsEngine):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # texture-coordinate notes from the OBJ decoder
-                self.m = self._spec.compile()
+                self.m = compile_spec(self._spec)
         except ValueError as exc:
             hint = "Run `urdf-fix --check` on the file to see what to repair"
             raise ModelLoadError(model.path, f"MuJoCo rejected the model: {exc}", hint=hint) from None
@@ -370,11 +370,9 @@ class MujocoEngine(BasePhysicsEngine):
         mujoco.mj_comPos(self.m, s)
         mujoco.mj_crb(self.m, s)
         mujoco.mj_comVel(self.m, s)
+        # mj_rne works on the bodies alone: armature (which mj_crb adds to M) is not in it
         mujoco.mj_rne(self.m, s, 1 if ddq is not None else 0, self._rne_out)
-        tau = self._rne_out[self._dadr].copy()
-        if ddq is not None:  # mj_rne's M includes armature; remove it (rigid body only)
-            tau -= self.m.dof_armature[self._dadr] * ddq
-        return tau
+        return self._rne_out[self._dadr].copy()
 
     def _gravity_torques(self, q) -> np.ndarray:
         return self._rne(q, None, None)

@@ -192,15 +192,16 @@ class PyBulletEngine(BasePhysicsEngine):
         for joint, idx in zip(self.model.joints, self._jidx):
             if joint.mimic is None:
                 continue
-            leader, multiplier, _offset = joint.mimic
+            leader, multiplier, offset = joint.mimic
             if leader not in by_name:
                 raise ModelLoadError(self.model.path, f"mimic refers to unknown joint {leader!r}",
                                      f"<joint name={joint.name!r}>")
-            c = p.createConstraint(self.body, by_name[leader], self.body, idx, p.JOINT_GEAR,
+            # JOINT_GEAR holds q_parent + ratio * q_child at relativePositionTarget (measured),
+            # so with the follower as parent: q_follower = multiplier * q_leader + offset
+            c = p.createConstraint(self.body, idx, self.body, by_name[leader], p.JOINT_GEAR,
                                    [0, 0, 1], [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
-            # JOINT_GEAR enforces ratio*q_leader + q_follower = 0
-            p.changeConstraint(c, gearRatio=-multiplier, maxForce=1e4, erp=0.2,
-                               physicsClientId=self.cid)
+            p.changeConstraint(c, gearRatio=-multiplier, relativePositionTarget=offset,
+                               maxForce=1e4, erp=0.2, physicsClientId=self.cid)
 
     def _add_object(self, obj) -> int:
         cid = self.cid

@@ -69,9 +69,10 @@ class ConversionOptions:
     """drop: kinds converted by welding ("free", "ball") or dropping ("tendon", "equality",
     "plugin") with a record instead of a refusal. capsule: see `mjcf_geometry`. sites: write each
     site as a massless link on a fixed joint. visual_groups: geom groups drawn as <visual>
-    (MuJoCo's viewer shows 0, 1, 2). dummy_mass [kg]: mass of the links that carry a joint
-    followed by another joint of the same body; 0 is exact, and MuJoCo's own URDF import refuses
-    such massless moving links, which 1e-9 kg satisfies at a ~1e-9 relative cost."""
+    (MuJoCo's viewer shows 0, 1, 2). dummy_mass [kg]: mass of the dummy links that carry a
+    joint; 0 is exact, and MuJoCo's own URDF import refuses a massless link that carries a joint
+    followed by another (urdf-fix refuses any massless moving link), which 1e-9 kg satisfies at
+    a ~1e-9 relative cost."""
 
     drop: frozenset = frozenset()
     capsule: str = "primitives"
@@ -168,20 +169,17 @@ class _Converter:
     # ----- whole-model refusals, before anything is written ---------------------------------
     def check(self) -> None:
         m, drop = self.m, self.options.drop
-        for t in range(m.ntendon):
-            name = mujoco.mj_id2name(m, _OBJ.mjOBJ_TENDON, t) or f"tendon{t}"
-            if "tendon" not in drop:
-                self.refuse(f"tendon '{name}'", "URDF has no tendons (spatial or fixed)",
-                            "Remove the tendon and what uses it (actuators, equalities), or "
-                            "convert the rest without it (drop tendon)")
-            self.note("tendon", f"tendon '{name}'", "dropped (drop tendon)", "warning")
-        for i in range(m.nplugin):
-            name = mujoco.mj_id2name(m, _OBJ.mjOBJ_PLUGIN, i) or f"plugin{i}"
-            if "plugin" not in drop:
-                self.refuse(f"plugin '{name}'", "engine plugins have no URDF equivalent",
-                            "Remove the <plugin> and its <instance>, or convert without it "
-                            "(drop plugin)")
-            self.note("plugin", f"plugin '{name}'", "dropped (drop plugin)", "warning")
+        dropped = (("tendon", _OBJ.mjOBJ_TENDON, m.ntendon, "URDF has no tendons (spatial or "
+                    "fixed)", "Remove the tendon and what uses it (actuators, equalities)"),
+                   ("plugin", _OBJ.mjOBJ_PLUGIN, m.nplugin, "engine plugins have no URDF "
+                    "equivalent", "Remove the <plugin> and its <instance>"))
+        for kind, obj, count, message, what_to_do in dropped:
+            for i in range(count):
+                el = f"{kind} '{mujoco.mj_id2name(m, obj, i) or f'{kind}{i}'}'"
+                if kind not in drop:
+                    self.refuse(el, message, f"{what_to_do}, or convert the rest without it "
+                                f"(urdf-fix --drop {kind})")
+                self.note(kind, el, f"dropped (--drop {kind})", "warning")
         if m.nflex:
             self.refuse("flex", "deformable <flex>/<flexcomp> bodies have no URDF equivalent",
                         "Remove them from the robot file")
@@ -194,12 +192,13 @@ class _Converter:
                             "a floating base cannot be written in URDF",
                             "Remove the <freejoint> to weld the base to the world (then load "
                             "it with a fixed base), or let the converter weld it at its MJCF "
-                            "pose (drop free)")
+                            "pose (urdf-fix --drop free)")
             if kind == _J.mjJNT_BALL and "ball" not in drop:
                 self.refuse(f"{el} (ball joint of body '{body}')",
                             "URDF has no ball joint, and three hinges are not equivalent (other "
                             "state, singular at gimbal lock)",
-                            "Replace it by hinges in the MJCF, or weld it (drop ball)")
+                            "Replace it by hinges in the MJCF, or weld it (urdf-fix --drop "
+                            "ball)")
         if not any(m.geom_bodyid[g] != 0 for g in range(m.ngeom)):
             sites = [mujoco.mj_id2name(m, _OBJ.mjOBJ_SITE, s) or f"site{s}"
                      for s in range(m.nsite)]
@@ -227,8 +226,9 @@ class _Converter:
                      int(mujoco.mjtEq.mjEQ_JOINT): "a polynomial coupling or single-joint lock"}
             message = f"{kinds.get(int(m.eq_type[e]), 'this equality')} has no URDF equivalent"
             if "equality" not in drop:
-                self.refuse(el, message, "Remove it, or convert without it (drop equality)")
-            self.note("equality", el, f"{message}: dropped (drop equality)", "warning")
+                self.refuse(el, message, "Remove it, or convert without it (urdf-fix --drop "
+                            "equality)")
+            self.note("equality", el, f"{message}: dropped (--drop equality)", "warning")
 
     # ----- links and joints -----------------------------------------------------------------
     def new_link(self, robot: ET.Element, name: str, b: int | None,
@@ -323,7 +323,7 @@ class _Converter:
                 continue
             kind = "free" if int(m.jnt_type[j]) == _J.mjJNT_FREE else "ball"
             self.note(f"{kind} joint", f"joint '{joint_name(m, j)}'", f"welded at its MJCF pose "
-                      f"(drop {kind})", "warning")
+                      f"(--drop {kind})", "warning")
             self.extras["welded_joints"].append(joint_name(m, j))
         current, t = parent, pose
         for k, j in enumerate(keep):
@@ -343,13 +343,17 @@ class _Converter:
                 child = bname
             else:
                 carries_next = not last
-                _, child = self.new_link(robot, f"{bname}__{jname}", None, dummy=carries_next)
+                _, child = self.new_link(robot, f"{bname}__{jname}", None, dummy=True)
                 self.extras["dummy_links"].append(child)
                 if carries_next and self.options.dummy_mass == 0:
                     self.note("multi-joint body", f"body '{bname}'", f"massless link '{child}' "
                               f"carries joint '{jname}' and the next: exact in PyBullet, but "
                               "MuJoCo's own URDF import refuses a massless moving link (convert "
                               "with dummy_mass=1e-9 for a URDF that both import)", "warning")
+                elif carries_next:
+                    self.note("multi-joint body", f"body '{bname}'", f"link '{child}' carries "
+                              f"joint '{jname}' and the next with {self.options.dummy_mass:g} "
+                              "kg, which MuJoCo's URDF import needs on a moving link")
             kind = ("revolute" if m.jnt_limited[j] else "continuous") if hinge else "prismatic"
             self.new_joint(robot, jname, kind, current, child, t, j)
             if child == bname:
