@@ -111,3 +111,34 @@ def test_self_collision_setting_means_the_same_in_both_engines(self_collision):
     for eng in engines:
         eng.close()
     assert any(touching) == self_collision
+
+
+TURNED_BASE = """<robot name="turned"><link name="base"><inertial><origin xyz="0.1 0 0"
+  rpy="0.5 0.2 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.02" izz="0.03" ixy="0.004"
+  ixz="0" iyz="0"/></inertial></link>
+<joint name="j" type="revolute"><parent link="base"/><child link="l"/><axis xyz="0 0 1"/>
+  <limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+<link name="l"><inertial><origin xyz="0.2 0 0.1"/><mass value="1"/><inertia ixx="0.01"
+  iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+<joint name="k" type="revolute"><parent link="l"/><child link="m"/><axis xyz="0 1 0"/>
+  <origin xyz="0.3 0 0"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+<link name="m"><inertial><origin xyz="0.1 0 0"/><mass value="0.5"/><inertia ixx="0.01"
+  iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link></robot>"""
+
+
+def test_gravity_is_right_under_a_fixed_base_with_turned_principal_axes(tmp_path):
+    """PyBullet's calculateInverseDynamics tilts gravity by a fixed base's principal axes (a
+    full tensor, or a rotated inertial origin): about the vertical joint j it finds a gravity
+    torque, where there is none."""
+    need_two_backends()
+    path = tmp_path / "turned.urdf"
+    path.write_text(TURNED_BASE)
+    engines = [pb.make_engine(b, path, dt=0.001, ground=False) for b in ("mujoco", "pybullet")]
+    try:
+        g = [e.gravity_torques([0.3, 0.4]) for e in engines]
+        assert abs(g[1][0]) < 1e-12  # nothing turns a vertical axis
+        result = agreement.compare_dynamics(*engines, n_configs=10)
+        assert max(result.gravity, result.inverse_dynamics) <= TARGETS["gravity_rel"]
+    finally:
+        for eng in engines:
+            eng.close()

@@ -170,12 +170,19 @@ class PyBulletEngine(BasePhysicsEngine):
         PyBullet builds its inverse-dynamics tree (used by calculateInverseDynamics and
         calculateMassMatrix) once per body and never updates it after changeDynamics, so a mass
         change would leave g(q), M(q) and gravity compensation on the old masses. The copy is
-        reloaded whenever a mass changes; without meshes that takes about a millisecond."""
+        reloaded whenever a mass changes; without meshes that takes about a millisecond.
+
+        calculateInverseDynamics applies gravity in a fixed base's inertial frame, not its link
+        frame (a base whose principal axes are rolled by 0.5 rad gives 0.9 N·m of gravity
+        torque about a vertical joint; stepSimulation is right), so the copy's fixed base, whose
+        inertia moves nothing, gets an inertial at its link frame."""
         copy = ET.fromstring(ET.tostring(self._urdf))
         for link in copy.findall("link"):
             for tag in ("visual", "collision"):
                 for elem in link.findall(tag):
                     link.remove(elem)
+            if self.fixed_base and link.get("name") == self.model.root_link:
+                write_inertial(link, 0.0, (0.0, 0.0, 0.0), np.zeros((3, 3)))
         p.resetSimulation(physicsClientId=self._dyn_cid)
         p.setGravity(*self.gravity, physicsClientId=self._dyn_cid)
         self._dyn_body = self._load_urdf(ET.tostring(copy, encoding="unicode"), self._dyn_cid,

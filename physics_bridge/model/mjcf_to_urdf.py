@@ -11,8 +11,8 @@ The written URDF, exactly:
   is `<origin xyz=body_ipos rpy=rpy(body_iquat)>` with the principal moments `body_inertia`
   (zero products, so PyBullet does not re-diagonalise), floats written with no digit lost;
 - the root is the robot's one top-level body when it hangs from the world without a joint, at
-  the world origin, and the world holds no geometry (as robosuite's arms do); otherwise a
-  massless link `world` (MuJoCo's importer maps it onto its worldbody; PyBullet loads it as the
+  the world origin, with its principal axes along its frame (or no mass), and the world holds
+  no geometry (as robosuite's Panda does); otherwise a massless link `world` (MuJoCo's importer maps it onto its worldbody; PyBullet loads it as the
   fixed base);
 - links are written parents first (MuJoCo's depth-first body order), which PyBullet's
   URDF_MAINTAIN_LINK_ORDER needs;
@@ -403,7 +403,11 @@ class _Converter:
         b = top[0]
         identity = np.allclose(m.body_pos[b], 0.0, atol=0) and \
             np.allclose(m.body_quat[b], [1, 0, 0, 0], atol=0)
-        return b if m.body_jntnum[b] == 0 and identity else None
+        # PyBullet applies gravity in a fixed base's inertial frame when computing inverse
+        # dynamics (xArm7's base: g(q) off by 2x, M(q) exact), so a root whose principal axes
+        # are turned stays a child of `world`
+        axes = m.body_mass[b] == 0 or np.allclose(m.body_iquat[b], [1, 0, 0, 0], atol=0)
+        return b if m.body_jntnum[b] == 0 and identity and axes else None
 
     def run(self) -> MjcfConversion:
         started = time.perf_counter()
