@@ -64,6 +64,10 @@ REFUSALS = [
      '<joint name="j2"/><geom size=".1"/></body></body>',
      '<equality><connect name="loop" body1="a" body2="b" anchor="0 0 0"/></equality>',
      "equality 'loop'", "closed loop"),
+    ('<body name="a"><joint name="j"/><geom size=".1"/></body>',
+     '<extension><plugin plugin="mujoco.pid"><instance name="pid1"><config key="kp" '
+     'value="10"/></instance></plugin></extension><actuator><plugin joint="j" '
+     'plugin="mujoco.pid" instance="pid1"/></actuator>', "plugin 'pid1'", "--drop plugin"),
 ]
 
 
@@ -82,20 +86,29 @@ def test_unsupported_mjcf_is_refused_naming_file_element_and_what_to_do(tmp_path
         pb.make_engine("pybullet", path)
 
 
-def test_urdf_fix_exits_2_on_unsupported_mjcf_and_writes_nothing(tmp_path, capsys):
+@pytest.mark.parametrize("body,extra,element,hint", REFUSALS)
+def test_urdf_fix_and_check_exit_2_on_unsupported_mjcf_and_write_nothing(
+        tmp_path, capsys, body, extra, element, hint):
+    from commands.cli import main as physics_bridge
     from urdf_tools.cli import main as urdf_fix
-    body, extra, element, hint = REFUSALS[3]
     path = _write(tmp_path, body, extra, "robot.xml")
     before = hashlib.sha256(path.read_bytes()).hexdigest()
     assert urdf_fix([str(path), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert element in err and hint in err
-    assert not (tmp_path / "out").exists()
     assert [f.name for f in tmp_path.iterdir()] == ["robot.xml"]  # no half-written folder
     assert hashlib.sha256(path.read_bytes()).hexdigest() == before
-    # with the drop, the rest converts and the report says what was left out
-    assert urdf_fix([str(path), "-o", str(tmp_path / "out"), "--drop", "tendon"]) == 0
+    assert physics_bridge(["check", str(path)]) == 2
+    assert element in capsys.readouterr().err
+
+
+def test_drop_converts_the_rest_and_the_report_says_what_was_left_out(tmp_path):
     import json
+
+    from urdf_tools.cli import main as urdf_fix
+    body, extra, _, _ = REFUSALS[3]
+    path = _write(tmp_path, body, extra, "robot.xml")
+    assert urdf_fix([str(path), "-o", str(tmp_path / "out"), "--drop", "tendon"]) == 0
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     dropped = [f for f in report["findings"] if f["code"] == "MJCF_NO_URDF_EQUIVALENT"
                and f["element"] == "tendon 'tt'"]

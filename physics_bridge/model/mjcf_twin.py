@@ -161,7 +161,15 @@ def urdf_twin(model: RobotModel) -> RobotModel:
     if model.format != "mjcf":
         return model
     conversion = converted(model.path)
-    twin = load_robot_model(conversion.urdf, home=model.home)
+    # the twin's joint values are replaced by the MJCF's below: the reader's notes on the
+    # URDF (an effort of 0 is "no limit") would name a cache file for the MJCF's own choices
+    loader_log = logging.getLogger(load_robot_model.__module__)
+    level = loader_log.level
+    loader_log.setLevel(logging.ERROR)
+    try:
+        twin = load_robot_model(conversion.urdf, home=model.home)
+    finally:
+        loader_log.setLevel(level)
     names = tuple(j.name for j in twin.joints)
     if names != model.joint_names:
         raise ModelLoadError(model.path, f"the URDF twin has joints {names}, the MJCF "
