@@ -60,8 +60,8 @@ class FixOptions:
     density: float = 1000.0
     decompose: bool = False
     progress: bool = False
-    # for an MJCF input; the dummy links of multi-joint bodies carry 1e-9 kg because the MJCF
-    # is written through MuJoCo's URDF import, which refuses massless moving links
+    # for an MJCF input; the converter's dummy links carry 1e-9 kg because the URDF checks and
+    # MuJoCo's URDF import (the MJCF is written through it) refuse massless moving links
     mjcf: ConversionOptions = ConversionOptions(dummy_mass=1e-9)
 
     def __post_init__(self):
@@ -137,7 +137,8 @@ def lint(path, options: FixOptions | None = None) -> Report:
         loaded, result = _inspect(path, options, timings, conversion)
         source = loaded.path if conversion is None else conversion.source
         report = build_report(safe_name(loaded.name), source, result.findings, (),
-                              outputs=_conversion_output(conversion), timings=timings)
+                              outputs=_conversion_output(conversion), timings=timings,
+                              packages=loaded.resolver.found)
         if result.fatal:
             raise FatalFindings(source, result.fatal, report)
     return report
@@ -179,7 +180,8 @@ def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
     source = loaded.path if conversion is None else conversion.source
     if result.fatal:
         raise FatalFindings(source, result.fatal,
-                            build_report(name, source, result.findings, (), timings=timings))
+                            build_report(name, source, result.findings, (), timings=timings,
+                                         packages=loaded.resolver.found))
     t1 = time.perf_counter()
     repaired = repair(loaded, result, RepairOptions(density=options.density,
                                                     profile=options.profile,
@@ -225,7 +227,8 @@ def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
                                  for line in compile_output if not _OWN_LOG.match(line))
         report = build_report(name, source,
                               result.findings + validation.findings + compile_findings,
-                              repaired.changes, residual, validation, outputs, timings)
+                              repaired.changes, residual, validation, outputs, timings,
+                              loaded.resolver.found)
         report.write(tmp / "report.json")
         _replace_dir(tmp, outdir)
     except BaseException:
