@@ -1,7 +1,8 @@
 """`physics-bridge check ROBOT`: load a robot in both engines and print how closely they agree,
 and, where they do not, which feature one engine emulates or lacks explains the gap.
 
-ROBOT is a bundled name or any model file. Its home (the registry's, or the one derived from the
+ROBOT is a bundled name or any model file; an MJCF file runs in MuJoCo as it is and in PyBullet
+as its URDF twin (`physics_bridge.model.mjcf_twin`), whose conversion comes first. Its home (the registry's, or the one derived from the
 model) is where the battery runs, with PD gains from M(q) there inside the stability bound of
 the step (`physics_bridge.gains`); where 1 ms cannot hold the target bandwidth the step is
 halved and the report says so. Exit 0 when every check passes or every failing one is explained
@@ -18,6 +19,8 @@ import numpy as np
 from physics_bridge import agreement, available_backends, load_robot_model, make_engine
 from physics_bridge.agreement import BOX_FORCE_RTOL, TARGETS
 from physics_bridge.errors import BackendNotAvailable
+from physics_bridge.model.mjcf_twin import converted
+from physics_bridge.model.source import is_mjcf
 from physics_bridge.robots import resolve_robot, robot_spec
 
 
@@ -40,6 +43,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
             f"check compares two engines; installed: {backends}. pip install mujoco pybullet")
     say = progress or (lambda msg: None)
     say("reading the robot")
+    conversion = _mjcf_twin(robot, say)
     gripper = ()
     if home is None:
         spec = robot_spec(robot)
@@ -101,8 +105,22 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "all_passed": all_passed, "explanations": [e.to_dict() for e in explanations],
         "explained": explained, "ok": all_passed or explained,
         "seconds": time.perf_counter() - started,
+        "mjcf": None if conversion is None else {
+            "urdf_twin": str(conversion.urdf), "root_link": conversion.root_link,
+            "without_urdf_equivalent": [u.to_dict() for u in conversion.unsupported
+                                        if u.severity == "warning"]},
     }
     return AgreementReport(result, traces, list(model.joint_names))
+
+
+def _mjcf_twin(robot, say):
+    """For an MJCF robot, its URDF twin (what PyBullet runs), made first: an MJCF that URDF
+    cannot express is refused naming the element before any engine loads it."""
+    path = resolve_robot(robot)[0]
+    if not path.is_file() or not is_mjcf(path):
+        return None
+    say("converting the MJCF to URDF for PyBullet")
+    return converted(path)
 
 
 def print_report(result: dict, console) -> None:
@@ -149,6 +167,13 @@ def print_report(result: dict, console) -> None:
         if on:
             console.print(f"{backend}: joint damping and friction integrated implicitly by the "
                           "adapter (explicit damping is unstable at this step for this arm)")
+    if result.get("mjcf"):
+        lost = result["mjcf"]["without_urdf_equivalent"]
+        console.print(f"{b} runs the MJCF as its URDF twin {result['mjcf']['urdf_twin']}"
+                      + (f"; {len(lost)} properties without URDF equivalent change how it "
+                         "moves there:" if lost else ""))
+        for u in lost:
+            console.print(f"  {u['element']}: {u['property']}: {u['action']}")
     for e in result["explanations"]:
         mark = "[green]explained[/]" if e["explains"] else "not explained"
         console.print(f"{mark}: {e['text']}")
@@ -190,7 +215,8 @@ def add_commands(subparsers) -> None:
                     "feature that an engine emulates or lacks switched off at a time. Exit 0 "
                     "when every check meets its target or every miss is so explained, 1 if "
                     "not.")
-    parser.add_argument("robot", nargs="?", default="panda", help="URDF path or bundled name")
+    parser.add_argument("robot", nargs="?", default="panda",
+                        help="URDF or MJCF path, or a bundled name")
     parser.add_argument("--dt", type=float, default=0.001, help="physics step [s]")
     parser.add_argument("--duration", type=float, default=5.0, help="PD trajectory length [s]")
     parser.add_argument("--json", metavar="FILE", help="write the results as JSON ('-': stdout)")

@@ -260,12 +260,15 @@ def run_trajectory_checks(engines, gains: Gains, duration: float = 5.0,
 
 def trajectory_gaps(model: RobotModel, backends: Sequence[str], dt: float, gains: Gains,
                     duration: float = 5.0, checks: Sequence[str] = TRAJECTORY_CHECKS,
-                    gripper: Sequence[str] = ()) -> dict[str, float]:
-    """The trajectory checks of `model` in two backends, loaded for the purpose."""
+                    gripper: Sequence[str] = (), redesign: bool = False) -> dict[str, float]:
+    """The trajectory checks of `model` in two backends, loaded for the purpose; with
+    `redesign`, the gains are derived again for this model at the bandwidth of `gains`."""
     from . import make_engine
 
     engines = [make_engine(b, model, dt=dt, ground=False) for b in backends[:2]]
     try:
+        if redesign:
+            gains = stable_gains(engines[0], model.home, dt, gains.omega)
         out, _, _ = run_trajectory_checks(engines, gains, duration, checks, gripper)
     finally:
         for eng in engines:
@@ -283,6 +286,8 @@ class Explanation:
     notes: Mapping[str, str]
     before: Mapping[str, float]
     after: Mapping[str, float]
+    # what the model has of the feature, e.g. "armature 0.1 on joint2 and joint3"
+    detail: str = ""
 
     @property
     def explains(self) -> bool:
@@ -290,20 +295,44 @@ class Explanation:
         return all(v <= TARGETS[k] for k, v in self.after.items())
 
     def describe(self) -> str:
-        """e.g. 'joint friction (pybullet: emulated): pd_rms_rad 2.4e-02 -> 3.1e-05 with
-        friction off'."""
-        how = ", ".join(f"{b}: {s.value}" for b, s in self.support.items()
-                        if s is not Support.NATIVE)
+        """e.g. 'armature 0.1 on joint2 not representable in pybullet: pd_rms_rad 2.4e-02 ->
+        3.1e-05 with armature 0 in MuJoCo'."""
+        how = " and ".join(f"{'not representable' if s is Support.UNSUPPORTED else s.value} "
+                           f"in {b}" for b, s in self.support.items() if s is not Support.NATIVE)
         gaps = "; ".join(f"{k} {self.before[k]:.1e} -> {self.after[k]:.1e}" for k in self.before)
-        return (f"{self.feature.value.replace('_', ' ')} ({how}): {gaps} with "
-                f"{SWITCHED_OFF[self.feature]}")
+        what = self.detail or self.feature.value.replace("_", " ")
+        return f"{what} {how}: {gaps} with {SWITCHED_OFF[self.feature]}"
 
     def to_dict(self) -> dict:
         return {"feature": self.feature.value, "support": {b: s.value for b, s in
                                                            self.support.items()},
                 "notes": dict(self.notes), "before": dict(self.before),
-                "after": dict(self.after), "explains": self.explains,
+                "after": dict(self.after), "explains": self.explains, "detail": self.detail,
                 "text": self.describe()}
+
+
+# the JointSpec field of each per-joint feature
+_PER_JOINT = {Feature.ARMATURE: "armature", Feature.JOINT_DAMPING: "damping",
+              Feature.JOINT_FRICTION: "friction"}
+
+
+def feature_detail(model: RobotModel, feature: Feature) -> str:
+    """The joints that carry `feature` and their values, for a report ("armature 5 on
+    finger_joint1 and finger_joint2"); '' for a feature without per-joint values."""
+    if feature not in _PER_JOINT:
+        return ""
+    attr = _PER_JOINT[feature]
+    values: dict[float, list[str]] = {}
+    for joint in model.joints:
+        value = getattr(joint, attr)
+        if value > 0:
+            values.setdefault(float(value), []).append(joint.name)
+    parts = []
+    for value, names in values.items():
+        shown = names if len(names) <= 3 else names[:2] + [f"{len(names) - 2} more"]
+        listed = ", ".join(shown[:-1]) + " and " + shown[-1] if len(shown) > 1 else shown[0]
+        parts.append(f"{value:g} on {listed}")
+    return f"{attr} " + "; ".join(parts)
 
 
 def candidate_features(model: RobotModel, backends: Sequence[str]) -> list[Feature]:
@@ -331,12 +360,18 @@ def explain(model: RobotModel, backends: Sequence[str], failing: Mapping[str, fl
     classes = {b: engine_class(b) for b in backends[:2]}
     out = []
     for feature in (candidate_features(model, backends) if features is None else features):
+        feature = Feature(feature)
+        # Without armature the robot is a lighter one, and gains designed for the heavier one
+        # can be past its stability bound (the kitchen Franka's 0.09 kg fingers under gains for
+        # 5 kg of armature: 9e-4 rad instead of 7e-17): the PD law is designed again for the
+        # robot that is simulated, as it was for the original. Other features leave M alone.
         after = trajectory_gaps(neutralised(model, feature), backends, dt, gains, duration,
-                                tuple(failing), gripper)
+                                tuple(failing), gripper,
+                                redesign=feature is Feature.ARMATURE)
         out.append(Explanation(
-            Feature(feature), {b: c.CAPABILITIES[feature] for b, c in classes.items()},
-            {b: c.CAPABILITIES.notes.get(Feature(feature), "") for b, c in classes.items()},
-            failing, after))
+            feature, {b: c.CAPABILITIES[feature] for b, c in classes.items()},
+            {b: c.CAPABILITIES.notes.get(feature, "") for b, c in classes.items()},
+            failing, after, feature_detail(model, feature)))
     # explaining ones first, then by how much of the worst gap they remove
     return sorted(out, key=lambda e: (not e.explains,
                                       max(e.after[k] / TARGETS[k] for k in e.after)))

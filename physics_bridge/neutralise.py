@@ -24,7 +24,7 @@ __all__ = ["NEUTRALISABLE", "uses", "neutralised", "SWITCHED_OFF"]
 SWITCHED_OFF = {
     Feature.JOINT_FRICTION: "friction off",
     Feature.JOINT_DAMPING: "damping off",
-    Feature.ARMATURE: "armature off",
+    Feature.ARMATURE: "armature 0 in MuJoCo",
     Feature.EFFORT_LIMITS: "effort unclipped",
     Feature.MIMIC_JOINTS: "mimic joints free",
     Feature.POSITION_LIMITS: "position limits off",

@@ -48,7 +48,8 @@ def test_armature_gap_is_explained_by_pybullet_lacking_armature(tmp_path, capsys
     assert best["before"]["pd_rms_rad"] > 10 * best["after"]["pd_rms_rad"]
     assert best["after"]["pd_rms_rad"] <= 1e-3
     assert main(["check", str(path)]) == 0
-    assert "armature (pybullet: unsupported)" in capsys.readouterr().out
+    assert "armature 0.05 on j1, j2 and j3 not representable in pybullet" in \
+        capsys.readouterr().out
 
 
 def test_a_gap_no_candidate_feature_explains_fails(tmp_path):

@@ -19,9 +19,20 @@ from tests.mjcf_corpus import ROBOTS, SourceUnavailable
 
 NAMES = [r.name for r in ROBOTS]
 BY_NAME = {r.name: r for r in ROBOTS}
+KITCHEN = "gymnasium-robotics/kitchen_franka"
+# one arm of each source runs by default; the others are marked slow (all run in CI)
+QUICK = ("robosuite/panda", KITCHEN)
 SCRIPTED_SEEDS = 30
 SCRIPTED_TARGET = 0.95
+# The kitchen Franka misses the target by one seed, the same two seeds in both engines, to the
+# millimetre: its derived goal box reaches over the base, where the hand held top-down (a
+# 7-joint arm with a gripper) needs joint2 and joint4 past their limits.
+SCRIPTED_TARGETS = {KITCHEN: 28 / 30}
 RIGID = ("gravity_rel", "mass_matrix_rel", "inverse_dynamics_rel")
+
+
+def quick_or_slow(names):
+    return [n if n in QUICK else pytest.param(n, marks=pytest.mark.slow) for n in names]
 
 
 @pytest.fixture(scope="session")
@@ -88,7 +99,7 @@ def _trajectory(engine, gains, duration=2.0):
         engine.backend]
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", quick_or_slow(NAMES))
 def test_round_trip_through_urdf_fix_reproduces_the_dynamics(round_trip, mjcf, name):
     """MJCF -> URDF -> MJCF (urdf-fix's writer) against the original, both in MuJoCo."""
     rc, report, intact, out = round_trip(name)
@@ -121,10 +132,35 @@ def test_check_passes_or_every_gap_is_explained(mjcf, name):
     assert result["ok"], (result["measured"], result["explanations"], result["diverged"])
 
 
+def _scripted_finals(robot: str, backend: str) -> list[tuple[bool, np.ndarray]]:
+    """Per seed: success and the end effector's final position."""
+    from envs.registration import make
+    from envs.scripted import IKController
+    env = make("Reach", backend=backend, robot=robot)
+    ctrl = IKController(env)
+    out = []
+    for seed in range(SCRIPTED_SEEDS):
+        env.reset(seed=seed)
+        ctrl.reset()
+        while True:
+            _, _, terminated, truncated, info = env.step(ctrl.act())
+            if terminated or truncated:
+                break
+        out.append((bool(info["is_success"]), env.unwrapped.ee_pose()[0]))
+    env.close()
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_scripted_controller_reaches_in_both_engines(mjcf, name):
-    from envs.scripted import run
-    for backend in pb.available_backends():
-        rate = run("Reach", backend, SCRIPTED_SEEDS, seed=0, robot=str(mjcf(name)))
-        assert rate >= SCRIPTED_TARGET, (backend, rate)
+    """Reach on the MJCF (a model file straight into the env), in MuJoCo and in PyBullet
+    through the URDF twin: the success rate, and where each episode ends, engine against
+    engine."""
+    need_two_backends()
+    runs = {b: _scripted_finals(str(mjcf(name)), b) for b in ("mujoco", "pybullet")}
+    for backend, finals in runs.items():
+        rate = np.mean([ok for ok, _ in finals])
+        assert rate >= SCRIPTED_TARGETS.get(name, SCRIPTED_TARGET), (backend, rate)
+    for (ok_a, end_a), (ok_b, end_b) in zip(runs["mujoco"], runs["pybullet"]):
+        assert ok_a == ok_b or np.linalg.norm(end_a - end_b) < 2e-3

@@ -24,7 +24,7 @@ from typing import Mapping
 
 from physics_bridge.errors import ModelLoadError
 from physics_bridge.model.mjcf_to_urdf import ConversionOptions, MjcfConversion, convert_mjcf
-from physics_bridge.model.source import read_source
+from physics_bridge.model.source import is_mjcf
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
@@ -89,10 +89,6 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name).strip(".") or "robot"
 
 
-def _is_mjcf(path) -> bool:
-    return Path(path).suffix.lower() != ".xacro" and read_source(path).root.tag == "mujoco"
-
-
 def _convert(path, options: FixOptions, workdir: Path, timings: dict) -> MjcfConversion:
     t0 = time.perf_counter()
     conversion = convert_mjcf(path, workdir, options=options.mjcf)
@@ -133,7 +129,7 @@ def lint(path, options: FixOptions | None = None) -> Report:
     options = options or FixOptions()
     timings: dict = {}
     with tempfile.TemporaryDirectory(prefix="urdf-fix-") as work:
-        conversion = _convert(path, options, Path(work), timings) if _is_mjcf(path) else None
+        conversion = _convert(path, options, Path(work), timings) if is_mjcf(path) else None
         loaded, result = _inspect(path, options, timings, conversion)
         source = loaded.path if conversion is None else conversion.source
         report = build_report(safe_name(loaded.name), source, result.findings, (),
@@ -163,7 +159,7 @@ def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
     `meshes/` and `report.json` into `outdir` (default ./<robot>_fixed/), through a temporary
     folder; the input is untouched."""
     options = options or FixOptions()
-    if not _is_mjcf(path):
+    if not is_mjcf(path):
         return _fix(path, outdir, options, None)
     timings: dict = {}
     with tempfile.TemporaryDirectory(prefix="urdf-fix-") as work:

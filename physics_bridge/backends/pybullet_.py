@@ -40,6 +40,7 @@ from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
+_TOLD_ARMATURE: set = set()  # (model file, joint, armature) already warned about
 # h d / M_eff at or above which PyBullet's explicit damping diverges whatever the PD gains
 EXPLICIT_DAMPING_BOUND = 2.0
 STABILITY_POSES = 64        # random poses (plus home) over which the smallest M_eff is taken
@@ -111,8 +112,11 @@ class PyBulletEngine(BasePhysicsEngine):
                 f"Links {bad}: run `urdf-fix` to project them onto the nearest valid tensor")
         source = model.converted_from or model.path
         for joint in model.joints:
-            if joint.armature > 0:
-                # Not silent: the capability table says so and the user is told, per joint.
+            told = (str(source), joint.name, joint.armature)
+            if joint.armature > 0 and told not in _TOLD_ARMATURE:
+                # Not silent: the capability table says so and the user is told, per joint
+                # (once per process: check and the envs load the same robot many times).
+                _TOLD_ARMATURE.add(told)
                 log.warning("%s: armature %g on joint %r is not representable in PyBullet "
                             "(not simulated)", source, joint.armature, joint.name)
         self.cid = self._dyn_cid = None

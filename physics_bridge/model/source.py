@@ -16,7 +16,7 @@ from xml.parsers import expat
 
 from ..errors import ModelLoadError
 
-__all__ = ["XmlSource", "read_source", "parse_with_lines", "is_xacro"]
+__all__ = ["XmlSource", "read_source", "parse_with_lines", "is_xacro", "is_mjcf"]
 
 
 @dataclass(frozen=True)
@@ -112,3 +112,9 @@ def read_source(path, xacro_args: Mapping[str, str] | None = None) -> XmlSource:
         return XmlSource(path.resolve(), root, lines, True)
     root, lines = parse_with_lines(raw, path)
     return XmlSource(path.resolve(), root, lines, False)
+
+
+def is_mjcf(path) -> bool:
+    """True when the file is MJCF (a <mujoco> root); raises ModelLoadError as read_source."""
+    path = Path(path)
+    return path.suffix.lower() != ".xacro" and read_source(path).root.tag == "mujoco"
