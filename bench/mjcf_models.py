@@ -17,13 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import physics_bridge as pb  # noqa: E402
-from physics_bridge import agreement  # noqa: E402
 from physics_bridge.model.mjcf_twin import converted  # noqa: E402
-from tests.mjcf_corpus import BY_NAME  # noqa: E402
+from tests.mjcf_corpus import BY_NAME, round_trip_gaps  # noqa: E402
 
 
 def round_trip(path: Path) -> dict:
@@ -36,16 +33,7 @@ def round_trip(path: Path) -> dict:
         if rc != 0:
             return {"exit": rc}
         report = json.loads((out / "report.json").read_text())
-        written = out / report["outputs"]["mjcf"]
-        with pb.make_engine("mujoco", path, ground=False, dt=0.001) as a, \
-                pb.make_engine("mujoco", written, ground=False, dt=0.001) as b:
-            dyn = agreement.compare_dynamics(a, b, n_configs=20)
-            gains, step = agreement.battery_gains(a, a.model.home, 0.001)
-            rms = None
-            if step == 0.001:
-                runs = [agreement.pd_tracking([e, e], duration=5.0, gains=gains)[1][e.backend]
-                        for e in (a, b)]
-                rms = float(np.sqrt(np.mean((runs[0] - runs[1]) ** 2)))
+        rms, dyn = round_trip_gaps(path, out / report["outputs"]["mjcf"], duration=5.0)
     return {"exit": rc, "gravity_rel": dyn.gravity, "mass_matrix_rel": dyn.mass_matrix,
             "inverse_dynamics_rel": dyn.inverse_dynamics, "pd_rms_rad": rms}
 
@@ -76,8 +64,12 @@ def measure(name: str, seeds: int) -> dict:
     row["check"]["not_explained"] = [e["text"] for e in result["explanations"]
                                      if not e["explains"]]
     row["round_trip"] = round_trip(path)
-    row["scripted"] = {b: run("Reach", b, seeds, seed=0, robot=str(path))
-                       for b in pb.available_backends()}
+    row["scripted"] = {}
+    for backend in pb.available_backends():
+        try:
+            row["scripted"][backend] = run("Reach", backend, seeds, seed=0, robot=str(path))
+        except pb.PhysicsBridgeError as exc:  # a divergence is a result here
+            row["scripted"][backend] = str(exc).split(":")[0]
     row["seconds"] = time.perf_counter() - started
     return row
 
@@ -105,7 +97,7 @@ def table(rows: list[dict]) -> str:
             f"{_e(m['inverse_dynamics_rel'])} | {_e(m['pd_rms_rad'])} | {explained} | "
             f"{_e(t.get('gravity_rel'))} / {_e(t.get('mass_matrix_rel'))} / "
             f"{_e(t.get('inverse_dynamics_rel'))}, {_e(t.get('pd_rms_rad'))} | "
-            f"{s.get('mujoco', 0):.0%} / {s.get('pybullet', 0):.0%} | "
+            + " / ".join(f"{v:.0%}" if isinstance(v, float) else v for v in s.values()) + " | "
             + ", ".join(f"{k} ×{v}" if v > 1 else k for k, v in r["features"].items()) + " |")
     return "\n".join(out)
 
@@ -116,12 +108,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--json", default="mjcf_models.json")
     args = parser.parse_args()
-    rows = []
+    out = Path(args.json)
+    # rows measured earlier are kept, so that one model can be measured again on its own
+    rows = {r["model"]: r for r in json.loads(out.read_text())} if out.is_file() else {}
     for name in args.names or list(BY_NAME):
-        rows.append(measure(name, args.seeds))
-        print(json.dumps(rows[-1], default=str), file=sys.stderr, flush=True)
-    Path(args.json).write_text(json.dumps(rows, indent=1, default=str))
-    print(table(rows))
+        rows[name] = measure(name, args.seeds)
+        print(json.dumps(rows[name], default=str), file=sys.stderr, flush=True)
+        out.write_text(json.dumps(list(rows.values()), indent=1, default=str))
+    print(table([rows[n] for n in BY_NAME if n in rows]))
 
 
 if __name__ == "__main__":

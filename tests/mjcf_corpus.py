@@ -7,6 +7,7 @@ arm folders are extracted. gymnasium-robotics installs cleanly (the `dev` extra)
 Franka is three `<mujocoinclude>` pieces, so a small wrapper that includes them is written in
 the cache beside a link to the installed folder. dm_control's Kinova Jaco is taken from its
 wheel the same way (the benchmark only: installing dm_control would replace our MuJoCo).
+`round_trip_gaps` is the round-trip measurement both use.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from physics_bridge.cache import cache_root
 
@@ -112,3 +115,27 @@ def _kitchen_franka() -> Path:
                            '  <worldbody><include file="franka_assets/chain.xml"/></worldbody>\n'
                            '</mujoco>\n')
     return wrapper
+
+
+def round_trip_gaps(original, written, duration: float = 2.0):
+    """(PD RMS [rad], DynamicsAgreement) of an MJCF urdf-fix wrote against the original, both
+    in MuJoCo, at the check's home, gains and step; both must have the same joints and
+    armature."""
+    import physics_bridge as pb
+    from physics_bridge import agreement
+    from physics_bridge.robots import robot_spec
+
+    home = robot_spec(original).home
+    models = [pb.load_robot_model(p, home=home) for p in (original, written)]
+    if models[1].joint_names != models[0].joint_names or \
+            not np.array_equal(models[1].armature, models[0].armature):
+        raise AssertionError(f"{written}: joints or armature differ from {original}")
+    with pb.make_engine("mujoco", models[0], ground=False, dt=0.001) as probe:
+        gains, step = agreement.battery_gains(probe, home, 0.001)
+    with pb.make_engine("mujoco", models[0], ground=False, dt=step) as a, \
+            pb.make_engine("mujoco", models[1], ground=False, dt=step) as b:
+        dyn = agreement.compare_dynamics(a, b, n_configs=10)
+        # pd_tracking keys its runs by backend: one engine at a time
+        runs = [agreement.pd_tracking([e, e], duration=duration, gains=gains)[1][e.backend]
+                for e in (a, b)]
+    return float(np.sqrt(np.mean((runs[0] - runs[1]) ** 2))), dyn

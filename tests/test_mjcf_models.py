@@ -15,7 +15,7 @@ import physics_bridge as pb
 from physics_bridge import agreement
 from physics_bridge.agreement import TARGETS
 from tests.conftest import need_two_backends
-from tests.mjcf_corpus import ROBOTS, SourceUnavailable
+from tests.mjcf_corpus import ROBOTS, SourceUnavailable, round_trip_gaps
 
 NAMES = [r.name for r in ROBOTS]
 BY_NAME = {r.name: r for r in ROBOTS}
@@ -93,12 +93,6 @@ def test_pybullet_runs_the_mjcf_with_mujocos_rigid_body_dynamics(mjcf, name):
         bullet.close()
 
 
-def _trajectory(engine, gains, duration=2.0):
-    """The check's PD tracking of its multi-sine in one engine: (steps, joints)."""
-    return agreement.pd_tracking([engine, engine], duration=duration, gains=gains)[1][
-        engine.backend]
-
-
 @pytest.mark.parametrize("name", quick_or_slow(NAMES))
 def test_round_trip_through_urdf_fix_reproduces_the_dynamics(round_trip, mjcf, name):
     """MJCF -> URDF -> MJCF (urdf-fix's writer) against the original, both in MuJoCo."""
@@ -108,17 +102,11 @@ def test_round_trip_through_urdf_fix_reproduces_the_dynamics(round_trip, mjcf, n
     assert report["validation"]["gravity_torque_max_error_Nm"] < 1e-6
     assert not report["changes"]  # faithful: nothing repaired
     written = out / report["outputs"]["mjcf"]
-    with pb.make_engine("mujoco", mjcf(name), ground=False, dt=0.001) as a, \
-            pb.make_engine("mujoco", written, ground=False, dt=0.001) as b:
-        assert b.joint_names == a.joint_names
-        assert np.array_equal(b.model.armature, a.model.armature)
-        dyn = agreement.compare_dynamics(a, b, n_configs=10)
-        for key, value in zip(RIGID, (dyn.gravity, dyn.mass_matrix, dyn.inverse_dynamics)):
-            assert value <= TARGETS[key], key
-        gains, step = agreement.battery_gains(a, a.model.home, a.dt)
-        if step == a.dt:
-            rms = float(np.sqrt(np.mean((_trajectory(a, gains) - _trajectory(b, gains)) ** 2)))
-            assert rms <= TARGETS["pd_rms_rad"]
+    rms, dyn = round_trip_gaps(mjcf(name), written)
+    for key, value in zip(RIGID, (dyn.gravity, dyn.mass_matrix, dyn.inverse_dynamics)):
+        assert value <= TARGETS[key], key
+    assert rms <= TARGETS["pd_rms_rad"]
+
 
 
 @pytest.mark.slow

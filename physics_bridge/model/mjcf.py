@@ -22,8 +22,8 @@ from ..errors import ModelLoadError
 from .inertia import Inertial
 from .robot import JointSpec, RobotModel, default_home
 
-__all__ = ["robot_model_from_mjcf", "compile_mjcf", "body_name", "joint_name", "joint_effort",
-           "joint_couplings", "ARM_JOINTS", "WORLD"]
+__all__ = ["robot_model_from_mjcf", "compile_mjcf", "model_name", "body_name", "joint_name",
+           "joint_effort", "joint_couplings", "ARM_JOINTS", "WORLD"]
 
 ARM_JOINTS = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute",
               int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
@@ -39,6 +39,12 @@ def compile_mjcf(path: Path) -> mujoco.MjModel:
         raise ModelLoadError(path, f"MuJoCo cannot load the MJCF: {exc}", "mujoco",
                              "Fix the MJCF first: both engines start from the compiled "
                              "model") from None
+
+
+def model_name(m: mujoco.MjModel) -> str:
+    """The <mujoco model=...> name ('' when unset): the first entry of MuJoCo's names."""
+    names = bytes(m.names)
+    return names[:names.index(b"\0")].decode(errors="replace")
 
 
 def body_name(m: mujoco.MjModel, b: int) -> str:
@@ -147,7 +153,8 @@ def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
         raise ModelLoadError(path, f"home pose has {home_q.size} values for {len(joints)} "
                              "joints", hint=f"Give one value per joint: "
                              f"{', '.join(j.name for j in joints)}")
-    return RobotModel(name=path.stem, path=path.resolve(), format="mjcf",
+    # robosuite ships every arm as robot.xml: the model's own name says which
+    return RobotModel(name=model_name(m) or path.stem, path=path.resolve(), format="mjcf",
                       source_text=path.read_text(), joints=tuple(joints), link_names=links,
                       root_link=links[0], home=home_q, fixed_links=tuple(c for _, c in fixed),
                       fixed_joints=fixed,

@@ -50,13 +50,13 @@ import numpy as np
 from ..errors import InvalidArgument, MjcfConversionError
 from ..frames import matrix_rpy, rpy_matrix
 from .mjcf import ARM_JOINTS, WORLD, body_name, compile_mjcf, joint_couplings, joint_effort, \
-    joint_name
+    joint_name, model_name
 from .mjcf_geometry import CAPSULE_MODES, GeometryWriter, fmt, quat_matrix, transform, vec
 from .mjcf_unsupported import Unsupported, dynamics_records, joint_records, model_records
 from .mujoco_spec import URDF_COMPILER
 
 __all__ = ["ConversionOptions", "MjcfConversion", "convert_mjcf", "convert_compiled",
-           "DROPPABLE", "UNLIMITED_SLIDE", "model_name"]
+           "DROPPABLE", "UNLIMITED_SLIDE"]
 
 DROPPABLE = frozenset({"tendon", "equality", "plugin", "ball", "free"})
 UNLIMITED_SLIDE = 1e9  # [m] the limits of a prismatic joint that MJCF leaves unlimited
@@ -489,9 +489,3 @@ def convert_mjcf(path, out_dir, name: str | None = None,
     m = compile_mjcf(path)
     return convert_compiled(m, out_dir, path, name or model_name(m) or path.stem, options,
                             _mesh_inertia_modes(path))
-
-
-def model_name(m: mujoco.MjModel) -> str:
-    """The <mujoco model=...> name ('' when unset): the first entry of MuJoCo's names."""
-    names = bytes(m.names)
-    return names[:names.index(b"\0")].decode(errors="replace")
