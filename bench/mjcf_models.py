@@ -4,6 +4,7 @@ trip MJCF -> URDF -> MJCF through urdf-fix, and the scripted Reach controller in
 Prints the README's table (markdown) and writes the measurements as JSON.
 
     PYTHONPATH=. nice -n 10 python bench/mjcf_models.py [--json FILE] [--seeds 30] [NAME ...]
+    PYTHONPATH=. python bench/mjcf_models.py --json FILE --table   # the table of a past run
 """
 
 from __future__ import annotations
@@ -79,9 +80,9 @@ def _e(x) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    out = ["| model | bodies → links, joints | g / M / ID rel. (PyBullet vs MuJoCo) | PD RMS "
-           "[rad] | explained by | round trip g / M / ID, PD | scripted Reach MuJoCo / "
-           "PyBullet | features without URDF equivalent (warnings) |",
+    out = ["| model | bodies → links, joints; convert [s] | g / M / ID rel. (PyBullet vs "
+           "MuJoCo) | PD RMS [rad] | explained by | round trip g / M / ID, PD | scripted Reach "
+           "MuJoCo / PyBullet | features without URDF equivalent (warnings) |",
            "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "refused" in r:
@@ -92,7 +93,8 @@ def table(rows: list[dict]) -> str:
         explained = "; ".join(c["explanations"]) or ("passes" if c["all_passed"] else
                                                      "**not explained**")
         out.append(
-            f"| {r['model']} | {r['bodies']} → {r['links']}, {r['joints']} | "
+            f"| {r['model']} | {r['bodies']} → {r['links']}, {r['joints']}; "
+            f"{r['convert_s']:.1f} | "
             f"{_e(m['gravity_rel'])} / {_e(m['mass_matrix_rel'])} / "
             f"{_e(m['inverse_dynamics_rel'])} | {_e(m['pd_rms_rad'])} | {explained} | "
             f"{_e(t.get('gravity_rel'))} / {_e(t.get('mass_matrix_rel'))} / "
@@ -107,7 +109,12 @@ def main() -> None:
     parser.add_argument("names", nargs="*")
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--json", default="mjcf_models.json")
+    parser.add_argument("--table", action="store_true", help="print the table of --json only")
     args = parser.parse_args()
+    if args.table:
+        rows = {r["model"]: r for r in json.loads(Path(args.json).read_text())}
+        print(table([rows[n] for n in BY_NAME if n in rows]))
+        return
     out = Path(args.json)
     # rows measured earlier are kept, so that one model can be measured again on its own
     rows = {r["model"]: r for r in json.loads(out.read_text())} if out.is_file() else {}

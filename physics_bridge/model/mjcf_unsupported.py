@@ -193,9 +193,11 @@ def dynamics_records(m: mujoco.MjModel, note, extras: dict) -> None:
     for k in range(m.nv):
         armature = float(m.dof_armature[k])
         if armature > ARMATURE_DOMINATES * diag[k]:
-            name = _name(m, _OBJ.mjOBJ_JOINT, int(m.dof_jntid[k]), "joint")
+            j = int(m.dof_jntid[k])
+            name = _name(m, _OBJ.mjOBJ_JOINT, j, "joint")
+            unit = "kg" if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE) else "kg·m²"
             note("armature dominates", f"joint '{name}'", f"armature {armature:g} is "
-                 f"{armature / diag[k]:.3g}x the rigid inertia {diag[k]:.3g} kg·m² at qpos0: "
+                 f"{armature / diag[k]:.3g}x the rigid inertia {diag[k]:.3g} {unit} at qpos0: "
                  "without it (PyBullet) the joint is a much lighter one; expect a large "
                  "disagreement and retune gains", "warning")
     if np.any(m.dof_damping > 0):
