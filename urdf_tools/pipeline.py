@@ -3,19 +3,23 @@
 `lint` checks only; `fix` runs every stage and writes the output folder. Both raise
 `FatalFindings` (a ModelLoadError) when the input has a defect no repair can fix, and
 ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into exit code 2.
+`Report.remaining` lists the errors left after repair (exit code 1).
 
 An MJCF input is first converted to URDF from its compiled model
 (`physics_bridge.model.mjcf_to_urdf`, into a temporary folder); what URDF cannot hold becomes
 findings (MJCF_NO_URDF_EQUIVALENT), and elements URDF cannot express are refused
 (MjcfConversionError, exit 2). The MJCF is the reference for the robot's physics, so the
-inertia judgements (a placeholder tensor, an implausible mass) are reported, not repaired: the
-written URDF and MJCF move like the input.
+inertia judgements (a placeholder tensor, an implausible mass) are reported as warnings, not
+repaired: the written URDF and MJCF move like the input.
+
+The output folder is written through `physics_bridge.outputs.OutputFolder`: built in a
+temporary folder, then moved into place file by file; an earlier urdf-fix output is refreshed
+(only its own files), any other non-empty folder needs `force`, and inputs are never written.
 """
 
 from __future__ import annotations
 
 import re
-import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
@@ -24,7 +28,9 @@ from typing import Mapping
 
 from physics_bridge.errors import ModelLoadError
 from physics_bridge.model.mjcf_to_urdf import ConversionOptions, MjcfConversion, convert_mjcf
+from physics_bridge.model.mjcf_twin import mjcf_files
 from physics_bridge.model.source import is_mjcf
+from physics_bridge.outputs import OutputFolder
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
@@ -80,11 +86,6 @@ class FixResult:
     report: Report
 
 
-# a line of this project's own logging (the CLI's format), caught with the engine's output
-_OWN_LOG = re.compile(r"(DEBUG|INFO|WARNING|ERROR|CRITICAL) "
-                      r"(physics_bridge|urdf_tools|envs|training|sim2real|commands)[.\w]*: ")
-
-
 def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name).strip(".") or "robot"
 
@@ -94,6 +95,13 @@ def _convert(path, options: FixOptions, workdir: Path, timings: dict) -> MjcfCon
     conversion = convert_mjcf(path, workdir, options=options.mjcf)
     timings["convert"] = time.perf_counter() - t0
     return conversion
+
+
+def _as_reference(findings) -> tuple[Finding, ...]:
+    """An MJCF's inertials are what MuJoCo simulates: kept, so their judgements are warnings."""
+    return tuple(replace(f, severity="warning", message=f"{f.message}; kept: the MJCF simulates "
+                         "with these values") if f.code in JUDGED_INERTIA else f
+                 for f in findings)
 
 
 def _inspect(path, options: FixOptions, timings: dict, conversion: MjcfConversion | None = None
@@ -106,11 +114,7 @@ def _inspect(path, options: FixOptions, timings: dict, conversion: MjcfConversio
     result = check(loaded)
     if conversion is not None:
         findings = tuple(u.finding() for u in conversion.unsupported)
-        # MuJoCo simulates the MJCF with these inertials: they are kept, so not errors here
-        judged = tuple(replace(f, severity="warning", message=f"{f.message}; kept: the MJCF "
-                               "simulates with these values") if f.code in JUDGED_INERTIA
-                       else f for f in result.findings)
-        result = replace(result, findings=findings + judged)
+        result = replace(result, findings=findings + _as_reference(result.findings))
     timings["check"] = time.perf_counter() - t0 - timings["load"]
     return loaded, result
 
@@ -140,40 +144,32 @@ def lint(path, options: FixOptions | None = None) -> Report:
     return report
 
 
-def _replace_dir(tmp: Path, outdir: Path) -> None:
-    """Move the finished temp folder into place; an old output is replaced only if it is ours."""
-    if outdir.exists():
-        if not (outdir / "report.json").is_file():
-            raise ModelLoadError(outdir, "output folder exists and is not a urdf-fix output",
-                                 hint="Choose another -o OUTDIR or remove it")
-        backup = outdir.with_name(outdir.name + f".old-{time.time_ns()}")
-        outdir.rename(backup)
-        tmp.rename(outdir)
-        shutil.rmtree(backup, ignore_errors=True)
-    else:
-        tmp.rename(outdir)
-
-
-def fix(path, outdir=None, options: FixOptions | None = None) -> FixResult:
+def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
     """Repair `path` (a URDF, xacro or MJCF file) and write `<robot>.urdf`, `<robot>.xml`,
-    `meshes/` and `report.json` into `outdir` (default ./<robot>_fixed/), through a temporary
-    folder; the input is untouched."""
+    `meshes/` and `report.json` into `outdir` (default ./<robot>_fixed/); the input is
+    untouched. `force` allows a non-empty folder that is not an earlier urdf-fix output
+    (nothing in it is deleted)."""
     options = options or FixOptions()
     if not is_mjcf(path):
-        return _fix(path, outdir, options, None)
+        return _fix(path, outdir, options, force, None)
     timings: dict = {}
     with tempfile.TemporaryDirectory(prefix="urdf-fix-") as work:
         conversion = _convert(path, options, Path(work), timings)
-        return _fix(path, outdir, options, conversion, timings)
+        return _fix(path, outdir, options, force, conversion, timings)
 
 
-def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
+def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConversion | None,
          timings: dict | None = None) -> FixResult:
     timings = {} if timings is None else timings
     t0 = time.perf_counter()
     loaded, result = _inspect(path, options, timings, conversion)
     name = safe_name(loaded.name)
     source = loaded.path if conversion is None else conversion.source
+    outdir = Path(outdir) if outdir else Path.cwd() / f"{name}_fixed"
+    inputs = [loaded.path, *(m.path for m in loaded.meshes if m.exists)]
+    if conversion is not None:  # the MJCF's own files, not the converted ones, are the inputs
+        inputs = mjcf_files(conversion.source)
+    folder = OutputFolder(outdir, "urdf-fix", inputs=inputs, force=force, what="-o")
     if result.fatal:
         raise FatalFindings(source, result.fatal,
                             build_report(name, source, result.findings, (), timings=timings,
@@ -185,12 +181,7 @@ def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
                                                     progress=options.progress,
                                                     keep_inertials=conversion is not None))
     timings["repair"] = time.perf_counter() - t1
-    outdir = (Path(outdir) if outdir else Path.cwd() / f"{name}_fixed").resolve()
-    if Path(source).is_relative_to(outdir):
-        raise ModelLoadError(outdir, "the output folder contains the input",
-                             hint="Choose another -o OUTDIR")
-    outdir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp", dir=outdir.parent))
+    tmp = folder.stage()
     try:
         t1 = time.perf_counter()
         urdf_path, moves = write_urdf(repaired, tmp, name)
@@ -206,12 +197,17 @@ def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
         t1 = time.perf_counter()
         validation = validate(urdf_path, info.path)
         timings["validate"] = time.perf_counter() - t1
+        residual = check(load(urdf_path)).findings
+        if conversion is not None:
+            residual = _as_reference(residual)
         failed = [f for f in validation.findings if f.code == "ENGINE_LOAD_FAILED"]
         if failed:
-            raise ModelLoadError(source, "the repaired model does not load: "
-                                 + "; ".join(f.message for f in failed),
+            # name what is left to fix: the engines' own messages rarely say
+            left = [f"{f.element}: {f.message}" for f in residual if f.severity == "error"]
+            raise ModelLoadError(source, "the repaired model does not load ("
+                                 + "; ".join(f.message for f in failed) + ")"
+                                 + ("; it still has " + "; ".join(left) if left else ""),
                                  hint="Fix this defect in the input")
-        residual = check(load(urdf_path)).findings
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,
@@ -220,14 +216,18 @@ def _fix(path, outdir, options: FixOptions, conversion: MjcfConversion | None,
                    **_conversion_output(conversion)}
         compile_findings = tuple(Finding("ENGINE_WARNING", "error", "mujoco-compile",
                                          f"engine warning: {line}", line)
-                                 for line in compile_output if not _OWN_LOG.match(line))
-        report = build_report(name, source,
-                              result.findings + validation.findings + compile_findings,
-                              repaired.changes, residual, validation, outputs, timings,
-                              loaded.resolver.found)
+                                 for line in compile_output)
+        # what the exit code is about: the errors the written model still has, including a
+        # repair refused because its result would have been implausible
+        produced = repaired.findings + validation.findings + compile_findings
+        remaining = tuple(f for f in residual + produced if f.severity == "error")
+        report = build_report(name, source, result.findings + produced, repaired.changes,
+                              residual, validation, outputs, timings, loaded.resolver.found,
+                              remaining=remaining)
         report.write(tmp / "report.json")
-        _replace_dir(tmp, outdir)
+        folder.commit(tmp)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        folder.discard()
         raise
+    outdir = folder.path
     return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)
