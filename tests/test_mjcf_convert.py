@@ -317,3 +317,23 @@ def test_round_trip_through_urdf_fix_keeps_dynamics_and_armature(tmp_path):
             pb.make_engine("pybullet", urdf, ground=False) as b:
         dyn = agreement.compare_dynamics(a, b, n_configs=10)
         assert max(dyn.gravity, dyn.mass_matrix, dyn.inverse_dynamics) < 1e-7
+
+
+def test_a_flat_mesh_becomes_a_thin_closed_slab_both_engines_load(tmp_path):
+    """A display or decal: MJCF compiles it as a shell, a URDF cannot say so and neither engine
+    loads a mesh without volume from one (model/meshes.py)."""
+    import trimesh
+
+    from physics_bridge.model.mjcf_geometry import FLAT_THICKNESS
+    path = _write(tmp_path, '<body name="a"><joint name="j" axis="1 0 0"/><geom type="box" '
+                  'size=".05 .05 .05" pos="0 .1 0"/><geom type="mesh" mesh="screen" '
+                  'contype="0" conaffinity="0"/></body>',
+                  '<asset><mesh name="screen" inertia="shell" vertex="0 0 0  .2 0 0  .2 .1 0  '
+                  '0 .1 0" face="0 1 2  0 2 3"/></asset>')
+    result = convert_mjcf(path, tmp_path / "out")
+    assert "flat mesh" in {u.property for u in result.unsupported}
+    slab = trimesh.load(next(p for p in result.meshes if "screen" in p.name), process=False)
+    assert slab.is_watertight and slab.volume == pytest.approx(0.02 * FLAT_THICKNESS, rel=1e-6)
+    need_two_backends()
+    dyn, fk, _ = _agreement(path)
+    assert max(dyn.gravity, dyn.mass_matrix, dyn.inverse_dynamics) < ROUND_OFF and fk < FK_TOL

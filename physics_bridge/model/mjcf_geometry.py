@@ -9,7 +9,9 @@ Rules (each is exact unless said otherwise):
   ROS does not.
 - ellipsoid: a 642-vertex icosphere scaled to the semi-axes (approximate; recorded).
 - mesh: the compiled vertices and faces (already scaled and re-centred by MuJoCo) written once
-  per mesh as OBJ, placed with the geom's pos and quat.
+  per mesh as OBJ, placed with the geom's pos and quat; a flat mesh (a display, a decal: all
+  vertices in one plane, which an MJCF may compile as a shell and a URDF cannot) is written as a
+  closed slab 0.1 mm thick (recorded).
 - plane, height field, SDF: dropped and recorded (URDF has no such shape).
 - a geom with contype | conaffinity != 0 is a <collision>; a geom in a visible group with
   alpha > 0 is a <visual>, except a colliding geom in a body that also has visual-only geoms
@@ -33,9 +35,12 @@ import numpy as np
 
 from .mjcf import body_name
 
-__all__ = ["CAPSULE_MODES", "GeometryWriter", "transform", "quat_matrix", "fmt", "vec"]
+__all__ = ["CAPSULE_MODES", "GeometryWriter", "transform", "quat_matrix", "fmt", "vec",
+           "thickened", "FLAT_THICKNESS"]
 
 CAPSULE_MODES = ("primitives", "mesh", "capsule_tag")
+FLAT = 1e-9              # relative size of the smallest principal extent of a flat mesh
+FLAT_THICKNESS = 1e-4    # [m] given to a flat mesh (a display, a decal) so that it has a volume
 _G = mujoco.mjtGeom
 _DEFAULT_RGBA = (0.5, 0.5, 0.5, 1.0)
 
@@ -63,6 +68,29 @@ def transform(rot=None, pos=None) -> np.ndarray:
     if pos is not None:
         t[:3, 3] = pos
     return t
+
+
+def thickened(verts: np.ndarray, faces: np.ndarray, thickness: float):
+    """A flat triangle mesh (all vertices in one plane) as a closed slab of `thickness` [m]
+    centred on its plane, faces oriented outwards; None when the mesh is not flat."""
+    centred = verts - verts.mean(axis=0)
+    _, spread, axes = np.linalg.svd(centred, full_matrices=False)
+    if len(verts) >= 4 and spread[0] > 0 and spread[2] > FLAT * spread[0]:
+        return None
+    normal = axes[2]
+    tri = verts[faces]
+    up = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) @ normal >= 0
+    top = np.where(up[:, None], faces, faces[:, ::-1])    # every face's normal along +normal
+    n = len(verts)
+    edges = np.concatenate([top[:, [0, 1]], top[:, [1, 2]], top[:, [2, 0]]])
+    keys, counts = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
+    single = {tuple(k) for k, c in zip(keys, counts) if c == 1}
+    rim = np.array([e for e in edges if tuple(sorted(e)) in single]).reshape(-1, 2)
+    a, b = rim[:, 0], rim[:, 1]
+    walls = np.concatenate([np.stack([b, a, a + n], 1), np.stack([b, a + n, b + n], 1)])
+    half = 0.5 * thickness * normal
+    return (np.concatenate([verts + half, verts - half]),
+            np.concatenate([top, top[:, ::-1] + n, walls]))
 
 
 def _sanitize(name: str) -> str:
@@ -109,11 +137,18 @@ class GeometryWriter:
             self.meshes[key] = dst
         return self.meshes[key].relative_to(self.out).as_posix()
 
-    def _compiled_mesh(self, mid: int):
+    def _compiled_mesh(self, mid: int, label: str):
         m = self.m
         va, vn = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
         fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
-        return m.mesh_vert[va:va + vn].astype(float), m.mesh_face[fa:fa + fn]
+        verts, faces = m.mesh_vert[va:va + vn].astype(float), m.mesh_face[fa:fa + fn]
+        thick = thickened(verts, faces, FLAT_THICKNESS)
+        if thick is None:
+            return verts, faces
+        self.note("flat mesh", label, f"all its vertices lie in one plane (an MJCF can call it a "
+                  f"shell, a URDF cannot, and neither engine loads it from a URDF): given "
+                  f"{FLAT_THICKNESS * 1e3:g} mm of thickness")
+        return thick
 
     # ----- shapes -------------------------------------------------------------------------
     def shapes(self, g: int) -> list[tuple[np.ndarray, ET.Element]]:
@@ -159,7 +194,8 @@ class GeometryWriter:
         if kind == _G.mjGEOM_MESH:
             mid = int(m.geom_dataid[g])
             mname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MESH, mid) or f"mesh{mid}"
-            rel = self._mesh_file(("mesh", mname), lambda: self._compiled_mesh(mid))
+            rel = self._mesh_file(("mesh", mname),
+                                  lambda: self._compiled_mesh(mid, f"mesh '{mname}'"))
             mode, stem = self.mesh_inertia.get(mname), Path(rel).stem
             if mode and stem not in self.mesh_modes:
                 self.mesh_modes[stem] = mode

@@ -36,7 +36,7 @@ __all__ = ["ENGINE_OPTIONS", "converted", "urdf_twin", "mjcf_files"]
 
 log = logging.getLogger(__name__)
 
-CONVERTER_VERSION = "3"  # bump when the converter's output changes, so old entries are unused
+CONVERTER_VERSION = "4"  # bump when the converter's output changes, so old entries are unused
 # Sites stay out of the engine's twin: MuJoCo's RobotModel has bodies only, so both engines
 # then know the same links (plus the twin's dummy links).
 ENGINE_OPTIONS = ConversionOptions(sites=False)
