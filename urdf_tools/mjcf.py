@@ -24,7 +24,7 @@ from physics_bridge.model import load_robot_model
 from physics_bridge.model.meshes import convert_mesh, is_ascii_stl
 from physics_bridge.model.mujoco_spec import (DEFAULT_TIMESTEP, URDF_COMPILER,
                                               add_home_keyframe, add_torque_actuators,
-                                              apply_joint_properties, compile_spec,
+                                              apply_joint_properties,
                                               exclude_self_collision_pairs)
 
 from .checks import READABLE_MESH
@@ -281,7 +281,7 @@ def to_mjcf(urdf_path, xml_path, armature: Mapping[str, float] | None = None) ->
         spec.body(ee).add_site(name="end_effector", pos=[0, 0, 0], size=[0.005, 0.005, 0.005],
                                group=3)
     qpos = add_home_keyframe(spec, model)
-    compile_spec(spec)
+    spec.compile()
     xml_path.write_text(with_full_precision(spec.to_xml(), spec))
     return MjcfInfo(xml_path, tuple(actuators), tuple(excluded), ee, len(spec.equalities),
                     tuple(qpos.tolist()))

@@ -140,11 +140,8 @@ def captured_output(sink: list):
 
 def _mujoco_load(path: Path, sink: list):
     import mujoco
-
-    from physics_bridge.model.mujoco_spec import compile_spec
     with captured_output(sink):
-        # a flat mesh in a URDF needs the shell inertia URDF cannot state (mujoco_spec)
-        return compile_spec(mujoco.MjSpec.from_file(str(path)))
+        return mujoco.MjModel.from_xml_path(str(path))
 
 
 def _pybullet_load(path: Path, sink: list):

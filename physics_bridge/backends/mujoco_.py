@@ -27,8 +27,8 @@ from ..errors import CapabilityMissing, ModelLoadError, SimulationDiverged
 from ..model import Inertial
 from ..model.meshes import MUJOCO_FORMATS, with_readable_meshes
 from ..model.mujoco_spec import (DEFAULT_FRICTION, actuator_name, add_torque_actuators,
-                                 apply_joint_properties, compile_spec,
-                                 exclude_self_collision_pairs, urdf_for_mujoco)
+                                 apply_joint_properties, exclude_self_collision_pairs,
+                                 urdf_for_mujoco)
 from ..objects import SceneObject
 
 # Collision bit masks. Robot geoms are type 1 and collide with type 2 (world, objects); objects
@@ -83,7 +83,7 @@ class MujocoEngine(BasePhysicsEngine):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # texture-coordinate notes from the OBJ decoder
-                self.m = compile_spec(self._spec)
+                self.m = self._spec.compile()
         except ValueError as exc:
             hint = "Run `urdf-fix --check` on the file to see what to repair"
             raise ModelLoadError(model.path, f"MuJoCo rejected the model: {exc}", hint=hint) from None

@@ -200,9 +200,8 @@ class GeometryWriter:
             if mode and stem not in self.mesh_modes:
                 self.mesh_modes[stem] = mode
                 self.note("mesh inertia mode", f"mesh '{mname}'", f"inertia='{mode}' has no URDF "
-                          "form; the link's <inertial> is written from the compiled body, so "
-                          "only MuJoCo's own URDF import needs it (a flat mesh is refused there "
-                          "without 'shell')")
+                          "form; the link's <inertial> is written from the compiled body, so it "
+                          "decides only where MuJoCo re-centres the mesh")
             return [(np.eye(4), geometry("mesh", filename=rel))]
         what = "an infinite plane" if kind == _G.mjGEOM_PLANE else \
             f"a {mujoco.mjtGeom(kind).name.replace('mjGEOM_', '').lower()}"

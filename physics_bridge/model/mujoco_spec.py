@@ -10,9 +10,6 @@ that `urdf-fix` writes, so that the file a user opens in MuJoCo behaves like the
 - Self-collision filtering by link groups (`RobotModel.self_collision_exclusions`), the same
   pairs the PyBullet adapter filters.
 - A `home` keyframe at the model's home pose.
-- A mesh MuJoCo finds too flat for a volume inertia (a screen, a decal) is compiled with
-  `inertia="shell"`: URDF cannot say it, and with the link's inertial written explicitly the
-  mode only decides where MuJoCo re-centres the mesh, which its geom pose compensates.
 """
 
 from __future__ import annotations
@@ -24,10 +21,9 @@ import numpy as np
 
 from .robot import RobotModel
 
-__all__ = ["URDF_COMPILER", "compile_spec", "DEFAULT_FRICTION", "urdf_for_mujoco",
-           "constraint_timeconst", "friction_timeconst", "apply_joint_properties",
-           "add_torque_actuators", "actuator_name", "exclude_self_collision_pairs",
-           "add_home_keyframe"]
+__all__ = ["URDF_COMPILER", "DEFAULT_FRICTION", "urdf_for_mujoco", "constraint_timeconst",
+           "friction_timeconst", "apply_joint_properties", "add_torque_actuators", "actuator_name",
+           "exclude_self_collision_pairs", "add_home_keyframe"]
 
 URDF_COMPILER = {"discardvisual": "false", "fusestatic": "false", "strippath": "false",
                  "balanceinertia": "false"}
@@ -52,24 +48,6 @@ def urdf_for_mujoco(text: str) -> str:
     text = re.sub(r"<mujoco\b.*?</mujoco>", "", text, flags=re.S)
     return re.sub(r"(<robot\b[^>]*?)(/?)>", lambda m: m.group(1) + ">" + flags
                   if not m.group(2) else m.group(0), text, count=1)
-
-
-_FLAT_MESH = re.compile(r"mesh volume is too small: (\S+)")
-
-
-def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
-    """spec.compile(), with each mesh MuJoCo refuses as too flat set to a shell inertia."""
-    shelled = set()
-    while True:
-        try:
-            return spec.compile()
-        except ValueError as exc:
-            match = _FLAT_MESH.search(str(exc))
-            mesh = spec.mesh(match.group(1)) if match else None
-            if mesh is None or match.group(1) in shelled:
-                raise
-            shelled.add(match.group(1))
-            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
 
 
 def constraint_timeconst(dt: float) -> float:
@@ -153,7 +131,7 @@ def exclude_self_collision_pairs(spec: mujoco.MjSpec, model: RobotModel) -> list
 
 def add_home_keyframe(spec: mujoco.MjSpec, model: RobotModel) -> np.ndarray:
     """A keyframe `home` at the model's home pose (other qpos entries at MuJoCo's qpos0)."""
-    compiled = compile_spec(spec)
+    compiled = spec.compile()
     qpos = compiled.qpos0.copy()
     for joint, value in zip(model.joints, model.home):
         qpos[compiled.joint(joint.name).qposadr[0]] = value
