@@ -10,7 +10,9 @@ An MJCF input is first converted to URDF from its compiled model
 findings (MJCF_NO_URDF_EQUIVALENT), and elements URDF cannot express are refused
 (MjcfConversionError, exit 2). The MJCF is the reference for the robot's physics, so the
 inertia judgements (a placeholder tensor, an implausible mass) are reported as warnings, not
-repaired: the written URDF and MJCF move like the input.
+repaired, and a link whose geoms collide with nothing keeps no collision: the written URDF and
+MJCF move and collide like the input. MJCF has no joint speed limit, so a velocity of 0 (URDF's
+"no limit") is a note, not a defect.
 
 The output folder is written through `physics_bridge.outputs.OutputFolder`: built in a
 temporary folder, then moved into place file by file; an earlier urdf-fix output is refreshed
@@ -98,10 +100,20 @@ def _convert(path, options: FixOptions, workdir: Path, timings: dict) -> MjcfCon
 
 
 def _as_reference(findings) -> tuple[Finding, ...]:
-    """An MJCF's inertials are what MuJoCo simulates: kept, so their judgements are warnings."""
-    return tuple(replace(f, severity="warning", message=f"{f.message}; kept: the MJCF simulates "
-                         "with these values") if f.code in JUDGED_INERTIA else f
-                 for f in findings)
+    """The URDF checks' findings judged against the MJCF they were converted from: what MuJoCo
+    simulates is kept (repairs.KEPT_IN_REFERENCE), and what MJCF cannot state is a note."""
+    def judged(f: Finding) -> Finding:
+        if f.code in JUDGED_INERTIA:
+            return replace(f, severity="warning",
+                           message=f"{f.message}; kept: the MJCF simulates with these values")
+        if f.code == "COLLISION_MISSING":
+            return replace(f, severity="info", message="no geom of this body collides in the "
+                           "MJCF (contype and conaffinity 0): kept without <collision>")
+        if f.code == "VELOCITY_MISSING":
+            return replace(f, severity="info", message="MJCF has no joint speed limit: velocity "
+                           "0, URDF's 'no limit'")
+        return f
+    return tuple(judged(f) for f in findings)
 
 
 def _inspect(path, options: FixOptions, timings: dict, conversion: MjcfConversion | None = None
@@ -179,7 +191,7 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                                                     profile=options.profile,
                                                     decompose=options.decompose,
                                                     progress=options.progress,
-                                                    keep_inertials=conversion is not None))
+                                                    reference=conversion is not None))
     timings["repair"] = time.perf_counter() - t1
     tmp = folder.stage()
     try:

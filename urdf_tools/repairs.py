@@ -29,11 +29,14 @@ from .load import LoadedURDF
 log = logging.getLogger(__name__)
 
 __all__ = ["Change", "RepairOptions", "RepairResult", "repair", "STRUCTURE_REPAIRS",
-           "JUDGED_INERTIA"]
+           "JUDGED_INERTIA", "KEPT_IN_REFERENCE"]
 
 FRAME_MASS = 1e-3        # [kg] for a moving link with no geometry and no inertial
 # findings about a valid inertial that only look wrong next to the geometry
 JUDGED_INERTIA = frozenset({"MASS_IMPLAUSIBLE", "COM_OUTSIDE", "INERTIA_IMPLAUSIBLE"})
+# what a reference model (RepairOptions.reference) keeps: the judged inertials, and links that
+# collide with nothing (an MJCF geom with contype = conaffinity = 0 is meant to be seen only)
+KEPT_IN_REFERENCE = JUDGED_INERTIA | {"COLLISION_MISSING"}
 FRAME_INERTIA = 1e-7     # [kg·m²]
 # A mass computed from the geometry replaces the file's only when it is plausible for this
 # robot: no heavier than the other links together or than 10 x the heaviest of them, and no
@@ -55,9 +58,10 @@ class RepairOptions:
     profile: Any = None                           # profiles.Profile or None
     decompose: bool = False
     progress: bool = False
-    # the inertials are the reference (a URDF converted from an MJCF's compiled model): the
-    # judgements that would change a valid one (JUDGED_INERTIA) are reported, not applied
-    keep_inertials: bool = False
+    # the model is the reference for how the robot moves and collides (a URDF converted from
+    # an MJCF's compiled model): the repairs that would change that (KEPT_IN_REFERENCE) are
+    # reported, not applied
+    reference: bool = False
 
     def __post_init__(self):
         if not (math.isfinite(self.density) and self.density > 0):
@@ -192,7 +196,7 @@ def _pass_structure(work: LoadedURDF, result: CheckResult, options: RepairOption
             m.element.set("filename", str(m.path))
     done = set()
     for f in result.findings:
-        if f.code not in STRUCTURE_REPAIRS:
+        if f.code not in STRUCTURE_REPAIRS or (options.reference and f.code in KEPT_IN_REFERENCE):
             continue
         tag, fix = STRUCTURE_REPAIRS[f.code]
         # a link repair acts on the whole link: once, however many of its parts were flagged
@@ -280,8 +284,8 @@ def _pass_inertia(work: LoadedURDF, result: CheckResult, options: RepairOptions,
             by_link.setdefault(f.name, []).append(f)
     for name, fs in by_link.items():
         codes = {f.code for f in fs}
-        if options.keep_inertials:
-            codes -= JUDGED_INERTIA
+        if options.reference:
+            codes -= KEPT_IN_REFERENCE
         info = result.links.get(name)
         link = named_element(work.root, "link", name)
         if info is None or link is None:
