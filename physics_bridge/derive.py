@@ -3,7 +3,9 @@ home pose, gains and reachable goal region. `robots.robot_spec` builds a RobotSp
 
 Rules:
 - gripper joints: mimic followers; the movable joints on the branches below the first link
-  where two or more branches carry movable joints (the Panda's two fingers); and a last joint
+  where two or more branches carry movable joints, each branch fewer than the chain above that
+  link (the Panda's two fingers; not a Baxter's two arms on its torso, nor a TIAGo's arms and
+  head on its lift joint, where the longest branch is the arm); and a last joint
   of the longest chain with nothing movable below it that is prismatic or named like a finger,
   gripper, jaw or claw (the Z1's jointGripper, the SO-100's jaw);
 - arm joints: the movable joints on the longest chain from the root, in chain order (not file
@@ -92,10 +94,21 @@ def classify(model: RobotModel) -> Chain:
                 best = cand
         return best
 
+    above = {model.root_link: 0}  # link -> movable joints between the root and it
+    stack = [model.root_link]
+    while stack:
+        link = stack.pop()
+        for name, child, movable in children.get(link, []):
+            above[child] = above[link] + int(movable)
+            stack.append(child)
+
+    def carried(name, child) -> int:
+        return int(name is not None) + len(movable_below(child))
+
     gripper = {j.name for j in model.joints if j.mimic is not None}
     for link in model.link_names:
         branches = [(n, c) for n, c, mov in children.get(link, []) if mov or movable_below(c)]
-        if len(branches) >= 2:
+        if len(branches) >= 2 and all(carried(n, c) < above.get(link, 0) for n, c in branches):
             for name, child in branches:
                 gripper.update(([name] if name else []) + movable_below(child))
             break

@@ -28,6 +28,9 @@ from physics_bridge.cache import cache_root
 ROBOSUITE = "robosuite==1.5.2"
 DM_CONTROL = "dm-control==1.0.53"
 ROBOSUITE_ARMS = ("panda", "iiwa", "ur5e", "kinova3", "jaco", "sawyer", "xarm7")
+# robosuite's other robots, for the benchmark: two-armed (baxter, tiago on its lift joint), an
+# arm made to sit on a legged base (spot_arm), and floating bases the converter refuses
+ROBOSUITE_OTHERS = ("baxter", "tiago", "spot_arm", "gr1", "spot")
 PIP_TIMEOUT = 1800  # [s] robosuite's wheel is 157 MB
 
 
@@ -57,7 +60,9 @@ ROBOTS = tuple(MjcfRobot(f"robosuite/{arm}", "robosuite",
               "envs/assets/kitchen_franka/franka_assets/chain.xml"),
 )
 BENCH_ONLY = (MjcfRobot("dm_control/jaco_arm", "dm_control",
-                        "dm_control/third_party/kinova/jaco_arm.xml"),)
+                        "dm_control/third_party/kinova/jaco_arm.xml"),) + tuple(
+    MjcfRobot(f"robosuite/{name}", "robosuite", f"robosuite/models/assets/robots/{name}/robot.xml")
+    for name in ROBOSUITE_OTHERS)
 BY_NAME = {r.name: r for r in ROBOTS + BENCH_ONLY}
 
 

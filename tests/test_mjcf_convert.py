@@ -337,3 +337,55 @@ def test_a_flat_mesh_becomes_a_thin_closed_slab_both_engines_load(tmp_path):
     need_two_backends()
     dyn, fk, _ = _agreement(path)
     assert max(dyn.gravity, dyn.mass_matrix, dyn.inverse_dynamics) < ROUND_OFF and fk < FK_TOL
+
+
+def test_urdf_fix_keeps_what_the_mjcf_means_by_a_body_that_collides_with_nothing(tmp_path):
+    """A body whose geoms are seen only (contype = conaffinity = 0, robosuite's Baxter screen):
+    MuJoCo never collides it, so urdf-fix gives it no <collision>; MJCF has no speed limits, so
+    the URDF's velocity 0 is a note, not a warning."""
+    import json
+
+    from urdf_tools.cli import main as urdf_fix
+    path = _write(tmp_path, '<body name="a"><joint name="j" axis="1 0 0"/><geom type="box" '
+                  'size=".05 .05 .05"/><body name="screen" pos="0 0 .2"><geom type="box" '
+                  'size=".1 .01 .1" contype="0" conaffinity="0"/></body></body>')
+    assert urdf_fix([str(path), "-o", str(tmp_path / "out"), "--json"]) == 0
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert not report["changes"]
+    urdf = ET.parse(tmp_path / "out" / report["outputs"]["urdf"]).getroot()
+    screen = next(link for link in urdf.iter("link") if link.get("name") == "screen")
+    assert screen.find("visual") is not None and screen.find("collision") is None
+    severity = {f["code"]: f["severity"] for f in report["findings"]}
+    assert severity["COLLISION_MISSING"] == "info" and severity["VELOCITY_MISSING"] == "info"
+
+
+TORSO_ARMS = ''.join(
+    f'<body name="{side}1" pos="0 {y} .5"><joint name="{side}_j1" axis="0 0 1"/>'
+    f'<geom type="capsule" fromto="0 0 0 0 0 .2" size=".03"/>'
+    f'<body name="{side}2" pos="0 0 .2"><joint name="{side}_j2" axis="0 1 0"/>'
+    f'<geom type="capsule" fromto="0 0 0 .2 0 0" size=".03"/>'
+    f'<body name="{side}3" pos=".2 0 0"><joint name="{side}_j3" axis="0 1 0"/>'
+    f'<geom type="capsule" fromto="0 0 0 .2 0 0" size=".03"/>{hand}'
+    '</body></body></body>'
+    for side, y, hand in (
+        ("right", -.2, '<body name="hand" pos=".2 0 0"><geom type="box" size=".02 .04 .02"/>'
+                       '<body name="lf"><joint name="lf_j" type="slide" axis="0 1 0" '
+                       'range="0 .04"/><geom type="box" size=".01 .01 .02"/></body>'
+                       '<body name="rf"><joint name="rf_j" type="slide" axis="0 -1 0" '
+                       'range="0 .04"/><geom type="box" size=".01 .01 .02"/></body></body>'),
+        ("left", .2, "")))
+
+
+@pytest.mark.parametrize("lift", ["", '<joint name="lift" type="slide" axis="0 0 1" '
+                                      'range="0 .3"/>'])
+def test_two_arms_on_a_torso_give_one_arm_and_its_fingers(tmp_path, lift):
+    """A Baxter's two arms branch off its torso, a TIAGo's off its lift joint: the branches
+    are arms, not fingers (derive.classify); the first arm is the one the tasks drive."""
+    from physics_bridge.derive import classify
+    path = _write(tmp_path, '<body name="base"><geom type="box" size=".2 .2 .05"/>'
+                  f'<body name="torso">{lift}<geom type="box" size=".1 .1 .3" pos="0 0 .3"/>'
+                  f'{TORSO_ARMS}</body></body>')
+    chain = classify(pb.load_robot_model(path))
+    arm = ("right_j1", "right_j2", "right_j3")
+    assert chain.arm_joints == (("lift",) if lift else ()) + arm
+    assert chain.gripper_joints == ("lf_j", "rf_j")
