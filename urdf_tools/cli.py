@@ -15,6 +15,7 @@ import sys
 
 from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
 from physics_bridge.model.mjcf_to_urdf import DROPPABLE
+from physics_bridge.installation import version_text
 
 log = logging.getLogger(__name__)
 
@@ -35,10 +36,13 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lint only: write nothing, exit 1 on errors, 0 when clean")
     parser.add_argument("--decompose", action="store_true",
                         help="convex decomposition of non-convex collision meshes (CoACD)")
-    parser.add_argument("--profile", metavar="FILE",
-                        help="YAML/JSON with per-joint damping, frictionloss, armature")
+    parser.add_argument("--profile", metavar="FILE|NAME",
+                        help="YAML/JSON with per-joint damping, frictionloss, armature, or a "
+                        "bundled profile by name (panda)")
     parser.add_argument("--density", type=float, default=1000.0, metavar="KG_M3",
                         help="density for inertials computed from geometry [kg/m³]")
+    parser.add_argument("--no-picture", action="store_true",
+                        help="skip picture.png (the repaired robot drawn in both engines)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show info findings, "
                         "changes and debug logs")
@@ -55,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="urdf-fix", description="Repair a URDF so that it "
                                      "loads and behaves the same in MuJoCo and PyBullet, or "
                                      "convert an MJCF robot to one.")
+    parser.add_argument("--version", action="version", version=version_text("urdf-fix"))
     _add_arguments(parser)
     return parser
 
@@ -90,7 +95,7 @@ def _run(args) -> int:
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
                          density=args.density, decompose=args.decompose,
-                         progress=sys.stderr.isatty())
+                         progress=sys.stderr.isatty(), picture=not args.no_picture)
     if args.check:
         try:
             report = lint(args.input, options)

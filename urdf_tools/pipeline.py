@@ -21,6 +21,7 @@ temporary folder, then moved into place file by file; an earlier urdf-fix output
 
 from __future__ import annotations
 
+import logging
 import re
 import tempfile
 import time
@@ -28,7 +29,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
-from physics_bridge.errors import ModelLoadError
+from physics_bridge.errors import ModelLoadError, PhysicsBridgeError
 from physics_bridge.model.mjcf_to_urdf import ConversionOptions, MjcfConversion, convert_mjcf
 from physics_bridge.model.mjcf_twin import mjcf_files
 from physics_bridge.model.source import is_mjcf
@@ -39,8 +40,10 @@ from .load import LoadedURDF, load
 from .mjcf import to_mjcf, write_urdf
 from .profiles import Profile
 from .repairs import JUDGED_INERTIA, RepairOptions, repair
-from .report import Report, build_report
+from .report import Report, build_report, write_markdown
 from .validate import captured_output, validate
+
+log = logging.getLogger(__name__)
 
 __all__ = ["FixOptions", "FixResult", "FatalFindings", "lint", "fix", "safe_name"]
 
@@ -68,6 +71,7 @@ class FixOptions:
     density: float = 1000.0
     decompose: bool = False
     progress: bool = False
+    picture: bool = True   # draw picture.png (both engines, collision geometry, inertias)
     # for an MJCF input; the converter's dummy links carry 1e-9 kg because the URDF checks and
     # MuJoCo's URDF import (the MJCF is written through it) refuse massless moving links
     mjcf: ConversionOptions = ConversionOptions(dummy_mass=1e-9)
@@ -80,12 +84,14 @@ class FixOptions:
 
 @dataclass(frozen=True)
 class FixResult:
-    """What `fix` wrote: the folder, the repaired URDF and MJCF, and the report."""
+    """What `fix` wrote: the folder, the repaired URDF and MJCF, the report, and the picture
+    (None when it was not drawn; report.md says why)."""
 
     outdir: Path
     urdf: Path
     mjcf: Path
     report: Report
+    picture: Path | None = None
 
 
 def safe_name(name: str) -> str:
@@ -156,11 +162,30 @@ def lint(path, options: FixOptions | None = None) -> Report:
     return report
 
 
+def _picture(urdf_path: Path, loaded: LoadedURDF, changes, home, folder: Path,
+             options: FixOptions, timings: dict):
+    """(Picture or None, why not) for the repaired robot, drawn into `folder`. A machine
+    without offscreen OpenGL still gets its repair: the reason goes into report.md."""
+    if not options.picture:
+        return None, "not drawn (--no-picture)"
+    from .picture import PICTURE_FILE, draw_picture
+
+    t0 = time.perf_counter()
+    try:
+        return draw_picture(urdf_path, folder / PICTURE_FILE, loaded.description,
+                            [c.to_dict() for c in changes], home), ""
+    except PhysicsBridgeError as exc:
+        log.warning("no picture of the repaired robot: %s", exc)
+        return None, str(exc)
+    finally:
+        timings["picture"] = time.perf_counter() - t0
+
+
 def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
     """Repair `path` (a URDF, xacro or MJCF file) and write `<robot>.urdf`, `<robot>.xml`,
-    `meshes/` and `report.json` into `outdir` (default ./<robot>_fixed/); the input is
-    untouched. `force` allows a non-empty folder that is not an earlier urdf-fix output
-    (nothing in it is deleted)."""
+    `meshes/`, `report.json`, `report.md` and `picture.png` into `outdir` (default
+    ./<robot>_fixed/); the input is untouched. `force` allows a non-empty folder that is not
+    an earlier urdf-fix output (nothing in it is deleted)."""
     options = options or FixOptions()
     if not is_mjcf(path):
         return _fix(path, outdir, options, force, None)
@@ -220,8 +245,11 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                                  + "; ".join(f.message for f in failed) + ")"
                                  + ("; it still has " + "; ".join(left) if left else ""),
                                  hint="Fix this defect in the input")
+        picture, why_not = _picture(urdf_path, loaded, repaired.changes, info.home, tmp,
+                                    options, timings)
         timings["total"] = time.perf_counter() - t0
         outputs = {"urdf": f"{name}.urdf", "mjcf": f"{name}.xml", "meshes": moves,
+                   "report_md": "report.md", "picture": picture.path.name if picture else None,
                    "actuators": list(info.actuators), "end_effector_link": info.ee_link,
                    "excluded_pairs": [list(p) for p in info.excluded_pairs],
                    "equalities": info.equalities, "home": list(info.home),
@@ -237,9 +265,11 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                               residual, validation, outputs, timings, loaded.resolver.found,
                               remaining=remaining)
         report.write(tmp / "report.json")
+        write_markdown(report, tmp / "report.md", picture, why_not)
         folder.commit(tmp)
     except BaseException:
         folder.discard()
         raise
     outdir = folder.path
-    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report)
+    return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report,
+                     outdir / picture.path.name if picture else None)
