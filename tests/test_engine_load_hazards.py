@@ -154,3 +154,17 @@ def test_duplicate_joints_exit_2_in_urdf_fix_and_check_with_nothing_written(tmp_
     assert "robot.urdf" in err and "joint[j1]" in err and "Traceback" not in err
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["robot.urdf"]
     assert path.read_bytes() == before
+
+
+def test_a_joint_that_turns_only_a_point_mass_on_its_axis_loads_in_pybullet(tmp_path):
+    """M(q) is singular there (the joint moves no inertia); the adapter's damping bound inverts
+    M at load and used to fail with numpy's LinAlgError instead of loading a valid URDF."""
+    tip = ('<link name="tip"><inertial><mass value="0.5"/><inertia ixx="0" iyy="0" izz="0" '
+           'ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    joint = JOINT.format(name="j2", parent="arm", child="tip")
+    path = tmp_path / "point.urdf"
+    path.write_text(two_link_urdf().replace("</robot>", tip + joint + "</robot>"))
+    with pb.make_engine("pybullet", path, ground=False) as eng:
+        assert eng.joint_names == ("j1", "j2")
+        m = eng.mass_matrix(np.zeros(2))
+        assert abs(m[1, 1]) < 1e-9 and m[0, 0] == pytest.approx(0.01)  # the arm alone

@@ -250,7 +250,12 @@ class PyBulletEngine(BasePhysicsEngine):
         poses = [self.model.home, *rng.uniform(lo, hi, size=(STABILITY_POSES, self.n_joints))]
         smallest = np.full(self.n_joints, np.inf)
         for q in poses:
-            inv = np.linalg.inv(self._mass_matrix(q))
+            mass = self._mass_matrix(q)
+            # a joint that moves no inertia (a massless link, a converter's dummy) makes M
+            # singular: a floor far below any real inertia keeps it invertible and gives that
+            # joint an effective inertia of about the floor, i.e. "none"
+            floor = 1e-12 * max(float(np.max(np.abs(np.diag(mass)))), 1e-12)
+            inv = np.linalg.inv(mass + floor * np.eye(len(mass)))
             smallest = np.minimum(smallest, 1.0 / np.diag(inv))
         return smallest
 
