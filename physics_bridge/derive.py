@@ -9,7 +9,9 @@ Rules:
   of the longest chain with nothing movable below it that is prismatic or named like a finger,
   gripper, jaw or claw (the Z1's jointGripper, the SO-100's jaw);
 - arm joints: the movable joints on the longest chain from the root, in chain order (not file
-  order: the SO-101 lists its joints leaf first), gripper joints excluded;
+  order: the SO-101 lists its joints leaf first), gripper joints excluded, and so are the
+  joints of a torso that carries several arms (a TIAGo's lift: it serves both arms and the
+  head, and a Reach with it runs the lift into its limit);
 - end effector: the wrist (the parent of the first gripper joint, or the child of the last arm
   joint), or a link welded to it whose name says tcp/grasp, then ee/eef/end effector, tool,
   frame, flange;
@@ -94,24 +96,29 @@ def classify(model: RobotModel) -> Chain:
                 best = cand
         return best
 
-    above = {model.root_link: 0}  # link -> movable joints between the root and it
+    above = {model.root_link: ()}  # link -> the movable joints between the root and it
     stack = [model.root_link]
     while stack:
         link = stack.pop()
         for name, child, movable in children.get(link, []):
-            above[child] = above[link] + int(movable)
+            above[child] = above[link] + ((name,) if movable else ())
             stack.append(child)
 
     def carried(name, child) -> int:
         return int(name is not None) + len(movable_below(child))
 
     gripper = {j.name for j in model.joints if j.mimic is not None}
+    torso: set[str] = set()
     for link in model.link_names:
         branches = [(n, c) for n, c, mov in children.get(link, []) if mov or movable_below(c)]
-        if len(branches) >= 2 and all(carried(n, c) < above.get(link, 0) for n, c in branches):
+        if len(branches) < 2:
+            continue
+        if all(carried(n, c) < len(above.get(link, ())) for n, c in branches):
             for name, child in branches:
                 gripper.update(([name] if name else []) + movable_below(child))
             break
+        if not torso:  # the topmost split into arms: what lies above it is a torso
+            torso = set(above.get(link, ()))
     _, path, tip = longest(model.root_link, [])
     chain = [n for n in path if n]
     for name in reversed(chain):
@@ -122,7 +129,7 @@ def classify(model: RobotModel) -> Chain:
                 GRIPPER_NAME.search(name) or j.type == "prismatic"):
             gripper.add(name)
         break
-    arm = [n for n in chain if n not in gripper]
+    arm = [n for n in chain if n not in gripper and n not in torso]
     first_grip = next((n for n in chain if n in gripper), None)
     if first_grip is not None:
         wrist = joints[first_grip].parent

@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 TASK_DT = 0.002  # [s] the physics step the tasks run at, and their gains are derived for
 # the Panda's and iiwa's goal box [m], in front of the base; other arms get their own
 DEFAULT_GOAL = ((0.45, 0.0, 0.30), (0.15, 0.25, 0.15))
-_DERIVATION = "v9"  # bump when a derivation rule changes, so cached specs are not reused
+_DERIVATION = "v10"  # bump when a derivation rule changes, so cached specs are not reused
 
 
 def _pybullet_data(relative: str) -> Path:

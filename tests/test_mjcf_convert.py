@@ -380,12 +380,12 @@ TORSO_ARMS = ''.join(
                                       'range="0 .3"/>'])
 def test_two_arms_on_a_torso_give_one_arm_and_its_fingers(tmp_path, lift):
     """A Baxter's two arms branch off its torso, a TIAGo's off its lift joint: the branches
-    are arms, not fingers (derive.classify); the first arm is the one the tasks drive."""
+    are arms, not fingers, and the lift is the torso's, not the arm's (derive.classify); the
+    first arm is the one the tasks drive."""
     from physics_bridge.derive import classify
     path = _write(tmp_path, '<body name="base"><geom type="box" size=".2 .2 .05"/>'
                   f'<body name="torso">{lift}<geom type="box" size=".1 .1 .3" pos="0 0 .3"/>'
                   f'{TORSO_ARMS}</body></body>')
     chain = classify(pb.load_robot_model(path))
-    arm = ("right_j1", "right_j2", "right_j3")
-    assert chain.arm_joints == (("lift",) if lift else ()) + arm
+    assert chain.arm_joints == ("right_j1", "right_j2", "right_j3")
     assert chain.gripper_joints == ("lf_j", "rf_j")
