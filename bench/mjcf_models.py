@@ -86,7 +86,8 @@ def table(rows: list[dict]) -> str:
            "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "refused" in r:
-            out.append(f"| {r['model']} | refused: {r['refused']} |" + " |" * 6)
+            why = r["refused"].replace(r["path"], Path(r["path"]).name)
+            out.append(f"| {r['model']} | refused: {why} |" + " |" * 6)
             continue
         c, t, s = r["check"], r["round_trip"], r["scripted"]
         m = c["measured"]
