@@ -48,11 +48,13 @@ class Gains:
         return self.omega < BANDWIDTH
 
 
-def coupling(engine, m: np.ndarray, poses) -> float:
-    """lam = max over poses of lambda_max(M(q)^-1 diag(m)), M with armature."""
+def coupling(engine, m: np.ndarray, poses, armature: bool = True) -> float:
+    """lam = max over poses of lambda_max(M(q)^-1 diag(m)), M with armature (or without)."""
     lam = 0.0
     for q in poses:
-        mass = engine.mass_matrix(q) + np.diag(engine.model.armature)
+        mass = engine.mass_matrix(q)
+        if armature:
+            mass = mass + np.diag(engine.model.armature)
         eig = np.linalg.eigvals(np.linalg.solve(mass, np.diag(m))).real
         lam = max(lam, float(eig.max()))
     return lam
@@ -70,12 +72,31 @@ def near_poses(engine, home: np.ndarray, n: int = NEAR_POSES, seed: int = 0) -> 
                      for _ in range(n)]
 
 
-def stable_gains(engine, home, dt: float, bandwidth: float = BANDWIDTH) -> Gains:
+def _step_load(omega, dt: float):
+    """w^2 h^2 + 4 w h, the factor of the stability bound (module doc)."""
+    return omega ** 2 * dt ** 2 + 4.0 * omega * dt
+
+
+def stable_gains(engine, home, dt: float, bandwidth: float = BANDWIDTH,
+                 without_armature: bool = False) -> Gains:
     """Critically damped gains from diag M(home) (module doc), at `bandwidth` or the largest
-    stable bandwidth at dt when that is lower."""
+    stable bandwidth at dt when that is lower. `without_armature`: the gains must also hold
+    where armature is not simulated (PyBullet), so a joint whose armature outweighs its rigid
+    inertia gets a lower bandwidth of its own, inside the rigid robot's stability bound; the
+    other joints keep theirs."""
     home = np.asarray(home, dtype=float)
-    m = np.diag(engine.mass_matrix(home)) + engine.model.armature
-    lam = coupling(engine, m, near_poses(engine, home))
+    rigid = np.diag(engine.mass_matrix(home))
+    m = rigid + engine.model.armature
+    poses = near_poses(engine, home)
+    lam = coupling(engine, m, poses)
     omega_max = max_bandwidth(lam, dt)
     omega = min(float(bandwidth), omega_max)
-    return Gains(m * omega ** 2, 2.0 * m * omega, omega, omega_max, lam, float(dt))
+    per_joint = np.full(m.size, omega)
+    if without_armature and np.any(engine.model.armature > 0):
+        # the step's load per joint, g_i = m_i (w_i^2 h^2 + 4 w_i h): the design's, capped at
+        # what the rigid robot bears at its own stability bound; as lambda_max(M^-1 diag(g))
+        # grows with every g_i, both bounds then hold
+        omega_rigid = max_bandwidth(coupling(engine, rigid, poses, armature=False), dt)
+        load = np.minimum(m * _step_load(omega, dt), rigid * _step_load(omega_rigid, dt))
+        per_joint = np.minimum(omega, (2.0 / dt) * (np.sqrt(1.0 + load / (4.0 * m)) - 1.0))
+    return Gains(m * per_joint ** 2, 2.0 * m * per_joint, omega, omega_max, lam, float(dt))

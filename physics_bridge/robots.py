@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 TASK_DT = 0.002  # [s] the physics step the tasks run at, and their gains are derived for
 # the Panda's and iiwa's goal box [m], in front of the base; other arms get their own
 DEFAULT_GOAL = ((0.45, 0.0, 0.30), (0.15, 0.25, 0.15))
-_DERIVATION = "v10"  # bump when a derivation rule changes, so cached specs are not reused
+_DERIVATION = "v12"  # bump when a derivation rule changes, so cached specs are not reused
 
 
 def _pybullet_data(relative: str) -> Path:
@@ -285,7 +285,8 @@ def _derive(spec: RobotSpec, path: Path, dt: float, fixed: frozenset) -> dict:
         if spec.kp and spec.kd:
             kp, kd = spec.kp, spec.kd
         else:
-            gains = stable_gains(engine, home, dt)
+            # one spec serves both engines, and PyBullet does not simulate armature
+            gains = stable_gains(engine, home, dt, without_armature=True)
             kp, kd = gains.kp.tolist(), gains.kd.tolist()
         if spec.goal_centre:
             centre, half = spec.goal_centre, spec.goal_half_extent

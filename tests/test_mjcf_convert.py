@@ -389,3 +389,36 @@ def test_two_arms_on_a_torso_give_one_arm_and_its_fingers(tmp_path, lift):
     chain = classify(pb.load_robot_model(path))
     assert chain.arm_joints == ("right_j1", "right_j2", "right_j3")
     assert chain.gripper_joints == ("lf_j", "rf_j")
+
+
+def test_gains_for_both_engines_hold_where_pybullet_has_no_armature(tmp_path):
+    """A wrist whose armature is 30 times its rigid inertia (as Baxter's): gains designed
+    with it diverge in PyBullet, which cannot simulate it; gains designed for both engines
+    lower that joint's bandwidth alone and hold in both (gains.stable_gains)."""
+    from physics_bridge.errors import SimulationDiverged
+    from physics_bridge.gains import stable_gains
+    need_two_backends()
+    path = _write(tmp_path, '<body name="a"><joint name="j1" axis="0 0 1"/><geom type="capsule" '
+                  'fromto="0 0 0 .3 0 0" size=".04"/><body name="b" pos=".3 0 0"><joint '
+                  'name="j2" axis="0 1 0"/><geom type="capsule" fromto="0 0 0 .3 0 0" '
+                  'size=".03"/><body name="c" pos=".3 0 0"><joint name="j3" axis="1 0 0" '
+                  'armature="1e-5"/><geom type="cylinder" size=".01 .01"/></body></body></body>')
+    dt, home = 0.002, np.array([0.1, -0.2, 0.3])
+    with pb.make_engine("mujoco", path, ground=False, dt=dt) as probe:
+        rigid_inertia = probe.mass_matrix(home)[2, 2]
+        assert 1e-5 / rigid_inertia > 20
+        one, both = (stable_gains(probe, home, dt, without_armature=flag) for flag in (0, 1))
+    assert np.allclose(both.kp[:2], one.kp[:2]) and both.kp[2] < one.kp[2]
+
+    def hold(backend, gains):
+        with pb.make_engine(backend, path, ground=False, dt=dt, home=list(home)) as eng:
+            eng.reset()
+            for _ in range(500):
+                eng.apply_pd_control(home + 0.1, kp=gains.kp, kd=gains.kd)
+                eng.step(1)
+            return eng.sync_state().q
+
+    with pytest.raises(SimulationDiverged):
+        hold("pybullet", one)
+    for backend in ("pybullet", "mujoco"):  # after 1 s, j1 and the wrist (no gravity) settled
+        assert np.abs(hold(backend, both) - (home + 0.1))[[0, 2]].max() < 0.01
