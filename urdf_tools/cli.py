@@ -8,12 +8,14 @@ can fix, an output folder that would cost data), 3 on an internal error.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
 from pathlib import Path
 
 from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
+from physics_bridge.model.mjcf_to_urdf import DROPPABLE
 from physics_bridge.installation import version_text
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
@@ -23,8 +25,9 @@ __all__ = ["main", "add_commands", "build_parser", "run"]
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="INPUT", help="URDF or xacro file, or a folder of them "
-                        "(each robot under it is one job; never modified)")
+    parser.add_argument("input", metavar="INPUT", help="URDF, xacro or MJCF file, or a folder "
+                        "of URDF and xacro files (each robot under it is one job); never "
+                        "modified; an MJCF robot is converted to URDF from its compiled model")
     parser.add_argument("-o", "--outdir", help="output folder (default ./<robot>_fixed/; for a "
                         "folder DIR, ./DIR_fixed/ with one subfolder per robot); an "
                         "earlier urdf-fix output is refreshed, any other non-empty folder is "
@@ -50,12 +53,17 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE")
     parser.add_argument("--package", action="append", default=[], metavar="NAME=DIR",
                         help="where to find package://NAME")
+    parser.add_argument("--drop", action="append", default=[], choices=sorted(DROPPABLE),
+                        metavar="KIND", help="MJCF input: weld (free, ball) or leave out "
+                        "(tendon, equality, plugin) what URDF cannot express instead of "
+                        "refusing the file; recorded in the report")
     add_executor_arguments(parser)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="urdf-fix", description="Repair a URDF so that it "
-                                     "loads and behaves the same in MuJoCo and PyBullet.")
+                                     "loads and behaves the same in MuJoCo and PyBullet, or "
+                                     "convert an MJCF robot to one.")
     parser.add_argument("--version", action="version", version=version_text("urdf-fix"))
     _add_arguments(parser)
     return parser
@@ -92,7 +100,8 @@ def _run(args) -> int:
     # gets the loader's "not a file"
     if Path(args.input).is_dir() and Path(args.input).suffix not in SUFFIXES:
         return _run_folder(args)
-    options = FixOptions(packages=parse_package_args(args.package),
+    options = FixOptions(mjcf=dataclasses.replace(FixOptions.mjcf, drop=frozenset(args.drop)),
+                         packages=parse_package_args(args.package),
                          xacro_args=parse_xacro_args(args.xacro_arg),
                          profile=load_profile(args.profile) if args.profile else None,
                          density=args.density, decompose=args.decompose,
