@@ -41,6 +41,7 @@ from ..model.urdf import root_link_first, write_inertial
 
 log = logging.getLogger(__name__)
 
+_TOLD_ARMATURE: set = set()  # (model file, joint, armature) already warned about
 # PyBullet's dynamics queries (calculateInverseDynamics, calculateMassMatrix, calculateJacobian)
 # take at most this many degrees of freedom (MAX_DEGREE_OF_FREEDOM in its shared-memory API) and
 # silently return wrong values beyond: on a 140-joint chain gravity torques are off by 3.8 N·m.
@@ -104,10 +105,12 @@ class PyBulletEngine(BasePhysicsEngine):
         })
 
     def __init__(self, model, objects, dt, gravity, fixed_base, ground, self_collision):
+        # PyBullet's own loadMJCF ignores mesh assets, defaults, classes and most joint
+        # properties, so an MJCF robot runs as its URDF twin (converted once, cached)
+        if model.format == "mjcf":
+            from ..model.mjcf_twin import urdf_twin  # MuJoCo compiles the MJCF
+            model = urdf_twin(model)
         super().__init__(model, objects, dt, gravity, fixed_base, ground, self_collision)
-        if model.format != "urdf":
-            raise ModelLoadError(model.path, "the PyBullet backend loads URDF only",
-                                 hint="Convert the MJCF to URDF or use backend='mujoco'")
         if len(model.joints) > MAX_DOF:
             raise ModelLoadError(model.path, f"the robot has {len(model.joints)} movable joints; "
                                  f"PyBullet's dynamics queries handle at most {MAX_DOF} and "
@@ -119,10 +122,15 @@ class PyBulletEngine(BasePhysicsEngine):
                 model.path, "inertia is not physical (not positive definite or principal "
                 "moments break A + B >= C)", f"<link name={bad[0]!r}> <inertial>",
                 f"Links {bad}: run `urdf-fix` to project them onto the nearest valid tensor")
-        if np.any(model.armature > 0):
-            # Not silent: the capability table says so and the user is told here.
-            log.warning("%s: joint armature %s is not simulated by PyBullet", model.path,
-                        dict(zip(model.joint_names, model.armature)))
+        source = model.converted_from or model.path
+        for joint in model.joints:
+            told = (str(source), joint.name, joint.armature)
+            if joint.armature > 0 and told not in _TOLD_ARMATURE:
+                # Not silent: the capability table says so and the user is told, per joint
+                # (once per process: check and the envs load the same robot many times).
+                _TOLD_ARMATURE.add(told)
+                log.warning("%s: armature %g on joint %r is not representable in PyBullet "
+                            "(not simulated)", source, joint.armature, joint.name)
         self.cid = self._dyn_cid = None
         self.cid = p.connect(p.DIRECT)
         try:
@@ -215,12 +223,19 @@ class PyBulletEngine(BasePhysicsEngine):
         PyBullet builds its inverse-dynamics tree (used by calculateInverseDynamics and
         calculateMassMatrix) once per body and never updates it after changeDynamics, so a mass
         change would leave g(q), M(q) and gravity compensation on the old masses. The copy is
-        reloaded whenever a mass changes; without meshes that takes about a millisecond."""
+        reloaded whenever a mass changes; without meshes that takes about a millisecond.
+
+        calculateInverseDynamics applies gravity in a fixed base's inertial frame, not its link
+        frame (a base whose principal axes are rolled by 0.5 rad gives 0.9 N·m of gravity
+        torque about a vertical joint; stepSimulation is right), so the copy's fixed base, whose
+        inertia moves nothing, gets an inertial at its link frame."""
         copy = ET.fromstring(ET.tostring(self._urdf))
         for link in copy.findall("link"):
             for tag in ("visual", "collision"):
                 for elem in link.findall(tag):
                     link.remove(elem)
+            if self.fixed_base and link.get("name") == self.model.root_link:
+                write_inertial(link, 0.0, (0.0, 0.0, 0.0), np.zeros((3, 3)))
         p.resetSimulation(physicsClientId=self._dyn_cid)
         p.setGravity(*self.gravity, physicsClientId=self._dyn_cid)
         self._dyn_body = self._load_urdf(ET.tostring(copy, encoding="unicode"), self._dyn_cid,
@@ -235,7 +250,12 @@ class PyBulletEngine(BasePhysicsEngine):
         poses = [self.model.home, *rng.uniform(lo, hi, size=(STABILITY_POSES, self.n_joints))]
         smallest = np.full(self.n_joints, np.inf)
         for q in poses:
-            inv = np.linalg.inv(self._mass_matrix(q))
+            mass = self._mass_matrix(q)
+            # a joint that moves no inertia (a massless link, a converter's dummy) makes M
+            # singular: a floor far below any real inertia keeps it invertible and gives that
+            # joint an effective inertia of about the floor, i.e. "none"
+            floor = 1e-12 * max(float(np.max(np.abs(np.diag(mass)))), 1e-12)
+            inv = np.linalg.inv(mass + floor * np.eye(len(mass)))
             smallest = np.minimum(smallest, 1.0 / np.diag(inv))
         return smallest
 
@@ -298,15 +318,16 @@ class PyBulletEngine(BasePhysicsEngine):
         for joint, idx in zip(self.model.joints, self._jidx):
             if joint.mimic is None:
                 continue
-            leader, multiplier, _offset = joint.mimic
+            leader, multiplier, offset = joint.mimic
             if leader not in by_name:
                 raise ModelLoadError(self.model.path, f"mimic refers to unknown joint {leader!r}",
                                      f"<joint name={joint.name!r}>")
-            c = p.createConstraint(self.body, by_name[leader], self.body, idx, p.JOINT_GEAR,
+            # JOINT_GEAR holds q_parent + ratio * q_child at relativePositionTarget (measured),
+            # so with the follower as parent: q_follower = multiplier * q_leader + offset
+            c = p.createConstraint(self.body, idx, self.body, by_name[leader], p.JOINT_GEAR,
                                    [0, 0, 1], [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
-            # JOINT_GEAR enforces ratio*q_leader + q_follower = 0
-            p.changeConstraint(c, gearRatio=-multiplier, maxForce=1e4, erp=0.2,
-                               physicsClientId=self.cid)
+            p.changeConstraint(c, gearRatio=-multiplier, relativePositionTarget=offset,
+                               maxForce=1e4, erp=0.2, physicsClientId=self.cid)
 
     def _add_object(self, obj) -> int:
         cid = self.cid
