@@ -85,8 +85,10 @@ def test_validate_is_the_same_under_every_executor(tmp_path, capsys, local_ray):
                 "mujoco:obs_noise_5mm", "--no-progress", "--executor", kind, "--workers", "2",
                 "--json", str(out / "v.json")]
 
+    # the ONNX check's per-step cost is a timing, the one field no run repeats
     result = _each_executor(tmp_path, capsys, argv,
-                            lambda out: json.loads((out / "v.json").read_text()))
+                            lambda out: json.loads((out / "v.json").read_text()),
+                            time_fields=("us_per_step",))
     assert result["open_loop"][0]["episodes"] == 3  # replays split over the first two jobs
     assert result["per_backend"]["mujoco"]["episodes"] == 5
 
@@ -97,7 +99,8 @@ def test_validate_split_into_jobs_gives_the_one_job_result():
     kw = dict(episodes=5, divergence_episodes=4)
     one = validate("reach_pybullet", "Reach", ["pybullet", "mujoco"], episodes_per_job=5, **kw)
     split = validate("reach_pybullet", "Reach", ["pybullet", "mujoco"], episodes_per_job=2, **kw)
-    assert dict(split) == dict(one)  # bitwise: per-episode numbers, summed in seed order
+    # bitwise: per-episode numbers, summed in seed order (the ONNX timing aside)
+    assert _without(dict(split), ("us_per_step",)) == _without(dict(one), ("us_per_step",))
 
 
 def test_s2r_benchmark_is_the_same_under_every_executor(tmp_path, capsys, local_ray):

@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("torch", reason="the bundled policies need the rl extra (torch)")
 pytest.importorskip("stable_baselines3", reason="the bundled policies need the rl extra (sb3)")
 
-from training.bundle import bundled_policy
+from training.bundle import bundled_policies, bundled_policy
 from training.policy import load_policy
 from training.robustness import perturbation
 from training.validate import HELD_OUT_SEED, validate
@@ -18,7 +18,7 @@ EPISODES = 40  # the first 40 of the 100 held-out seeds reported in training/pol
 THRESHOLD = 0.90
 
 
-@pytest.fixture(params=["reach_pybullet", "reach_mujoco"])
+@pytest.fixture(params=["reach_pybullet", "reach_mujoco", "reach_bc_mujoco"])
 def bundled(request):
     return load_policy(bundled_policy(request.param))
 
@@ -66,3 +66,53 @@ def test_commands_write_json_plot_and_onnx(tmp_path, capsys):
     # a mismatch through the command line: exit 1 (findings), not 0
     assert main(["validate", str(path), "--env", "Reach", "--episodes", "20", "--no-progress",
                  "--divergence-episodes", "2", "--perturb", "mujoco:damping_x10"]) == 1
+
+
+def _bundles() -> list[str]:
+    return sorted(bundled_policies())
+
+
+@pytest.mark.parametrize("name", _bundles())
+def test_each_bundle_onnx_matches_its_torch_actor(name):
+    pytest.importorskip("onnxruntime", reason="ONNX parity needs the rl extra (onnxruntime)")
+    from training.export import PARITY_TOLERANCE, check_onnx
+
+    r = check_onnx(bundled_policy(name), n_check=500, timing_steps=10)
+    assert r is not None, f"{name} ships no policy.onnx"
+    assert r["max_abs_diff"] <= PARITY_TOLERANCE, r
+
+
+PICK_EPISODES = 20  # the first 20 of the 100 held-out seeds in training/policies/README.md
+PICK_TARGET = 0.80
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in _bundles() if n.startswith("pick_")])
+def test_bundled_pick_policy_lifts_in_both_engines_also_with_latency(name):
+    need_two_backends()
+    from training.robustness import TESTS, robustness
+
+    both = ("pybullet", "mujoco")
+    r = validate(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES, seed=HELD_OUT_SEED,
+                 divergence_episodes=0)
+    for b in both:
+        assert r["success_rate"][b] >= PICK_TARGET, (b, r["per_backend"][b])
+    assert abs(r["success_rate"]["pybullet"] - r["success_rate"]["mujoco"]) <= 0.10
+    latency = [t for t in TESTS if t.name == "latency 1 step"]
+    late = robustness(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES // 2,
+                      tests=latency)
+    for b in both:
+        assert late["tests"][0][b]["success_rate"] >= PICK_TARGET, (b, late["tests"][0])
+
+
+def test_latency_trained_reach_keeps_its_success_one_step_late():
+    """reach_bc_mujoco was collected with 0-1 steps of action latency (the PPO Reach bundles
+    were not, and fall to 48% and 86%)."""
+    need_two_backends()
+    from training.robustness import TESTS, robustness
+
+    latency = [t for t in TESTS if t.name == "latency 1 step"]
+    r = robustness(bundled_policy("reach_bc_mujoco"), "Reach", ("pybullet", "mujoco"),
+                   episodes=20, tests=latency)
+    for b in ("pybullet", "mujoco"):
+        assert r["tests"][0][b]["success_rate"] >= 0.90, (b, r["tests"][0])

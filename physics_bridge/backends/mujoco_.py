@@ -92,6 +92,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._index_model()
         self._kinematics_stale = True
         self._forward_stale = True
+        self._collision_stale = True
         self._renderer, self._renderer_size = None, None
         self.reset()
 
@@ -207,6 +208,11 @@ class MujocoEngine(BasePhysicsEngine):
             bid = m.geom_bodyid[g]
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bid)
             self._geom_owner[g] = GROUND if bid == 0 else name
+        self._owner_names = sorted(set(self._geom_owner.values()))
+        self._owner_index = {n: i for i, n in enumerate(self._owner_names)}
+        self._geom_owner_id = np.array([self._owner_index[self._geom_owner[g]]
+                                        for g in range(m.ngeom)], dtype=int)
+        self._link_ids: dict = {}
         self._initial_qpos = self.d.qpos.copy()
         self._initial_mocap = (self.d.mocap_pos.copy(), self.d.mocap_quat.copy())
         self._jac = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -228,7 +234,7 @@ class MujocoEngine(BasePhysicsEngine):
         self._set_torque(np.zeros(self.n_joints))
         mujoco.mj_forward(self.m, self.d)
         self.d.qfrc_actuator[:] = 0.0  # nothing has been applied yet
-        self._kinematics_stale = self._forward_stale = False
+        self._kinematics_stale = self._forward_stale = self._collision_stale = False
 
     def _sync_state(self) -> JointState:
         d = self.d
@@ -262,7 +268,7 @@ class MujocoEngine(BasePhysicsEngine):
         if n > 1:  # kept to replay the batch if it fails (1-2 µs, against 6 µs per step)
             mujoco.mj_getState(m, d, self._saved, _STATE)
         mujoco.mj_step(m, d, nstep=n)
-        self._kinematics_stale = self._forward_stale = True
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
         # On NaN or huge values MuJoCo logs a warning, resets the state to qpos0 and time to 0,
         # and carries on with the batch: that reset must surface as divergence, at the time of
         # the first bad step (the end time would say t=1 for a blow-up at t=0 in step(500)).
@@ -279,7 +285,7 @@ class MujocoEngine(BasePhysicsEngine):
         at the first bad one, or None if the replay does not fail."""
         m, d = self.m, self.d
         mujoco.mj_setState(m, d, self._saved, _STATE)
-        self._kinematics_stale = self._forward_stale = True
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
         warnings = d.warning
         for _ in range(n):
             start = float(d.time)
@@ -319,12 +325,41 @@ class MujocoEngine(BasePhysicsEngine):
         # them to the current state without touching the state itself.
         if self._forward_stale:
             mujoco.mj_forward(self.m, self.d)
-            self._forward_stale = self._kinematics_stale = False
+            self._forward_stale = self._kinematics_stale = self._collision_stale = False
 
     def _ensure_kinematics(self) -> None:
         if self._kinematics_stale:
             mujoco.mj_kinematics(self.m, self.d)
             self._kinematics_stale = False
+
+    def _ensure_collisions(self) -> None:
+        # The contact set depends on the positions alone: kinematics plus collision detection
+        # find the same contacts as mj_forward (checked over Pick's grasps) at a third of
+        # its cost. It overwrites d.contact; the next full query runs mj_forward again.
+        if self._collision_stale:
+            self._ensure_kinematics()
+            mujoco.mj_collision(self.m, self.d)
+            self._collision_stale = False
+
+    def _touching(self, body: str) -> frozenset:
+        self._ensure_collisions()
+        n = self.d.ncon
+        if n == 0:
+            return frozenset()
+        geoms = self.d.contact.geom[:n]
+        a, b = self._geom_owner_id[geoms[:, 0]], self._geom_owner_id[geoms[:, 1]]
+        target = self._owner_index.get(body)
+        if target is None:  # a link without geometry touches nothing
+            return frozenset()
+        names = self._owner_names
+        return frozenset([names[i] for i in b[a == target]] + [names[i] for i in a[b == target]])
+
+    def _link_positions(self, names: tuple) -> np.ndarray:
+        ids = self._link_ids.get(names)
+        if ids is None:
+            ids = self._link_ids[names] = np.array([self._body[n] for n in names], dtype=int)
+        self._ensure_kinematics()
+        return self.d.xpos[ids]
 
     def _link_pose(self, name: str) -> Pose:
         bid = self._body[name]
@@ -360,7 +395,7 @@ class MujocoEngine(BasePhysicsEngine):
             self.d.qvel[dadr:dadr + 6] = 0.0
             if linear_velocity is not None:
                 self.d.qvel[dadr:dadr + 3] = linear_velocity
-        self._kinematics_stale = self._forward_stale = True
+        self._kinematics_stale = self._forward_stale = self._collision_stale = True
 
     def _contacts(self) -> list[Contact]:
         self._ensure_forward()
