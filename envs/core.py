@@ -96,6 +96,12 @@ class Task(abc.ABC):
     uses_gripper: bool = False
     # the task part of the observation, after the robot part (envs.observation)
     obs_fields: tuple = ()
+    # dense reward: minus this times the mean squared change of the commanded action, for
+    # smooth joint motion (0: no penalty)
+    action_rate_weight: float = 0.0
+    # info keys holding whether something went wrong in the episode so far (a collision, a
+    # dropped object); validation reports the share of episodes that end with each one set
+    outcome_flags: tuple = ()
 
     def objects(self, robot: RobotSpec) -> list[pb.SceneObject]:
         return []
@@ -111,6 +117,14 @@ class Task(abc.ABC):
 
     @abc.abstractmethod
     def evaluate(self, env: "BridgeEnv") -> StepResult: ...
+
+
+def _contiguous(idx: np.ndarray):
+    """A slice when the indices are contiguous: slicing a small array costs far less than
+    fancy indexing, and the per-step code indexes joints several times."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
 
 
 def _gripper_targets(model, gripper_idx: np.ndarray):
@@ -216,6 +230,12 @@ class BridgeEnv(gym.Env):
         self.steps = 0
         self.state = None
         self._contacts = None
+        self._link_set = frozenset(eng.link_names)
+        self._arm_ix, self._grip_ix = _contiguous(self._arm), _contiguous(self._gripper_idx)
+        self._obs_buf = np.zeros(self.obs_layout.size)
+        # info flags that only reports read (ground_contact) cost a contact query per step;
+        # training's vector env turns them off (training.vec)
+        self.report_info = True
 
     # ----- state the tasks read -------------------------------------------------------------
     @property
@@ -250,12 +270,18 @@ class BridgeEnv(gym.Env):
 
     def robot_contacts_with(self, body: str) -> list[pb.Contact]:
         """Contacts between a robot link and `body` (an object name or 'ground')."""
-        links = set(self.engine.link_names)
+        links = self._link_set
         out = []
         for c in self.contacts():
             if c.body_a == body and c.body_b in links or c.body_b == body and c.body_a in links:
                 out.append(c)
         return out
+
+    def robot_touches(self, body: str) -> frozenset:
+        """The robot links in contact with `body` (an object name or 'ground'); empty if none.
+        Cheaper than `robot_contacts_with`: no contact forces are computed."""
+        return self.cached(f"touching:{body}",
+                           lambda: self.engine.touching(body) & self._link_set)
 
     # ----- gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -286,6 +312,8 @@ class BridgeEnv(gym.Env):
         self.steps = 0
         self._contacts = None
         self._cache = {}
+        self._last_action = np.zeros(self.action_space.shape)
+        self.action_change = np.zeros(self.action_space.shape)
         self.task.reset(self, rng)
         self._contacts = None
         self._cache = {}
@@ -308,6 +336,8 @@ class BridgeEnv(gym.Env):
         if not np.isfinite(action).all():
             raise InvalidArgument(f"action contains NaN or inf: {action}")
         action = np.clip(action.reshape(shape), -1, 1)
+        self.action_change = action - self._last_action
+        self._last_action = action
         self._queue.append(action)
         action = self._queue.popleft()
         q_des, dq_des = self._targets(action)
@@ -322,6 +352,9 @@ class BridgeEnv(gym.Env):
         if self.reward_type == "dense":
             reward = -(result.distance if result.shaped_distance is None
                        else result.shaped_distance)
+            if self.task.action_rate_weight:
+                change = self.action_change
+                reward -= self.task.action_rate_weight * float(change.dot(change)) / change.size
         else:
             reward = 0.0 if result.success else -1.0
         reward += result.penalty
@@ -368,12 +401,15 @@ class BridgeEnv(gym.Env):
         commanded step per control period instead of lagging behind a PD held at q + step.
         """
         q = self.state.q
-        n, arm = self.n_arm, self._arm
+        n, arm = self.n_arm, self._arm_ix
         q_des = self._q_ref.copy()
         dq_des = np.zeros_like(q)
         if self.control == "joint_delta":
             step = self.robot.joint_delta * action[:n]
-            q_des[arm] = np.clip(q_des[arm], q[arm] - TARGET_LEAD, q[arm] + TARGET_LEAD) + step
+            qa = q[arm]
+            # np.minimum(np.maximum(...)) is np.clip's arithmetic without its Python wrapper
+            q_des[arm] = np.minimum(np.maximum(q_des[arm], qa - TARGET_LEAD),
+                                    qa + TARGET_LEAD) + step
             dq_des[arm] = step / self.dt_control
             grip = action[n] if self.task.uses_gripper else None
         else:
@@ -392,30 +428,34 @@ class BridgeEnv(gym.Env):
             dq_des[arm] = np.clip(feed, -limit, limit) / self.dt_control
             grip = action[3] if self.task.uses_gripper else None
         if self.robot.has_gripper:
+            gi = self._grip_ix
             if grip is None:
-                q_des[self._gripper_idx] = self.home[self._gripper_idx]
+                q_des[gi] = self.home[gi]
             else:
                 lo, hi = self.robot.gripper_range
-                q_des[self._gripper_idx] = self._gripper_targets(lo + (grip + 1.0) / 2.0
-                                                                 * (hi - lo))
-        clipped = np.clip(q_des, self.lower, self.upper)
+                q_des[gi] = self._gripper_targets(lo + (grip + 1.0) / 2.0 * (hi - lo))
+        clipped = np.minimum(np.maximum(q_des, self.lower), self.upper)
         dq_des[clipped != q_des] = 0.0  # no feed-forward into a joint limit
         return clipped, dq_des
 
     def _observe(self) -> np.ndarray:
-        arm = self._arm
+        # written into one buffer in the order of the layout (envs.observation.robot_fields,
+        # then the task's fields): the same values as concatenating the parts, fewer arrays
+        arm = self._arm_ix
         pos, rot = self.ee_pose()
+        buf = self._obs_buf
         grip = self.gripper_opening() if self.task.uses_gripper else None
-        obs = np.concatenate([ob.robot_observation(self.state.q[arm], self.state.dq[arm], pos,
-                                                   rot, grip),
-                              self.task.observation(self)])
+        k = ob.write_robot_part(buf, self.state.q[arm], self.state.dq[arm], pos, rot, grip)
+        buf[k:] = self.task.observation(self)
+        obs = buf
         if self.params.obs_noise_std > 0:
             obs = obs + self.np_random.normal(0.0, self.params.obs_noise_std, size=obs.shape)
         return ob.finalize(obs)
 
     def _info(self, result: StepResult) -> dict[str, Any]:
         info = {"is_success": bool(result.success), "distance": float(result.distance),
-                "ground_contact": bool(self.robot_contacts_with(GROUND)),
                 "latency_steps": int(self.params.latency)}
+        if self.report_info:
+            info["ground_contact"] = bool(self.robot_touches(GROUND))
         info.update(result.info)
         return info

@@ -12,6 +12,7 @@ the mean reduction with a bootstrap interval.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import tempfile
 from pathlib import Path
@@ -21,9 +22,11 @@ import numpy as np
 import physics_bridge as pb
 from physics_bridge.errors import InvalidArgument
 from .arms import ARMS, arm_path
+from physics_bridge.parallel import run_jobs
 from .diagnose import Settings, diagnose, diagnose_log
 from .effects import EFFECT_NAMES, JOINT_LOCAL_EFFECTS
 from .log_io import LogError
+from .significance import Gate
 
 log = logging.getLogger(__name__)
 
@@ -104,9 +107,11 @@ def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend,
 def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjplant",
                   duration: float = 12.0, null_fraction: float = 0.2,
                   multi_fraction: float = 0.15, backend: str = "mujoco",
-                  settings: Settings | None = None, progress=None) -> dict:
+                  settings: Settings | None = None, progress=None, executor=None) -> dict:
     """Run `cases` blind cases on `plant` and return the scores and the per-case results.
-    Case i uses seed `seed * 100003 + i` for its plant; the draws are reproducible."""
+    Case i uses seed `seed * 100003 + i` for its plant; the draws are reproducible. Each case
+    is a job on `executor` (physics_bridge.parallel; default serial), so the scores do not
+    depend on where the cases ran."""
     if cases < 1:
         raise InvalidArgument(f"--cases must be >= 1, got {cases}")
     if plant not in PLANTS:
@@ -114,43 +119,71 @@ def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjp
     for r in robots:
         if r not in ARMS:
             raise InvalidArgument(f"unknown robot {r!r}; choose from {', '.join(ARMS)}")
-    run_case = _run_proxy_case if plant == "proxy" else _run_mjplant_case
     rng = np.random.default_rng(seed)
     kinds = _kinds(rng, cases, null_fraction, multi_fraction)
-    results = []
-    iterator = range(cases)
-    if progress is not None:
-        iterator = progress(iterator)
-    for i in iterator:
-        robot = robots[i % len(robots)]
-        case_seed = seed * 100003 + i
-        # each case draws from its own stream: it can be rerun alone from its seed
-        case_rng = np.random.default_rng([case_seed, 0])
+    settings = dataclasses.asdict(settings or Settings())
+    jobs = []
+    for i in range(cases):
         kind, effect = kinds[i]
-        try:
-            truth, diag, nuisances = run_case(i, robot, kind, effect, case_rng, case_seed,
-                                              duration, backend, settings or Settings())
-        except LogError as exc:  # kept as a miss: the plant wrote a log the reader refused
-            log.error("case %d: %s", i, exc)
-            results.append({"plant": plant, "robot": robot, "kind": "error", "seed": case_seed,
-                            "truth": [], "truth_params": [], "found": [],
-                            "found_params": [], "reductions": [None], "warnings": 1,
-                            "runtime": 0.0, "nuisances": {}, "error": str(exc)})
-            continue
-        found = [(f["effect"], _location(f["effect"], f["joint"], f["link"]), f["reduction"])
-                 for f in diag.findings]
-        results.append({
-            "plant": plant, "robot": robot, "kind": kind, "seed": case_seed,
-            "truth": [(e, loc) for e, loc, _ in truth],
-            "truth_params": [p for _, _, p in truth],
-            "found": [(e, loc) for e, loc, _ in found],
-            "found_params": [f["params"] for f in diag.findings],
-            "reductions": [red for _, _, red in found],
-            "warnings": len(diag.warnings), "runtime": round(diag.runtime, 2),
-            "nuisances": nuisances})
-        log.info("case %d %s %s: truth %s found %s", i, robot, kind, results[-1]["truth"],
-                 results[-1]["found"])
-    return score(results)
+        # each case draws from its own stream (seeded by its seed): it can be rerun alone,
+        # on any worker
+        jobs.append({"case": i, "plant": plant, "robot": robots[i % len(robots)],
+                     "kind": kind, "effect": effect, "seed": seed * 100003 + i,
+                     "duration": duration, "backend": backend, "settings": settings})
+    # `progress` wraps an iterable (a bar over the cases): one item taken per finished case
+    bar = iter(progress(range(cases)) if progress is not None else ())
+    sweep = run_jobs(benchmark_case, jobs, executor, tick=lambda n=1: next(bar, None),
+                     describe=lambda j: f"{j['plant']} case {j['case']} ({j['robot']}, "
+                     f"seed {j['seed']})")
+    for _ in bar:  # let the bar finish
+        pass
+    return score(sweep.results)
+
+
+def benchmark_case(job: dict) -> dict:
+    """One case (on any worker): the plant's log with the case's hidden effects, diagnosed
+    blind; a JSON-able result."""
+    run_case = _run_proxy_case if job["plant"] == "proxy" else _run_mjplant_case
+    i, robot, kind, case_seed = job["case"], job["robot"], job["kind"], job["seed"]
+    settings = dict(job["settings"])
+    settings = Settings(**{**settings, "gate": Gate(**settings["gate"])})
+    try:
+        truth, diag, nuisances = run_case(i, robot, kind, job["effect"],
+                                          np.random.default_rng([case_seed, 0]), case_seed,
+                                          job["duration"], job["backend"], settings)
+    except LogError as exc:  # kept as a miss: the plant wrote a log the reader refused
+        log.error("case %d: %s", i, exc)
+        return {"plant": job["plant"], "robot": robot, "kind": "error", "seed": case_seed,
+                "truth": [], "truth_params": [], "found": [], "found_params": [],
+                "reductions": [None], "warnings": 1, "runtime": 0.0, "nuisances": {},
+                "error": str(exc)}
+    found = [(f["effect"], _location(f["effect"], f["joint"], f["link"]), f["reduction"])
+             for f in diag.findings]
+    result = {
+        "plant": job["plant"], "robot": robot, "kind": kind, "seed": case_seed,
+        "truth": [(e, loc) for e, loc, _ in truth],
+        "truth_params": [p for _, _, p in truth],
+        "found": [(e, loc) for e, loc, _ in found],
+        "found_params": [f["params"] for f in diag.findings],
+        "reductions": [red for _, _, red in found],
+        "warnings": len(diag.warnings), "runtime": round(diag.runtime, 2),
+        "nuisances": nuisances}
+    log.info("case %d %s %s: truth %s found %s", i, robot, kind, result["truth"],
+             result["found"])
+    return _plain(result)
+
+
+def _plain(value):
+    """numpy scalars and arrays as Python numbers and lists (a job's result is JSON-able)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float] | None:

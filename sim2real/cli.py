@@ -10,6 +10,7 @@ from pathlib import Path
 from physics_bridge import available_backends
 from physics_bridge.drive_profile import profile_path
 from physics_bridge.outputs import install, output_file, output_files, write_file
+from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +114,8 @@ def _benchmark(args) -> int:
         s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, plant=plant,
                           duration=args.duration, null_fraction=args.null_fraction,
                           multi_fraction=args.multi_fraction, backend=args.backend,
-                          progress=_progress(f"{plant} cases"))
+                          progress=_progress(f"{plant} cases"),
+                          executor=executor_from_args(args))
         print(format_scores(s, f"== plant {plant} (seed {args.seed}, {', '.join(robots)}) =="))
         out[plant] = s
     if out_path is not None:
@@ -152,4 +154,5 @@ def add_commands(subparsers) -> None:
     b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
     b.add_argument("--backend", default="mujoco", choices=available_backends())
     b.add_argument("--json", help="write the scores and per-case results here")
+    add_executor_arguments(b)
     b.set_defaults(func=_benchmark)

@@ -11,6 +11,7 @@ import json
 from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.outputs import output_files, replacing, write_file
+from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 
 def _backends(text: str) -> list[str]:
@@ -39,10 +40,30 @@ def _outputs(args, inputs, *options: str) -> dict:
     return {what[2:]: path for what, path in found.items()}
 
 
+def _json_object(text: str | None, option: str, example: str) -> dict:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidArgument(f"{option} must be a JSON object, e.g. '{example}': {exc}") from None
+    if not isinstance(value, dict):
+        raise InvalidArgument(f"{option} must be a JSON object, e.g. '{example}'")
+    return value
+
+
 def cmd_train(args) -> int:
     from .train import command_line, config_for, train
 
-    cfg = config_for(args.env, **({} if args.lr is None else {"learning_rate": args.lr}))
+    overrides = _json_object(args.ppo, "--ppo", '{"gamma": 0.98, "net_arch": [128, 128]}')
+    if args.lr is not None:  # --lr 0 is bad input, not "unset"
+        overrides["learning_rate"] = args.lr
+    if "net_arch" in overrides:
+        overrides["net_arch"] = tuple(overrides["net_arch"])
+    try:
+        cfg = config_for(args.env, **overrides)
+    except TypeError as exc:
+        raise InvalidArgument(f"--ppo: {exc}; the fields are those of training.train.PPOConfig")
     env_kwargs = {"robot": args.robot} if args.robot else {}
     if args.randomize:
         try:
@@ -50,11 +71,51 @@ def cmd_train(args) -> int:
         except json.JSONDecodeError as exc:
             raise InvalidArgument(f"--randomize must be a JSON object of envs.Randomization "
                                   f"fields, e.g. '{{\"latency_steps\": [0, 2]}}': {exc}") from None
+    if args.seeds is not None:
+        return _train_seeds(args, cfg, env_kwargs)
     result = train(args.env, args.backend, args.steps, seed=args.seed, out=args.out,
                    n_envs=args.n_envs, config=cfg, vec=args.vec, env_kwargs=env_kwargs,
                    progress_bar=not args.no_progress, command=command_line(), force=args.force)
     print(f"trained {result.meta['env']} in {result.meta['backend']}: {result.steps} steps in "
           f"{result.wall_time_s:.0f} s -> {result.out}")
+    return 0
+
+
+def _train_seeds(args, cfg, env_kwargs) -> int:
+    from .seeds import parse_seeds, train_seeds
+    from .train import command_line
+
+    results = train_seeds(args.env, args.backend, args.steps, parse_seeds(args.seeds), args.out,
+                          args.n_envs, cfg, args.vec, env_kwargs, command=command_line(),
+                          force=args.force, executor=executor_from_args(args),
+                          show_progress=not args.no_progress)
+    for r in results:
+        print(f"seed {r['seed']}: {r['steps']} steps in {r['wall_time_s']:.0f} s -> {r['out']}")
+    return 0
+
+
+def cmd_imitate(args) -> int:
+    from .imitate import ImitationConfig, imitate
+    from .train import command_line
+
+    fields = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
+                                ("noise", args.noise), ("beta", args.beta),
+                                ("epochs", args.epochs)) if v is not None}
+    if args.net_arch:
+        fields["net_arch"] = tuple(int(v) for v in args.net_arch.split(","))
+    env_kwargs = {"robot": args.robot} if args.robot else {}
+    randomize = _json_object(args.randomize, "--randomize", '{"latency_steps": [0, 1]}')
+    if args.randomize:
+        env_kwargs["randomize"] = randomize
+    result = imitate(args.env, args.backend, seed=args.seed, out=args.out,
+                     config=ImitationConfig(**fields), env_kwargs=env_kwargs,
+                     progress_bar=not args.no_progress, command=command_line(), force=args.force)
+    for r in result.meta["rounds"]:
+        print(f"round {r['round']}: {r['acting']}: success {100 * r['success']:.0f}%, "
+              f"{r['samples']} samples, loss {r['loss']:.4f}")
+    print(f"imitated the scripted controller on {result.meta['env']} in "
+          f"{result.meta['backend']}: {result.steps} steps in {result.wall_time_s:.0f} s "
+          f"-> {result.out}")
     return 0
 
 
@@ -81,7 +142,8 @@ def cmd_validate(args) -> int:
     result = validate(args.policy, args.env, backends, args.episodes, args.seed,
                       env_kwargs={"robot": args.robot} if args.robot else None,
                       wrappers=wrappers, divergence_episodes=args.divergence_episodes,
-                      show_progress=not args.no_progress)
+                      show_progress=not args.no_progress, executor=executor_from_args(args),
+                      episodes_per_job=args.episodes_per_job)
     print(format_report(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -113,7 +175,8 @@ def cmd_robustness(args) -> int:
     backends = _backends(args.backend)
     outputs = _outputs(args, _policy_inputs(args.policy), "json")
     result = robustness(args.policy, args.env, backends, args.episodes, args.seed,
-                        show_progress=not args.no_progress)
+                        show_progress=not args.no_progress, executor=executor_from_args(args),
+                      episodes_per_job=args.episodes_per_job)
     print(format_table(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -149,10 +212,16 @@ def robot_argument(parser) -> None:
 
 def add_commands(subparsers) -> None:
     """Register train, validate, robustness and export on the main CLI's subparsers."""
-    from .validate import HELD_OUT_SEED
+    from .train import DEFAULT_N_ENVS, VECS
+    from .validate import EPISODES_PER_JOB, HELD_OUT_SEED
 
     def common(p):
         p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    def per_job(p):
+        p.add_argument("--episodes-per-job", type=int, default=EPISODES_PER_JOB, metavar="N",
+                       help=f"seeds per job of --executor (default {EPISODES_PER_JOB}); the "
+                       "result does not depend on it")
 
     p = subparsers.add_parser("train", help="train a PPO policy in one engine",
                               description="PPO (stable-baselines3) on vector envs; saves "
@@ -163,10 +232,20 @@ def add_commands(subparsers) -> None:
     robot_argument(p)
     p.add_argument("--steps", type=int, required=True, help="environment steps in total")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", metavar="S,S,...", default=None,
+                   help="one run per seed (e.g. 0,1,2), each into OUT/seed_<S>/, as jobs of "
+                   "--executor; replaces --seed")
     p.add_argument("--out", default="runs/ppo", help="output directory (default runs/ppo)")
-    p.add_argument("--n-envs", type=int, default=2, help="parallel envs (default 2)")
-    p.add_argument("--vec", choices=("dummy", "subproc"), default="subproc",
-                   help="vector env: subproc steps envs in worker processes (default)")
+    p.add_argument("--n-envs", type=int, default=DEFAULT_N_ENVS,
+                   help=f"envs stepped together (default {DEFAULT_N_ENVS}); each PPO rollout "
+                   "is split between them")
+    p.add_argument("--vec", choices=VECS, default="batched",
+                   help="vector env: batched steps every env in this process (default; "
+                   "training.vec), dummy wraps each in SB3's DummyVecEnv, subproc runs them in "
+                   "worker processes")
+    p.add_argument("--ppo", metavar="JSON", default=None,
+                   help='PPO settings over the task\'s (training.train.PPOConfig fields), e.g. '
+                   '\'{"gamma": 0.98, "rollout": 2048}\'')
     p.add_argument("--lr", type=float, default=None, help="override the learning rate")
     p.add_argument("--force", action="store_true",
                    help="replace a policy already in --out (it may hold hours of work)")
@@ -174,7 +253,33 @@ def add_commands(subparsers) -> None:
                    help='domain randomisation during training, envs.Randomization fields as '
                    'JSON, e.g. \'{"latency_steps": [0, 2]}\' (unset fields take their defaults)')
     common(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_train)
+
+    p = subparsers.add_parser(
+        "imitate", help="behaviour-clone the scripted controller (DAgger) into a policy",
+        description="Round 0 runs the scripted controller with action noise; every later round "
+        "runs the policy trained so far while the controller labels its states. Writes a policy "
+        "bundle like train's.")
+    p.add_argument("env", metavar="ENV", help="Pick, Reach or ReachAvoid")
+    p.add_argument("--backend", required=True, choices=available_backends())
+    robot_argument(p)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="runs/bc", help="output directory (default runs/bc)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per round (default 200)")
+    p.add_argument("--rounds", type=int, default=None, help="DAgger rounds after round 0 "
+                   "(default 4)")
+    p.add_argument("--noise", type=float, default=None,
+                   help="std of the noise on the controller's actions in round 0 (default 0.3)")
+    p.add_argument("--beta", type=float, default=None, help="probability that the controller "
+                   "acts in the later rounds (default 0.2)")
+    p.add_argument("--epochs", type=int, default=None, help="epochs per round (default 30)")
+    p.add_argument("--net-arch", default=None, metavar="N,N", help="hidden layers (default 128,128)")
+    p.add_argument("--randomize", metavar="JSON", default=None,
+                   help="domain randomisation while collecting, as for train")
+    p.add_argument("--force", action="store_true", help="replace a policy already in --out")
+    common(p)
+    p.set_defaults(func=cmd_imitate)
 
     p = subparsers.add_parser("validate", help="run a policy with the same seeds in each engine",
                               description="Success (95%% Wilson CI), return and length per "
@@ -201,6 +306,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video "
                    "(default 3)")
     common(p)
+    per_job(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_validate)
 
     p = subparsers.add_parser("robustness", help="success under parameter, sensing and "
@@ -213,6 +320,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED)
     p.add_argument("--json", metavar="OUT.json")
     common(p)
+    per_job(p)
+    add_executor_arguments(p)
     p.set_defaults(func=cmd_robustness)
 
     p = subparsers.add_parser("export", help="export a policy to ONNX and check parity")

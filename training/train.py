@@ -18,7 +18,7 @@ from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.outputs import OutputFolder, sha256
-from . import env_id, make_env, require_rl
+from . import env_id, is_bridge_env, make_env, require_rl
 from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError
 from .convert import bundle_from_model
 
@@ -27,9 +27,11 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters; n_steps is per env, so one rollout is n_steps * n_envs steps."""
+    """PPO hyperparameters. One rollout (the samples of one update) is `rollout` env steps,
+    `rollout // n_envs` per env, unless n_steps (per env) is given."""
 
-    n_steps: int = 512
+    rollout: int = 1024
+    n_steps: int | None = None
     batch_size: int = 256
     n_epochs: int = 10
     learning_rate: float = 1e-3
@@ -44,8 +46,16 @@ class PPOConfig:
     clip_obs: float = 10.0
     norm_reward: bool = True
 
+    def n_steps_per_env(self, n_envs: int) -> int:
+        n = self.n_steps if self.n_steps is not None else self.rollout // n_envs
+        if n < 2:
+            raise InvalidArgument(f"a rollout of {self.rollout} steps gives {n} per env with "
+                                  f"{n_envs} envs; PPO needs >= 2: use fewer envs")
+        return n
+
     def __post_init__(self):
-        if self.n_steps < 2 or self.batch_size < 2 or self.n_epochs < 1:
+        if (self.n_steps is not None and self.n_steps < 2) or self.rollout < 2 \
+                or self.batch_size < 2 or self.n_epochs < 1:
             raise InvalidArgument(f"PPO sizes must be >= 2 (epochs >= 1), got {self}")
         if not 0 < self.gamma <= 1 or not 0 < self.gae_lambda <= 1:
             raise InvalidArgument(f"gamma and gae_lambda must be in (0, 1], got {self}")
@@ -63,8 +73,13 @@ class PPOConfig:
 TASK_CONFIGS: dict[str, dict] = {
     "physics_bridge/Reach-v0": {},
     "physics_bridge/ReachAvoid-v0": {"gamma": 0.97},
-    "physics_bridge/Pick-v0": {"gamma": 0.98, "n_steps": 1024, "learning_rate": 5e-4},
+    "physics_bridge/Pick-v0": {"gamma": 0.98, "rollout": 2048, "learning_rate": 5e-4},
 }
+
+VECS = ("batched", "dummy", "subproc")
+# 32 envs in one process: 1800-2000 steps per CPU-second on MuJoCo Reach against 1500-1700
+# for 16 and 530-620 for 2 worker processes (bench/train_throughput.py)
+DEFAULT_N_ENVS = 32
 
 
 @dataclass(frozen=True)
@@ -83,7 +98,8 @@ def config_for(env: str, **overrides) -> PPOConfig:
     return PPOConfig(**values)
 
 
-def _versions() -> dict:
+def library_versions() -> dict:
+    """Versions of the libraries a run depends on, for the record in its manifest."""
     out = {"python": platform.python_version()}
     for module in ("stable_baselines3", "torch", "gymnasium", "mujoco", "pybullet", "numpy"):
         try:
@@ -93,8 +109,9 @@ def _versions() -> dict:
     return out
 
 
-def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_envs: int = 2,
-          config: PPOConfig | None = None, vec: str = "dummy", checkpoints: int = 5,
+def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
+          n_envs: int = DEFAULT_N_ENVS, config: PPOConfig | None = None, vec: str = "batched",
+          checkpoints: int = 5,
           progress_bar: bool = True, env_kwargs: dict | None = None,
           command: str | None = None, force: bool = False) -> TrainResult:
     """Train PPO on `env` in `backend` for `steps` env steps and save the policy in `out`.
@@ -110,8 +127,8 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
     require_rl()
     if steps < 1 or n_envs < 1:
         raise InvalidArgument(f"--steps and --n-envs must be >= 1, got {steps}, {n_envs}")
-    if vec not in ("dummy", "subproc"):
-        raise InvalidArgument(f"vec must be 'dummy' or 'subproc', got {vec!r}")
+    if vec not in VECS:
+        raise InvalidArgument(f"vec must be one of {', '.join(VECS)}, got {vec!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**32 - 1 - n_envs:
         raise InvalidArgument(f"--seed must be a whole number in 0..{2**32 - 1 - n_envs} (the "
                               f"{n_envs} envs take seed..seed+{n_envs - 1}), got {seed!r}")
@@ -121,12 +138,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo", n_e
                               hint="Choose another --out folder, or pass --force to replace it")
     folder = OutputFolder(out, "train", force=force, what="--out")
     replaced = _bundle_files(out) if force else {}
-    import torch
-    from stable_baselines3.common.utils import set_random_seed
-
-    cfg = config or config_for(env)
-    torch.set_num_threads(1)
-    set_random_seed(seed)
+    cfg = config or config_for(env)  # torch threads and seeds: set in build_ppo
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     probe = make_env(full, backend, **kwargs)  # fail fast, with our error, on a bad env/backend
@@ -167,23 +179,10 @@ def _run_ppo(out: Path, full: str, backend: str, kwargs: dict, steps: int, seed:
              n_envs: int, cfg: PPOConfig, vec: str, checkpoints: int, progress_bar: bool,
              command: str | None, env_info: dict) -> TrainResult:
     """The training run itself; writes the bundle, checkpoints/ and tb/ into `out`."""
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-    venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
-                        vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
-    venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
-                        gamma=cfg.gamma)
-    model = PPO(
-        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=str(out / "tb"),
-        n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
-        max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init},
-    )
+    model, venv = build_ppo(full, backend, n_envs, cfg, seed, vec, kwargs, str(out / "tb"))
+    n_steps = model.n_steps
     callbacks = []
     if checkpoints > 0:
         every = max(steps // checkpoints // n_envs, 1)
@@ -204,16 +203,53 @@ def _run_ppo(out: Path, full: str, backend: str, kwargs: dict, steps: int, seed:
         venv.close()
     meta = {
         "env": full, "backend": backend, "steps": int(model.num_timesteps), "requested_steps": steps,
-        "seed": seed, "n_envs": n_envs, "vec": vec, "wall_time_s": round(wall, 1),
+        "seed": seed, "n_envs": n_envs, "n_steps_per_env": n_steps, "vec": vec, "wall_time_s": round(wall, 1),
         "episodes_cut_by_divergence": divergences,
         "env_kwargs": kwargs, "ppo": asdict(cfg),
         "training_reset_seeds": f"{seed}..{seed + n_envs - 1} (first reset of each env; later "
                                 "resets continue those generators)",
         "command": command or "training.train.train(...)",
-        "versions": _versions(), "cpu": platform.processor() or platform.machine(),
+        "versions": library_versions(), "cpu": platform.processor() or platform.machine(),
     }
     bundle_from_model(model, venv, out, env_info, meta)
     return TrainResult(out, wall, int(model.num_timesteps), meta)
+
+
+def build_ppo(full: str, backend: str, n_envs: int, cfg: PPOConfig, seed: int,
+              vec: str = "batched", env_kwargs: dict | None = None, tensorboard: str | None = None):
+    """The vector env (under VecNormalize) and the PPO model that `train` runs; also what
+    bench/train_throughput.py times."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    # one thread: a 64x64 MLP on 256-sample batches updates twice as slowly on two (the
+    # threads' overhead exceeds the work), and intra-op threads can reorder float sums
+    torch.set_num_threads(1)
+    set_random_seed(seed)
+    kwargs = dict(env_kwargs or {})
+    n_steps = cfg.n_steps_per_env(n_envs)
+    if vec == "batched" and is_bridge_env(full):
+        from .vec import BridgeVecEnv
+
+        venv = BridgeVecEnv(full, backend, n_envs, kwargs)
+        venv.seed(seed)
+    else:
+        venv = make_vec_env(_EnvFactory(full, backend, kwargs), n_envs=n_envs, seed=seed,
+                            vec_env_cls=SubprocVecEnv if vec == "subproc" else DummyVecEnv)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, clip_obs=cfg.clip_obs,
+                        gamma=cfg.gamma)
+    model = PPO(
+        "MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
+        n_steps=n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init},
+    )
+    return model, venv
 
 
 class _EnvFactory:

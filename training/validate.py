@@ -16,6 +16,7 @@ import numpy as np
 
 from physics_bridge import available_backends
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.parallel import Executor, run_jobs, seed_ranges
 from physics_bridge.progress import progress
 from . import env_id, make_env
 
@@ -43,6 +44,26 @@ class Episode:
     q: np.ndarray | None = None
     ee: np.ndarray | None = None
     diverged: bool = False  # the physics blew up and the episode was cut (counted as failure)
+    # the task's outcome flags (Task.outcome_flags: collided, dropped) at the episode's end
+    flags: dict = field(default_factory=dict)
+    dt: float = 1.0  # [s] per step, for the jerk
+    arm: np.ndarray | None = None  # the arm joints' columns of q (None: every joint)
+
+    @property
+    def mean_action_change(self) -> float:
+        """Mean |a_t - a_(t-1)| over the episode's steps and action entries."""
+        if len(self.actions) < 2:
+            return 0.0
+        return float(np.abs(np.diff(self.actions, axis=0)).mean())
+
+    @property
+    def peak_jerk(self) -> float | None:
+        """Largest |d³q/dt³| [rad/s³] of an arm joint, by third differences at the control
+        rate; None without a joint record or with fewer than 4 states."""
+        if self.q is None or len(self.q) < 4:
+            return None
+        q = self.q if self.arm is None else self.q[:, self.arm]
+        return float(np.abs(np.diff(q, n=3, axis=0)).max() / self.dt ** 3)
 
 
 @dataclass
@@ -61,11 +82,24 @@ class EngineReport:
         returns = np.array([e.ret for e in self.episodes])
         lengths = np.array([e.length for e in self.episodes])
         lo, hi = wilson_interval(int(s.sum()), len(s))
-        return {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
-                "successes": int(s.sum()), "episodes": len(s),
-                "mean_return": float(returns.mean()), "std_return": float(returns.std()),
-                "mean_length": float(lengths.mean()), "std_length": float(lengths.std()),
-                "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
+        out = {"success_rate": float(s.mean()), "success_ci95": [lo, hi],
+               "successes": int(s.sum()), "episodes": len(s),
+               "mean_return": float(returns.mean()), "std_return": float(returns.std()),
+               "mean_length": float(lengths.mean()), "std_length": float(lengths.std()),
+               "diverged_episodes": int(sum(e.diverged for e in self.episodes))}
+        flags = sorted({k for e in self.episodes for k in e.flags})
+        out["outcomes"] = {}
+        for k in flags:
+            n = sum(bool(e.flags.get(k)) for e in self.episodes)
+            out["outcomes"][k] = {"rate": n / len(s), "ci95": list(wilson_interval(n, len(s))),
+                                  "episodes": n}
+        jerks = [e.peak_jerk for e in self.episodes if e.peak_jerk is not None]
+        out["smoothness"] = {
+            "mean_abs_action_change": float(np.mean([e.mean_action_change
+                                                     for e in self.episodes])),
+            "peak_joint_jerk_median": float(np.median(jerks)) if jerks else None,
+            "peak_joint_jerk_max": float(np.max(jerks)) if jerks else None}
+        return out
 
 
 def check_seeds(seed: int, episodes: int) -> None:
@@ -73,6 +107,13 @@ def check_seeds(seed: int, episodes: int) -> None:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0 \
             or seed + episodes > 2**63:
         raise InvalidArgument(f"--seed must be a whole number >= 0, got {seed!r}")
+
+
+def check_per_job(episodes_per_job) -> None:
+    if isinstance(episodes_per_job, bool) or not isinstance(episodes_per_job, int) \
+            or episodes_per_job < 1:
+        raise InvalidArgument(f"--episodes-per-job must be a whole number >= 1, got "
+                              f"{episodes_per_job!r}")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -156,8 +197,12 @@ def run_episode(env, policy, seed: int, actions: np.ndarray | None = None,
             q, ee = _probe(env)
             qs.append(q)
             ees.append(ee)
+    task = getattr(env.unwrapped, "task", None)
+    flags = {k: bool(info.get(k, False)) for k in getattr(task, "outcome_flags", ())}
+    arm = getattr(env.unwrapped, "arm_index", None)
     return Episode(int(seed), success, ret, t, np.array(acts),
-                   np.array(qs) if qs else None, np.array(ees) if ees else None, diverged)
+                   np.array(qs) if qs else None, np.array(ees) if ees else None, diverged,
+                   flags, control_dt(env), arm)
 
 
 def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: dict | None = None,
@@ -180,43 +225,68 @@ def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: d
         e.close()
 
 
-def open_loop_divergence(reference: EngineReport, env: str, backend: str,
-                         env_kwargs: dict | None = None, wrappers: Sequence[Wrapper] = (),
-                         max_episodes: int | None = None, progress: Callable | None = None) -> dict:
-    """Replay `reference`'s actions in `backend` from the same seeds and compare the paths.
+def check_policy(policy, env: str, backend: str, env_kwargs: dict | None = None) -> None:
+    """Raise PolicyFileError, before any job, when `policy` was not made for `env`."""
+    if not hasattr(policy, "check_env"):
+        return
+    e = make_env(env, backend, **(env_kwargs or {}))
+    try:
+        policy.check_env(e)
+    finally:
+        e.close()
+
+
+def replay(reference: EngineReport, env: str, backend: str, env_kwargs: dict | None = None,
+           wrappers: Sequence[Wrapper] = (), max_episodes: int | None = None,
+           progress: Callable | None = None) -> dict:
+    """Replay `reference`'s actions in `backend` from the same seeds, recording the paths.
+
+    Returns {"episodes": the replayed Episodes, or None when the reference has no joint
+    record, "dt": control period [s], "joint_names"}; `path_divergence` compares them.
+    """
+    e = make_env(env, backend, **(env_kwargs or {}))
+    for w in wrappers:
+        e = w(e)
+    out = {"episodes": [], "dt": control_dt(e),
+           "joint_names": list(getattr(_engine(e), "joint_names", ()))}
+    try:
+        for ep in reference.episodes[:max_episodes]:
+            if ep.q is None:
+                out["episodes"] = None
+                break
+            out["episodes"].append(run_episode(e, None, ep.seed, actions=ep.actions, record=True))
+            if progress:
+                progress()
+    finally:
+        e.close()
+    return out
+
+
+def path_divergence(reference: EngineReport, replayed: dict, backend: str) -> tuple[dict, list]:
+    """Compare `reference`'s paths with their replay in `backend` (from `replay`).
 
     Returns (summary, curves): per-joint RMS of q differences [rad] over all compared steps,
     and per episode the time [s] until the end effectors are more than DIVERGENCE_EE apart
     (None: never); curves holds each episode's end-effector gap [m] per step, for plots.
     """
-    e = make_env(env, backend, **(env_kwargs or {}))
-    for w in wrappers:
-        e = w(e)
-    dt = control_dt(e)
-    joint_names = list(getattr(_engine(e), "joint_names", ()))
-    try:
-        sq, count, times, max_gap, curves = None, 0, [], [], []
-        for ep in reference.episodes[:max_episodes]:
-            if ep.q is None:
-                return {"available": False,
-                        "reason": "the env exposes no physics_bridge engine or end-effector link"}
-            rep = run_episode(e, None, ep.seed, actions=ep.actions, record=True)
-            n = min(len(rep.q), len(ep.q))
-            dq = rep.q[:n] - ep.q[:n]
-            sq = (dq ** 2).sum(axis=0) + (0 if sq is None else sq)
-            count += n
-            gap = np.linalg.norm(rep.ee[:n] - ep.ee[:n], axis=1)
-            curves.append(gap)
-            max_gap.append(float(gap.max()))
-            over = np.flatnonzero(gap > DIVERGENCE_EE)
-            times.append(float(over[0] * dt) if over.size else None)
-            if progress:
-                progress()
-    finally:
-        e.close()
+    if replayed["episodes"] is None:
+        return {"available": False,
+                "reason": "the env exposes no physics_bridge engine or end-effector link"}, []
+    dt = replayed["dt"]
+    sq, count, times, max_gap, curves = None, 0, [], [], []
+    for ep, rep in zip(reference.episodes, replayed["episodes"]):
+        n = min(len(rep.q), len(ep.q))
+        dq = rep.q[:n] - ep.q[:n]
+        sq = (dq ** 2).sum(axis=0) + (0 if sq is None else sq)
+        count += n
+        gap = np.linalg.norm(rep.ee[:n] - ep.ee[:n], axis=1)
+        curves.append(gap)
+        max_gap.append(float(gap.max()))
+        over = np.flatnonzero(gap > DIVERGENCE_EE)
+        times.append(float(over[0] * dt) if over.size else None)
     diverged = [t for t in times if t is not None]
     sq = np.zeros(0) if sq is None else sq
-    names = joint_names or [f"j{i}" for i in range(len(sq))]
+    names = replayed["joint_names"] or [f"j{i}" for i in range(len(sq))]
     return {
         "available": True, "from": reference.backend, "to": backend, "episodes": len(times),
         "control_dt_s": dt,
@@ -227,6 +297,79 @@ def open_loop_divergence(reference: EngineReport, env: str, backend: str,
         "min_time_to_1cm_s": float(min(diverged)) if diverged else None,
         "max_ee_gap_m": float(max(max_gap)) if max_gap else 0.0,
     }, curves
+
+
+def open_loop_divergence(reference: EngineReport, env: str, backend: str,
+                         env_kwargs: dict | None = None, wrappers: Sequence[Wrapper] = (),
+                         max_episodes: int | None = None, progress: Callable | None = None) -> tuple:
+    """Replay `reference`'s actions in `backend` and compare the paths (`path_divergence`)."""
+    return path_divergence(reference, replay(reference, env, backend, env_kwargs, wrappers,
+                                        max_episodes, progress), backend)
+
+
+# ----- the sweep's jobs: a seed range each, every engine and every replay within the job -------
+EPISODES_PER_JOB = 10  # seeds per job of a validate or robustness sweep
+
+
+def _episode_data(e: Episode) -> dict:
+    """An Episode as plain data (floats survive exactly: a job's result is JSON-able)."""
+    def arr(a):
+        return None if a is None else a.tolist()
+    return {"seed": e.seed, "success": bool(e.success), "ret": float(e.ret), "length": e.length,
+            "actions": arr(e.actions), "q": arr(e.q), "ee": arr(e.ee),
+            "diverged": bool(e.diverged), "flags": {k: bool(v) for k, v in e.flags.items()},
+            "dt": float(e.dt), "arm": arr(e.arm)}
+
+
+def _episode(d: dict) -> Episode:
+    def arr(a):
+        return None if a is None else np.array(a, dtype=np.float64)
+    arm = d.get("arm")
+    return Episode(d["seed"], d["success"], d["ret"], d["length"], arr(d["actions"]),
+                   arr(d["q"]), arr(d["ee"]), d["diverged"], dict(d.get("flags", {})),
+                   float(d.get("dt", 1.0)), None if arm is None else np.array(arm, dtype=int))
+
+
+def perturbation_names(wrappers: dict | None) -> dict[str, list[str]]:
+    """The names of validate's per-engine wrappers: a job carries names, not functions."""
+    from .robustness import PERTURBATIONS
+
+    names: dict[str, list[str]] = {}
+    for backend, ws in (wrappers or {}).items():
+        for w in ws:
+            name = w if isinstance(w, str) else getattr(w, "label", None)
+            if name not in PERTURBATIONS:
+                raise InvalidArgument(f"wrappers for {backend} must be perturbations by name "
+                                      f"({', '.join(PERTURBATIONS)}) or robustness.perturbation"
+                                      f"(name), so that every worker can build them; got {w!r}")
+            names.setdefault(backend, []).append(name)
+    return names
+
+
+def validate_job(job: dict) -> dict:
+    """One seed range in every engine, and the first engine's actions replayed in the others."""
+    from . import one_torch_thread
+    from .policy import load_policy
+    from .robustness import perturbation
+
+    pol = load_policy(job["policy"])
+    one_torch_thread()
+    first, n = job["seeds"]
+    backends, env, kwargs = job["backends"], job["env"], job["env_kwargs"]
+    wrappers = {b: [perturbation(w) for w in ws] for b, ws in job["perturb"].items()}
+    # every engine records its joints (for the jerk); the first one's also for the replay
+    reports = [evaluate(pol, env, b, range(first, first + n), kwargs, wrappers.get(b, ()),
+                        record=True) for b in backends]
+    replays = [replay(reports[0], env, b, kwargs, wrappers.get(b, ()), job["replays"])
+               for b in backends[1:]]
+    return {"episodes": [[_episode_data(e) for e in r.episodes] for r in reports],
+            "replays": [dict(r, episodes=None if r["episodes"] is None else
+                             [_episode_data(e) for e in r["episodes"]]) for r in replays]}
+
+
+def _describe_job(job: dict) -> str:
+    first, n = job["seeds"]
+    return f"seeds {first}..{first + n - 1} in {', '.join(job['backends'])}"
 
 
 # ----- the whole comparison -------------------------------------------------------------------
@@ -266,12 +409,17 @@ class ValidationResult(dict):
 def validate(policy, env: str, backends: Sequence[str] | None = None,
              episodes: int = 100, seed: int = HELD_OUT_SEED, env_kwargs: dict | None = None,
              wrappers: dict | None = None, divergence_episodes: int | None = None,
-             show_progress: bool = False) -> dict:
+             show_progress: bool = False, executor: Executor | None = None,
+             episodes_per_job: int = EPISODES_PER_JOB) -> dict:
     """Evaluate `policy` (a Policy or a path) in every backend with seeds seed..seed+episodes-1.
 
     wrappers maps a backend to a list of gymnasium wrappers applied only there (for example a
     perturbation from `robustness.PERTURBATIONS` to check that a mismatch is caught).
     Returns a JSON-ready dict; `success_rate` maps backend -> rate.
+
+    The episodes run as jobs of `episodes_per_job` seeds on `executor` (default: serially, in
+    this process); each job runs its seeds in every engine and replays them, so the result does
+    not depend on the executor.
     """
     from .policy import Policy, load_policy
 
@@ -280,6 +428,7 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         raise InvalidArgument("validate needs at least one backend")
     if episodes < 1:
         raise InvalidArgument(f"--episodes must be >= 1, got {episodes}")
+    check_per_job(episodes_per_job)
     check_seeds(seed, episodes)
     if divergence_episodes is not None and divergence_episodes < 0:
         raise InvalidArgument(f"--divergence-episodes must be >= 0, got {divergence_episodes}")
@@ -291,14 +440,29 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
     seeds = list(range(seed, seed + episodes))
     n_div = episodes if divergence_episodes is None else min(divergence_episodes, episodes)
     total = episodes * len(backends) + n_div * (len(backends) - 1)
+    check_policy(pol, env, backends[0], env_kwargs)  # a policy for another env fails once, here
+    jobs = [{"policy": str(pol.path), "env": env, "backends": backends,
+             "env_kwargs": env_kwargs or {}, "perturb": perturbation_names(wrappers),
+             "seeds": r, "replays": max(0, min(r[1], n_div - (r[0] - seed)))}
+            for r in seed_ranges(seed, episodes, episodes_per_job)]
+    weights = [j["seeds"][1] * len(backends) + j["replays"] * (len(backends) - 1) for j in jobs]
     with progress(total, "validating", show_progress) as tick:
-        reports = [evaluate(pol, env, b, seeds, env_kwargs, wrappers.get(b, ()),
-                            record=(i == 0), progress=tick) for i, b in enumerate(backends)]
-        replays = [open_loop_divergence(reports[0], env, b, env_kwargs, wrappers.get(b, ()),
-                                        max_episodes=n_div, progress=tick)
-                   for b in backends[1:]]
+        sweep = run_jobs(validate_job, jobs, executor, describe=_describe_job, weights=weights,
+                         tick=tick)
+    reports = [EngineReport(b, [_episode(d) for res in sweep.results for d in res["episodes"][i]])
+               for i, b in enumerate(backends)]
+    replays = []
+    for k, b in enumerate(backends[1:]):
+        parts = [res["replays"][k] for res in sweep.results]
+        unavailable = any(p["episodes"] is None for p in parts)
+        replayed = dict(parts[0], episodes=None if unavailable else
+                        [_episode(d) for p in parts for d in p["episodes"]])
+        replays.append(path_divergence(reports[0], replayed, b))
     diffs = compare(reports, seed=seed)
     divergence = [summary for summary, _ in replays]
+    from .export import check_onnx
+
+    onnx = check_onnx(pol.path) if getattr(pol, "kind", "") == "torch" else None
     return ValidationResult({
         "env": env_id(env), "policy": str(getattr(pol, "path", policy)), "backends": list(backends),
         "episodes": episodes, "seeds": [seeds[0], seeds[-1]],
@@ -308,6 +472,7 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
         "per_backend": {r.backend: r.summary() for r in reports},
         "differences": diffs,
         "open_loop": divergence,
+        "onnx": onnx,
         "transfer_failure": any(d["transfer_failure"] for d in diffs),
         "transfer_failure_rule": (f"paired bootstrap 95% CI of the success-rate gap entirely "
                                   f"beyond ±{100 * TRANSFER_GAP:.0f} points"),
@@ -327,6 +492,16 @@ def format_report(result: dict) -> str:
                                                           if pert else "")
                      + (f"  [{s['diverged_episodes']} episodes cut: simulation diverged]"
                         if s["diverged_episodes"] else ""))
+        for name, o in s.get("outcomes", {}).items():
+            lines.append(f"  {'':9s} {name} {100 * o['rate']:5.1f}% [{100 * o['ci95'][0]:.1f}, "
+                         f"{100 * o['ci95'][1]:.1f}] of episodes")
+        sm = s.get("smoothness")
+        if sm:
+            jerk = sm["peak_joint_jerk_median"]
+            lines.append(f"  {'':9s} smoothness: mean |action change| "
+                         f"{sm['mean_abs_action_change']:.3f}"
+                         + (f", peak joint jerk median {jerk:.0f} rad/s³ (max "
+                            f"{sm['peak_joint_jerk_max']:.0f})" if jerk is not None else ""))
     for d in result["differences"]:
         lo, hi = d["success_gap_ci95"]
         verdict = ("TRANSFER FAILURE" if d["transfer_failure"] else
@@ -345,6 +520,12 @@ def format_report(result: dict) -> str:
                      f"{100 * o['diverged_fraction']:.0f}% of episodes"
                      + (f" (median {med:.2f} s)" if med is not None else "")
                      + f"; max EE gap {1000 * o['max_ee_gap_m']:.1f} mm")
+    onnx = result.get("onnx")
+    if onnx:
+        lines.append(f"  ONNX: max |onnx - torch| {onnx['max_abs_diff']:.1e} over "
+                     f"{onnx['n_checked']} observations "
+                     f"({'ok' if onnx['parity_ok'] else 'FAILED'}); "
+                     f"{onnx['us_per_step']:.0f} µs per step (batch 1, 1 thread)")
     return "\n".join(lines)
 
 
