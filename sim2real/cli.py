@@ -8,6 +8,7 @@ import tempfile
 from pathlib import Path
 
 from physics_bridge import available_backends
+from physics_bridge.drive_profile import profile_path
 from physics_bridge.outputs import install, output_file, output_files, write_file
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
@@ -15,6 +16,14 @@ log = logging.getLogger(__name__)
 
 
 def _progress(description):
+    """A progress bar on a terminal; plain lines on stderr otherwise (CI logs, pipes)."""
+    import sys
+    if not sys.stderr.isatty():
+        def lines(iterable, label=None):
+            items = list(iterable)
+            print(f"{label or description}: {len(items)} items", file=sys.stderr, flush=True)
+            return items
+        return lines
     from rich.progress import track
 
     def wrap(iterable, label=None):
@@ -35,6 +44,11 @@ def _check_outputs(args, inputs) -> dict:
         for suffix in ("residual", "gap"):  # the names sim2real.report gives its plots
             wanted[f"--report's plot {report.stem}_{suffix}.png"] = \
                 report.with_name(f"{report.stem}_{suffix}.png")
+    if args.write_model:
+        from .write_model import check_output
+        model = check_output(args.model, args.write_model)
+        wanted["--write-model"] = model
+        wanted["--write-model's drive profile"] = profile_path(model)
     return output_files(wanted, inputs)
 
 
@@ -55,7 +69,7 @@ def _diagnose(args) -> int:
     settings = Settings(holdout=args.holdout)
     outputs = _check_outputs(args, [args.model, args.log])
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
-                 progress=_progress("fitting effects"))
+                 progress=_progress("fitting effects"), read_progress=_read_progress(args.log))
     for line in summary_lines(d):
         print(line)
     print(f"diagnosed in {d.runtime:.1f} s")
@@ -64,19 +78,48 @@ def _diagnose(args) -> int:
         print(f"wrote {args.json}")
     if args.report:
         print(f"wrote {_write_report(d, outputs['--report'])}")
-    return 0
+    if args.write_model:
+        from .write_model import write_model
+        model, profile = write_model(args.model, d, outputs["--write-model"])
+        print(f"wrote {model} and its drive profile {profile}")
+    # exit 0: the model explains the log; 1: it does not (findings, or a gap nothing explains)
+    return 1 if d.findings or d.misfit else 0
+
+
+def _read_progress(path):
+    """A progress bar while a large log is read, when stderr is a terminal (otherwise the
+    reader prints plain lines itself)."""
+    import sys
+    if not sys.stderr.isatty() or not Path(path).is_file() or Path(path).stat().st_size < 20e6:
+        return None
+    from rich.progress import Progress
+    bar = Progress(transient=True)
+    task = bar.add_task("reading log", total=1.0)
+    bar.start()
+
+    def update(fraction, rows):
+        bar.update(task, completed=fraction)
+        if fraction >= 1.0:
+            bar.stop()
+    return update
 
 
 def _benchmark(args) -> int:
-    from .benchmark import format_scores, run_benchmark
+    from .benchmark import PLANTS, format_scores, run_benchmark
     robots = tuple(r.strip() for r in args.robots.split(",") if r.strip())
-    out = output_file(args.json, (), "--json") if args.json else None
-    s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, duration=args.duration,
-                      backend=args.backend, progress=_progress("s2r cases"),
-                      executor=executor_from_args(args))
-    print(format_scores(s))
-    if out is not None:
-        write_file(out, json.dumps(s, indent=2, default=float))
+    out_path = output_file(args.json, (), "--json") if args.json else None
+    plants = PLANTS if args.plant == "both" else (args.plant,)
+    out = {}
+    for plant in plants:
+        s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, plant=plant,
+                          duration=args.duration, null_fraction=args.null_fraction,
+                          multi_fraction=args.multi_fraction, backend=args.backend,
+                          progress=_progress(f"{plant} cases"),
+                          executor=executor_from_args(args))
+        print(format_scores(s, f"== plant {plant} (seed {args.seed}, {', '.join(robots)}) =="))
+        out[plant] = s
+    if out_path is not None:
+        write_file(out_path, json.dumps(out, indent=2, default=float))
         print(f"wrote {args.json}")
     return 0
 
@@ -93,14 +136,21 @@ def add_commands(subparsers) -> None:
     p.add_argument("--report", help="write a report (.md or .html) with PNG plots")
     p.add_argument("--holdout", type=float, default=0.3,
                    help="fraction of the log (its tail) used only for scoring (default 0.3)")
+    p.add_argument("--write-model", metavar="OUT",
+                   help="write the model with the findings added (same format as MODEL) and "
+                   "its drive profile OUT-stem.drive.json beside it")
     p.set_defaults(func=_diagnose)
 
-    b = subparsers.add_parser("s2r-benchmark", help="blind check of diagnose on proxy logs",
+    b = subparsers.add_parser("s2r-benchmark", help="blind check of diagnose on plant logs",
                               description="Draw cases with hidden effects on the hardware proxy "
-                              "and score the diagnosis.")
-    b.add_argument("--cases", type=int, default=50)
+                              "and on the independent MuJoCo plant, and score the diagnosis on "
+                              "each plant separately.")
+    b.add_argument("--plant", default="both", choices=("both", "proxy", "mjplant"))
+    b.add_argument("--cases", type=int, default=50, help="cases per plant")
     b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--robots", default="panda,iiwa")
+    b.add_argument("--robots", default="panda,iiwa,xarm6")
+    b.add_argument("--null-fraction", type=float, default=0.2)
+    b.add_argument("--multi-fraction", type=float, default=0.15)
     b.add_argument("--duration", type=float, default=12.0, help="log length per case [s]")
     b.add_argument("--backend", default="mujoco", choices=available_backends())
     b.add_argument("--json", help="write the scores and per-case results here")

@@ -51,6 +51,12 @@ DIAGNOSE_OUTPUTS = {
     "json_is_a_folder": (["--json", "{out}"], ["--json", "is a folder"], "traceback"),
     "report_under_a_file": (["--report", "{in}/log.csv/r.md"], ["is a file, not a folder"],
                             "traceback"),
+    "write_model_is_the_model": (["--write-model", "{in}/robot.urdf"],
+                                 ["--write-model", "input model"], "data_loss"),
+    "write_model_in_another_format": (["--write-model", "{out}/robot.xml"],
+                                      ["--write-model", "format", "*.urdf"], "traceback"),
+    "write_model_is_the_json": (["--json", "{out}/m.urdf", "--write-model", "{out}/m.urdf"],
+                                ["same file"], "data_loss"),
 }
 
 

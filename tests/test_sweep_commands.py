@@ -106,13 +106,14 @@ def test_validate_split_into_jobs_gives_the_one_job_result():
 def test_s2r_benchmark_is_the_same_under_every_executor(tmp_path, capsys, local_ray):
     def argv(kind, out):
         out.mkdir()
-        return ["s2r-benchmark", "--cases", "2", "--duration", "3", "--executor", kind,
+        return ["s2r-benchmark", "--plant", "proxy", "--cases", "2", "--duration", "3",
+                "--robots", "panda,iiwa", "--executor", kind,
                 "--workers", "2", "--json", str(out / "s.json")]
 
     result = _each_executor(tmp_path, capsys, argv,
                             lambda out: json.loads((out / "s.json").read_text()),
-                            time_fields=("runtime",))
-    assert len(result["results"]) == 2
+                            time_fields=("runtime", "runtime_mean", "runtime_max"))
+    assert len(result["proxy"]["results"]) == 2
 
 
 def test_train_seeds_give_the_same_weights_under_every_executor(tmp_path, capsys, local_ray):

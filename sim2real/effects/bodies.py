@@ -1,11 +1,11 @@
 """Effects on the bodies and the mounting: an unmodelled payload, a wrong link mass, a tilted base.
 
-  payload_mass     point mass m at c (last link frame):
+  payload_mass     mass m at c (last link frame), principal moments I about c:
                    r = J_v^T m (a_o - g) + J_w^T ((R·m c) × (a_o - g)), linear in (m, m c)
                    + J_v^T (alpha × R m c + omega × (omega × R m c))
                    + J_w^T (R c × (alpha × R c + omega × (omega × R c))) m
-                   (a_o: link origin acceleration; the last term, quadratic in c, is
-                   handled by a fixed-point iteration on c)
+                   (a_o: link origin acceleration); fitted in (m, c) with m >= 0 and c
+                   bounded, since the last term is quadratic in c
   link_mass_error  r = dm · d ID / d m_link (numerical, through engine.set_link_mass)
   base_tilt        r = dg_x · G_x(q) + dg_y · G_y(q), G_* gravity torques for unit gravity
                    along x and y (through engine.set_gravity)
@@ -14,32 +14,36 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 from .base import Candidate, Fit, linear_candidate, linear_fit
 
 G = np.array([0.0, 0.0, -9.81])
-
-
-def _quat_to_matrix(qw, qx, qy, qz):
-    return np.array([
-        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
-
-
-def _skew(v):
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+MAX_MASS = 50.0     # [kg]
+MAX_COM = 0.4       # [m] from the last link's origin, per axis
+MAX_PAYLOAD_INERTIA = 1.0   # [kg·m²] about the payload's COM, per principal axis
+MIN_RATIO = 0.05    # a link keeps at least 5% of its nominal mass
+MAX_TILT_G = 9.81 * np.sin(np.deg2rad(20))   # [m/s²] a mounting tilted by at most 20°
 
 
 def payload_phi(ctx):
+    return ctx.cached("payload", lambda: _payload_phi(ctx))
+
+
+def _payload_phi(ctx):
     e, link = ctx.engine, ctx.last_link
     n = ctx.n
     jac = np.empty((n, 6, e.n_joints))
     rot = np.empty((n, 3, 3))
+    # a measured angle can sit a little past a limit (encoder noise or offset at a stop), where
+    # the engine refuses a reset; the link's orientation is taken at the nearest pose inside,
+    # off by that excess only
+    inside = np.clip(ctx.Q, e.model.lower, e.model.upper)
     for k in range(n):
         jac[k] = e.jacobian(link, ctx.Q[k])
-        e.reset(ctx.Q[k])
-        rot[k] = _quat_to_matrix(*e.link_pose(link).quaternion)
+        e.reset(inside[k])
+        rot[k] = Rotation.from_quat(e.link_pose(link).quaternion, scalar_first=True).as_matrix()
     v = np.einsum("nij,nj->ni", jac[:, :3], ctx.DQ)
     w = np.einsum("nij,nj->ni", jac[:, 3:], ctx.DQ)
     acc = np.gradient(v, 1.0 / ctx.data.rate, axis=0)
@@ -54,46 +58,73 @@ def payload_phi(ctx):
         torque = np.cross(ra, f)                          # (R e_a) × m (a_o - g)
         phi[:, :, 1 + a] = (np.einsum("nij,ni->nj", jac[:, 3:], torque)
                             + np.einsum("nij,ni->nj", jac[:, :3], fc))[:, ctx.idx]
-    return phi, (jac, rot, w, alpha)
+    # the payload's own inertia about its COM, principal axes along the link's:
+    # I_a (R e_a)(R e_a)' alpha + omega x I_a (R e_a)(R e_a)' omega, linear in I_a
+    spin = np.zeros((n, len(ctx.idx), 3))
+    for a in range(3):
+        ra = rot[:, :, a]
+        moment = (ra * np.einsum("ni,ni->n", ra, alpha)[:, None]
+                  + np.cross(w, ra) * np.einsum("ni,ni->n", ra, w)[:, None])
+        spin[:, :, a] = np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, ctx.idx]
+    return phi, (jac, rot, w, alpha, spin)
 
 
 def payload_rotational(kin, com, idx):
     """Per unit mass, the torque of a point mass's own rotational inertia about the link
     origin: J_w^T (a × (alpha × a + omega × (omega × a))), a = R c; quadratic in c."""
-    jac, rot, w, alpha = kin
+    jac, rot, w, alpha, _ = kin
     a = np.einsum("nij,j->ni", rot, np.asarray(com, dtype=float))
     moment = np.cross(a, np.cross(alpha, a) + np.cross(w, np.cross(w, a)))
     return np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, idx]
 
 
 def _payload_candidate(ctx):
-    """Linear in (m, m c) except the rotational-inertia term: fixed-point on c (3 passes)."""
+    """Fitted in (m, c, I) directly, with m >= 0, the COM within MAX_COM of the flange and
+    principal moments I >= 0 about it (axes along the link's): the linear form in (m, m·c)
+    alone lets a vanishing mass carry a finite moment, which is no payload at all, and a real
+    payload's own inertia, left out, shows up as armature on the wrist. The linear fit starts
+    the bounded nonlinear one."""
     holder = {}
 
-    def fitter(r, ctx):
+    def predict(x):
+        m, com, inertia = x[0], x[1:4], x[4:7]
+        phi, kin = holder["phi"], holder["kin"]
+        base = phi[:, :, 0] + payload_rotational(kin, com, ctx.idx)
+        return (m * (base + np.einsum("nja,a->nj", phi[:, :, 1:], com))
+                + np.einsum("nja,a->nj", kin[4], inertia))
+
+    def fitter(r, ctx, warm=None):
         if "phi" not in holder:
             holder["phi"], holder["kin"] = payload_phi(ctx)
-        phi = holder["phi"].copy()
-        base0 = phi[:, :, 0].copy()
-        com = np.zeros(3)
-        for _ in range(3):
-            phi[:, :, 0] = base0 + payload_rotational(holder["kin"], com, ctx.idx)
-            theta, pred = linear_fit(phi, r, ctx.weights, ctx.train,
-                                     [0.0, -np.inf, -np.inf, -np.inf])
-            params = _payload_params(theta)
-            com = np.asarray(params["com"])
-        return Fit(params, pred, 4)
+        sw = np.sqrt(ctx.weights)[None, :]
+        mask = ctx.train
+        if warm:
+            x0 = np.asarray(warm)
+        else:
+            theta, _ = linear_fit(holder["phi"], r, ctx.weights, mask,
+                                  [0.0, -np.inf, -np.inf, -np.inf])
+            m0 = max(float(theta[0]), 1e-3)
+            x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM),
+                                 [1e-5] * 3])
+        res = least_squares(lambda x: ((r - predict(x))[mask] * sw).ravel(), x0,
+                            bounds=([0.0] + [-MAX_COM] * 3 + [0.0] * 3,
+                                    [MAX_MASS] + [MAX_COM] * 3 + [MAX_PAYLOAD_INERTIA] * 3),
+                            x_scale=[1.0, 0.05, 0.05, 0.05, 1e-3, 1e-3, 1e-3], max_nfev=80)
+        x = res.x
+        bound = None
+        if x[0] >= 0.999 * MAX_MASS or np.any(np.abs(x[1:4]) >= 0.999 * MAX_COM):
+            bound = f"payload mass <= {MAX_MASS} kg, COM within {MAX_COM} m"
+        return Fit({"mass": float(x[0]), "com": [float(c) for c in x[1:4]],
+                    "inertia": [float(i) for i in x[4:7]]}, predict(x), 7, tuple(x), bound)
 
     return Candidate("payload_mass", None, ctx.last_link, fitter)
 
 
-def _payload_params(th):
-    m = float(th[0])
-    com = (th[1:] / m).tolist() if m > 1e-6 else [0.0, 0.0, 0.0]
-    return {"mass": m, "com": [float(c) for c in com]}
-
-
 def link_mass_phi(ctx, link):
+    return ctx.cached(("link_mass", link), lambda: _link_mass_phi(ctx, link))
+
+
+def _link_mass_phi(ctx, link):
     """d ID / d m_link, or zeros when the link's mass has no gravity effect here: then only its
     inertia about the joint axes is seen, which is the armature's signature, not a mass's
     (the first link of an arm with a vertical first axis)."""
@@ -114,6 +145,10 @@ def link_mass_phi(ctx, link):
 
 
 def tilt_phi(ctx):
+    return ctx.cached("tilt", lambda: _tilt_phi(ctx))
+
+
+def _tilt_phi(ctx):
     e = ctx.engine
     g0 = np.array(e.gravity, dtype=float)
     cols = []
@@ -135,12 +170,14 @@ def _tilt_params(th):
 
 def candidates(ctx):
     out = [_payload_candidate(ctx),
-           linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params)]
+           linear_candidate("base_tilt", None, None, lambda: tilt_phi(ctx), _tilt_params,
+                            lower=[-MAX_TILT_G] * 2, upper=[MAX_TILT_G] * 2)]
     for link, joint in ctx.links:
         m0 = ctx.engine.link_mass(link)
         if m0 <= 0:
             continue
         out.append(linear_candidate(
             "link_mass_error", joint, link, lambda link=link: link_mass_phi(ctx, link),
-            lambda th, m0=m0: {"delta_mass": float(th[0]), "ratio": float(1 + th[0] / m0)}))
+            lambda th, m0=m0: {"delta_mass": float(th[0]), "ratio": float(1 + th[0] / m0)},
+            lower=[-(1 - MIN_RATIO) * m0], upper=[20 * m0]))
     return out

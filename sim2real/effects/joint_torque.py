@@ -1,38 +1,114 @@
 """Joint-local torque effects: friction, armature (reflected rotor inertia), torque saturation.
 
 Their residual lives on one joint only:
-  joint_friction     r_j = Fc·tanh(dq_j/v0) + Fv·dq_j
+  joint_friction     r_j = Fc+·max(s, 0) + Fc-·min(s, 0) + Fv·dq_j,  s = tanh(dq_j / v0)
+                     (Coulomb levels per direction, since real friction is rarely symmetric,
+                     and the transition velocity v0 fitted)
   armature           r_j = Ia·ddq_j
   torque_saturation  r_j = tau_j - clip(tau_j, ±tau_max)   (tau is the commanded torque)
+The nonlinear regressors are computed at the log rate from lightly filtered signals and then
+filtered like the residual.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..signals import lowpass
-from .base import Candidate, Fit, linear_candidate, weighted_sse
+from .base import Candidate, Fit, bounded_search, linear_candidate, linear_fit, weighted_sse
 
-V0 = 0.02  # [rad/s] smoothing velocity of the Coulomb term
+V0_RANGE = (0.002, 0.3)   # [rad/s] transition velocities of the Coulomb term tried
 
 
-def friction_torque(dq, coulomb, viscous):
+def friction_torque(dq, coulomb, viscous, v0=0.02, coulomb_neg=None):
     """Friction torque [N·m] opposing motion, for the simulation and the regressor alike."""
-    return coulomb * np.tanh(np.asarray(dq) / V0) + viscous * np.asarray(dq)
+    s = np.tanh(np.asarray(dq) / v0)
+    neg = coulomb if coulomb_neg is None else coulomb_neg
+    return coulomb * np.maximum(s, 0) + neg * np.minimum(s, 0) + viscous * np.asarray(dq)
+
+
+STICK_VELOCITY = 0.02   # [rad/s] below this a joint with dry friction may be stuck
+
+
+def stick_slip(ctx, j, v_stick: float = STICK_VELOCITY):
+    """(slide, hold) of fitted joint j on the analysis grid: the direction a dry friction
+    opposes while the joint slides (in [-1, 1]) and the share of the time it is stuck (in
+    [0, 1]); told apart at the log rate from the lightly filtered velocity, then filtered like
+    the data."""
+    def compute():
+        v = ctx.fine_signal("dq_light", j)
+        share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
+        return (ctx.like_data(share * np.sign(v)),
+                np.clip(ctx.like_data(1.0 - share), 0.0, 1.0))
+    return ctx.cached(("stick_slip", j, v_stick), compute)
+
+
+def dry_torque(r_j, coulomb, viscous, slide, hold, dq):
+    """Torque of a dry friction on one joint: `coulomb` against the sliding motion plus
+    viscous drag, and while stuck whatever part of the rest of the residual `r_j` it can hold
+    (a stuck joint's friction balances its load, up to its Coulomb level)."""
+    moving = coulomb * slide + viscous * dq
+    held = coulomb * hold
+    return moving + np.clip(r_j - moving, -held, held)
 
 
 def _friction(ctx, j, name):
+    """Two forms, the better one kept: a smooth law (Coulomb level per direction through
+    tanh(dq/v0), v0 fitted, as identified on a Panda) and a dry friction that sticks (as an
+    engine simulates a joint's friction, and as a harmonic drive at rest behaves)."""
+    v_fine = ctx.fine_signal("dq_light", j)
     dq = ctx.data.dq[:, j]
+    lower = [0.0, 0.0, 0.0]
+    scale = float(ctx.scale[j])
 
-    def phi():
-        out = np.zeros((ctx.n, len(ctx.idx), 2))
-        out[:, j, 0] = np.tanh(dq / V0)
-        out[:, j, 1] = dq
+    def phi_for(v0):
+        s = np.tanh(v_fine / v0)
+        out = np.zeros((ctx.n, len(ctx.idx), 3))
+        out[:, j, 0] = ctx.like_data(np.maximum(s, 0.0))
+        out[:, j, 1] = ctx.like_data(np.minimum(s, 0.0))
+        out[:, j, 2] = dq
         return out
 
-    return linear_candidate("joint_friction", name, None, phi,
-                            lambda th: {"coulomb": float(th[0]), "viscous": float(th[1])},
-                            lower=[0.0, 0.0])
+    def smooth(r, warm):
+        def sse(v0):
+            _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
+            return weighted_sse(r - pred, ctx.weights, ctx.train)
+        v0 = warm[0] if warm else bounded_search(sse, *V0_RANGE, grid=8)
+        theta, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
+        params = {"form": "smooth", "coulomb": float(0.5 * (theta[0] + theta[1])),
+                  "coulomb_pos": float(theta[0]), "coulomb_neg": float(theta[1]),
+                  "viscous": float(theta[2]), "transition_velocity": float(v0)}
+        return Fit(params, pred, 4, ("smooth", v0)), weighted_sse(r - pred, ctx.weights,
+                                                                  ctx.train)
+
+    def dry(r, warm):
+        slide, hold = stick_slip(ctx, j)
+        m = ctx.train
+        sliding = m & (hold < 0.05)
+        a = np.column_stack([slide[sliding], dq[sliding]])
+
+        def predict(coulomb):
+            rest = r[sliding, j] - coulomb * slide[sliding]
+            viscous = max(float(np.linalg.lstsq(a[:, 1:], rest, rcond=None)[0][0]), 0.0) \
+                if sliding.sum() > 10 else 0.0
+            out = np.zeros_like(r)
+            out[:, j] = dry_torque(r[:, j], coulomb, viscous, slide, hold, dq)
+            return out, viscous
+
+        def sse(coulomb):
+            return weighted_sse(r - predict(coulomb)[0], ctx.weights, ctx.train)
+        coulomb = warm[0] if warm else bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8)
+        pred, viscous = predict(coulomb)
+        params = {"form": "dry", "coulomb": float(coulomb), "coulomb_pos": float(coulomb),
+                  "coulomb_neg": float(coulomb), "viscous": viscous,
+                  "transition_velocity": STICK_VELOCITY}
+        return Fit(params, pred, 3, ("dry", coulomb)), sse(coulomb)
+
+    def fitter(r, ctx, warm=None):
+        forms = [f for f in (smooth, dry) if not warm or warm[0] == f.__name__]
+        fits = [f(r, warm[1:] if warm else None) for f in forms]
+        return min(fits, key=lambda x: x[1])[0]
+
+    return Candidate("joint_friction", name, None, fitter)
 
 
 def _armature(ctx, j, name):
@@ -45,23 +121,24 @@ def _saturation(ctx, j, name):
     # clip the raw log-rate torque, then filter like the residual: the drive clips the raw
     # command (which chatters once the joint saturates), and clipping does not commute with
     # the filter
-    tau = ctx.tau_raw[:, j]
-    step = int(round(ctx.fine.rate / ctx.data.rate))
-    offset = int(round((ctx.data.t[0] - ctx.fine.t[0]) * ctx.fine.rate))
-    take = slice(offset, offset + step * ctx.n, step)
+    tau = ctx.fine_signal("tau_raw", j)
+    mag = np.abs(tau)
+    top = float(np.quantile(mag, 0.9995))
 
-    def fitter(r, ctx):
-        mag = np.abs(tau[take][ctx.train])
-        best = None
-        for qtl in np.linspace(0.02, 0.995, 90):
-            s = float(np.quantile(mag, qtl))
-            pred = np.zeros_like(r)
-            excess = tau - np.clip(tau, -s, s)
-            pred[:, j] = lowpass(excess, ctx.fine.cutoff, ctx.fine.rate)[take]
-            sse = weighted_sse(r - pred, ctx.weights, ctx.train)
-            if best is None or sse < best[0]:
-                best = (sse, s, pred)
-        return Fit({"limit": best[1]}, best[2], 1)
+    def predict(limit):
+        pred = np.zeros((ctx.n, len(ctx.idx)))
+        pred[:, j] = ctx.like_data(tau - np.clip(tau, -limit, limit))
+        return pred
+
+    def fitter(r, ctx, warm=None):
+        def sse(limit):
+            return weighted_sse(r - predict(limit), ctx.weights, ctx.train)
+        lo = max(float(np.quantile(mag, 0.05)), 1e-3)
+        if top <= lo:
+            return None
+        limit = bounded_search(sse, lo, top, grid=16, log_scale=False,
+                               warm=warm[0] if warm else None)
+        return Fit({"limit": limit}, predict(limit), 1, (limit,))
 
     return Candidate("torque_saturation", name, None, fitter)
 

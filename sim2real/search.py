@@ -1,0 +1,300 @@
+"""Forward selection over the effect catalogue, as many findings as are significant.
+
+Each round fits every (effect, location) hypothesis on the train part of the residual and ranks
+them by the weighted held-out residual they remove. The best is judged by the significance gate
+(`significance.judge`); when it fails, the next ones are tried (another effect, another joint)
+before the search concludes that nothing more is there. An accepted effect is subtracted, the
+selected effects are refitted together (backfitting), the noise floor and the weights are
+re-estimated from what is left, and the search repeats.
+
+Two refinements keep close calls honest:
+  nesting     backlash with a compliant contact contains elasticity; it is kept only when the
+              play adds held-out gain over elasticity alone that generalises
+  competing   another effect that passes the gate on the same residual and joints, removing at
+              least `COMPETE` of the winner's gain, is reported beside the finding with its own
+              numbers: the log cannot tell the two apart
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .effects.base import Candidate, Fit, weighted_sse
+from .effects.sensor import exact_prediction, shift_regressor
+from .significance import Gate, Verdict, generalisation, judge, noise_floor
+
+log = logging.getLogger(__name__)
+
+TRIES = 8          # candidates judged per round before concluding that none is significant
+COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
+RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
+NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
+REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
+LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
+
+
+@dataclass
+class Selected:
+    """An accepted finding: the candidate, its (back)fitted state, and its test results."""
+
+    cand: Candidate
+    fit: Fit
+    verdict: Verdict
+    gain_share: float
+    rivals: list = field(default_factory=list)   # (Candidate, Fit, Verdict, gain ratio)
+    runner_up: tuple | None = None               # (label, share) of the best other effect
+
+
+@dataclass
+class Outcome:
+    selected: list
+    residual: np.ndarray
+    floor: np.ndarray
+    rejected: list        # (label, reasons) of candidates judged and turned down
+
+
+def _weights(floor: np.ndarray) -> np.ndarray:
+    return 1.0 / floor ** 2
+
+
+def _score(cands, r, ctx, warm, skip, progress, label):
+    base = weighted_sse(r, ctx.weights, ~ctx.train)
+    scored = []
+    items = progress(cands, label) if progress else cands
+    for cand in items:
+        if cand.label in skip:
+            continue
+        fit = cand.fit(r, ctx, warm.get(cand.label))
+        if fit is None:
+            continue
+        if fit.state:
+            warm[cand.label] = fit.state
+        scored.append((base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train), cand, fit))
+    scored.sort(key=lambda s: -s[0])
+    return scored, base
+
+
+def _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label):
+    """Backlash with a compliant contact versus elasticity alone at the same joint: keep the
+    simpler one unless the play removes at least NESTED_GAIN of what elasticity leaves on the
+    tail, and that extra gain generalises."""
+    other = by_label.get(f"{cand.nests}@{cand.joint}")
+    if other is None or fit.params.get("form") != "torque":
+        return cand, fit, verdict
+    simple = other.fit(r, ctx)
+    if simple is None:
+        return cand, fit, verdict
+    rest = r - simple.pred
+    left = weighted_sse(rest, ctx.weights, ~ctx.train)
+    extra = (left - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)) / (left + 1e-300)
+    diff = fit.pred - simple.pred
+    if extra >= NESTED_GAIN and generalisation(rest, diff, ctx.weights, ctx.train) >= \
+            gate.min_consistency:
+        return cand, fit, verdict
+    v = judge(r, simple, ctx, gate)
+    return (other, simple, v) if v.passed else (cand, fit, verdict)
+
+
+def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):
+    """Other effects that explain the winner's residual about as well (they remove at least
+    COMPETE of its gain and leave at most RIVAL_LEFT times what it leaves) and pass the gate."""
+    out = []
+    aff = winner[2].affected
+    test = ~ctx.train
+    left = weighted_sse(r - winner[1].pred, ctx.weights, test)
+    for g, cand, fit in scored:
+        if g < COMPETE * gain or cand.effect == winner[0].effect:
+            continue
+        if weighted_sse(r - fit.pred, ctx.weights, test) > RIVAL_LEFT * left:
+            continue
+        nested = (cand.nests == winner[0].effect or winner[0].nests == cand.effect) and \
+            cand.joint == winner[0].joint
+        if nested:  # the same explanation with or without a play, not a rival
+            continue
+        if cand.label in selected_labels:
+            continue
+        v = judge(r, fit, ctx, gate)
+        if v.passed and (v.affected & aff).any():
+            out.append((cand, fit, v, g / gain))
+        if len(out) >= 2:
+            break
+    return out
+
+
+def _leftover(fit, verdict, explained, ctx) -> str | None:
+    """Why a candidate is too small beside what the findings so far explain on its joints
+    (LEFTOVER of it), or None. Each effect model is right to a fraction of a percent of its
+    signature (numerical derivatives, first-order expansions, a payload's shape); below that,
+    a second effect on the same joints cannot be told from the first one's imperfection."""
+    aff = verdict.affected
+    if not aff.any():
+        return None
+    test = ~ctx.train
+    size = np.sqrt(np.mean(fit.pred[test][:, aff] ** 2))
+    before = np.sqrt(np.mean(explained[test][:, aff] ** 2))
+    if size < LEFTOVER * before:
+        return (f"{size:.2g} N·m, under {LEFTOVER:.1%} of the {before:.3g} N·m the findings "
+                "so far explain on its joints")
+    return None
+
+
+def backfit(selected, r0, ctx, sweeps: int = 2, full: bool = False):
+    """Refit each selected effect on the residual left by the others (coordinate descent), so
+    that an effect found early does not keep absorbing the signature of one found later.
+    Nonlinear parameters stay where they were unless `full` (a search from scratch)."""
+    for _ in range(sweeps):
+        for s in selected:
+            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
+            warm = None if full else (s.fit.state or None)
+            refit = s.cand.fit(r0 - others, ctx, warm)
+            if refit is not None:
+                s.fit = refit
+    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+
+
+class _Trial:
+    """A selected effect's fit while a candidate is tried beside it."""
+
+    def __init__(self, cand, fit):
+        self.cand, self.fit = cand, fit
+
+
+def _rerank(scored, selected, r0, r, ctx, base):
+    """The REFIT_TOP best candidates ranked again by what they remove once the effects found
+    so far are refitted beside them: an effect found early absorbs part of a later one's
+    signature (a payload fitted before an encoder offset takes some of its gravity torque),
+    so a candidate's gain on the current residual alone undersells the right one."""
+    if not selected:
+        return [(g, c, f, None) for g, c, f in scored]
+    out = []
+    for gain, cand, fit in scored[:REFIT_TOP]:
+        if gain <= 0:
+            break
+        trial = [_Trial(s.cand, s.fit) for s in selected] + [_Trial(cand, fit)]
+        rest = backfit(trial, r0, ctx, sweeps=1)
+        out.append((base - weighted_sse(rest, ctx.weights, ~ctx.train), cand, trial[-1].fit,
+                    trial))
+    out.sort(key=lambda x: -x[0])
+    return out + [(g, c, f, None) for g, c, f in scored[len(out):]]
+
+
+def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
+    """The search; `ctx.weights` is updated in place from the floor at every round."""
+    by_label = {c.label: c for c in cands}
+    r, selected, rejected, warm = r0.copy(), [], [], {}
+    floor = noise_floor(r, ctx)
+    round_, redo = 0, 0
+    while round_ < max_rounds:
+        ctx.weights = _weights(floor)
+        skip = {s.cand.label for s in selected}
+        scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
+        accepted, lower = None, floor
+        for gain, cand, fit, trial in _rerank(scored, selected, r0, r, ctx, base)[:TRIES]:
+            if gain <= 0:
+                break
+            here = r
+            if trial is not None:  # judged on what is left once the others are refitted
+                here = r0 - sum((t.fit.pred for t in trial[:-1]), np.zeros_like(r0))
+            elif round_ > 0 and fit.state:  # a full search, not the warm start, before judging
+                full = cand.fit(r, ctx)
+                if full is not None:
+                    fit = full
+                    gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
+            verdict = judge(here, fit, ctx, gate)
+            lower = np.minimum(lower, verdict.floor)
+            small = _leftover(fit, verdict, r0 - here, ctx)
+            if small:
+                verdict.passed = False
+                verdict.reasons.append(small)
+            log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
+                     cand.label, verdict.share, verdict.reduction, verdict.snr,
+                     verdict.consistency, "" if verdict.passed else " rejected")
+            if not verdict.passed:
+                rejected.append((cand.label, verdict.reasons))
+                continue
+            if cand.nests:
+                cand, fit, verdict = _prefer_nested(cand, fit, verdict, here, ctx, gate,
+                                                    by_label)
+                gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
+            if trial is not None:
+                for s_, t in zip(selected, trial[:-1]):
+                    s_.fit = t.fit
+            accepted = (cand, fit, verdict, gain)
+            break
+        if accepted is None and redo < 2 and np.any(lower < 0.5 * floor):
+            # a candidate showed that some joint's floor was inflated by the effect it
+            # explains: rank this round again with that joint weighted by the lower floor
+            floor, redo = lower, redo + 1
+            continue
+        redo = 0
+        round_ += 1
+        if accepted is None:
+            break
+        cand, fit, verdict, gain = accepted
+        runner = next(((c.label, g / base) for g, c, _ in scored if c.effect != cand.effect),
+                      None)
+        rivals = _rivals((cand, fit, verdict), gain, scored, r, ctx, gate,
+                         skip | {cand.label})
+        selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
+        r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
+        floor = noise_floor(r, ctx)
+    if len(selected) > 1:  # the nonlinear parameters searched again with everything found
+        backfit(selected, r0, ctx, sweeps=1, full=True)
+        r = backfit(selected, r0, ctx)
+        floor = noise_floor(r, ctx)
+    r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
+    if any(s.fit.deflection for s in selected):
+        r = _polish(selected, r0, ctx)
+        floor = noise_floor(r, ctx)
+    ctx.weights = _weights(floor)
+    return Outcome(selected, r, floor, rejected)
+
+
+def _polish(selected, r0, ctx, sweeps: int = 2):
+    """Make the reading-side findings exact: their predictions become the inverse dynamics at
+    the corrected link angles, their size is refined by a Gauss-Newton step on that exact
+    prediction, and the other findings are refitted around them. This is how a written model
+    (and its profile) will replay the log."""
+    for _ in range(sweeps):
+        for s in selected:
+            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
+            target = r0 - others
+            if s.fit.deflection:
+                j, u, du, ddu = s.fit.deflection
+                exact = exact_prediction(ctx, s.fit.deflection)
+                slope = shift_regressor(ctx, j, u, du, ddu)   # d prediction / d scale
+                w, m = ctx.weights, ctx.train
+                den = float((slope[m] ** 2 * w).sum())
+                step = float(((target - exact)[m] * slope[m] * w).sum()) / den if den else 0.0
+                alpha = 1.0 + step
+                scaled = (j, alpha * u, alpha * du, alpha * ddu)
+                s.fit = s.fit.rescaled(alpha, exact_prediction(ctx, scaled))
+            else:
+                refit = s.cand.fit(target, ctx, s.fit.state or None)
+                if refit is not None:
+                    s.fit = refit
+    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+
+
+def _prune(selected, r0, r, floor, ctx, gate, rejected):
+    """Backward elimination: once the others are refitted around it, a finding that no longer
+    passes the gate on its own share of the residual (it was absorbing another effect's
+    signature) is dropped, the weakest first, and the rest refitted."""
+    while len(selected) > 1:
+        ctx.weights = _weights(floor)
+        verdicts = [judge(r + s.fit.pred, s.fit, ctx, gate) for s in selected]
+        failing = [(v.share, k) for k, v in enumerate(verdicts) if not v.passed]
+        if not failing:
+            for s, v in zip(selected, verdicts):
+                s.verdict = v
+            break
+        _, k = min(failing)
+        gone = selected.pop(k)
+        rejected.append((gone.cand.label, ["dropped once the other findings were refitted: "
+                                           + "; ".join(verdicts[k].reasons)]))
+        r = backfit(selected, r0, ctx)
+        floor = noise_floor(r, ctx)
+    return r, floor
