@@ -411,6 +411,19 @@ def test_train_never_replaces_what_is_there(target, bundle, tmp_path, capsys):
 
 
 @pytest.mark.hostile("data_loss")
+def test_imitate_never_writes_into_a_foreign_folder(tmp_path, capsys):
+    """imitate --out <a folder of someone's files> wrote its manifest.json and actor.pt among
+    them, over an actor.pt of the same name."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "actor.pt").write_bytes(b"someone's weights")
+    before = tree(tmp_path)
+    assert_error(cli(main, ["imitate", "Reach", "--backend", "mujoco", "--no-progress",
+                            "--out", mine], capsys), "--force")
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
 def test_forced_retraining_removes_the_old_runs_files_and_nothing_else(tmp_path, capsys):
     """train --out <a policy> --force left the old policy.onnx beside the new policy."""
     run = tmp_path / "run"

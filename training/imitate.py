@@ -28,7 +28,9 @@ from physics_bridge.errors import InvalidArgument
 from physics_bridge.progress import progress
 
 from . import env_id, require_rl
-from .bundle import MANIFEST, PolicyFileError
+from physics_bridge.outputs import OutputFolder, sha256
+
+from .bundle import ACTOR, MANIFEST, NORM, ONNX, PolicyFileError
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -143,7 +145,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
 
     from envs.scripted import IKController
 
-    from .train import TrainResult, library_versions
+    from .train import TrainResult, _bundle_files, library_versions
     from .vec import BridgeVecEnv
 
     cfg = config or ImitationConfig()
@@ -153,6 +155,10 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     if (out / MANIFEST).exists() and not force:
         raise PolicyFileError(out, "already holds a trained policy",
                               hint="Choose another --out folder, or pass --force to replace it")
+    # the same output rules as train: a foreign non-empty folder is refused unless force, and
+    # only the files this run wrote are recorded (and ever replaced by a later run)
+    folder = OutputFolder(out, "imitate", force=force, what="--out")
+    replaced = _bundle_files(out) if force else {}
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     torch.set_num_threads(1)
@@ -169,6 +175,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     data: tuple[list, list] = ([], [])
     rounds, steps = [], 0
     t0 = time.perf_counter()
+    folder.prepare()
     try:
         with progress((cfg.rounds + 1) * cfg.episodes, "imitating", progress_bar) as tick:
             for r in range(cfg.rounds + 1):
@@ -188,6 +195,9 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
                                "loss": round(loss, 6)})
                 log.info("round %d: %s acting, success %.2f, %d samples, loss %.5f", r,
                          rounds[-1]["acting"], wins / cfg.episodes, len(obs), loss)
+    except BaseException:
+        folder.discard()  # nothing of this run is kept; a folder it created is removed
+        raise
     finally:
         wall = time.perf_counter() - t0
         venv.close()
@@ -198,6 +208,10 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
             "training_reset_seeds": f"{seed}..{seed + (cfg.rounds + 1) * cfg.episodes - 1}",
             "command": command or "training.imitate.imitate(...)", "versions": library_versions(),
             "cpu": platform.processor() or platform.machine()}
-    out.mkdir(parents=True, exist_ok=True)
     bundle_from_model(model, norm, out, env_info, meta)
+    stale = out / ONNX  # the replaced policy's export belongs to that policy, not to this one
+    if ONNX in replaced and stale.is_file() and sha256(stale) == replaced[ONNX]:
+        stale.unlink()
+    folder.commit(direct=sorted(set(folder.new_files())
+                                | {n for n in (MANIFEST, ACTOR, NORM) if (out / n).is_file()}))
     return TrainResult(out, wall, steps, meta)
