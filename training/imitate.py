@@ -145,7 +145,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
 
     from envs.scripted import IKController
 
-    from .train import TrainResult, _bundle_files, library_versions
+    from .train import TrainResult, bundle_files, library_versions
     from .vec import BridgeVecEnv
 
     cfg = config or ImitationConfig()
@@ -158,7 +158,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     # the same output rules as train: a foreign non-empty folder is refused unless force, and
     # only the files this run wrote are recorded (and ever replaced by a later run)
     folder = OutputFolder(out, "imitate", force=force, what="--out")
-    replaced = _bundle_files(out) if force else {}
+    replaced = bundle_files(out) if force else {}
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     torch.set_num_threads(1)

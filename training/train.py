@@ -137,7 +137,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
         raise PolicyFileError(out, "already holds a trained policy",
                               hint="Choose another --out folder, or pass --force to replace it")
     folder = OutputFolder(out, "train", force=force, what="--out")
-    replaced = _bundle_files(out) if force else {}
+    replaced = bundle_files(out) if force else {}
     cfg = config or config_for(env)  # torch threads and seeds: set in build_ppo
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
@@ -166,7 +166,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
     return result
 
 
-def _bundle_files(out: Path) -> dict[str, str]:
+def bundle_files(out: Path) -> dict[str, str]:
     """name -> sha256 of the files of the policy bundle in `out` (empty when there is none or
     its manifest is unreadable): what a forced run replaces."""
     try:
