@@ -14,7 +14,9 @@ import tarfile
 import zipfile
 from pathlib import Path
 
-MAX_WHEEL_BYTES = 1_000_000  # the code plus about 0.3 MB of policies and profiles
+# the code (~0.3 MB zipped) plus the bundled policies (five bundles, 0.75 MB) and profiles; the cap
+# catches a mesh, a cache or a training run packaged by mistake, which are tens of MB
+MAX_WHEEL_BYTES = 2_000_000
 
 
 def tracked(repo: Path) -> list[str]:
