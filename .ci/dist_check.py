@@ -51,8 +51,9 @@ def contents(repo: Path, wheel: Path, sdist: Path) -> list[str]:
     return problems
 
 
-# Entries that are not figures: run times and where the files were written or read from.
-NOT_FIGURES = ("seconds", "urdf", "robot", "policy")
+# Entries that are not figures: run times (ONNX inference time per step among them) and where
+# the files were written or read from.
+NOT_FIGURES = ("seconds", "us_per_step", "urdf", "robot", "policy")
 
 
 def _figures(value, key=""):
