@@ -28,9 +28,6 @@ from physics_bridge.errors import InvalidArgument
 from physics_bridge.progress import progress
 
 from . import env_id, require_rl
-from physics_bridge.outputs import OutputFolder, sha256
-
-from .bundle import ACTOR, MANIFEST, NORM, ONNX, PolicyFileError
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -145,20 +142,13 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
 
     from envs.scripted import IKController
 
-    from .train import TrainResult, bundle_files, library_versions
+    from .train import TrainResult, commit_policy, library_versions, policy_output
     from .vec import BridgeVecEnv
 
     cfg = config or ImitationConfig()
-    from pathlib import Path
-
-    out = Path(out)
-    if (out / MANIFEST).exists() and not force:
-        raise PolicyFileError(out, "already holds a trained policy",
-                              hint="Choose another --out folder, or pass --force to replace it")
     # the same output rules as train: a foreign non-empty folder is refused unless force, and
     # only the files this run wrote are recorded (and ever replaced by a later run)
-    folder = OutputFolder(out, "imitate", force=force, what="--out")
-    replaced = bundle_files(out) if force else {}
+    out, folder, replaced = policy_output(out, "imitate", force)
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     torch.set_num_threads(1)
@@ -209,9 +199,5 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
             "command": command or "training.imitate.imitate(...)", "versions": library_versions(),
             "cpu": platform.processor() or platform.machine()}
     bundle_from_model(model, norm, out, env_info, meta)
-    stale = out / ONNX  # the replaced policy's export belongs to that policy, not to this one
-    if ONNX in replaced and stale.is_file() and sha256(stale) == replaced[ONNX]:
-        stale.unlink()
-    folder.commit(direct=sorted(set(folder.new_files())
-                                | {n for n in (MANIFEST, ACTOR, NORM) if (out / n).is_file()}))
+    commit_policy(out, folder, replaced)
     return TrainResult(out, wall, steps, meta)

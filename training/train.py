@@ -132,12 +132,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**32 - 1 - n_envs:
         raise InvalidArgument(f"--seed must be a whole number in 0..{2**32 - 1 - n_envs} (the "
                               f"{n_envs} envs take seed..seed+{n_envs - 1}), got {seed!r}")
-    out = Path(out)
-    if (out / MANIFEST).exists() and not force:
-        raise PolicyFileError(out, "already holds a trained policy",
-                              hint="Choose another --out folder, or pass --force to replace it")
-    folder = OutputFolder(out, "train", force=force, what="--out")
-    replaced = bundle_files(out) if force else {}
+    out, folder, replaced = policy_output(out, "train", force)
     cfg = config or config_for(env)  # torch threads and seeds: set in build_ppo
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
@@ -157,13 +152,30 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
         else:
             folder.discard()
         raise
-    # the replaced policy's policy.onnx belongs to that policy, not to this one
+    commit_policy(out, folder, replaced)
+    return result
+
+
+def policy_output(out, command: str, force: bool) -> tuple[Path, OutputFolder, dict[str, str]]:
+    """The --out folder of a command that writes a policy bundle (train, imitate): a folder
+    holding a policy is refused unless `force`, and so is any other non-empty folder that is not
+    an earlier output of the command; also the replaced bundle's files, for commit_policy."""
+    out = Path(out)
+    if (out / MANIFEST).exists() and not force:
+        raise PolicyFileError(out, "already holds a trained policy",
+                              hint="Choose another --out folder, or pass --force to replace it")
+    folder = OutputFolder(out, command, force=force, what="--out")
+    return out, folder, bundle_files(out) if force else {}
+
+
+def commit_policy(out: Path, folder: OutputFolder, replaced: dict[str, str]) -> None:
+    """Record the new bundle as the command's output; the replaced policy's policy.onnx belongs
+    to that policy, not to this one, so it goes."""
     stale = out / ONNX
     if ONNX in replaced and stale.is_file() and sha256(stale) == replaced[ONNX]:
         stale.unlink()
     bundle = [name for name in (MANIFEST, ACTOR, NORM) if (out / name).is_file()]
     folder.commit(direct=sorted(set(folder.new_files()) | set(bundle)))
-    return result
 
 
 def bundle_files(out: Path) -> dict[str, str]:
