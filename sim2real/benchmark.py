@@ -67,33 +67,23 @@ def _kinds(rng, n: int, null_fraction: float, multi_fraction: float) -> list[tup
 
 
 def _run_proxy_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
-    from .cases_proxy import draw_case
-    from .proxy import MultiSine, run_proxy
+    from .cases_proxy import run_case
+    from .proxy import MultiSine
     urdf = robot_path(robot)
     excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
-    case = draw_case(rng, robot, case_seed, kind, excitation, duration, effect)
-    traj = run_proxy(urdf, list(case.effects), duration=duration, seed=case_seed,
-                     backend=backend, excitation=excitation)
+    case, traj = run_case(rng, robot, case_seed, kind, excitation, duration, effect, backend)
     diag = diagnose_log(urdf, traj, backend=backend, settings=settings)
     truth = [(e.name, _location(e.name, e.joint, e.link), e.params) for e in case.effects]
-    return truth, diag, {}
+    return truth, diag, {"nuisances": {}, "redraws": case.redraws,
+                         "detectability": case.detectability}
 
 
 def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
-    from .cases_mjplant import draw_case
-    from .mjplant import PlantUnstable, run_plant
+    from .cases_mjplant import run_case
     urdf = robot_path(robot)
     with tempfile.TemporaryDirectory(prefix="s2r_mjplant_") as tmp:
         path = Path(tmp) / "log.csv"
-        for attempt in range(5):  # a drawn plant that cannot be simulated is drawn again
-            case = draw_case(rng, robot, urdf, case_seed, kind, duration, effect)
-            try:
-                run_plant(urdf, case.planted, case.settings, seed=case_seed, out=path)
-                break
-            except PlantUnstable as exc:
-                log.warning("case %d: %s; drawing it again", i, exc)
-        else:
-            raise RuntimeError(f"case {i}: no stable plant in 5 draws")
+        case = run_case(rng, robot, urdf, case_seed, kind, duration, effect, path)
         diag = diagnose(urdf, path, backend=backend, settings=settings)
     truth = [(p.name, _location(p.name, p.joint, p.link), p.params) for p in case.planted]
     s = case.settings
@@ -101,7 +91,8 @@ def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend,
                  "torque_noise": s.torque_noise, "jitter": s.jitter, "drop": s.drop,
                  "bandwidth": s.bandwidth, "feedforward": s.feedforward,
                  "harmonics": s.harmonics, "band": s.band}
-    return truth, diag, nuisances
+    return truth, diag, {"nuisances": nuisances, "redraws": case.redraws,
+                         "detectability": case.detectability}
 
 
 def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjplant",
@@ -148,7 +139,7 @@ def benchmark_case(job: dict) -> dict:
     settings = dict(job["settings"])
     settings = Settings(**{**settings, "gate": Gate(**settings["gate"])})
     try:
-        truth, diag, nuisances = run_case(i, robot, kind, job["effect"],
+        truth, diag, drawn = run_case(i, robot, kind, job["effect"],
                                           np.random.default_rng([case_seed, 0]), case_seed,
                                           job["duration"], job["backend"], settings)
     except LogError as exc:  # kept as a miss: the plant wrote a log the reader refused
@@ -156,7 +147,7 @@ def benchmark_case(job: dict) -> dict:
         return {"plant": job["plant"], "robot": robot, "kind": "error", "seed": case_seed,
                 "truth": [], "truth_params": [], "found": [], "found_params": [],
                 "reductions": [None], "warnings": 1, "runtime": 0.0, "nuisances": {},
-                "error": str(exc)}
+                "redraws": 0, "detectability": None, "error": str(exc)}
     found = [(f["effect"], _location(f["effect"], f["joint"], f["link"]), f["reduction"])
              for f in diag.findings]
     result = {
@@ -167,7 +158,7 @@ def benchmark_case(job: dict) -> dict:
         "found_params": [f["params"] for f in diag.findings],
         "reductions": [red for _, _, red in found],
         "warnings": len(diag.warnings), "runtime": round(diag.runtime, 2),
-        "nuisances": nuisances}
+        **drawn}
     log.info("case %d %s %s: truth %s found %s", i, robot, kind, result["truth"],
              result["found"])
     return _plain(result)
@@ -245,6 +236,8 @@ def score(results: list) -> dict:
     return {
         "cases": len(results), "single_cases": len(single), "null_cases": len(nulls),
         "multi_cases": len(multi), "failed_cases": sum(r["kind"] == "error" for r in results),
+        # draws refused by the generator's fairness rules (`case_rules`) and drawn again
+        "redraws": int(sum(r.get("redraws", 0) for r in results)),
         "top1_accuracy": _rate(top(r)[0] == r["truth"][0][0] for r in single),
         "joint_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in local),
         "link_accuracy": _rate(top(r)[1] == r["truth"][0][1] for r in links),
@@ -270,7 +263,8 @@ def format_scores(s: dict, title: str = "") -> str:
     lines = [title] if title else []
     lines += [
         f"cases: {s['cases']} ({s['single_cases']} single-effect, {s['multi_cases']} "
-        f"multi-effect, {s['null_cases']} null, {s['failed_cases']} failed to run)",
+        f"multi-effect, {s['null_cases']} null, {s['failed_cases']} failed to run; "
+        f"{s['redraws']} draws redrawn by the case rules)",
         f"top-1 effect accuracy: {rate(s['top1_accuracy'])}",
         f"joint accuracy (joint-local effects): {rate(s['joint_accuracy'])}",
         f"link accuracy (link_mass_error): {rate(s['link_accuracy'])}",

@@ -10,13 +10,16 @@ plant's own MuJoCo model, not the diagnosis.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from .mjplant import Planted, PlantSettings
-from .mjplant.model import effective_inertia, gravity_and_inertia
+from . import case_rules
+from .mjplant import Planted, PlantSettings, PlantUnstable, run_plant
+from .mjplant.model import effective_inertia, gravity_and_inertia, inverse_dynamics
 from .mjplant.plant import BACKLASH_FORMS, EFFECTS, controller_gains, experiment
 
 RATED_PAYLOAD = {"panda": 3.0, "iiwa": 7.0, "xarm6": 5.0}   # [kg], the vendors' figures
@@ -33,6 +36,8 @@ class PlantCase:
     planted: tuple
     settings: PlantSettings
     seed: int
+    redraws: int = 0          # draws refused by `case_rules` before this one
+    detectability: float | None = None   # held-out gap / clean twin's, single effects
 
 
 def draw_settings(rng: np.random.Generator, duration: float) -> PlantSettings:
@@ -77,6 +82,22 @@ class _Arm:
         self.gravity_sensitivity = np.array(sens)       # [N·m/rad], RMS over the joints
         self.reversals = np.array([np.sum(np.diff(np.sign(self.tau[:, j])) != 0)
                                    for j in range(len(self.joints))])
+
+        self.clean_command = None   # the clean twin's logged command, once it has run
+
+    def gaps(self, log: dict) -> np.ndarray:
+        """Per joint held-out gap of a plant log against this nominal model (`case_rules`)."""
+        # the nominal model's dry friction goes through the friction cone of `case_rules.gaps`
+        # (MuJoCo's inverse dynamics would give the soft constraint's velocity-driven force)
+        nominal = self.exp.nominal
+        coulomb = nominal.model.dof_frictionloss[nominal.dadr].copy()
+        frictionless = copy.copy(nominal.model)
+        frictionless.dof_frictionloss[:] = 0.0
+        data = mujoco.MjData(frictionless)
+        rigid = dataclasses.replace(nominal, model=frictionless)
+        return case_rules.gaps(log["time"], log["q"], log["tau"],
+                               lambda q, dq, ddq: inverse_dynamics(rigid, data, q, dq, ddq),
+                               coulomb)
 
     def bodies(self):
         m = self.exp.nominal.model
@@ -133,9 +154,14 @@ def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | No
     if name == "actuation_delay":
         return Planted(name, params={"delay": float(rng.uniform(1.5e-3, 6e-3))})
     if name == "torque_saturation":
+        # a drive saturates at its command's peaks: the limit clips a few per cent of the clean
+        # twin's command (the reference's rigid-body peak before the twin has run)
         j = pick([j for j in range(n) if arm.peak[j] > 1.0])
-        return None if j is None else Planted(name, arm.joints[j], params={
-            "limit": float(rng.uniform(0.65, 0.9) * arm.peak[j])})
+        if j is None:
+            return None
+        limit = (case_rules.saturation_limit(arm.clean_command[:, j], rng)
+                 if arm.clean_command is not None else float(rng.uniform(0.65, 0.9) * arm.peak[j]))
+        return Planted(name, arm.joints[j], params={"limit": limit})
     if name == "backlash":
         form = str(rng.choice(BACKLASH_FORMS))
         pool = range(n) if form == "measurement" else [j for j in range(n)
@@ -187,13 +213,15 @@ def draw_effect(rng, name: str, arm: _Arm, robot: str, avoid=()) -> Planted | No
 
 
 def draw_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str,
-              duration: float, effect: str | None = None) -> PlantCase:
+              duration: float, effect: str | None = None, arm: _Arm | None = None,
+              settings: PlantSettings | None = None) -> PlantCase:
     """A case of `kind`: "null", "single" (one effect: `effect`, or drawn uniformly from the
-    catalogue) or "multi" (friction on every joint plus one or two other effects)."""
-    settings = draw_settings(rng, duration)
+    catalogue) or "multi" (friction on every joint plus one or two other effects). Given
+    `arm` and `settings`, only the effects are drawn (a redraw of the same experiment)."""
+    settings = settings or draw_settings(rng, duration)
     if kind == "null":
         return PlantCase(robot, kind, (), settings, seed)
-    arm = _Arm(urdf, settings, seed)
+    arm = arm or _Arm(urdf, settings, seed)
     if kind == "single":
         while True:
             planted = draw_effect(rng, effect or str(rng.choice(EFFECTS)), arm, robot)
@@ -210,3 +238,50 @@ def draw_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str,
             if effect.joint:
                 taken.add(effect.joint)
     return PlantCase(robot, kind, tuple(planted), settings, seed)
+
+
+def _fair(case: PlantCase, log: dict, arm: _Arm, floor: np.ndarray) -> tuple[bool, float]:
+    """Does the case's log pass `case_rules` (saturations bounded; a single effect detectable)?"""
+    joints = list(arm.joints)
+    for p in case.planted:
+        if p.name == "torque_saturation" and not case_rules.clip_ok(
+                log["tau"][:, joints.index(p.joint)], p.params["limit"]):
+            return False, 0.0
+    if case.kind != "single":
+        return True, 0.0
+    ratio = case_rules.detectability(arm.gaps(log), floor)
+    return ratio >= case_rules.DETECTABLE_RATIO, ratio
+
+
+def run_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str, duration: float,
+             effect: str | None, out) -> PlantCase:
+    """Draw a case, run it on the plant and write its log to `out`. The draw is checked by
+    `case_rules` against its clean twin (the same seed and nuisances without the effects) and
+    drawn again while it breaks them: up to `case_rules.REDRAWS` times for one effect, then
+    another effect; an unstable plant is drawn again too. The returned case counts them."""
+    settings = draw_settings(rng, duration)
+    if kind == "null":
+        run_plant(urdf, (), settings, seed=seed, out=out)
+        return PlantCase(robot, kind, (), settings, seed)
+    arm = _Arm(urdf, settings, seed)
+    clean = run_plant(urdf, (), settings, seed=seed)
+    arm.clean_command = clean["tau"]
+    floor = arm.gaps(clean)
+    redraws = 0
+    for attempt in range(4 * case_rules.REDRAWS):
+        if kind == "single" and attempt and attempt % case_rules.REDRAWS == 0:
+            effect = None        # this effect cannot be made fair on this arm: another one
+        case = draw_case(rng, robot, urdf, seed, kind, duration, effect, arm=arm,
+                         settings=settings)
+        effect = case.planted[0].name if kind == "single" else effect
+        try:
+            log = run_plant(urdf, case.planted, settings, seed=seed, out=out)
+        except PlantUnstable:
+            redraws += 1
+            continue
+        ok, ratio = _fair(case, log, arm, floor)
+        if ok:
+            return PlantCase(robot, kind, case.planted, settings, seed, redraws,
+                             ratio if kind == "single" else None)
+        redraws += 1
+    raise RuntimeError(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} draws")

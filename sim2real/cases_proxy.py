@@ -10,9 +10,11 @@ import numpy as np
 
 import physics_bridge as pb
 from physics_bridge.errors import InvalidArgument
+from . import case_rules
 from .arms import ARMS, arm_path
 from .effects import EFFECT_NAMES
-from .proxy import HiddenEffect, MultiSine, controller_gains, logged_joints, reference_torques, work_pose
+from .proxy import (HiddenEffect, MultiSine, controller_gains, logged_joints, reference_torques,
+                    run_proxy, work_pose)
 
 NULL = "none"
 
@@ -46,10 +48,13 @@ class ProxyCase:
     effects: tuple
     seed: int
     excitation: MultiSine
+    redraws: int = 0          # draws refused by `case_rules` before this one
+    detectability: float | None = None   # held-out gap / clean twin's, single effects
 
 
 def draw_case(rng: np.random.Generator, robot: str, seed: int, kind: str,
-              excitation: MultiSine, duration: float, effect: str | None = None) -> ProxyCase:
+              excitation: MultiSine, duration: float, effect: str | None = None,
+              clean_command: np.ndarray | None = None) -> ProxyCase:
     """A case of `kind`: "null", "single" (one effect: `effect`, or drawn uniformly from the
     catalogue) or "multi" (friction on every joint plus one or two other effects)."""
     if kind == "null":
@@ -57,7 +62,7 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, kind: str,
     if kind == "single":
         while True:
             e = draw_effect(rng, effect or str(rng.choice(EFFECT_NAMES)), robot, excitation,
-                            duration)
+                            duration, clean_command=clean_command)
             if e is not None:
                 return ProxyCase(robot, kind, (e,), seed, excitation)
             effect = None
@@ -68,7 +73,8 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, kind: str,
     others = [x for x in EFFECT_NAMES if x != "joint_friction"]
     taken: set = set()
     for name in rng.choice(others, size=int(rng.integers(1, 3)), replace=False):
-        e = draw_effect(rng, str(name), robot, excitation, duration, avoid=taken)
+        e = draw_effect(rng, str(name), robot, excitation, duration, avoid=taken,
+                        clean_command=clean_command)
         if e is not None:
             effects.append(e)
             taken.add(e.joint)
@@ -76,9 +82,11 @@ def draw_case(rng: np.random.Generator, robot: str, seed: int, kind: str,
 
 
 def draw_effect(rng: np.random.Generator, name: str, robot: str, excitation: MultiSine,
-                duration: float, avoid=(), joint: int | None = None) -> HiddenEffect | None:
+                duration: float, avoid=(), joint: int | None = None,
+                clean_command: np.ndarray | None = None) -> HiddenEffect | None:
     """One hidden effect `name` with a realistic magnitude (at logged joint `joint` if given),
-    or None when no observable location is left."""
+    or None when no observable location is left. `clean_command`: the clean twin's logged
+    torques (samples, n_logged), where a saturation limit is drawn from."""
     model = pb.load_robot_model(robot_path(robot))
     idx = logged_joints(model)
     names = [model.joint_names[i] for i in idx]
@@ -108,7 +116,11 @@ def draw_effect(rng: np.random.Generator, name: str, robot: str, excitation: Mul
     elif name == "actuation_delay":
         e = HiddenEffect(name, params={"delay": float(rng.integers(2, 5)) * 1e-3})
     elif name == "torque_saturation":
-        e = HiddenEffect(name, names[j], params={"fraction": rng.uniform(0.75, 0.9)})
+        # a drive saturates at its command's peaks: the limit clips a few per cent of the
+        # clean twin's command (a fraction of the reference's peak without a twin)
+        e = HiddenEffect(name, names[j], params=(
+            {"limit": case_rules.saturation_limit(clean_command[:, j], rng)}
+            if clean_command is not None else {"fraction": rng.uniform(0.75, 0.9)}))
     elif name == "backlash":
         nominal = pb.make_engine("mujoco", model, dt=1e-3, ground=False)
         kp = controller_gains(nominal, work_pose(model))[0][idx[j]]
@@ -142,3 +154,53 @@ def draw_effect(rng: np.random.Generator, name: str, robot: str, excitation: Mul
     return e
 
 
+
+
+def _gaps(model, log, backend: str) -> np.ndarray:
+    """Per joint held-out gap of a proxy log against the nominal model (`case_rules`)."""
+    idx = logged_joints(model)
+    nominal = pb.make_engine(backend, model, dt=1e-3, ground=False)
+    q0 = work_pose(model)
+
+    def inverse(q, dq, ddq):
+        full = [q0.copy(), np.zeros(len(q0)), np.zeros(len(q0))]
+        for x, v in zip(full, (q, dq, ddq)):
+            x[idx] = v
+        return nominal.inverse_dynamics(*full)[idx] + model.damping[idx] * dq
+    try:
+        return case_rules.gaps(log.time, log.q, log.tau, inverse, model.friction[idx])
+    finally:
+        nominal.close()
+
+
+def run_case(rng: np.random.Generator, robot: str, seed: int, kind: str, excitation: MultiSine,
+             duration: float, effect: str | None, backend: str = "mujoco"):
+    """Draw a case and run it on the proxy: (case, log). The draw is checked by `case_rules`
+    against its clean twin (the same seed and excitation without the effects) and drawn again
+    while it breaks them: up to `case_rules.REDRAWS` times for one effect, then another
+    effect. The returned case counts the redraws."""
+    urdf = robot_path(robot)
+    if kind == "null":
+        case = draw_case(rng, robot, seed, kind, excitation, duration, effect)
+        return case, run_proxy(urdf, [], duration=duration, seed=seed, backend=backend,
+                               excitation=excitation)
+    model = pb.load_robot_model(urdf)
+    names = [model.joint_names[i] for i in logged_joints(model)]
+    clean = run_proxy(urdf, [], duration=duration, seed=seed, backend=backend,
+                      excitation=excitation)
+    floor = _gaps(model, clean, backend)
+    for attempt in range(4 * case_rules.REDRAWS):
+        if kind == "single" and attempt and attempt % case_rules.REDRAWS == 0:
+            effect = None        # this effect cannot be made fair on this arm: another one
+        case = draw_case(rng, robot, seed, kind, excitation, duration, effect,
+                         clean_command=clean.tau)
+        effect = case.effects[0].name if kind == "single" else effect
+        log = run_proxy(urdf, list(case.effects), duration=duration, seed=seed,
+                        backend=backend, excitation=excitation)
+        ok = all(case_rules.clip_ok(log.tau[:, names.index(e.joint)], e.params["limit"])
+                 for e in case.effects if e.name == "torque_saturation")
+        ratio = case_rules.detectability(_gaps(model, log, backend), floor) \
+            if ok and kind == "single" else None
+        if ok and (ratio is None or ratio >= case_rules.DETECTABLE_RATIO):
+            return ProxyCase(robot, kind, case.effects, seed, excitation, attempt, ratio), log
+    raise RuntimeError(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} draws")

@@ -43,7 +43,8 @@ class HiddenEffect:
       joint_friction: coulomb [N·m], viscous [N·m·s/rad]
       armature: inertia [kg·m²]
       actuation_delay: delay [s] (all joints)
-      torque_saturation: fraction (of the reference trajectory's peak |torque| on the joint)
+      torque_saturation: limit [N·m], or fraction (of the reference trajectory's peak |torque|
+                         on the joint)
       backlash: width [rad], band [N·m] (torque over which the play is taken up)
       encoder_offset: offset [rad]
       payload_mass: mass [kg], com (3,) [m] in the frame of the last arm link
@@ -257,10 +258,13 @@ def run_proxy(urdf, effects=(), duration: float = 20.0, seed: int = 0, backend: 
         elif e.name == "backlash":
             play[j] = 0.5 * float(e.params["width"])
             play_band[j] = float(e.params["band"])
-    if any(e.name == "torque_saturation" for e in effects):
+    for e in effects:
+        if e.name == "torque_saturation" and "limit" in e.params:
+            sat[model.joint_names.index(e.joint)] = float(e.params["limit"])
+    if any(e.name == "torque_saturation" and "limit" not in e.params for e in effects):
         peak = np.abs(reference_torques(nominal, ref, idx, duration)).max(axis=0)
         for e in effects:
-            if e.name == "torque_saturation":
+            if e.name == "torque_saturation" and "limit" not in e.params:
                 j = model.joint_names.index(e.joint)
                 sat[j] = float(e.params["fraction"]) * peak[idx.index(j)]
 
