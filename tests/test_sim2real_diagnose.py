@@ -160,6 +160,46 @@ def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
     assert all(f["evidence"] for f in by_effect.values())
 
 
+def _effects_named(d):
+    """Every (effect, joint) the diagnosis names, as a finding or as a competing explanation."""
+    out = {(f["effect"], f["joint"]) for f in d.findings}
+    return out | {(c["effect"], c["joint"]) for f in d.findings for c in f.get("competing", [])}
+
+
+def test_a_friction_on_a_light_wrist_is_not_a_saturation_that_clips_most_of_the_log(tmp_path):
+    """Dry friction on the iiwa's last joint, whose rigid-body torque is small: the command is
+    mostly friction, so clipping it at a few hundredths of a N·m (active on ~95% of the samples)
+    mimics the residual. Such a limit is no saturation; friction is named, and saturation is
+    neither a finding nor a competitor (the limit the search allowed before: 0.03 N·m)."""
+    settings = PlantSettings(duration=8.0, encoder_noise=8e-6, velocity_cutoff=94.0,
+                             jitter=1.5e-5, drop=0.007, bandwidth=3.59, damping_ratio=0.957,
+                             harmonics=5, band=0.594, amplitude=0.277)
+    planted = [Planted("joint_friction", "lbr_iiwa_joint_7",
+                       params={"phi1": 1.107, "phi2": 44.7, "phi3": 0.0255, "viscous": 0.078})]
+    d = diagnose(IIWA, _plant_log(tmp_path, planted, "wrist_friction", settings, seed=102,
+                                  robot=IIWA))
+    named = _effects_named(d)
+    assert ("joint_friction", "lbr_iiwa_joint_7") in named
+    assert not any(effect == "torque_saturation" for effect, _ in named), d.findings
+
+
+def test_a_drive_clipping_the_peaks_of_its_command_is_a_saturation(tmp_path):
+    """A saturation at 6.3 N·m on the iiwa's joint 3, clipping ~4% of the commanded torque (the
+    benchmark's case 501): named first, at its joint, with its limit."""
+    settings = PlantSettings(duration=8.0, encoder_noise=5e-5, velocity_cutoff=101.0,
+                             torque_noise=0.028, jitter=4.3e-5, drop=0.01, bandwidth=1.83,
+                             damping_ratio=0.93, feedforward=True, harmonics=3, band=0.768,
+                             amplitude=0.462)
+    planted = [Planted("torque_saturation", "lbr_iiwa_joint_3", params={"limit": 6.3})]
+    log = run_plant(IIWA, planted, settings, seed=501, out=tmp_path / "sat.csv")
+    clipped = np.mean(np.abs(log["tau"][:, 2]) > 6.3)
+    assert 0.01 < clipped < 0.25            # a saturation at the peaks, as in a real drive
+    top = diagnose(IIWA, tmp_path / "sat.csv").findings[0]
+    assert (top["effect"], top["joint"]) == ("torque_saturation", "lbr_iiwa_joint_3")
+    assert top["params"]["limit"] == pytest.approx(6.3, rel=0.05)
+    assert top["reduction"] >= 0.8
+
+
 # ----- the hardware proxy -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_panda_log(tmp_path_factory):

@@ -117,6 +117,19 @@ def _armature(ctx, j, name):
                             lambda th: {"inertia": float(th[0])}, lower=[0.0])
 
 
+# A drive saturates at the peaks of its command: a limit that clips the command on most of the
+# log would leave the arm unable to follow it most of the time (a tracking loss no excitation
+# experiment survives), and its "clipped excess" tau - clip(tau) is then nearly the whole torque
+# less a constant, the signature of a friction or a gain error on a light joint. So the limit is
+# searched only where it clips at most this share of the samples; a fit that wants a lower limit
+# rests on that bound and is rejected. A quarter leaves room for the command's chatter at the
+# limit: on the second plant, a drive clipping the peaks of a tracking arm clips 4-20% of the
+# command, a friction posing as saturation on a light wrist 90-95%. A limit below what a joint
+# needs to follow its path (the arm falls behind and the PD command winds up past the limit on
+# 55-85% of the log) is outside this bound too: that is a tracking loss, not a peak saturation.
+MAX_CLIPPED = 0.25
+
+
 def _saturation(ctx, j, name):
     # clip the raw log-rate torque, then filter like the residual: the drive clips the raw
     # command (which chatters once the joint saturates), and clipping does not commute with
@@ -124,6 +137,7 @@ def _saturation(ctx, j, name):
     tau = ctx.fine_signal("tau_raw", j)
     mag = np.abs(tau)
     top = float(np.quantile(mag, 0.9995))
+    lowest = max(float(np.quantile(mag, 1.0 - MAX_CLIPPED)), 1e-3)
 
     def predict(limit):
         pred = np.zeros((ctx.n, len(ctx.idx)))
@@ -133,12 +147,15 @@ def _saturation(ctx, j, name):
     def fitter(r, ctx, warm=None):
         def sse(limit):
             return weighted_sse(r - predict(limit), ctx.weights, ctx.train)
-        lo = max(float(np.quantile(mag, 0.05)), 1e-3)
-        if top <= lo:
+        if top <= lowest:
             return None
-        limit = bounded_search(sse, lo, top, grid=16, log_scale=False,
+        limit = bounded_search(sse, lowest, top, grid=16, log_scale=False,
                                warm=warm[0] if warm else None)
-        return Fit({"limit": limit}, predict(limit), 1, (limit,))
+        bound = None
+        if limit <= lowest + 1e-2 * (top - lowest):   # within the search's tolerance
+            bound = (f"limit = {lowest:.4g} N·m, where it would clip {MAX_CLIPPED:.0%} of the "
+                     "samples: a drive saturates at its command's peaks only")
+        return Fit({"limit": limit}, predict(limit), 1, (limit,), bound=bound)
 
     return Candidate("torque_saturation", name, None, fitter)
 
