@@ -9,7 +9,9 @@ import pytest
 
 import sim2real.mjplant as mjplant
 from commands.cli import main
-from sim2real.benchmark import run_benchmark, wilson
+from sim2real import case_rules, cases_mjplant
+from sim2real.benchmark import robot_path, run_benchmark, wilson
+from sim2real.mjplant import Planted, PlantSettings, run_plant
 
 ALLOWED = {"numpy", "scipy", "mujoco", "__future__", "collections", "dataclasses", "logging",
            "pathlib", "re", "xml"}
@@ -57,3 +59,40 @@ def test_a_small_blind_run_of_each_plant(plant):
 def test_the_benchmark_command_refuses_an_unknown_arm(capsys):
     assert main(["s2r-benchmark", "--robots", "panda,ur5", "--cases", "1"]) == 2
     assert "unknown robot 'ur5'" in capsys.readouterr().err
+
+
+# ----- the case rules: a fair case is one whose effect can be seen (`case_rules`) ----------
+PANDA = robot_path("panda")
+
+
+def _twin(duration=5.0, seed=11):
+    settings = PlantSettings(duration=duration)
+    arm = cases_mjplant._Arm(PANDA, settings, seed)
+    clean = run_plant(PANDA, (), settings, seed=seed)
+    arm.clean_command = clean["tau"]
+    return settings, arm, arm.gaps(clean)
+
+
+def test_a_single_effect_is_detectable_only_at_three_times_its_clean_twins_floor():
+    """The rule on the second plant's Panda: the clean twin's floor is of the issue's order
+    (0.001-0.05 N·m per joint); a 0.2 ms delay stays below 3x it, a 5 ms delay reaches it."""
+    settings, arm, floor = _twin()
+    assert np.all((floor > 0.001) & (floor < 0.05)), floor
+    ratio = {}
+    for delay in (2e-4, 5e-3):
+        log = run_plant(PANDA, [Planted("actuation_delay", params={"delay": delay})], settings,
+                        seed=11)
+        ratio[delay] = case_rules.detectability(arm.gaps(log), floor)
+    assert ratio[2e-4] < case_rules.DETECTABLE_RATIO <= ratio[5e-3], ratio
+
+
+def test_a_drawn_saturation_clips_the_peaks_of_the_command_only(tmp_path):
+    """A saturation case is drawn at the clean command's peaks and kept only if its own command
+    is clipped on 2-25% of the samples (not wound up over most of the log)."""
+    case = cases_mjplant.run_case(np.random.default_rng(3), "panda", PANDA, 11, "single", 5.0,
+                                  "torque_saturation", tmp_path / "sat.csv")
+    (sat,) = case.planted
+    assert sat.name == "torque_saturation" and case.detectability >= 3.0
+    log = run_plant(PANDA, case.planted, case.settings, seed=11)
+    j = log["joints"].index(sat.joint)
+    assert 0.02 <= case_rules.clipped_fraction(log["tau"][:, j], sat.params["limit"]) <= 0.25
