@@ -10,6 +10,9 @@ effect), never the diagnosis:
                DETECTABLE_RATIO x the same joint's gap on the clean twin (the residual floor);
                the issue's own standard is "a delay and an encoder offset near 3x the residual
                floor are both found"
+  multi-effect each effect beside the friction on every joint is kept only if its own signature
+               (the case's residual minus that of the same log without it) reaches
+               DETECTABLE_RATIO x the clean twin's floor on some joint
   saturation   a drive saturates at its command's peaks: a limit is drawn as the quantile of
                the clean twin's |command| that it would clip a CLIP_TARGET fraction of, and the
                case is kept only if the closed loop (whose command winds up while clipped)
@@ -43,7 +46,16 @@ SLIDING = 0.02                 # [rad/s] a joint faster than this slides on its 
 
 
 def gaps(t, q, tau, inverse_dynamics, coulomb=None) -> np.ndarray:
-    """Per joint, the held-out RMS of tau - ID(q, dq, ddq) [N·m] after the analysis band.
+    """Per joint, the held-out RMS [N·m] of `residual`."""
+    return rms(residual(t, q, tau, inverse_dynamics, coulomb))
+
+
+def rms(r: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(np.asarray(r) ** 2, axis=0))
+
+
+def residual(t, q, tau, inverse_dynamics, coulomb=None) -> np.ndarray:
+    """On the held-out tail (samples, n): tau - ID(q, dq, ddq) [N·m] after the analysis band.
     t (N,) [s], possibly jittered with dropped samples; q, tau (N, n); `inverse_dynamics(q, dq,
     ddq)` the plant's nominal model, (n,) -> (n,); coulomb (n,) [N·m] the nominal model's dry
     friction: F·sign(dq) while sliding, any torque within ±F while stuck (the friction cone),
@@ -64,7 +76,7 @@ def gaps(t, q, tau, inverse_dynamics, coulomb=None) -> np.ndarray:
         f = np.asarray(coulomb, float)
         v = dq[take]
         r = np.where(np.abs(v) > SLIDING, r - f * np.sign(v), r - np.clip(r, -f, f))
-    return np.sqrt(np.mean(r ** 2, axis=0))
+    return r
 
 
 def detectability(gap: np.ndarray, floor: np.ndarray) -> float:

@@ -63,6 +63,7 @@ class _Arm:
     """What the drawing needs to know about the nominal plant along this case's reference."""
 
     def __init__(self, urdf, settings: PlantSettings, seed: int):
+        self.urdf = urdf
         self.exp = exp = experiment(urdf, settings, seed)
         self.joints = exp.nominal.joints
         self.t, self.q, self.dq, self.ddq, self.tau = exp.along_reference(settings.duration)
@@ -87,6 +88,10 @@ class _Arm:
 
     def gaps(self, log: dict) -> np.ndarray:
         """Per joint held-out gap of a plant log against this nominal model (`case_rules`)."""
+        return case_rules.rms(self.residual(log))
+
+    def residual(self, log: dict) -> np.ndarray:
+        """Held-out residual of a plant log against this nominal model (`case_rules`)."""
         # the nominal model's dry friction goes through the friction cone of `case_rules.gaps`
         # (MuJoCo's inverse dynamics would give the soft constraint's velocity-driven force)
         nominal = self.exp.nominal
@@ -95,9 +100,9 @@ class _Arm:
         frictionless.dof_frictionloss[:] = 0.0
         data = mujoco.MjData(frictionless)
         rigid = dataclasses.replace(nominal, model=frictionless)
-        return case_rules.gaps(log["time"], log["q"], log["tau"],
-                               lambda q, dq, ddq: inverse_dynamics(rigid, data, q, dq, ddq),
-                               coulomb)
+        return case_rules.residual(log["time"], log["q"], log["tau"],
+                                   lambda q, dq, ddq: inverse_dynamics(rigid, data, q, dq, ddq),
+                                   coulomb)
 
     def bodies(self):
         m = self.exp.nominal.model
@@ -247,10 +252,19 @@ def _fair(case: PlantCase, log: dict, arm: _Arm, floor: np.ndarray) -> tuple[boo
         if p.name == "torque_saturation" and not case_rules.clip_ok(
                 log["tau"][:, joints.index(p.joint)], p.params["limit"]):
             return False, 0.0
-    if case.kind != "single":
-        return True, 0.0
-    ratio = case_rules.detectability(arm.gaps(log), floor)
-    return ratio >= case_rules.DETECTABLE_RATIO, ratio
+    if case.kind == "single":
+        ratio = case_rules.detectability(arm.gaps(log), floor)
+        return ratio >= case_rules.DETECTABLE_RATIO, ratio
+    full = arm.residual(log)
+    for p in case.planted:
+        if p.name == "joint_friction":
+            continue
+        without = run_plant(arm.urdf, [x for x in case.planted if x is not p], case.settings,
+                            seed=case.seed)
+        own = case_rules.rms(full - arm.residual(without))
+        if case_rules.detectability(own, floor) < case_rules.DETECTABLE_RATIO:
+            return False, 0.0
+    return True, 0.0
 
 
 def run_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str, duration: float,
@@ -276,10 +290,9 @@ def run_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str, d
         effect = case.planted[0].name if kind == "single" else effect
         try:
             log = run_plant(urdf, case.planted, settings, seed=seed, out=out)
+            ok, ratio = _fair(case, log, arm, floor)
         except PlantUnstable:
-            redraws += 1
-            continue
-        ok, ratio = _fair(case, log, arm, floor)
+            ok = False
         if ok:
             return PlantCase(robot, kind, case.planted, settings, seed, redraws,
                              ratio if kind == "single" else None)

@@ -156,8 +156,8 @@ def draw_effect(rng: np.random.Generator, name: str, robot: str, excitation: Mul
 
 
 
-def _gaps(model, log, backend: str) -> np.ndarray:
-    """Per joint held-out gap of a proxy log against the nominal model (`case_rules`)."""
+def _residual(model, log, backend: str) -> np.ndarray:
+    """Held-out residual of a proxy log against the nominal model (`case_rules`)."""
     idx = logged_joints(model)
     nominal = pb.make_engine(backend, model, dt=1e-3, ground=False)
     q0 = work_pose(model)
@@ -168,7 +168,7 @@ def _gaps(model, log, backend: str) -> np.ndarray:
             x[idx] = v
         return nominal.inverse_dynamics(*full)[idx] + model.damping[idx] * dq
     try:
-        return case_rules.gaps(log.time, log.q, log.tau, inverse, model.friction[idx])
+        return case_rules.residual(log.time, log.q, log.tau, inverse, model.friction[idx])
     finally:
         nominal.close()
 
@@ -188,19 +188,35 @@ def run_case(rng: np.random.Generator, robot: str, seed: int, kind: str, excitat
     names = [model.joint_names[i] for i in logged_joints(model)]
     clean = run_proxy(urdf, [], duration=duration, seed=seed, backend=backend,
                       excitation=excitation)
-    floor = _gaps(model, clean, backend)
+    floor = case_rules.rms(_residual(model, clean, backend))
+
+    def run(effects):
+        return run_proxy(urdf, list(effects), duration=duration, seed=seed, backend=backend,
+                         excitation=excitation)
+
+    def own_signature_seen(e, full, effects) -> bool:
+        without = _residual(model, run([x for x in effects if x is not e]), backend)
+        return case_rules.detectability(case_rules.rms(full - without), floor) \
+            >= case_rules.DETECTABLE_RATIO
+
     for attempt in range(4 * case_rules.REDRAWS):
         if kind == "single" and attempt and attempt % case_rules.REDRAWS == 0:
             effect = None        # this effect cannot be made fair on this arm: another one
         case = draw_case(rng, robot, seed, kind, excitation, duration, effect,
                          clean_command=clean.tau)
         effect = case.effects[0].name if kind == "single" else effect
-        log = run_proxy(urdf, list(case.effects), duration=duration, seed=seed,
-                        backend=backend, excitation=excitation)
+        log = run(case.effects)
         ok = all(case_rules.clip_ok(log.tau[:, names.index(e.joint)], e.params["limit"])
                  for e in case.effects if e.name == "torque_saturation")
-        ratio = case_rules.detectability(_gaps(model, log, backend), floor) \
-            if ok and kind == "single" else None
-        if ok and (ratio is None or ratio >= case_rules.DETECTABLE_RATIO):
+        ratio = None
+        if ok and kind == "single":
+            ratio = case_rules.detectability(case_rules.rms(_residual(model, log, backend)),
+                                             floor)
+            ok = ratio >= case_rules.DETECTABLE_RATIO
+        elif ok:   # multi: each effect beside the frictions shows on its own
+            full = _residual(model, log, backend)
+            ok = all(own_signature_seen(e, full, case.effects) for e in case.effects
+                     if e.name != "joint_friction")
+        if ok:
             return ProxyCase(robot, kind, case.effects, seed, excitation, attempt, ratio), log
     raise RuntimeError(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} draws")
