@@ -32,6 +32,22 @@ def _progress(description):
     return wrap
 
 
+def _case_progress(label):
+    """A wrapper for the benchmark's cases (one item taken as each case ends): a bar on a
+    terminal, elsewhere (a CI log, a pipe) a `label: done/total` line on stderr as cases end
+    (physics_bridge.progress; at most one line every few seconds, so one per case at the
+    benchmark's case durations)."""
+    from physics_bridge.progress import progress
+
+    def wrap(iterable):
+        items = list(iterable)
+        with progress(len(items), label) as tick:
+            for item in items:
+                tick()   # the item is taken when a case has ended
+                yield item
+    return wrap
+
+
 def _check_outputs(args, inputs) -> dict:
     """Every file diagnose will write, checked before the work: none is an input, a folder or
     unwritable, and no two are the same (the report writes two PNGs beside itself)."""
@@ -114,7 +130,7 @@ def _benchmark(args) -> int:
         s = run_benchmark(cases=args.cases, seed=args.seed, robots=robots, plant=plant,
                           duration=args.duration, null_fraction=args.null_fraction,
                           multi_fraction=args.multi_fraction, backend=args.backend,
-                          progress=_progress(f"{plant} cases"),
+                          progress=_case_progress(f"{plant} cases"),
                           executor=executor_from_args(args))
         print(format_scores(s, f"== plant {plant} (seed {args.seed}, {', '.join(robots)}) =="))
         out[plant] = s

@@ -93,13 +93,17 @@ def nuisance_basis(ctx) -> list[np.ndarray]:
 
 
 def _fold_operators(ctx):
-    """Per joint: the normalised basis and, per fold, the samples outside it and the Cholesky
-    factor of their ridge-regularised normal equations, computed once. A fold is every
-    FOLDS-th of BLOCKS contiguous blocks, so that each fit spans the whole log and predicts
-    its fold by interpolation, not by extrapolating a poorly excited trajectory."""
+    """Per joint: the normalised basis and, per fold, the Cholesky factor of the
+    ridge-regularised normal equations of the samples outside it, computed once; and the
+    contiguous blocks, each as a slice and its fold. A fold is every FOLDS-th of BLOCKS
+    contiguous blocks, so that each fit spans the whole log and predicts its fold by
+    interpolation, not by extrapolating a poorly excited trajectory."""
     def build():
         n = ctx.n
         block = np.minimum((np.arange(n) * BLOCKS) // n, BLOCKS - 1)
+        starts = np.searchsorted(block, np.arange(BLOCKS))
+        ends = np.append(starts[1:], n)
+        blocks = [(slice(int(a), int(b)), k % FOLDS) for k, (a, b) in enumerate(zip(starts, ends))]
         out = []
         for a in nuisance_basis(ctx):
             a = a / np.linalg.norm(a, axis=0)
@@ -108,21 +112,24 @@ def _fold_operators(ctx):
                 keep = block % FOLDS != f
                 gram = a[keep].T @ a[keep]
                 gram[np.diag_indices_from(gram)] += RIDGE * np.trace(gram) / len(gram)
-                per_fold.append((keep, cho_factor(gram)))
+                per_fold.append(cho_factor(gram))
             out.append((a, per_fold))
-        return out
+        return out, blocks
     return ctx.cached("nuisance_folds", build)
 
 
 def noise_floor(r: np.ndarray, ctx) -> np.ndarray:
     """Per fitted joint, the RMS [N·m] of `r` that the nuisance model cannot predict out of
     fold (contiguous folds, each predicted by a fit on the others)."""
+    operators, blocks = _fold_operators(ctx)
     out = np.empty(r.shape[1])
-    for j, (a, per_fold) in enumerate(_fold_operators(ctx)):
-        sq = 0.0
-        for keep, factor in per_fold:
-            coef = cho_solve(factor, a[keep].T @ r[keep, j])
-            sq += float(((r[~keep, j] - a[~keep] @ coef) ** 2).sum())
+    for j, (a, per_fold) in enumerate(operators):
+        # aᵀr over the samples outside a fold, summed from contiguous blocks (no copies)
+        parts = [(s, f, a[s].T @ r[s, j]) for s, f in blocks]
+        total = sum(p for _, _, p in parts)
+        coefs = [cho_solve(factor, total - sum(p for _, g, p in parts if g == f))
+                 for f, factor in enumerate(per_fold)]
+        sq = sum(float(((r[s, j] - a[s] @ coefs[f]) ** 2).sum()) for s, f, _ in parts)
         # a nuisance model can only remove residual: where its out-of-fold predictions are
         # worse than none (a collinear basis on a poor excitation), the residual itself bounds
         # the floor

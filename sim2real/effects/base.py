@@ -115,6 +115,11 @@ def _box_qp(gram, c, lo, hi):
     choices = [[None] + [b for b in (lo[i], hi[i]) if np.isfinite(b)] for i in range(p)]
     best, best_val = None, np.inf
     ridge = 1e-12 * max(float(np.trace(gram)), 1e-300)
+    if p <= 2:
+        small = _box_qp_scalar(gram.tolist(), c.tolist(), lo.tolist(), hi.tolist(), ridge,
+                               choices)
+        if small is not None:
+            return np.array(small)
     for combo in itertools.product(*choices):
         theta = np.array([0.0 if v is None else v for v in combo])
         free = [i for i, v in enumerate(combo) if v is None]
@@ -126,6 +131,36 @@ def _box_qp(gram, c, lo, hi):
             if np.any(theta[free] < lo[free] - 1e-12) or np.any(theta[free] > hi[free] + 1e-12):
                 continue
         val = theta @ gram @ theta - 2 * c @ theta
+        if val < best_val:
+            best, best_val = theta, val
+    return best
+
+
+def _box_qp_scalar(g, c, lo, hi, ridge, choices):
+    """`_box_qp` for one or two parameters in Python floats: the same faces in the same order,
+    solved in closed form (the fits of the play and offset searches call it thousands of times,
+    where numpy's per-call overhead is most of the cost). None when a face is singular (then
+    the general path decides)."""
+    import itertools
+    p = len(c)
+    best, best_val = None, float("inf")
+    for combo in itertools.product(*choices):
+        theta = [0.0 if v is None else float(v) for v in combo]
+        free = [i for i, v in enumerate(combo) if v is None]
+        if len(free) == 1:
+            i, k = free[0], 1 - free[0]
+            rhs = c[i] - (g[i][k] * theta[k] if p == 2 else 0.0)
+            theta[i] = rhs / (g[i][i] + ridge)
+        elif len(free) == 2:
+            a, b, e, d = g[0][0] + ridge, g[0][1], g[1][0], g[1][1] + ridge
+            det = a * d - b * e
+            if det == 0:
+                return None
+            theta = [(c[0] * d - b * c[1]) / det, (a * c[1] - e * c[0]) / det]
+        if any(theta[i] < lo[i] - 1e-12 or theta[i] > hi[i] + 1e-12 for i in free):
+            continue
+        val = sum(theta[i] * g[i][k] * theta[k] for i in range(p) for k in range(p)) \
+            - 2 * sum(c[i] * theta[i] for i in range(p))
         if val < best_val:
             best, best_val = theta, val
     return best
@@ -145,9 +180,10 @@ def linear_fit(phi: np.ndarray, r: np.ndarray, w: np.ndarray, mask: np.ndarray,
     hi = np.inf * np.ones(p) if upper is None else np.asarray(upper, float)
     pm, rm = phi[mask], r[mask]
     if p <= 4:
-        gram = np.einsum("njp,j,njq->pq", pm, w, pm)
-        c = np.einsum("njp,j,nj->p", pm, w, rm)
-        theta = solve_normal(gram, c, lo, hi)
+        # the weighted normal equations as matrix products (BLAS), not a 3-operand einsum
+        flat = pm.reshape(-1, p)
+        weighted = (pm * w[None, :, None]).reshape(-1, p)
+        theta = solve_normal(weighted.T @ flat, weighted.T @ rm.reshape(-1), lo, hi)
     else:
         sw = np.sqrt(w)[None, :, None]
         a = (pm * sw).reshape(-1, p)
@@ -156,7 +192,7 @@ def linear_fit(phi: np.ndarray, r: np.ndarray, w: np.ndarray, mask: np.ndarray,
         norm[norm == 0] = 1.0
         res = lsq_linear(a / norm, b, bounds=(lo * norm, hi * norm), method="trf")
         theta = res.x / norm
-    return theta, np.einsum("njp,p->nj", phi, theta)
+    return theta, (phi.reshape(-1, p) @ theta).reshape(phi.shape[:2])
 
 
 @dataclass

@@ -78,25 +78,64 @@ def payload_rotational(kin, com, idx):
     return np.einsum("nij,ni->nj", jac[:, 3:], moment)[:, idx]
 
 
+def payload_monomials(x) -> np.ndarray:
+    """The payload's prediction is linear in these 13 monomials of x = (m, c, I):
+    m, m·c_a, m·c_a·c_b (a <= b), I_a."""
+    m, c, inertia = x[0], x[1:4], x[4:7]
+    quad = [c[a] * c[b] for a, b in _PAIRS]
+    return np.concatenate([[m], m * c, m * np.asarray(quad), inertia])
+
+
+_PAIRS = [(a, b) for a in range(3) for b in range(a, 3)]
+
+
+def payload_basis(phi, kin, idx) -> np.ndarray:
+    """(N, n_fitted, 13) columns that `payload_monomials` weighs: the prediction of
+    `_payload_candidate` is basis @ monomials(x), the same sum as the per-sample formula,
+    regrouped so that a fit needs no pass over the samples per trial x."""
+    jac, rot, w, alpha, spin = kin
+    turn = [np.cross(alpha, rot[:, :, b]) + np.cross(w, np.cross(w, rot[:, :, b]))
+            for b in range(3)]
+    jw = jac[:, 3:]
+
+    def quad(a, b):  # J_w^T (R e_a × (alpha × R e_b + omega × (omega × R e_b)))
+        return np.einsum("nij,ni->nj", jw, np.cross(rot[:, :, a], turn[b]))[:, idx]
+    cols = [phi[:, :, 0], *(phi[:, :, 1 + a] for a in range(3))]
+    cols += [quad(a, a) if a == b else quad(a, b) + quad(b, a) for a, b in _PAIRS]
+    cols += [spin[:, :, a] for a in range(3)]
+    return np.stack(cols, axis=2)
+
+
 def _payload_candidate(ctx):
     """Fitted in (m, c, I) directly, with m >= 0, the COM within MAX_COM of the flange and
     principal moments I >= 0 about it (axes along the link's): the linear form in (m, m·c)
     alone lets a vanishing mass carry a finite moment, which is no payload at all, and a real
     payload's own inertia, left out, shows up as armature on the wrist. The linear fit starts
-    the bounded nonlinear one."""
+    the bounded nonlinear one.
+
+    The prediction is basis @ monomials(x) (`payload_basis`). On the train samples, joint j's
+    columns factor once as B_j = Q_j R_j, so its weighted squared residual w_j·|r_j - B_j g|²
+    is w_j·(|Q_jᵀr_j - R_j g|² + |r_j - Q_j Q_jᵀr_j|²). The bounded least squares runs on those
+    13 rows per joint (plus one for the part of r outside the columns) instead of N per joint:
+    the same cost, gradient and Gauss-Newton model at every x, so the same iterates up to
+    rounding, at a fraction of the cost."""
     holder = {}
 
     def predict(x):
-        m, com, inertia = x[0], x[1:4], x[4:7]
-        phi, kin = holder["phi"], holder["kin"]
-        base = phi[:, :, 0] + payload_rotational(kin, com, ctx.idx)
-        return (m * (base + np.einsum("nja,a->nj", phi[:, :, 1:], com))
-                + np.einsum("nja,a->nj", kin[4], inertia))
+        return holder["basis"] @ payload_monomials(x)
+
+    def factors(ctx):
+        """Per fitted joint, (Q_j, R_j) of its basis on the train samples."""
+        if "qr" not in holder:
+            basis = holder["basis"][ctx.train]
+            holder["qr"] = [np.linalg.qr(basis[:, j]) for j in range(basis.shape[1])]
+        return holder["qr"]
 
     def fitter(r, ctx, warm=None):
         if "phi" not in holder:
-            holder["phi"], holder["kin"] = payload_phi(ctx)
-        sw = np.sqrt(ctx.weights)[None, :]
+            holder["phi"], kin = payload_phi(ctx)
+            holder["basis"] = payload_basis(holder["phi"], kin, ctx.idx)
+        sw = np.sqrt(ctx.weights)
         mask = ctx.train
         if warm:
             x0 = np.asarray(warm)
@@ -106,9 +145,16 @@ def _payload_candidate(ctx):
             m0 = max(float(theta[0]), 1e-3)
             x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM),
                                  [1e-5] * 3])
-        res = least_squares(lambda x: ((r - predict(x))[mask] * sw).ravel(), x0,
-                            bounds=([0.0] + [-MAX_COM] * 3 + [0.0] * 3,
-                                    [MAX_MASS] + [MAX_COM] * 3 + [MAX_PAYLOAD_INERTIA] * 3),
+        rm = r[mask]
+        qr = factors(ctx)
+        proj = [q.T @ rm[:, j] for j, (q, _) in enumerate(qr)]
+        outside = np.sqrt(sum(sw[j] ** 2 * float(((rm[:, j] - q @ proj[j]) ** 2).sum())
+                              for j, (q, _) in enumerate(qr)))
+        qb = np.concatenate([sw[j] * proj[j] for j in range(len(qr))])
+        rw = np.vstack([sw[j] * upper for j, (_, upper) in enumerate(qr)])
+        res = least_squares(lambda x: np.append(qb - rw @ payload_monomials(x), outside),
+                            x0, bounds=([0.0] + [-MAX_COM] * 3 + [0.0] * 3,
+                                        [MAX_MASS] + [MAX_COM] * 3 + [MAX_PAYLOAD_INERTIA] * 3),
                             x_scale=[1.0, 0.05, 0.05, 0.05, 1e-3, 1e-3, 1e-3], max_nfev=80)
         x = res.x
         bound = None
@@ -131,7 +177,7 @@ def _link_mass_phi(ctx, link):
     e = ctx.engine
     m0 = e.link_mass(link)
     dm = max(0.05 * m0, 0.01)
-    g0 = np.array([e.gravity_torques(q)[ctx.idx] for q in ctx.Q])
+    g0 = gravity_torques(ctx)
     e.set_link_mass(link, m0 + dm)
     try:
         moved = ctx.inverse_dynamics()
@@ -142,6 +188,12 @@ def _link_mass_phi(ctx, link):
     if np.sqrt(np.mean((g1 - g0) ** 2)) < 0.05 * np.sqrt(np.mean((moved - ctx.base_id()) ** 2)):
         return np.zeros(phi.shape + (1,))
     return phi[:, :, None]
+
+
+def gravity_torques(ctx) -> np.ndarray:
+    """The nominal model's gravity torques at every sample, (N, n_fitted), computed once."""
+    return ctx.cached("gravity", lambda: np.array([ctx.engine.gravity_torques(q)[ctx.idx]
+                                                   for q in ctx.Q]))
 
 
 def tilt_phi(ctx):

@@ -63,8 +63,8 @@ def _friction(ctx, j, name):
     def phi_for(v0):
         s = np.tanh(v_fine / v0)
         out = np.zeros((ctx.n, len(ctx.idx), 3))
-        out[:, j, 0] = ctx.like_data(np.maximum(s, 0.0))
-        out[:, j, 1] = ctx.like_data(np.minimum(s, 0.0))
+        # both columns through one filter call (the filter treats columns independently)
+        out[:, j, :2] = ctx.like_data(np.column_stack([np.maximum(s, 0.0), np.minimum(s, 0.0)]))
         out[:, j, 2] = dq
         return out
 

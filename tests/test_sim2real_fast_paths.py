@@ -1,0 +1,125 @@
+"""The diagnosis's fast paths give what the direct computations give (real MuJoCo engine, a
+short log of the second plant): the payload's regrouped basis and its fit on the factored
+residual, the block sums of the noise floor's folds, the scalar box QP; and the benchmark
+prints a progress line per case when stderr is not a terminal."""
+
+import importlib
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from commands.cli import main
+from physics_bridge import load_robot_model
+from sim2real.benchmark import robot_path
+from sim2real.diagnose import Settings, prepare
+from sim2real.effects import bodies
+from sim2real.effects.base import _box_qp
+from sim2real.log_io import read_log
+from sim2real.mjplant import Planted, PlantSettings, run_plant
+from sim2real.significance import BLOCKS, FOLDS, RIDGE, _fold_operators, noise_floor
+
+PANDA = robot_path("panda")
+X0 = (0.5, 0.0, 0.02, 0.05, 1e-5, 1e-5, 1e-5)   # (m, c, I) a payload fit starts from
+
+
+@pytest.fixture(scope="module")
+def payload_log(tmp_path_factory):
+    """Context and nominal residual of a 4 s Panda log with a 1 kg payload."""
+    path = tmp_path_factory.mktemp("fast") / "payload.csv"
+    run_plant(PANDA, [Planted("payload_mass", params={"mass": 1.0, "com": [0.0, 0.01, 0.1]})],
+              PlantSettings(duration=4.0), seed=5, out=path)
+    robot = load_robot_model(PANDA)
+    trajectory = read_log(path, list(robot.joint_names), robot.effort_limits)
+    _, engine, ctx, r0 = prepare(PANDA, trajectory, "mujoco", Settings())
+    yield ctx, r0
+    engine.close()
+
+
+def _direct_payload(phi, kin, idx, x):
+    """The payload's torque sample by sample, as the effect's docstring writes it."""
+    m, com, inertia = x[0], np.asarray(x[1:4]), np.asarray(x[4:7])
+    return (m * (phi[:, :, 0] + bodies.payload_rotational(kin, com, idx)
+                 + np.einsum("nja,a->nj", phi[:, :, 1:], com))
+            + np.einsum("nja,a->nj", kin[4], inertia))
+
+
+def test_the_payload_basis_reproduces_the_per_sample_payload_torque(payload_log):
+    ctx, _ = payload_log
+    phi, kin = bodies.payload_phi(ctx)
+    basis = bodies.payload_basis(phi, kin, ctx.idx)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = np.concatenate([rng.uniform(0.1, 5.0, 1), rng.uniform(-0.4, 0.4, 3),
+                            rng.uniform(0.0, 0.2, 3)])
+        direct = _direct_payload(phi, kin, ctx.idx, x)
+        np.testing.assert_allclose(basis @ bodies.payload_monomials(x), direct,
+                                   rtol=0, atol=1e-12 * np.abs(direct).max())
+
+
+def test_the_factored_payload_fit_matches_the_fit_on_every_sample(payload_log):
+    ctx, r0 = payload_log
+    cand = next(c for c in bodies.candidates(ctx) if c.effect == "payload_mass")
+    fast = cand.fit(r0, ctx, X0)
+    phi, kin = bodies.payload_phi(ctx)
+    sw = np.sqrt(ctx.weights)[None, :]
+    m = ctx.train
+    full = least_squares(
+        lambda x: ((r0 - _direct_payload(phi, kin, ctx.idx, x))[m] * sw).ravel(), X0,
+        bounds=([0.0] + [-bodies.MAX_COM] * 3 + [0.0] * 3,
+                [bodies.MAX_MASS] + [bodies.MAX_COM] * 3 + [bodies.MAX_PAYLOAD_INERTIA] * 3),
+        x_scale=[1.0, 0.05, 0.05, 0.05, 1e-3, 1e-3, 1e-3], max_nfev=80)
+    assert fast.params["mass"] == pytest.approx(full.x[0], rel=1e-6)
+    np.testing.assert_allclose(fast.params["com"], full.x[1:4], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(fast.params["inertia"], full.x[4:7], rtol=0, atol=1e-8)
+    assert 0.8 < fast.params["mass"] < 1.2   # and it finds the planted kilogram
+
+
+def test_the_noise_floor_from_block_sums_equals_the_fold_by_fold_fit(payload_log):
+    ctx, r0 = payload_log
+    operators, _ = _fold_operators(ctx)
+    block = np.minimum((np.arange(ctx.n) * BLOCKS) // ctx.n, BLOCKS - 1)
+    direct = []
+    for j, (a, _) in enumerate(operators):
+        sq = 0.0
+        for f in range(FOLDS):
+            keep = block % FOLDS != f
+            gram = a[keep].T @ a[keep]
+            gram[np.diag_indices_from(gram)] += RIDGE * np.trace(gram) / len(gram)
+            coef = np.linalg.solve(gram, a[keep].T @ r0[keep, j])
+            sq += float(((r0[~keep, j] - a[~keep] @ coef) ** 2).sum())
+        direct.append(min(np.sqrt(sq / ctx.n), np.sqrt(np.mean(r0[:, j] ** 2))))
+    np.testing.assert_allclose(noise_floor(r0, ctx), direct, rtol=1e-9)
+
+
+def _box_qp_general(gram, c, lo, hi):
+    """The general path of _box_qp (three parameters and more), reached for one or two by
+    padding with decoupled parameters pinned at zero."""
+    p, pad = len(c), 3 - len(c)
+    g = np.eye(3)
+    g[:p, :p] = gram
+    zeros = np.zeros(pad)
+    theta = _box_qp(g, np.append(c, zeros), np.append(lo, zeros), np.append(hi, zeros))
+    return theta[:p]
+
+
+def test_the_scalar_box_qp_agrees_with_the_general_one():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        p = int(rng.integers(1, 3))
+        a = rng.normal(size=(6, p))
+        gram, c = a.T @ a, rng.normal(size=p)
+        lo = np.where(rng.random(p) < 0.6, 0.0, -np.inf)
+        hi = np.where(rng.random(p) < 0.3, rng.uniform(0.1, 2.0, p), np.inf)
+        fast, general = _box_qp(gram, c, lo, hi), _box_qp_general(gram, c, lo, hi)
+        np.testing.assert_allclose(fast, general, rtol=1e-9, atol=1e-12)
+        assert np.all(fast >= lo - 1e-12) and np.all(fast <= hi + 1e-12)
+
+
+def test_the_benchmark_prints_a_line_per_case_off_a_terminal(capsys, monkeypatch):
+    # every tick prints (the plain rate limit, one line per 5 s, would hide a short case)
+    monkeypatch.setattr(importlib.import_module("physics_bridge.progress"), "PLAIN_INTERVAL", 0.0)
+    assert main(["s2r-benchmark", "--plant", "proxy", "--cases", "2", "--duration", "3",
+                 "--robots", "panda"]) == 0
+    lines = [s for s in capsys.readouterr().err.splitlines() if s.startswith("proxy cases")]
+    assert lines == ["proxy cases: 1/2", "proxy cases: 2/2"]
