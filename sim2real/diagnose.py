@@ -37,7 +37,7 @@ from .findings_profile import READING_SIDE, profile_from_findings
 from .log_io import LogError, TrajectoryLog, read_log
 from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
 from .significance import Gate, noise_floor
-from .signals import condition, velocity_lag
+from .signals import LIGHT_CUTOFF, MAX_RATE, condition, velocity_lag
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +45,8 @@ METRIC = "rms_torque_residual_Nm (held-out tail)"
 PHASES = ("near_torque_limit", "velocity_reversal", "high_acceleration", "high_speed", "static",
           "cruise")
 UNEXPLAINED_SHARE = 0.2   # a residual above this share of a joint's torque RMS is a misfit
+LOG_RATE_PER_ANALYSIS = 10        # a long log's log-rate signals, per analysis-grid sample
+MIN_LOG_RATE = 5 * LIGHT_CUTOFF   # [Hz] and at least this
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,26 @@ def _last_arm_link(robot) -> str:
     return (revolute or list(robot.joints))[-1].child
 
 
+def analysis_rate(duration: float, settings: Settings) -> float:
+    """[Hz] of the analysis grid: `settings.rate`, lowered for long logs so that the grid holds
+    at most `settings.max_samples`, never below 2.5x the analysis cut-off."""
+    return min(settings.rate, max(2.5 * settings.cutoff, settings.max_samples / duration))
+
+
+def log_rate(trajectory: TrajectoryLog, settings: Settings) -> float | None:
+    """[Hz] the log-rate signals are kept at, or None for the log's own rate (up to
+    signals.MAX_RATE). A long log's analysis grid is coarse (20 Hz for 10 minutes); its log-rate
+    signals are then averaged down early to LOG_RATE_PER_ANALYSIS x that grid (200 Hz), at least
+    MIN_LOG_RATE: the regressors computed there start from signals filtered at
+    signals.LIGHT_CUTOFF, which this rate still holds, and end filtered at the 8 Hz cut-off,
+    while a 1 kHz copy of a 10-minute log costs memory and a filter pass per trial of every
+    nonlinear fit. Logs up to about 5 minutes at 1 kHz keep their own rate."""
+    wanted = max(MIN_LOG_RATE, LOG_RATE_PER_ANALYSIS * analysis_rate(trajectory.duration,
+                                                                      settings))
+    native = 1.0 / float(np.median(np.diff(trajectory.time)))
+    return wanted if 1.2 * wanted < min(native, MAX_RATE) else None
+
+
 def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings,
             exclude=(), profile=None):
     """Engine, context and nominal residual for a validated log. The model is its file plus
@@ -138,12 +160,12 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     fitted = [n for n in logged if n not in exclude]
     all_idx = [robot.joint_names.index(n) for n in logged]
     idx = [robot.joint_names.index(n) for n in fitted]
-    fine = applied_torque(profile, logged, condition(trajectory, settings.cutoff))
+    fine = applied_torque(profile, logged, condition(trajectory, settings.cutoff,
+                                                     log_rate(trajectory, settings)))
     deflection = reading_minus_link(profile, logged, fine)
     if deflection is not None:
         fine = link_side(fine, deflection)
-    duration = fine.t[-1] - fine.t[0]
-    rate = min(settings.rate, max(2.5 * settings.cutoff, settings.max_samples / duration))
+    rate = analysis_rate(fine.t[-1] - fine.t[0], settings)
     step = max(1, int(round(fine.rate / rate)))
     edge = int(0.25 * fine.rate)  # the zero-phase filter's edge transients
     data = fine.decimate(step, edge, len(fine.t) - edge)

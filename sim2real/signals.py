@@ -50,11 +50,13 @@ class Conditioned:
     def like_data(self, x: np.ndarray, grid: Analysis, derivatives: bool = False):
         """A log-rate signal filtered like q and tau and sampled on the analysis grid; with
         `derivatives`, (x, dx, ddx) differentiated like q."""
+        # copies of the grid's samples: a strided view would keep the whole log-rate array
+        # alive in every cache that holds a regressor (a 10-minute log's play states: GBs)
         xf = lowpass(x, self.cutoff, self.rate)
         if not derivatives:
-            return xf[grid.take]
+            return xf[grid.take].copy()
         dx, ddx = differentiate(xf, self.rate)
-        return xf[grid.take], dx[grid.take], ddx[grid.take]
+        return xf[grid.take].copy(), dx[grid.take].copy(), ddx[grid.take].copy()
 
 
 @dataclass(frozen=True)
@@ -89,14 +91,16 @@ def _bin_average(t, x, rate):
 
 def resample(trajectory: TrajectoryLog, rate: float | None = None):
     """(t, q, tau, rate) on a uniform grid at `rate` [Hz] (default: 1 / median step, at most
-    MAX_RATE), by linear interpolation; jittered and dropped samples are absorbed here."""
+    MAX_RATE), by linear interpolation; jittered and dropped samples are absorbed here. A log
+    faster than the grid (1.2 x) is first averaged down to it."""
     t, q, tau = trajectory.time, trajectory.q, trajectory.tau
     med = float(np.median(np.diff(t)))
     native = 1.0 / med
-    if native > 1.2 * MAX_RATE:
-        t, both = _bin_average(t, np.hstack([q, tau]), MAX_RATE)
+    top = MAX_RATE if rate is None else min(float(rate), MAX_RATE)
+    if native > 1.2 * top:
+        t, both = _bin_average(t, np.hstack([q, tau]), top)
         q, tau = both[:, :q.shape[1]], both[:, q.shape[1]:]
-        native = MAX_RATE
+        native = top
     rate = float(rate or round(native))
     grid = np.arange(t[0], t[-1], 1.0 / rate)
     qi = np.column_stack([np.interp(grid, t, q[:, i]) for i in range(q.shape[1])])
