@@ -131,13 +131,14 @@ def analysis_rate(duration: float, settings: Settings) -> float:
 def log_rate(trajectory: TrajectoryLog, settings: Settings) -> float | None:
     """[Hz] the log-rate signals are kept at, or None for the log's own rate (up to
     signals.MAX_RATE). A long log's analysis grid is coarse (20 Hz for 10 minutes); its log-rate
-    signals are then averaged down early to LOG_RATE_PER_ANALYSIS x that grid (200 Hz), at least
-    MIN_LOG_RATE: the regressors computed there start from signals filtered at
-    signals.LIGHT_CUTOFF, which this rate still holds, and end filtered at the 8 Hz cut-off,
-    while a 1 kHz copy of a 10-minute log costs memory and a filter pass per trial of every
-    nonlinear fit. Logs up to about 5 minutes at 1 kHz keep their own rate."""
-    wanted = max(MIN_LOG_RATE, LOG_RATE_PER_ANALYSIS * analysis_rate(trajectory.duration,
-                                                                      settings))
+    signals are then averaged down early (bin means, the anti-alias step) to
+    LOG_RATE_PER_ANALYSIS x that grid, at least MIN_LOG_RATE (200 Hz for 10 minutes). The
+    nonlinear regressors computed there start from signals filtered at signals.LIGHT_CUTOFF,
+    which this rate still holds, and end filtered at the 8 Hz cut-off; a 1 kHz copy of a
+    10-minute log costs memory and a filter pass over 600,000 samples per trial of every
+    nonlinear fit. Logs up to about 2.4 minutes at 1 kHz keep their own rate."""
+    wanted = float(round(max(MIN_LOG_RATE, LOG_RATE_PER_ANALYSIS
+                             * analysis_rate(trajectory.duration, settings))))
     native = 1.0 / float(np.median(np.diff(trajectory.time)))
     return wanted if 1.2 * wanted < min(native, MAX_RATE) else None
 

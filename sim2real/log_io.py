@@ -14,6 +14,7 @@ diagnosis uses, so that memory stays near the size of those float arrays.
 from __future__ import annotations
 
 import logging
+import operator
 import re
 import sys
 from dataclasses import dataclass, field
@@ -152,9 +153,12 @@ def _parse_block(lines, delim, decimal_comma, ncols, usecols, first_row, path, h
     try:
         arr = np.loadtxt(lines, delimiter=delim, usecols=usecols, ndmin=2, comments="#",
                          dtype=float, quotechar='"')
-        widths = {s.count(delim) for s in lines if s.strip() and not s.lstrip().startswith("#")}
-        if widths and widths != {ncols - 1}:
-            raise ValueError("field count")
+        # every line with the header's field count (the usual case) needs no per-line filter
+        if set(map(operator.methodcaller("count", delim), lines)) != {ncols - 1}:
+            widths = {s.count(delim) for s in lines
+                      if s.strip() and not s.lstrip().startswith("#")}
+            if widths and widths != {ncols - 1}:
+                raise ValueError("field count")
         return arr, None
     except ValueError:
         pass
@@ -298,16 +302,16 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
     logged = layout["logged"]
     names = tuple(n for n in joint_names if n in logged)
     t = columns["time"]
-    table = np.column_stack(list(columns.values())) if len(t) else np.zeros((0, len(columns)))
-    bad = ~np.isfinite(table)
-    if bad.any():
-        keys = list(columns)
-        cols = sorted({keys[j] for j in np.flatnonzero(bad.any(axis=0))})
-        rows_bad = np.flatnonzero(bad.any(axis=1))
+    # column by column: a copy of the whole table would double the reader's peak memory
+    bad_cols = [k for k, v in columns.items() if not np.isfinite(v).all()]
+    if bad_cols:
+        bad_rows = np.zeros(len(t), dtype=bool)
+        for k in bad_cols:
+            bad_rows |= ~np.isfinite(columns[k])
+        rows_bad = np.flatnonzero(bad_rows)
         raise LogError(f"{path}: NaN or empty values in {len(rows_bad)} rows (first at data "
-                       f"row {rows_bad[0] + 1}) in columns {', '.join(cols)}; "
+                       f"row {rows_bad[0] + 1}) in columns {', '.join(sorted(bad_cols))}; "
                        "drop or interpolate those rows")
-    del table, bad
     if len(t) < MIN_SAMPLES:
         raise LogError(f"{path}: only {len(t)} samples; at least {MIN_SAMPLES} are needed")
     dt = np.diff(t)

@@ -1,7 +1,8 @@
 """The diagnosis's fast paths give what the direct computations give (real MuJoCo engine, a
 short log of the second plant): the payload's regrouped basis and its fit on the factored
-residual, the block sums of the noise floor's folds, the scalar box QP; and the benchmark
-prints a progress line per case when stderr is not a terminal."""
+residual, the block sums of the noise floor's folds, the scalar box QP; a long log averaged
+down early gives the findings of its full rate; and the benchmark prints a progress line per
+case when stderr is not a terminal."""
 
 import importlib
 
@@ -12,7 +13,8 @@ from scipy.optimize import least_squares
 from commands.cli import main
 from physics_bridge import load_robot_model
 from sim2real.benchmark import robot_path
-from sim2real.diagnose import Settings, prepare
+from sim2real import diagnose as diagnose_module
+from sim2real.diagnose import Settings, diagnose_log, prepare
 from sim2real.effects import bodies
 from sim2real.effects.base import _box_qp
 from sim2real.log_io import read_log
@@ -123,3 +125,36 @@ def test_the_benchmark_prints_a_line_per_case_off_a_terminal(capsys, monkeypatch
                  "--robots", "panda"]) == 0
     lines = [s for s in capsys.readouterr().err.splitlines() if s.startswith("proxy cases")]
     assert lines == ["proxy cases: 1/2", "proxy cases: 2/2"]
+
+
+def test_a_long_log_averaged_down_early_gives_the_findings_of_the_full_rate(tmp_path,
+                                                                              monkeypatch):
+    """A log whose analysis grid is coarse keeps its log-rate signals at 10x that grid. Here
+    a 12 s log with a 50 Hz grid (as a 4-minute log would have) is diagnosed at 500 Hz and at
+    its own 1 kHz: the same effects, parameters within 5%, the same share of the gap left."""
+    path = tmp_path / "friction.csv"
+    run_plant(PANDA, [Planted("joint_friction", "panda_joint4",
+                              params={"phi1": 2.0, "phi2": 40.0, "phi3": 0.01, "viscous": 0.5}),
+                      Planted("payload_mass", params={"mass": 1.5, "com": [0.0, 0.0, 0.08]})],
+              PlantSettings(duration=12.0), seed=7, out=path)
+    settings = Settings(max_samples=600)
+    robot = load_robot_model(PANDA)
+    trajectory = read_log(path, list(robot.joint_names), robot.effort_limits)
+    assert diagnose_module.log_rate(trajectory, settings) == 500.0
+    early = diagnose_log(PANDA, trajectory, settings=settings)
+    monkeypatch.setattr(diagnose_module, "LOG_RATE_PER_ANALYSIS", 1e6)   # the log's own rate
+    assert diagnose_module.log_rate(trajectory, settings) is None
+    full = diagnose_log(PANDA, trajectory, settings=settings)
+
+    def named(d):
+        return {(f["effect"], f["joint"]): f["params"] for f in d.findings}
+    assert set(named(early)) == set(named(full))
+    assert ("joint_friction", "panda_joint4") in named(full)
+    assert ("payload_mass", None) in named(full)
+    for key, params in named(full).items():
+        assert named(early)[key]["coulomb" if key[0] == "joint_friction" else "mass"] == \
+            pytest.approx(params["coulomb" if key[0] == "joint_friction" else "mass"], rel=0.05)
+    # what is left is near the floor, whose noise the averaging changes a little: compared as
+    # the share of the gap left
+    assert early.unexplained == pytest.approx(full.unexplained, abs=0.02), \
+        (early.gap, full.gap)
