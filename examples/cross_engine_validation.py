@@ -41,7 +41,7 @@ def main(argv=None) -> int:
         print(f"trained in {run.wall_time_s:.0f} s")
     else:
         source = BUNDLED
-    policy = load_policy(source)  # SB3 zip + VecNormalize statistics behind act(obs)
+    policy = load_policy(source)  # the actor and its observation statistics behind act(obs)
 
     # 2. The same seeds in both engines: success with CIs, gap, open-loop divergence.
     result = validate(policy, "Reach", backends=("pybullet", "mujoco"), episodes=args.episodes)

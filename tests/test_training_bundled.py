@@ -18,7 +18,7 @@ EPISODES = 40  # the first 40 of the 100 held-out seeds reported in training/pol
 THRESHOLD = 0.90
 
 
-@pytest.fixture(params=["reach_pybullet", "reach_mujoco", "reach_bc_mujoco"])
+@pytest.fixture(params=["reach_pybullet", "reach_mujoco"])
 def bundled(request):
     return load_policy(bundled_policy(request.param))
 
@@ -105,14 +105,15 @@ def test_bundled_pick_policy_lifts_in_both_engines_also_with_latency(name):
         assert late["tests"][0][b]["success_rate"] >= PICK_TARGET, (b, late["tests"][0])
 
 
-def test_latency_trained_reach_keeps_its_success_one_step_late():
-    """reach_bc_mujoco was collected with 0-1 steps of action latency (the PPO Reach bundles
-    were not, and fall to 48% and 86%)."""
+@pytest.mark.parametrize("name", ["reach_pybullet", "reach_mujoco"])
+def test_latency_trained_reach_keeps_its_success_one_step_late(name):
+    """Both Reach bundles were collected with 0-1 steps of action latency (the earlier PPO
+    bundles were not, and fell to 48% and 86% one step late)."""
     need_two_backends()
     from training.robustness import TESTS, robustness
 
     latency = [t for t in TESTS if t.name == "latency 1 step"]
-    r = robustness(bundled_policy("reach_bc_mujoco"), "Reach", ("pybullet", "mujoco"),
+    r = robustness(bundled_policy(name), "Reach", ("pybullet", "mujoco"),
                    episodes=20, tests=latency)
     for b in ("pybullet", "mujoco"):
         assert r["tests"][0][b]["success_rate"] >= 0.90, (b, r["tests"][0])
