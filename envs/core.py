@@ -15,6 +15,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import logging
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -332,10 +333,14 @@ class BridgeEnv(gym.Env):
         if action.size != shape[0]:
             raise InvalidArgument(f"action must be {shape[0]} numbers in [-1, 1] ({self.control}"
                                   f"), got shape {action.shape}")
-        # checked before clipping, which would turn inf into a valid ±1
-        if not np.isfinite(action).all():
+        action = action.reshape(shape)
+        # checked before clipping, which would turn inf into a valid ±1; the sum of the
+        # entries is finite only if every entry is (physics_bridge.engine's _joint_vector says
+        # why), and the exact test decides the rare huge actions whose sum overflows
+        if not math.isfinite(sum(action.tolist())) and not np.isfinite(action).all():
             raise InvalidArgument(f"action contains NaN or inf: {action}")
-        action = np.clip(action.reshape(shape), -1, 1)
+        # np.clip's arithmetic without its Python wrapper
+        action = np.minimum(np.maximum(action, -1.0), 1.0)
         self.action_change = action - self._last_action
         self._last_action = action
         self._queue.append(action)
@@ -403,7 +408,7 @@ class BridgeEnv(gym.Env):
         q = self.state.q
         n, arm = self.n_arm, self._arm_ix
         q_des = self._q_ref.copy()
-        dq_des = np.zeros_like(q)
+        dq_des = np.zeros(q.shape)  # zeros_like's wrapper costs more than the array
         if self.control == "joint_delta":
             step = self.robot.joint_delta * action[:n]
             qa = q[arm]

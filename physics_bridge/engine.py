@@ -11,6 +11,7 @@ errors for the same mistakes, torque clipping, PD laws, divergence detection and
 from __future__ import annotations
 
 import abc
+import math
 import numbers
 from dataclasses import dataclass, field
 from enum import Enum
@@ -140,6 +141,7 @@ LIMIT_TOLERANCE = 1e-6
 # PyBullet left a Panda joint 2.2 rad past its limit, and MuJoCo's soft limit let a light link
 # driven at 1000 N·m sit 10 rad past it, each without a word.
 LIMIT_BREACH = 0.1
+_SPEED_SQUARED = DIVERGENCE_SPEED ** 2
 
 MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
 # [m/s²] about 10 g; a larger gravity is a units mistake (9810 is mm/s²), and the engines blow
@@ -237,6 +239,14 @@ class BasePhysicsEngine(abc.ABC):
         speed = np.full(self._n_joints, DIVERGENCE_SPEED)
         self._state_lo = np.concatenate((self._breach_lower, -speed))
         self._state_hi = np.concatenate((self._breach_upper, speed))
+        # preallocated for the per-call checks (see _check_state, _joint_vector)
+        self._zeros = np.zeros(self._n_joints)
+        self._zeros.flags.writeable = False  # also the dq_des of every PD call without one
+        self._margin = np.empty(2 * self._n_joints)  # q - lower, then upper - q
+        self._margins = self._margin[:self._n_joints], self._margin[self._n_joints:]
+        self._ones_2n = np.ones(2 * self._n_joints)
+        # the last gains checked, per name: (what was passed, the checked read-only array)
+        self._gains_checked: dict = {}
         self._closed = False
         self._check_pose(self._joint_vector(model.home, "home"), "home")
 
@@ -315,7 +325,7 @@ class BasePhysicsEngine(abc.ABC):
         if self._closed:
             self._check_open()
         q_des = self._joint_vector(q_des, "q_des")
-        dq_des = np.zeros(self.n_joints) if dq_des is None else self._joint_vector(dq_des, "dq_des")
+        dq_des = self._zeros if dq_des is None else self._joint_vector(dq_des, "dq_des")
         kp = self._gain(kp, "kp")
         kd = self._gain(kd, "kd")
         self._set_pd(q_des, dq_des, kp, kd, bool(gravity_compensation))
@@ -329,10 +339,13 @@ class BasePhysicsEngine(abc.ABC):
     def step(self, n: int = 1) -> JointState:
         """Advance n physics steps of dt; raises SimulationDiverged (with the time of the first
         bad step) on NaN, runaway speeds, or a joint far beyond a position limit."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise InvalidArgument(f"step(n) needs a whole number n >= 1, got {n!r}")
-        self._check_open()
-        self._step(int(n))
+        if type(n) is not int or n < 1:  # a plain int passes with one test
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                raise InvalidArgument(f"step(n) needs a whole number n >= 1, got {n!r}")
+            n = int(n)
+        if self._closed:
+            self._check_open()
+        self._step(n)
         state = self._sync_state()
         try:
             self._check_state(state.time, state.q, state.dq)
@@ -352,10 +365,21 @@ class BasePhysicsEngine(abc.ABC):
 
     def _check_state(self, time: float, q: np.ndarray, dq: np.ndarray) -> None:
         """Raise SimulationDiverged when (q, dq) at `time` is not a physical state."""
-        # on every step() (and every PyBullet substep): kept to one test over (q, dq) stacked;
-        # NaN propagates through maximum and fails the comparison, so it is caught too
-        x = np.concatenate((q, dq))
-        if np.maximum(self._state_lo - x, x - self._state_hi).max() < 0.0:
+        # On every step() (and every PyBullet substep), so it starts with a quick test that
+        # passes only states the full test below passes, in five numpy calls and no reduction
+        # (a reduction such as min() costs several of them):
+        # - dq.dq < 80² implies |dq_i| < 80 for each i (a sum of non-negative squares rounds to
+        #   no less than its largest term);
+        # - the margins q - lower and upper - q are exact in sign (in IEEE arithmetic x - y is 0
+        #   only when x == y), and the sum of min(margin, 0) is 0 only if no margin is negative
+        #   (a sum of non-positive numbers never cancels).
+        # NaN and inf fail both (as does an overflowing dq.dq) and go to the full test, which
+        # says which joint failed and why.
+        lo, hi = self._margins
+        np.subtract(q, self._breach_lower, out=lo)
+        np.subtract(self._breach_upper, q, out=hi)
+        np.minimum(self._margin, 0.0, out=self._margin)
+        if dq.dot(dq) < _SPEED_SQUARED and self._margin.dot(self._ones_2n) == 0.0:
             return
         bad = ~np.isfinite(q) | ~(np.abs(dq) < DIVERGENCE_SPEED)
         if bad.any():
@@ -622,7 +646,14 @@ class BasePhysicsEngine(abc.ABC):
             raise UnknownNameError(kind, name, names)
 
     def _joint_vector(self, value, what: str) -> np.ndarray:
-        # on every control call: kept to a few array operations
+        # On every control call. A float64 vector of the right length (what envs and
+        # controllers pass) is used as it is when the sum of its entries is finite, which it is
+        # only if every entry is (inf and NaN propagate, inf - inf is NaN); Python floats add
+        # without numpy's overflow warnings, and huge values whose sum overflows take the
+        # general path below, which decides exactly.
+        if type(value) is np.ndarray and value.dtype == np.float64 \
+                and value.shape == self._zeros.shape and math.isfinite(sum(value.tolist())):
+            return value
         try:
             arr = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -636,6 +667,25 @@ class BasePhysicsEngine(abc.ABC):
         return arr
 
     def _gain(self, value, what: str) -> np.ndarray:
+        """A checked gain vector (read-only). The gains of the last call are remembered, per
+        name, by value: a plain number by itself, a float64 vector by its bytes (a copy, so
+        changing the caller's array in place is seen as a new gain); envs pass the same gains
+        at every control step, which then skip the check and the array they would build."""
+        if type(value) is float or type(value) is int:
+            key = value
+        elif type(value) is np.ndarray and value.dtype == np.float64:
+            key = (value.shape, value.tobytes())
+        else:
+            return self._checked_gain(value, what)
+        last = self._gains_checked.get(what)
+        if last is not None and type(last[0]) is type(key) and last[0] == key:
+            return last[1]
+        arr = self._checked_gain(value, what).copy()
+        arr.flags.writeable = False
+        self._gains_checked[what] = (key, arr)
+        return arr
+
+    def _checked_gain(self, value, what: str) -> np.ndarray:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):

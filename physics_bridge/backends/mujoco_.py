@@ -220,6 +220,28 @@ class MujocoEngine(BasePhysicsEngine):
         self._rne_out = np.zeros(m.nv)
         self._f6 = np.zeros(6)
         self._saved = np.zeros(mujoco.mj_stateSize(m, _STATE))
+        self._hold_views()
+
+    def _hold_views(self) -> None:
+        """Views of the MjData/MjModel arrays the per-call path reads and writes.
+
+        MuJoCo's Python arrays are views of the memory of m and d: they stay valid, and see
+        every change, for as long as m and d live (neither is ever reallocated; mj_resetData
+        and mj_setConst write in place), so they are taken once here instead of being rebuilt
+        from pybind attribute lookups on every call. Only a contiguous joint set has views (a
+        slice); otherwise the indexed reads and writes of the general path are used."""
+        m, d = self.m, self.d
+        self._warning_count = d.warning.number  # one counter per mjtWarning
+        self._xpos, self._xquat = d.xpos, d.xquat
+        self._views = all(isinstance(ix, slice) for ix in (self._q_ix, self._d_ix, self._act_ix))
+        if self._views:
+            self._q_view, self._dq_view = d.qpos[self._q_ix], d.qvel[self._d_ix]
+            self._tau_view, self._ctrl_view = d.qfrc_actuator[self._d_ix], d.ctrl[self._act_ix]
+            bias = m.actuator_biasprm[self._act_ix]
+            self._bias_q, self._bias_dq = bias[:, 1], bias[:, 2]
+        self._pd_terms = np.empty(self.n_joints), np.empty(self.n_joints)
+        # the gain arrays whose negatives biasprm holds now; None once anything else wrote it
+        self._bias_gains = None
 
     # ----- state ----------------------------------------------------------------------------
     def _current_time(self) -> float:
@@ -238,22 +260,41 @@ class MujocoEngine(BasePhysicsEngine):
 
     def _sync_state(self) -> JointState:
         d = self.d
+        if self._views:
+            return JointState(float(d.time), self._q_view.copy(), self._dq_view.copy(),
+                              self._tau_view.copy())
         return JointState(float(d.time), d.qpos[self._q_ix].copy(), d.qvel[self._d_ix].copy(),
                           d.qfrc_actuator[self._d_ix].copy())
 
     # ----- actuation ------------------------------------------------------------------------
     def _set_torque(self, tau) -> None:
         self.m.actuator_biasprm[self._act_ix, 1:3] = 0.0
+        self._bias_gains = None
         self._set_gravcomp(False)
         self.d.ctrl[self._act_ix] = tau
 
     def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation) -> None:
-        bias = self.m.actuator_biasprm[self._act_ix]
-        bias[:, 1] = -kp
-        bias[:, 2] = -kd
-        self.m.actuator_biasprm[self._act_ix] = bias
+        if not self._views:
+            bias = self.m.actuator_biasprm[self._act_ix]
+            bias[:, 1] = -kp
+            bias[:, 2] = -kd
+            self.m.actuator_biasprm[self._act_ix] = bias
+            self._set_gravcomp(gravity_compensation)
+            self.d.ctrl[self._act_ix] = kp * q_des + kd * dq_des
+            return
+        # The same arithmetic as above, into held arrays. biasprm is written only here and in
+        # _set_torque, so when kp and kd are the very read-only arrays the base class handed
+        # over last time (its gain check remembers them), biasprm still holds their negatives.
+        if self._bias_gains is None or self._bias_gains[0] is not kp \
+                or self._bias_gains[1] is not kd or kp.flags.writeable or kd.flags.writeable:
+            np.negative(kp, out=self._bias_q)
+            np.negative(kd, out=self._bias_dq)
+            self._bias_gains = (kp, kd)
         self._set_gravcomp(gravity_compensation)
-        self.d.ctrl[self._act_ix] = kp * q_des + kd * dq_des
+        p_term, d_term = self._pd_terms
+        np.multiply(kp, q_des, out=p_term)
+        np.multiply(kd, dq_des, out=d_term)
+        np.add(p_term, d_term, out=self._ctrl_view)
 
     def _set_gravcomp(self, on: bool) -> None:
         if on != self._gravcomp_on:
@@ -262,9 +303,9 @@ class MujocoEngine(BasePhysicsEngine):
 
     def _step(self, n: int) -> None:
         m, d = self.m, self.d
-        warnings = d.warning
-        before = warnings.number[_INSTABILITY_INDEX]
-        start = float(d.time)
+        count = self._warning_count
+        before = count.tolist()  # all the counters: a list copy costs less than an index
+        start = d.time
         if n > 1:  # kept to replay the batch if it fails (1-2 µs, against 6 µs per step)
             mujoco.mj_getState(m, d, self._saved, _STATE)
         mujoco.mj_step(m, d, nstep=n)
@@ -272,9 +313,11 @@ class MujocoEngine(BasePhysicsEngine):
         # On NaN or huge values MuJoCo logs a warning, resets the state to qpos0 and time to 0,
         # and carries on with the batch: that reset must surface as divergence, at the time of
         # the first bad step (the end time would say t=1 for a blow-up at t=0 in step(500)).
-        changed = warnings.number[_INSTABILITY_INDEX] != before
-        if changed.any():
-            raise (self._replay(n) if n > 1 else None) or self._unstable(changed, start)
+        if count.tolist() != before:
+            changed = count[_INSTABILITY_INDEX] != np.array(before)[_INSTABILITY_INDEX]
+            if changed.any():
+                raise (self._replay(n) if n > 1 else None) or self._unstable(changed,
+                                                                            float(start))
 
     def _first_failure(self, n: int, exc):
         # the batch ran in C: find its first bad step by running it again one step at a time
@@ -363,8 +406,9 @@ class MujocoEngine(BasePhysicsEngine):
 
     def _link_pose(self, name: str) -> Pose:
         bid = self._body[name]
-        self._ensure_kinematics()
-        return Pose(self.d.xpos[bid].copy(), self.d.xquat[bid].copy())
+        if self._kinematics_stale:
+            self._ensure_kinematics()
+        return Pose(self._xpos[bid].copy(), self._xquat[bid].copy())
 
     def _object_pose(self, name: str) -> Pose:
         bid = self._obj_body[name]
