@@ -104,7 +104,7 @@ def control_loop_rows(robot, dt: float, n: int, repeats: int) -> None:
             eng.sync_state()
 
     # interleaved rounds, best of each: the ratio is what the target (<= 2x) is about
-    t_raw, t_loop, t_ss = (best_of(f, repeats) for f in (raw, loop, step_sync))
+    t_raw, t_loop, t_ss = best_of_interleaved((raw, loop, step_sync), repeats)
     us = 1e6 / n
     print(f"\nMuJoCo 1 kHz control loop, {n} steps, best of {repeats}")
     print(f"{'':<34}{'µs/step':>9}{'ratio':>8}")
@@ -114,13 +114,16 @@ def control_loop_rows(robot, dt: float, n: int, repeats: int) -> None:
     eng.close()
 
 
-def best_of(fn, repeats: int) -> float:
-    times = []
+def best_of_interleaved(fns, repeats: int) -> list[float]:
+    """The best time of each fn over `repeats` rounds that run them one after the other, so
+    that a burst of load from other users falls on all of them alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - start)
+    return best
 
 
 def main(argv=None) -> None:
@@ -158,9 +161,7 @@ def main(argv=None) -> None:
             def raw():
                 raw_pybullet_loop(client, body, joints, q_des, eng.effort_limit, n)
 
-        t_raw = best_of(raw, args.repeats)
-        t_if = best_of(interface, args.repeats)
-        t_ps = best_of(per_step, args.repeats)
+        t_raw, t_if, t_ps = best_of_interleaved((raw, interface, per_step), args.repeats)
         us = 1e6 / n
         print(f"{backend:<10}{t_raw * us:>13.2f}{t_if * us:>11.2f}{t_if / t_raw:>8.2f}"
               f"{t_ps * us:>10.2f}{t_ps / t_raw:>8.2f}")

@@ -283,17 +283,23 @@ class MujocoEngine(BasePhysicsEngine):
             self.d.ctrl[self._act_ix] = kp * q_des + kd * dq_des
             return
         # The same arithmetic as above, into held arrays. biasprm is written only here and in
-        # _set_torque, so when kp and kd are the very read-only arrays the base class handed
-        # over last time (its gain check remembers them), biasprm still holds their negatives.
-        if self._bias_gains is None or self._bias_gains[0] is not kp \
-                or self._bias_gains[1] is not kd or kp.flags.writeable or kd.flags.writeable:
+        # _set_torque, so when kp and kd are the very arrays of the last call, biasprm still
+        # holds their negatives: the base class hands over the same read-only arrays for the
+        # same gains (its gain check remembers them), and any other gain array is a new object
+        # (held here, so its identity cannot be reused by another array).
+        last = self._bias_gains
+        if last is None or last[0] is not kp or last[1] is not kd:
             np.negative(kp, out=self._bias_q)
             np.negative(kd, out=self._bias_dq)
-            self._bias_gains = (kp, kd)
+            # kd * 0, the velocity term of every call without dq_des, for these gains
+            last = self._bias_gains = (kp, kd, kd * self._zeros)
         self._set_gravcomp(gravity_compensation)
         p_term, d_term = self._pd_terms
         np.multiply(kp, q_des, out=p_term)
-        np.multiply(kd, dq_des, out=d_term)
+        if dq_des is self._zeros:
+            d_term = last[2]
+        else:
+            np.multiply(kd, dq_des, out=d_term)
         np.add(p_term, d_term, out=self._ctrl_view)
 
     def _set_gravcomp(self, on: bool) -> None:
@@ -308,7 +314,7 @@ class MujocoEngine(BasePhysicsEngine):
         start = d.time
         if n > 1:  # kept to replay the batch if it fails (1-2 µs, against 6 µs per step)
             mujoco.mj_getState(m, d, self._saved, _STATE)
-        mujoco.mj_step(m, d, nstep=n)
+        mujoco.mj_step(m, d, n)  # positional: pybind parses keywords more slowly
         self._kinematics_stale = self._forward_stale = self._collision_stale = True
         # On NaN or huge values MuJoCo logs a warning, resets the state to qpos0 and time to 0,
         # and carries on with the batch: that reset must surface as divergence, at the time of
