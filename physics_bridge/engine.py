@@ -242,9 +242,10 @@ class BasePhysicsEngine(abc.ABC):
         # preallocated for the per-call checks (see _check_state, _joint_vector)
         self._zeros = np.zeros(self._n_joints)
         self._zeros.flags.writeable = False  # also the dq_des of every PD call without one
-        self._margin = np.empty(2 * self._n_joints)  # q - lower, then upper - q
-        self._margins = self._margin[:self._n_joints], self._margin[self._n_joints:]
-        self._ones_2n = np.ones(2 * self._n_joints)
+        # q >= lower, then q <= upper, for the state check's quick test
+        self._within_both = np.zeros(2 * self._n_joints, dtype=bool)
+        self._within = self._within_both[:self._n_joints], self._within_both[self._n_joints:]
+        self._within_n = 2 * self._n_joints
         # the last gains checked, per name: (what was passed, the checked read-only array)
         self._gains_checked: dict = {}
         self._closed = False
@@ -366,20 +367,18 @@ class BasePhysicsEngine(abc.ABC):
     def _check_state(self, time: float, q: np.ndarray, dq: np.ndarray) -> None:
         """Raise SimulationDiverged when (q, dq) at `time` is not a physical state."""
         # On every step() (and every PyBullet substep), so it starts with a quick test that
-        # passes only states the full test below passes, in five numpy calls and no reduction
+        # passes only states the full test below passes, in four numpy calls and no reduction
         # (a reduction such as min() costs several of them):
         # - dq.dq < 80² implies |dq_i| < 80 for each i (a sum of non-negative squares rounds to
         #   no less than its largest term);
-        # - the margins q - lower and upper - q are exact in sign (in IEEE arithmetic x - y is 0
-        #   only when x == y), and the sum of min(margin, 0) is 0 only if no margin is negative
-        #   (a sum of non-positive numbers never cancels).
-        # NaN and inf fail both (as does an overflowing dq.dq) and go to the full test, which
-        # says which joint failed and why.
-        lo, hi = self._margins
-        np.subtract(q, self._breach_lower, out=lo)
-        np.subtract(self._breach_upper, q, out=hi)
-        np.minimum(self._margin, 0.0, out=self._margin)
-        if dq.dot(dq) < _SPEED_SQUARED and self._margin.dot(self._ones_2n) == 0.0:
+        # - q >= lower and q <= upper compared exactly, counted in one call; NaN compares
+        #   False, so it fails too.
+        # What fails it (NaN, inf, an overflowing dq.dq, a joint on or past a bound) goes to
+        # the full test, which says which joint failed and why.
+        within_lower, within_upper = self._within
+        np.greater_equal(q, self._breach_lower, out=within_lower)
+        np.less_equal(q, self._breach_upper, out=within_upper)
+        if dq.dot(dq) < _SPEED_SQUARED and np.count_nonzero(self._within_both) == self._within_n:
             return
         bad = ~np.isfinite(q) | ~(np.abs(dq) < DIVERGENCE_SPEED)
         if bad.any():
