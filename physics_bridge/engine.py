@@ -235,10 +235,6 @@ class BasePhysicsEngine(abc.ABC):
         self._upper = model.upper + LIMIT_TOLERANCE
         self._breach_lower = model.lower - LIMIT_BREACH
         self._breach_upper = model.upper + LIMIT_BREACH
-        # (q, dq) bounds of a physical state, stacked so that one test covers both
-        speed = np.full(self._n_joints, DIVERGENCE_SPEED)
-        self._state_lo = np.concatenate((self._breach_lower, -speed))
-        self._state_hi = np.concatenate((self._breach_upper, speed))
         # preallocated for the per-call checks (see _check_state, _joint_vector)
         self._zeros = np.zeros(self._n_joints)
         self._zeros.flags.writeable = False  # also the dq_des of every PD call without one
@@ -671,7 +667,8 @@ class BasePhysicsEngine(abc.ABC):
         changing the caller's array in place is seen as a new gain); envs pass the same gains
         at every control step, which then skip the check and the array they would build."""
         if type(value) is float or type(value) is int:
-            key = value
+            # 0.0 and -0.0 compare equal but are not the same gain bit for bit
+            key = value if value else (value, math.copysign(1.0, value))
         elif type(value) is np.ndarray and value.dtype == np.float64:
             key = (value.shape, value.tobytes())
         else:

@@ -164,6 +164,11 @@ def test_quick_paths_still_refuse_what_the_general_path_refuses(backend, panda):
             eng.apply_pd_control(q[:-1], kp=100.0, kd=10.0)
         # huge but finite targets are numbers, accepted as the general path accepts them
         assert np.array_equal(eng._joint_vector(np.full(n, 1e308), "q_des"), np.full(n, 1e308))
+        # -0.0 is remembered apart from 0.0 (they compare equal), so the actuator gets the
+        # sign the caller gave, as the general path does
+        eng.apply_pd_control(q, kp=100.0, kd=0.0)
+        assert np.signbit(eng._gain(-0.0, "kd")).all()
+        assert not np.signbit(eng._gain(0.0, "kd")).any()
         # a gain remembered as a number is not confused with an array of the same bytes
         eng.apply_pd_control(q, kp=np.full(n, 200.0), kd=10.0)
         eng.apply_pd_control(q, kp=200.0, kd=10.0)
