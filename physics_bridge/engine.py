@@ -323,8 +323,18 @@ class BasePhysicsEngine(abc.ABC):
             self._check_open()
         q_des = self._joint_vector(q_des, "q_des")
         dq_des = self._zeros if dq_des is None else self._joint_vector(dq_des, "dq_des")
-        kp = self._gain(kp, "kp")
-        kd = self._gain(kd, "kd")
+        last = self._gains_checked.get("kp, kd")
+        if last is not None and last[0] is kp and last[1] is kd and type(kp) is float \
+                and type(kd) is float:
+            # The very float objects of the last call, checked then: floats are immutable, and
+            # holding them here keeps their identity from being reused by another number. A
+            # controller passing the same constants at 1 kHz skips both gain look-ups.
+            kp, kd = last[2], last[3]
+        else:
+            kp_in, kd_in = kp, kd
+            kp = self._gain(kp, "kp")
+            kd = self._gain(kd, "kd")
+            self._gains_checked["kp, kd"] = (kp_in, kd_in, kp, kd)
         self._set_pd(q_des, dq_des, kp, kd, bool(gravity_compensation))
 
     @abc.abstractmethod

@@ -42,6 +42,8 @@ _INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
 
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
+_new_tuple = tuple.__new__
+
 # what a batch saves before it runs, to replay it step by step when it went unstable
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -261,8 +263,10 @@ class MujocoEngine(BasePhysicsEngine):
     def _sync_state(self) -> JointState:
         d = self.d
         if self._views:
-            return JointState(float(d.time), self._q_view.copy(), self._dq_view.copy(),
-                              self._tau_view.copy())
+            # tuple.__new__ builds the same NamedTuple without its Python-level __new__ (a
+            # third of the cost of this read at 1 kHz)
+            return _new_tuple(JointState, (d.time, self._q_view.copy(), self._dq_view.copy(),
+                                           self._tau_view.copy()))
         return JointState(float(d.time), d.qpos[self._q_ix].copy(), d.qvel[self._d_ix].copy(),
                           d.qfrc_actuator[self._d_ix].copy())
 
@@ -293,7 +297,8 @@ class MujocoEngine(BasePhysicsEngine):
             np.negative(kd, out=self._bias_dq)
             # kd * 0, the velocity term of every call without dq_des, for these gains
             last = self._bias_gains = (kp, kd, kd * self._zeros)
-        self._set_gravcomp(gravity_compensation)
+        if gravity_compensation is not self._gravcomp_on:  # a bool, or None when unknown
+            self._set_gravcomp(gravity_compensation)
         p_term, d_term = self._pd_terms
         np.multiply(kp, q_des, out=p_term)
         if dq_des is self._zeros:
