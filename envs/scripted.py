@@ -98,20 +98,28 @@ class IKController:
         return np.append(self._joint_action(target, hold_orientation=True), grip)
 
 
+def final_infos(env, controller, seeds) -> list[dict]:
+    """Run `controller` (anything with reset() and act()) for one episode per seed; the info
+    of each episode's last step."""
+    infos = []
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        controller.reset()
+        while True:
+            _, _, terminated, truncated, info = env.step(controller.act())
+            if terminated or truncated:
+                break
+        infos.append(info)
+    return infos
+
+
 def run(name: str, backend: str, episodes: int, seed: int = 0, robot="panda",
         **env_kwargs) -> float:
     """Success rate of the scripted controller over `episodes` seeds (seed, seed+1, ...);
     `robot` is a bundled name, a RobotSpec or a model file."""
     env = make(name, backend=backend, robot=robot, **env_kwargs)
-    ctrl = IKController(env)
-    wins = 0
-    for ep in range(episodes):
-        env.reset(seed=seed + ep)
-        ctrl.reset()
-        while True:
-            _, _, terminated, truncated, info = env.step(ctrl.act())
-            if terminated or truncated:
-                break
-        wins += bool(info["is_success"])
-    env.close()
-    return wins / episodes
+    try:
+        infos = final_infos(env, IKController(env), range(seed, seed + episodes))
+    finally:
+        env.close()
+    return sum(bool(i["is_success"]) for i in infos) / episodes

@@ -113,7 +113,7 @@ def cmd_imitate(args) -> int:
     for r in result.meta["rounds"]:
         print(f"round {r['round']}: {r['acting']}: success {100 * r['success']:.0f}%, "
               f"{r['samples']} samples, loss {r['loss']:.4f}")
-    print(f"imitated the scripted controller on {result.meta['env']} in "
+    print(f"imitated {result.meta['method'].rsplit(' ', 1)[-1]} on {result.meta['env']} in "
           f"{result.meta['backend']}: {result.steps} steps in {result.wall_time_s:.0f} s "
           f"-> {result.out}")
     return 0
@@ -257,10 +257,11 @@ def add_commands(subparsers) -> None:
     p.set_defaults(func=cmd_train)
 
     p = subparsers.add_parser(
-        "imitate", help="behaviour-clone the scripted controller (DAgger) into a policy",
-        description="Round 0 runs the scripted controller with action noise; every later round "
-        "runs the policy trained so far while the controller labels its states. Writes a policy "
-        "bundle like train's.")
+        "imitate", help="behaviour-clone a controller (DAgger) into a policy",
+        description="Round 0 runs the controller (envs.scripted's IK controller; for ReachAvoid "
+        "envs.avoiding's, which sees the obstacles' state and the arm's collision shapes) with "
+        "action noise; every later round runs the policy trained so far while the controller "
+        "labels its states. Writes a policy bundle like train's.")
     p.add_argument("env", metavar="ENV", help="Pick, Reach or ReachAvoid")
     p.add_argument("--backend", required=True, choices=available_backends())
     robot_argument(p)

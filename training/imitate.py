@@ -129,6 +129,16 @@ def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -
             return bool(info.get("is_success", False))
 
 
+def demonstrator(env: str):
+    """The controller class whose actions are the labels for `env`: the privileged
+    constraint-based one for ReachAvoid (the scripted waypoint rule reaches about half of its
+    seeds), the scripted IK controller for the others."""
+    from envs.avoiding import AvoidingController
+    from envs.scripted import IKController
+
+    return AvoidingController if env_id(env) == env_id("ReachAvoid") else IKController
+
+
 def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
             config: ImitationConfig | None = None, env_kwargs: dict | None = None,
             progress_bar: bool = True, command: str | None = None, force: bool = False):
@@ -139,8 +149,6 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
-
-    from envs.scripted import IKController
 
     from .train import TrainResult, commit_policy, library_versions, policy_output
     from .vec import BridgeVecEnv
@@ -160,7 +168,8 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     student = _Student(model, norm, cfg.clip_obs)
     env_ = venv.envs[0]
     env_info = {"env": full, "robot": env_.robot.name, "control": env_.control}
-    expert = IKController(env_)
+    expert_class = demonstrator(env)
+    expert = expert_class(env_)
     rng = np.random.default_rng(seed)
     data: tuple[list, list] = ([], [])
     rounds, steps = [], 0
@@ -192,7 +201,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
         wall = time.perf_counter() - t0
         venv.close()
     meta = {"env": full, "backend": backend, "method": "behaviour cloning + DAgger from "
-            "envs.scripted.IKController", "steps": steps, "seed": seed,
+            f"{expert_class.__module__}.{expert_class.__name__}", "steps": steps, "seed": seed,
             "wall_time_s": round(wall, 1), "env_kwargs": kwargs, "imitation": asdict(cfg),
             "rounds": rounds,
             "training_reset_seeds": f"{seed}..{seed + (cfg.rounds + 1) * cfg.episodes - 1}",
