@@ -41,7 +41,7 @@ def test_collision_points_lie_on_the_links_surfaces():
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_controller_reaches_past_both_balls_without_contact(backend):
     """12 seeds outside every training and validation range; on 100 such seeds it reached
-    92% / 94% (MuJoCo / PyBullet) with 6% / 5% collisions (training/policies/README.md)."""
+    99% / 100% (MuJoCo / PyBullet) with no collision (training/policies/README.md)."""
     env = make("ReachAvoid", backend=backend)
     try:
         infos = final_infos(env, AvoidingController(env), range(7000, 7012))
@@ -49,5 +49,5 @@ def test_controller_reaches_past_both_balls_without_contact(backend):
         env.close()
     wins = sum(bool(i["is_success"]) for i in infos)
     hits = sum(bool(i["collided"]) for i in infos)
-    assert wins >= 10, (backend, wins)  # >= 83% of 12
-    assert hits <= 2, (backend, hits)
+    assert wins >= 11, (backend, wins)  # >= 92% of 12
+    assert hits <= 1, (backend, hits)
