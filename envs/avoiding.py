@@ -92,7 +92,7 @@ def _shape_points(geometry) -> np.ndarray | None:
 
     mesh = geometry.find("mesh")
     if mesh is not None:
-        loaded = trimesh.load(mesh.get("filename"), force="mesh")
+        loaded = trimesh.load(mesh.get("filename"), force="mesh", skip_materials=True)
         scale = [float(v) for v in mesh.get("scale", "1 1 1").split()]
         # the vertices alone leave the middle of large faces bare
         surface, _ = trimesh.sample.sample_surface(loaded, SURFACE_SAMPLES, seed=0)

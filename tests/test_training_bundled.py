@@ -1,6 +1,9 @@
-"""The bundled Reach policies: cross-engine success, and a deliberate mismatch caught."""
+"""The bundled policies: cross-engine success, each task's floor, ONNX parity, and a deliberate
+mismatch caught."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import pytest
 
@@ -82,27 +85,52 @@ def test_each_bundle_onnx_matches_its_torch_actor(name):
     assert r["max_abs_diff"] <= PARITY_TOLERANCE, r
 
 
-PICK_EPISODES = 20  # the first 20 of the 100 held-out seeds in training/policies/README.md
-PICK_TARGET = 0.80
+TASK_EPISODES = 20  # the first 20 of the 100 held-out seeds in training/policies/README.md
+
+
+@dataclass(frozen=True)
+class Floor:
+    """What a task bundle must keep on TASK_EPISODES held-out seeds in each engine, nominal
+    and (on half as many) with one step of action latency, and the largest share of episodes
+    ending with its outcome flag (dropped, collided) set."""
+
+    task: str
+    success: float
+    latency_success: float
+    flag: str
+    flag_ceiling: float
+
+
+# by bundle-name prefix
+FLOORS = {"pick_": Floor("Pick", 0.80, 0.80, "dropped", 0.20),
+          "reach_avoid_": Floor("ReachAvoid", 0.80, 0.70, "collided", 0.10)}
+
+
+def _floor(name: str) -> Floor | None:
+    return next((f for prefix, f in FLOORS.items() if name.startswith(prefix)), None)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in _bundles() if n.startswith("pick_")])
-def test_bundled_pick_policy_lifts_in_both_engines_also_with_latency(name):
+@pytest.mark.parametrize("name", [n for n in _bundles() if _floor(n)])
+def test_bundled_task_policy_keeps_its_floor_in_both_engines_also_with_latency(name):
     need_two_backends()
     from training.robustness import TESTS, robustness
 
+    floor = _floor(name)
     both = ("pybullet", "mujoco")
-    r = validate(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES, seed=HELD_OUT_SEED,
-                 divergence_episodes=0)
+    r = validate(bundled_policy(name), floor.task, both, episodes=TASK_EPISODES,
+                 seed=HELD_OUT_SEED, divergence_episodes=0)
     for b in both:
-        assert r["success_rate"][b] >= PICK_TARGET, (b, r["per_backend"][b])
+        assert r["success_rate"][b] >= floor.success, (b, r["per_backend"][b])
+        assert r["per_backend"][b]["outcomes"][floor.flag]["rate"] <= floor.flag_ceiling, \
+            (b, r["per_backend"][b])
     assert abs(r["success_rate"]["pybullet"] - r["success_rate"]["mujoco"]) <= 0.10
     latency = [t for t in TESTS if t.name == "latency 1 step"]
-    late = robustness(bundled_policy(name), "Pick", both, episodes=PICK_EPISODES // 2,
+    late = robustness(bundled_policy(name), floor.task, both, episodes=TASK_EPISODES // 2,
                       tests=latency)
     for b in both:
-        assert late["tests"][0][b]["success_rate"] >= PICK_TARGET, (b, late["tests"][0])
+        assert late["tests"][0][b]["success_rate"] >= floor.latency_success, \
+            (b, late["tests"][0])
 
 
 def test_latency_trained_reach_keeps_its_success_one_step_late():
