@@ -91,6 +91,19 @@ def test_onnx_policy_acts_like_the_sb3_policy_in_the_env(runs, tmp_path):
 
 
 @pytest.mark.slow
+def test_reach_avoid_imitation_clones_the_avoiding_controller(tmp_path):
+    from training.imitate import ImitationConfig, imitate
+
+    cfg = ImitationConfig(episodes=2, rounds=1, epochs=2, net_arch=(16, 16))
+    r = imitate("ReachAvoid", BACKENDS[0], seed=5, out=tmp_path / "ra", config=cfg,
+                progress_bar=False)
+    assert r.meta["method"].endswith("envs.avoiding.AvoidingController")
+    assert r.meta["rounds"][1]["samples"] > r.meta["rounds"][0]["samples"] > 0
+    pol = load_policy(r.out)
+    assert pol.manifest.env == "physics_bridge/ReachAvoid-v0" and pol.manifest.obs_size == 53
+
+
+@pytest.mark.slow
 def test_imitation_end_to_end(tmp_path):
     from training.imitate import ImitationConfig, imitate
 
