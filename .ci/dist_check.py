@@ -14,7 +14,7 @@ import tarfile
 import zipfile
 from pathlib import Path
 
-# the code (~0.3 MB zipped) plus the bundled policies (five bundles, 0.75 MB) and profiles; the cap
+# the code (~0.3 MB zipped) plus the bundled policies (six bundles, 0.95 MB) and profiles; the cap
 # catches a mesh, a cache or a training run packaged by mistake, which are tens of MB
 MAX_WHEEL_BYTES = 2_000_000
 
