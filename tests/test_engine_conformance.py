@@ -256,6 +256,22 @@ def test_set_link_mass_changes_gravity_torque(panda_engine):
     assert np.abs(panda_engine.step(500).q - state_before).max() < 1e-5
 
 
+def test_set_link_mass_back_to_the_loaded_mass_restores_the_inertia_exactly(panda_engine):
+    """Domain randomisation sets every link's mass at each reset; the inertia must follow the
+    loaded model, not the last setting, or an episode depends on the resets before it."""
+    loaded = panda_engine.link_inertial("panda_link4")
+    rng = np.random.default_rng(0)
+    for factor in rng.uniform(0.8, 1.2, size=200):
+        panda_engine.set_link_mass("panda_link4", loaded.mass * factor)
+    changed = panda_engine.link_inertial("panda_link4")
+    # the last setting scales the loaded inertia (radius of gyration kept), to round-off
+    np.testing.assert_allclose(changed.matrix, loaded.matrix * factor, rtol=1e-12, atol=1e-15)
+    panda_engine.set_link_mass("panda_link4", loaded.mass)
+    back = panda_engine.link_inertial("panda_link4")
+    assert back.mass == loaded.mass
+    np.testing.assert_array_equal(back.matrix, loaded.matrix)  # bitwise, after 200 settings
+
+
 def test_joint_limit_overshoot_is_small(backend, panda):
     """MuJoCo's limits are soft constraints, PyBullet's stiffer. Joint 4 starts 50 mrad from its
     upper limit (0 rad) and is pushed with its full 87 N·m: measured peak overshoot is 11 mrad

@@ -86,6 +86,28 @@ def test_same_seed_same_actions_bitwise_after_other_episodes(env):
     assert np.array_equal(first, rollout(env, 0, acts))
 
 
+def test_randomised_episode_does_not_depend_on_the_episodes_before_it(env_id, backend):
+    """Domain randomisation sets masses, frictions and damping at every reset; a seed's
+    episode must be the same whether the env is fresh or has run other episodes, down to the
+    last bit of every link's inertia (a drift there flips outcomes near a contact)."""
+    fresh = gym.make(env_id, backend=backend, randomize={}).unwrapped
+    used = gym.make(env_id, backend=backend, randomize={}).unwrapped
+    try:
+        acts = random_actions(fresh, 50, seed=0)
+        expected = rollout(fresh, 7, acts)
+        for seed in range(20):
+            rollout(used, seed, acts)
+        assert np.array_equal(expected, rollout(used, 7, acts))
+        fresh.reset(seed=7)
+        used.reset(seed=7)
+        for link in fresh.engine.link_names:
+            a, b = fresh.engine.link_inertial(link), used.engine.link_inertial(link)
+            assert a.mass == b.mass and np.array_equal(a.matrix, b.matrix), link
+    finally:
+        fresh.close()
+        used.close()
+
+
 def test_parity_between_engines(env_id):
     from tests.conftest import need_two_backends
 

@@ -89,6 +89,11 @@ class MujocoEngine(BasePhysicsEngine):
             raise ModelLoadError(model.path, f"MuJoCo rejected the model: {exc}", hint=hint) from None
         self.d = mujoco.MjData(self.m)
         self._scratch = mujoco.MjData(self.m)
+        # set_link_mass scales the inertia from the compiled values, never from the last
+        # setting: a factor applied to the previous one drifts in the last bits over many
+        # resets (domain randomisation), so an episode would depend on the ones before it
+        self._loaded_mass = self.m.body_mass.copy()
+        self._loaded_inertia = self.m.body_inertia.copy()
         self._index_model()
         self._kinematics_stale = True
         self._forward_stale = True
@@ -480,10 +485,10 @@ class MujocoEngine(BasePhysicsEngine):
 
     def _set_link_mass(self, link: str, mass: float) -> None:
         bid = self._body[link]
-        # scale the inertia with the mass so the radius of gyration is kept
-        old = self.m.body_mass[bid]
-        if old > 0:
-            self.m.body_inertia[bid] *= mass / old
+        # scale the loaded inertia with the mass so the radius of gyration is kept
+        loaded = self._loaded_mass[bid]
+        if loaded > 0:
+            self.m.body_inertia[bid] = self._loaded_inertia[bid] * (mass / loaded)
         self.m.body_mass[bid] = mass
         # Refresh the mass-dependent constants (body_subtreemass...). mj_setConst runs the model
         # at qpos0 in the data it is given, so it gets the scratch data, not the live state; it

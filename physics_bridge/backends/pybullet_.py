@@ -572,17 +572,29 @@ class PyBulletEngine(BasePhysicsEngine):
         return Inertial(float(dyn[0]), tuple(float(v) for v in dyn[3]),
                         tuple(map(tuple, inertia.tolist())))
 
+    def _loaded_inertial(self, link: str) -> tuple[float, np.ndarray, Inertial]:
+        """(mass, local inertia diagonal, file inertial) as loaded, read at the link's first
+        set_link_mass. Every later setting scales these, never the last setting: a factor on
+        the previous value drifts in the last bits over many resets (domain randomisation),
+        so an episode would depend on the ones before it."""
+        if not hasattr(self, "_loaded_inertials"):
+            self._loaded_inertials = {}
+        if link not in self._loaded_inertials:
+            idx = self._link_index[link]
+            dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
+            self._loaded_inertials[link] = (self._link_inertial(link).mass, np.asarray(dyn[2]),
+                                            self._file_inertial(link))
+        return self._loaded_inertials[link]
+
     def _set_link_mass(self, link: str, mass: float) -> None:
         idx = self._link_index[link]
-        old = self._link_inertial(link)
-        scale = mass / old.mass if old.mass > 0 else 1.0
+        loaded_mass, loaded_diagonal, file = self._loaded_inertial(link)
+        scale = mass / loaded_mass if loaded_mass > 0 else 1.0
         if not (idx == -1 and self.fixed_base):  # a fixed base is not simulated
-            dyn = p.getDynamicsInfo(self.body, idx, physicsClientId=self.cid)
             p.changeDynamics(self.body, idx, mass=float(mass),
-                             localInertiaDiagonal=list(np.asarray(dyn[2]) * scale),
+                             localInertiaDiagonal=list(loaded_diagonal * scale),
                              physicsClientId=self.cid)
         # the same change in the URDF behind the dynamics copy, scaling the inertia with it
-        file = self._file_inertial(link)
         new = Inertial(float(mass), file.com, tuple(map(tuple, (file.matrix * scale).tolist())))
         self._current_inertials[link] = new
         write_inertial(self._urdf_links[link], new.mass, new.com, new.matrix)
