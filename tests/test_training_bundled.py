@@ -102,8 +102,8 @@ class Floor:
 
 
 # by bundle-name prefix. Pick's floors are its targets. reach_avoid_mujoco is below its target
-# (85%, <= 5% collisions): on these seeds it measured 75% with 5% collisions in both engines,
-# 50-60% with latency (59% / 11% and 38-42% on the README's 100 and 50 seeds), so its floors
+# (85%, <= 5% collisions): 74% with 8% collisions in both engines on the README's 100 seeds
+# (the bundle before it: 75% / 5% on these 20 seeds, 50-60% with latency), so its floors
 # guard what it does against regressions, a few episodes under the measurement
 FLOORS = {"pick_": Floor("Pick", 0.80, 0.80, "dropped", 0.20),
           "reach_avoid_": Floor("ReachAvoid", 0.65, 0.40, "collided", 0.15)}
