@@ -25,8 +25,16 @@ The constraints count the approach the arm is already making at its present join
 carries that speed into the next step whatever it is asked): without that, 6% of the episodes
 ended in contact, the fingers swinging into a ball they were asked to leave.
 
-Measured on 100 seeds (5000..5099, none used for training or validation): 99% success in
-MuJoCo and 100% in PyBullet, no collision in either; 10-15 ms per step on a shared core.
+Actions sent late (the env's latency queue) are counted too: the program is posed for the
+state the queued actions lead to (arm points, hand and ball moved on, to first order in the
+joint motion), so its action is the one right for the state it lands on. One step late the
+controller that ignored the queue reached 21 of 40 seeds with 10 collisions.
+
+Measured on 100 seeds (5000..5099, none used for training or validation): 98% success in
+MuJoCo and 98% in PyBullet, no collision in either; one control step late 91% / 92% with 3% /
+4% collisions; 10-15 ms per step on a shared core. (With DAMPING 1e-3 and MOMENTUM 1 it
+reached 99% / 100% nominal; with DAMPING 1e-3 its actions chatter more, mean |action change|
+0.28 against 0.24 on 40 of those seeds, which the clone then has to average.)
 
 It is the demonstrator `training.imitate` clones for ReachAvoid (the waypoint rule of
 `envs.scripted` reaches about half of the seeds); it needs the robot's collision meshes, so it
@@ -47,7 +55,7 @@ from .reach_avoid import OBSTACLE, OBSTACLE_RADIUS, POST_RADIUS
 GOAL_GAIN = 1.0        # share of the remaining EE error asked for per control step
 MAX_EE_STEP = 0.045    # [m] per control step
 ORIENTATION_WEIGHT = 0.3  # the top-down hand matters less than clearance and reaching
-DAMPING = 1e-3         # on |dq|^2 [rad^2], keeps the program well posed near singularities
+DAMPING = 1e-2         # on |dq|^2 [rad^2]: well posed near singularities, and steadier labels
 INFLUENCE = 0.15       # [m] surface gap under which a link-obstacle pair is constrained
 BALL_MARGIN = 0.04     # [m] surface gap kept to the moving ball
 POST_MARGIN = 0.03     # [m] and to the static one, which nothing makes uncertain
@@ -62,7 +70,7 @@ REPULSE_GAIN = 0.2     # share of the gap missing to INFLUENCE asked for per ste
 REPULSE_WEIGHT = 0.3    # weak: twice as much held the hand off the goal
 TURN_NEAR = 0.2        # [m] horizontal, post to goal, under which the hand turns its fingers
 MAX_TURN = 0.15        # [rad] per step
-MOMENTUM = 1.0         # [control steps] of the joints' present speed counted ahead
+MOMENTUM = 2.0         # [control steps] of the joints' present speed counted ahead
 LOOKAHEAD = 3          # [control steps]
 POINTS_PER_PAIR = 3    # per (link, obstacle): the nearest point alone jumps as a link turns
 GRID = 0.02            # [m] the collision points: one surface point per cell of this grid
@@ -153,6 +161,16 @@ def soft_qp(hess: np.ndarray, lin: np.ndarray, rows: np.ndarray, rhs: np.ndarray
     return x
 
 
+def _rotation(vector: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a rotation vector [rad] (Rodrigues)."""
+    angle = float(np.linalg.norm(vector))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = vector / angle
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross @ cross
+
+
 class AvoidingController:
     """Joint-delta actions for ReachAvoid from the privileged state (one episode at a time)."""
 
@@ -169,16 +187,29 @@ class AvoidingController:
     def reset(self):
         """Nothing is carried from one step to the next; kept for the controllers' interface."""
 
+    def _pending(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the arm's joint motion [rad] still to come from the actions already sent, the step
+        it will carry into the step the next action lands on). Under a latency of L control
+        steps the next action moves the arm only after the L queued ones have, so the program
+        is posed for the state they lead to: labels right for the delayed dynamics. With no
+        latency nothing is queued and the arm carries its present speed."""
+        env = self.env
+        queued = [np.asarray(a)[:env.n_arm] * self.scale for a in env._queue]
+        if not queued:
+            return np.zeros(env.n_arm), env.state.dq[env.arm_index] * env.dt_control
+        return np.sum(queued, axis=0), queued[-1]
+
     def _constraints(self):
         """(rows of the constraint matrix over dq, right-hand sides) for the close pairs, and
         the ball's smallest gap [m] to the arm's surface (inf beyond INFLUENCE); sets
         self.nearest and self.push."""
         env, task = self.env, self.env.task
         engine, arm = env.engine, env.arm_index
-        q, dq = env.state.q, env.state.dq[arm]
-        t_ball = (env.steps + LOOKAHEAD) * env.dt_control
+        q = env.state.q
+        ahead, carry = self._pending()
+        t_ball = (env.steps + len(env._queue) + LOOKAHEAD) * env.dt_control
         ball = task.obstacle_position(t_ball)
-        ball_now = engine.object_pose(OBSTACLE).position
+        ball_now = self._ball_when_it_lands()
         # (centre, radius, its motion over the step, margin, whether it is the moving ball)
         obstacles = ((ball, OBSTACLE_RADIUS, ball - ball_now, BALL_MARGIN, True),
                      (task.post, POST_RADIUS, np.zeros(3), POST_MARGIN, False))
@@ -195,7 +226,8 @@ class AvoidingController:
                 if moving and gaps[k] < min(ball_gap, INFLUENCE):
                     ball_gap = float(gaps[k])
                     jac = engine.jacobian(link, q)[:, arm] if jac is None else jac
-                    self.nearest = (world[k], self._point_jacobian(jac, world[k] - pose.position))
+                    point_jac = self._point_jacobian(jac, world[k] - pose.position)
+                    self.nearest = (world[k] + point_jac @ ahead, point_jac)
                 for k in np.argsort(gaps)[:POINTS_PER_PAIR]:
                     if gaps[k] > INFLUENCE:
                         break
@@ -204,14 +236,21 @@ class AvoidingController:
                     normal = world[k] - centre
                     normal /= max(float(np.linalg.norm(normal)), 1e-9)
                     row = normal @ self._point_jacobian(jac, world[k] - pose.position)
-                    # the arm carries its speed into the next step whatever it is asked:
-                    # count the approach it is already making against the gap
-                    gap = gaps[k] + MOMENTUM * float(row @ dq) * env.dt_control
+                    # the queued actions move the arm first, and it carries its speed into
+                    # the step whatever it is asked: count that approach against the gap
+                    gap = gaps[k] + float(row @ ahead) + MOMENTUM * float(row @ carry)
                     rows.append(row)
                     rhs.append(float(normal @ motion) - GAIN * (gap - margin))
                     push.append(REPULSE_GAIN * (INFLUENCE - gaps[k]))
         self.push = np.array(push)
         return np.array(rows).reshape(-1, env.n_arm), np.array(rhs), ball_gap
+
+    def _ball_when_it_lands(self) -> np.ndarray:
+        """The moving ball where it will be when the next action starts to move the arm."""
+        env = self.env
+        if not env._queue:
+            return env.engine.object_pose(OBSTACLE).position
+        return env.task.obstacle_position((env.steps + len(env._queue)) * env.dt_control)
 
     @staticmethod
     def _point_jacobian(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -223,7 +262,7 @@ class AvoidingController:
         across its path, away from its line, while the ball is coming (pushed back along its
         path, the arm would be chased to the base). None when the ball is not coming."""
         task = self.env.task
-        ball = self.env.engine.object_pose(OBSTACLE).position
+        ball = self._ball_when_it_lands()
         speed = float(np.linalg.norm(task.velocity))
         if speed < 1e-9:
             return None
@@ -262,11 +301,15 @@ class AvoidingController:
         escape = None if self.nearest is None else self._escape(self.nearest[0])
         # wait for a coming ball to pass rather than press on into it, and step out of its way
         slow = 1.0 if escape is None else min(1.0, max(0.0, ball_gap - BALL_MARGIN) / SLOW_GAP)
+        jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, env.arm_index]
+        if env._queue:  # where the queued actions will have taken the hand
+            motion = jac @ self._pending()[0]
+            pos = pos + motion[:3]
+            rot = _rotation(motion[3:]) @ rot
         err = GOAL_GAIN * slow * (env.task.goal - pos)
         norm = float(np.linalg.norm(err))
         if norm > MAX_EE_STEP:
             err *= MAX_EE_STEP / norm
-        jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, env.arm_index]
         w = np.array([1.0] * 3 + [ORIENTATION_WEIGHT] * 3)
         a = jac * w[:, None]
         if escape is not None:

@@ -38,16 +38,32 @@ def test_collision_points_lie_on_the_links_surfaces():
         env.close()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_controller_reaches_past_both_balls_without_contact(backend):
-    """12 seeds outside every training and validation range; on 100 such seeds it reached
-    99% / 100% (MuJoCo / PyBullet) with no collision (training/policies/README.md)."""
-    env = make("ReachAvoid", backend=backend)
+def _outcomes(backend: str, **env_kwargs) -> tuple[int, int]:
+    """(successes, episodes with a collision) of the controller on 12 seeds outside every
+    training and validation range."""
+    env = make("ReachAvoid", backend=backend, **env_kwargs)
     try:
         infos = final_infos(env, AvoidingController(env), range(7000, 7012))
     finally:
         env.close()
-    wins = sum(bool(i["is_success"]) for i in infos)
-    hits = sum(bool(i["collided"]) for i in infos)
+    return (sum(bool(i["is_success"]) for i in infos), sum(bool(i["collided"]) for i in infos))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_controller_reaches_past_both_balls_without_contact(backend):
+    """12 seeds outside every training and validation range; on 100 such seeds it reached
+    98% / 98% (MuJoCo / PyBullet) with no collision (training/policies/README.md)."""
+    wins, hits = _outcomes(backend)
     assert wins >= 11, (backend, wins)  # >= 92% of 12
+    assert hits <= 1, (backend, hits)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_controller_poses_its_program_for_the_state_a_late_action_lands_on(backend):
+    """One control step of action latency: the program counts the queued action's motion and
+    the ball one step on. On 100 seeds (5000..5099) it reached 91% / 92% with 3% / 4%
+    collisions (MuJoCo / PyBullet); before it counted the queued motion (and with 1e-3 damping, momentum 1), 21 of 40
+    seeds with 10 collisions."""
+    wins, hits = _outcomes(backend, randomize={"latency_steps": [1, 1]})
+    assert wins >= 10, (backend, wins)  # >= 83% of 12; 11 of 12 measured in both engines
     assert hits <= 1, (backend, hits)
