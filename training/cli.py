@@ -100,7 +100,10 @@ def cmd_imitate(args) -> int:
 
     fields = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
                                 ("noise", args.noise), ("beta", args.beta),
-                                ("epochs", args.epochs)) if v is not None}
+                                ("epochs", args.epochs), ("round_noise", args.round_noise))
+              if v is not None}
+    if args.anneal:
+        fields["anneal"] = True
     if args.net_arch:
         fields["net_arch"] = tuple(int(v) for v in args.net_arch.split(","))
     env_kwargs = {"robot": args.robot} if args.robot else {}
@@ -275,6 +278,10 @@ def add_commands(subparsers) -> None:
     p.add_argument("--beta", type=float, default=None, help="probability that the controller "
                    "acts in the later rounds (default 0.2)")
     p.add_argument("--epochs", type=int, default=None, help="epochs per round (default 30)")
+    p.add_argument("--round-noise", type=float, default=None, help="std of the noise on the "
+                   "acting actions (policy's or controller's) in the later rounds (default 0)")
+    p.add_argument("--anneal", action="store_true", help="let the learning rate fall to 0 "
+                   "along a cosine over each round's epochs (default: constant)")
     p.add_argument("--net-arch", default=None, metavar="N,N", help="hidden layers (default 128,128)")
     p.add_argument("--randomize", metavar="JSON", default=None,
                    help="domain randomisation while collecting, as for train")

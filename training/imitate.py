@@ -37,7 +37,11 @@ log = logging.getLogger(__name__)
 class ImitationConfig:
     """rounds of DAgger after round 0, `episodes` per round; `noise` is the std of the
     Gaussian added to the controller's actions in round 0; beta the probability that the
-    controller rather than the policy acts at a step of the later rounds."""
+    controller rather than the policy acts at a step of the later rounds; `round_noise` the
+    std of the Gaussian added to whichever acts in the later rounds (DART: the data then
+    covers the states a slightly wrong policy drifts into, around every trajectory);
+    `anneal` lets the learning rate fall to 0 along a cosine over each round's epochs, so the
+    last epochs settle instead of jittering at the full step size."""
 
     episodes: int = 200
     rounds: int = 4
@@ -48,13 +52,16 @@ class ImitationConfig:
     learning_rate: float = 1e-3
     net_arch: tuple = (128, 128)
     clip_obs: float = 10.0
+    round_noise: float = 0.0
+    anneal: bool = False
 
     def __post_init__(self):
         if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
             raise InvalidArgument(f"imitation sizes must be positive, got {self}")
-        if not (0 <= self.noise < 2 and 0 <= self.beta <= 1 and self.learning_rate > 0):
-            raise InvalidArgument(f"noise must be in [0, 2), beta in [0, 1] and the learning "
-                                  f"rate > 0, got {self}")
+        if not (0 <= self.noise < 2 and 0 <= self.round_noise < 2 and 0 <= self.beta <= 1
+                and self.learning_rate > 0):
+            raise InvalidArgument(f"noise and round_noise must be in [0, 2), beta in [0, 1] and "
+                                  f"the learning rate > 0, got {self}")
 
 
 class _Student:
@@ -95,6 +102,9 @@ class _Student:
         y = torch.as_tensor(actions.astype(np.float32))
         opt = torch.optim.Adam(self.params, lr=cfg.learning_rate)
         n, loss_sum = len(x), 0.0
+        batches_per_epoch = -(-n // cfg.batch_size)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
+            opt, cfg.epochs * batches_per_epoch) if cfg.anneal else None
         for epoch in range(cfg.epochs):
             order = torch.as_tensor(rng.permutation(n))
             loss_sum, batches = 0.0, 0
@@ -104,6 +114,8 @@ class _Student:
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
+                if schedule is not None:
+                    schedule.step()
                 loss_sum += float(loss.detach())
                 batches += 1
             loss_sum /= max(batches, 1)
@@ -122,6 +134,9 @@ def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -
                 if cfg.noise > 0 else label
         else:
             action = label if rng.uniform() < cfg.beta else student.act(obs)
+            if cfg.round_noise > 0:
+                action = np.clip(action + rng.normal(0.0, cfg.round_noise, size=label.shape),
+                                 -1, 1)
         data[0].append(obs)
         data[1].append(label)
         obs, _, terminated, truncated, info = env.step(action)

@@ -1,0 +1,49 @@
+"""imitate's options for the data it collects and the fit: DART noise in the DAgger rounds
+and a learning rate annealed over each round's epochs (reach_avoid_mujoco uses both)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("torch", reason="imitation tests need the rl extra (torch)")
+pytest.importorskip("stable_baselines3", reason="imitation tests need the rl extra (sb3)")
+
+from physics_bridge.errors import InvalidArgument
+from training.imitate import ImitationConfig, imitate
+from training.policy import load_policy
+
+from .conftest import BACKENDS
+
+TINY = {"episodes": 2, "rounds": 1, "epochs": 2, "net_arch": (16, 16)}
+
+
+def _run(tmp_path, name, **options):
+    return imitate("Reach", BACKENDS[0], seed=3, out=tmp_path / name,
+                   config=ImitationConfig(**TINY, **options), progress_bar=False)
+
+
+def _weights(result):
+    return [p.detach().clone() for p in load_policy(result.out).module.parameters()]
+
+
+def test_round_noise_out_of_range_is_refused():
+    with pytest.raises(InvalidArgument, match="round_noise"):
+        ImitationConfig(round_noise=2.5)
+    with pytest.raises(InvalidArgument, match="round_noise"):
+        ImitationConfig(round_noise=-0.1)
+
+
+def test_round_noise_moves_only_the_later_rounds_and_anneal_changes_the_fit(tmp_path):
+    plain = _run(tmp_path, "plain")
+    noisy = _run(tmp_path, "noisy", round_noise=0.5)
+    annealed = _run(tmp_path, "annealed", anneal=True)
+    # round 0 is the controller with its own noise in every run: the same samples
+    assert noisy.meta["rounds"][0]["samples"] == plain.meta["rounds"][0]["samples"]
+    assert noisy.meta["rounds"][0]["loss"] == plain.meta["rounds"][0]["loss"]
+    # in round 1 the noise on the acting policy changes the states visited (hence the fit)
+    assert noisy.meta["rounds"][1]["loss"] != plain.meta["rounds"][1]["loss"]
+    assert noisy.meta["imitation"]["round_noise"] == 0.5
+    # the same data, fitted with a falling learning rate: other weights, recorded as such
+    assert annealed.meta["rounds"][1]["samples"] == plain.meta["rounds"][1]["samples"]
+    assert any((a - b).abs().max() > 1e-6 for a, b in zip(_weights(annealed), _weights(plain)))
+    assert annealed.meta["imitation"]["anneal"] is True
