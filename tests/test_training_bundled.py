@@ -101,12 +101,13 @@ class Floor:
     flag_ceiling: float
 
 
-# by bundle-name prefix. Pick's floors are its targets. reach_avoid_mujoco is below its target
-# (85%, <= 5% collisions): 74% with 8% collisions in both engines on the README's 100 seeds
-# (the bundle before it: 75% / 5% on these 20 seeds, 50-60% with latency), so its floors
-# guard what it does against regressions, a few episodes under the measurement
+# by bundle-name prefix. Pick's floors are its targets. reach_avoid_mujoco is below its
+# success target (85%): 78% with 4% collisions in both engines on the README's 100 seeds, 90%
+# with 10% collisions on these 20 and 50% one step late on the first 10 (the bundle before it:
+# 74% / 8% on the 100 seeds, 40% one step late on 50), so its floors sit one episode under
+# those measurements and guard against regressions
 FLOORS = {"pick_": Floor("Pick", 0.80, 0.80, "dropped", 0.20),
-          "reach_avoid_": Floor("ReachAvoid", 0.65, 0.40, "collided", 0.15)}
+          "reach_avoid_": Floor("ReachAvoid", 0.85, 0.40, "collided", 0.15)}
 
 
 def _floor(name: str) -> Floor | None:
