@@ -116,6 +116,12 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def observation(self, env: "BridgeEnv") -> np.ndarray: ...
 
+    def observation_values(self, env: "BridgeEnv"):
+        """What the env writes after the robot part every step: `observation`'s values (an
+        array or a list of floats). A task may compute them more cheaply, as plain floats with
+        the same operation on each entry; tests/test_env_fast_path.py compares the two bitwise."""
+        return self.observation(env)
+
     @abc.abstractmethod
     def evaluate(self, env: "BridgeEnv") -> StepResult: ...
 
@@ -234,6 +240,11 @@ class BridgeEnv(gym.Env):
         self._link_set = frozenset(eng.link_names)
         self._arm_ix, self._grip_ix = _contiguous(self._arm), _contiguous(self._gripper_idx)
         self._obs_buf = np.zeros(self.obs_layout.size)
+        # the per-step joint arithmetic on plain floats (_joint_delta_targets)
+        self._plain_joint_delta = control == "joint_delta" and type(self.robot.joint_delta) in (
+            int, float)
+        self._arm_list, self._grip_list = self._arm.tolist(), self._gripper_idx.tolist()
+        self._obs_scratch = np.zeros(self.obs_layout.size)
         # info flags that only reports read (ground_contact) cost a contact query per step;
         # training's vector env turns them off (training.vec)
         self.report_info = True
@@ -261,7 +272,9 @@ class BridgeEnv(gym.Env):
     def gripper_opening(self) -> float:
         """Mean finger travel as a fraction of its range: 0 closed, 1 fully open."""
         lo, hi = self.robot.gripper_range
-        return float((np.mean(self.state.q[self._gripper_idx]) - lo) / (hi - lo))
+        # np.add.reduce(x) / n is what np.mean computes, without its wrapper
+        fingers = self.state.q[self._grip_ix]
+        return float((np.add.reduce(fingers) / fingers.size - lo) / (hi - lo))
 
     def contacts(self) -> list[pb.Contact]:
         """Every contact of the scene at the current state (cached for the control step)."""
@@ -398,6 +411,48 @@ class BridgeEnv(gym.Env):
                                      gravity_compensation=True)
 
     def _targets(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """PD position and velocity targets for one action (see `_general_targets`)."""
+        if self._plain_joint_delta:
+            return self._joint_delta_targets(action)
+        return self._general_targets(action)
+
+    def _joint_delta_targets(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_general_targets` for joint_delta control with one joint_delta for every joint, on
+        plain floats: a handful of joints cost less as Python floats than as a dozen numpy
+        calls. Each entry gets the same IEEE operations in the same order; np.maximum(a, b)
+        and np.minimum(a, b) are written `a if a > b else b` and `a if a < b else b`, which
+        return the second operand on a tie as numpy does (+0.0 against -0.0), and every input
+        is finite (the action is checked, the engine checks the state), so NaN never enters.
+        tests/test_env_fast_path.py compares the two bitwise."""
+        q, q_des = self.state.q.tolist(), self._q_ref.tolist()
+        dq_des = [0.0] * len(q_des)
+        act = action.tolist()
+        delta, period = self.robot.joint_delta, self.dt_control
+        for j, i in enumerate(self._arm_list):
+            step = delta * act[j]
+            low, high, v = q[i] - TARGET_LEAD, q[i] + TARGET_LEAD, q_des[i]
+            v = v if v > low else low
+            v = v if v < high else high
+            q_des[i] = v + step
+            dq_des[i] = step / period
+        if self.robot.has_gripper:
+            if self.task.uses_gripper:
+                lo, hi = self.robot.gripper_range
+                fingers = self._gripper_targets(lo + (act[self.n_arm] + 1.0) / 2.0 * (hi - lo))
+            else:
+                fingers = self.home[self._grip_ix]
+            for i, v in zip(self._grip_list, fingers.tolist()):
+                q_des[i] = v
+        clipped = []
+        for i, (v, low, high) in enumerate(zip(q_des, self.lower.tolist(), self.upper.tolist())):
+            c = v if v > low else low
+            c = c if c < high else high
+            if c != v:
+                dq_des[i] = 0.0  # no feed-forward into a joint limit
+            clipped.append(c)
+        return np.array(clipped), np.array(dq_des)
+
+    def _general_targets(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """PD position and velocity targets for one action.
 
         The arm's position target integrates the commanded joint steps (bounded to lead the
@@ -450,12 +505,12 @@ class BridgeEnv(gym.Env):
         pos, rot = self.ee_pose()
         buf = self._obs_buf
         grip = self.gripper_opening() if self.task.uses_gripper else None
-        k = ob.write_robot_part(buf, self.state.q[arm], self.state.dq[arm], pos, rot, grip)
-        buf[k:] = self.task.observation(self)
+        ob.write_observation(buf, self.state.q[arm], self.state.dq[arm], pos, rot, grip,
+                             self.task.observation_values(self))
         obs = buf
         if self.params.obs_noise_std > 0:
             obs = obs + self.np_random.normal(0.0, self.params.obs_noise_std, size=obs.shape)
-        return ob.finalize(obs)
+        return ob.finalize(obs, self._obs_scratch)
 
     def _info(self, result: StepResult) -> dict[str, Any]:
         info = {"is_success": bool(result.success), "distance": float(result.distance),

@@ -108,23 +108,26 @@ def robot_fields(n_arm: int, with_gripper: bool) -> tuple[ObsField, ...]:
     return fields
 
 
-def write_robot_part(out: np.ndarray, q_arm, dq_arm, ee_pos, ee_rot,
-                     gripper_opening=None) -> int:
-    """Write the robot part of the observation, in the order of `robot_fields`, into the
-    start of `out`; returns how many entries it wrote."""
+def write_observation(out: np.ndarray, q_arm, dq_arm, ee_pos, ee_rot, gripper_opening=None,
+                      task_values=()) -> None:
+    """Write the whole observation into `out`: the robot part in the order of `robot_fields`,
+    then the task's values. The trigonometry and the velocity scaling stay numpy calls (numpy's
+    sin/cos need not round like the math module's); the rest is one assignment of plain floats,
+    each the same single operation as the array code it replaces (x / scale, a copy)."""
     n = len(q_arm)
     np.sin(q_arm, out=out[:n])
     np.cos(q_arm, out=out[n:2 * n])
     np.divide(dq_arm, VELOCITY_SCALE, out=out[2 * n:3 * n])
-    np.divide(ee_pos, POSITION_SCALE, out=out[3 * n:3 * n + 3])
-    out[3 * n + 3:3 * n + 6] = ee_rot[:, 0]
-    out[3 * n + 6:3 * n + 9] = ee_rot[:, 1]
-    if gripper_opening is None:
-        return 3 * n + 9
-    out[3 * n + 9] = gripper_opening
-    return 3 * n + 10
+    r = ee_rot.tolist()
+    rest = [p / POSITION_SCALE for p in ee_pos.tolist()]
+    rest += (r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1])  # the first two columns
+    if gripper_opening is not None:
+        rest.append(gripper_opening)
+    out[3 * n:] = rest + list(task_values)
 
 
-def finalize(obs: np.ndarray) -> np.ndarray:
-    """Clip to the observation space and cast to its dtype (a new array)."""
-    return np.minimum(np.maximum(obs, -OBS_LIMIT), OBS_LIMIT).astype(np.float32)
+def finalize(obs: np.ndarray, scratch: np.ndarray | None = None) -> np.ndarray:
+    """Clip to the observation space and cast to its dtype (a new array); `scratch`, a float64
+    array of obs's shape, holds the clipped values instead of a temporary."""
+    clipped = np.maximum(obs, -OBS_LIMIT, out=scratch)
+    return np.minimum(clipped, OBS_LIMIT, out=clipped).astype(np.float32)

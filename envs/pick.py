@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import physics_bridge as pb
@@ -70,6 +72,10 @@ class PickTask(Task):
         self.hold_steps_needed = int(np.ceil(HOLD_TIME / env.dt_control - 1e-9))
         self.carried = self.dropped = False
 
+    def cube_pose(self, env: BridgeEnv) -> pb.Pose:
+        """The cube's pose, read once per control step."""
+        return env.cached("cube_pose", lambda: env.engine.object_pose(CUBE))
+
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
         cube = env.engine.object_pose(CUBE)
@@ -80,24 +86,39 @@ class PickTask(Task):
                                vel / ob.LINEAR_VELOCITY_SCALE,
                                (self.goal - cube.position) / ob.RELATIVE_SCALE])
 
+    def observation_values(self, env: BridgeEnv) -> list:
+        # observation()'s entries as plain floats, with the same operation on each
+        rel = ob.RELATIVE_SCALE
+        pos = env.ee_pose()[0].tolist()
+        cube = self.cube_pose(env)
+        c, rot = cube.position.tolist(), quat_to_matrix(cube.quaternion).T[:2].ravel().tolist()
+        vel = env.engine.object_velocity(CUBE)[0].tolist()
+        rest = self.rest_position.tolist()
+        goal = [rest[0] + 0.0, rest[1] + 0.0, rest[2] + LIFT_HEIGHT]  # what `goal` adds
+        return ([(a - p) / rel for a, p in zip(c, pos)] + [a / ob.POSITION_SCALE for a in c]
+                + rot + [v / ob.LINEAR_VELOCITY_SCALE for v in vel]
+                + [(g - a) / rel for g, a in zip(goal, c)])
+
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
-        cube = env.engine.object_pose(CUBE).position
+        cube = self.cube_pose(env).position
         touching = env.robot_touches(CUBE)
         grasped = set(env.robot.finger_links) <= touching
-        lifted = cube[2] - self.rest_position[2] >= LIFT_HEIGHT
+        lift = float(cube[2] - self.rest_position[2])
         if env.steps == 0:
             self.held_steps = 0
-        elif lifted:
+        elif lift >= LIFT_HEIGHT:
             self.held_steps += 1
         else:
             self.held_steps = 0
         success = self.held_steps >= self.hold_steps_needed
-        lift = float(cube[2] - self.rest_position[2])
         self.carried = self.carried or (grasped and lift >= CARRIED)
         self.dropped = self.dropped or (self.carried and lift < LANDED)
-        to_goal = float(np.linalg.norm(self.goal - cube))
-        reach = float(np.linalg.norm(cube - pos))
+        # sqrt(d.dot(d)) is what np.linalg.norm computes, without its wrapper
+        to_goal = self.goal - cube
+        to_goal = math.sqrt(to_goal.dot(to_goal))
+        reach = cube - pos
+        reach = math.sqrt(reach.dot(reach))
         return StepResult(distance=to_goal, success=success, terminated=success,
                           shaped_distance=reach + to_goal,
                           info={"cube_contact": bool(touching), "grasped": bool(grasped),

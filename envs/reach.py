@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import observation as ob
@@ -38,9 +40,16 @@ class ReachTask(Task):
         return np.concatenate([(self.goal - pos) / ob.RELATIVE_SCALE,
                                self.goal / ob.POSITION_SCALE])
 
+    def observation_values(self, env: BridgeEnv) -> list:
+        # observation()'s entries as plain floats, with the same operation on each
+        pos, goal = env.ee_pose()[0].tolist(), self.goal.tolist()
+        return ([(g - p) / ob.RELATIVE_SCALE for g, p in zip(goal, pos)]
+                + [g / ob.POSITION_SCALE for g in goal])
+
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
-        distance = float(np.linalg.norm(self.goal - pos))
+        d = self.goal - pos
+        distance = math.sqrt(d.dot(d))  # what np.linalg.norm computes, without its wrapper
         success = distance < SUCCESS_DISTANCE
         return StepResult(distance=distance, success=success, terminated=success,
                           info={"goal": self.goal.copy()})

@@ -47,6 +47,7 @@ COLLISION_PENALTY = -2.0
 CLEARANCE_MARGIN = 0.10  # [m] from an obstacle's surface to the arm's centre line
 CLEARANCE_WEIGHT = 0.1   # reward per step at zero clearance, per obstacle, falling linearly
 ACTION_RATE_WEIGHT = 0.05
+BODIES, RADII = (OBSTACLE, POST), (OBSTACLE_RADIUS, POST_RADIUS)
 
 
 def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.ndarray]:
@@ -65,6 +66,28 @@ def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.
     d2 = (gap * gap).sum(axis=1)
     k = int(d2.argmin())
     return math.sqrt(d2[k]), near[k]
+
+
+def segments_distance(points: np.ndarray, centres: np.ndarray) -> tuple[list, list]:
+    """`segment_distance` for several centres (m, 3) at once: the distances [m] and the
+    nearest points, as lists of floats. Each is bitwise what `segment_distance` gives for that
+    centre: the same elementwise operations, np.add.reduce (what .sum calls) over the same
+    three entries, the same clip; only the segment terms are computed once for all centres
+    (tests/test_env_fast_path.py compares the two)."""
+    a = points[:-1]
+    ab = points[1:] - a
+    if not len(ab):
+        nearest = [segment_distance(points, c) for c in centres]
+        return [d for d, _ in nearest], [p.tolist() for _, p in nearest]
+    length2 = np.add.reduce(ab * ab, 1)
+    length2[length2 == 0.0] = 1.0
+    t = np.add.reduce((centres[:, None] - a) * ab, 2) / length2
+    near = a + t.clip(0.0, 1.0, out=t)[:, :, None] * ab
+    gap = near - centres[:, None]
+    d2 = np.add.reduce(gap * gap, 2)
+    k = d2.argmin(axis=1).tolist()
+    return ([math.sqrt(d2[i, j]) for i, j in enumerate(k)],
+            [near[i, j].tolist() for i, j in enumerate(k)])
 
 
 def points_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -200,12 +223,21 @@ class ReachAvoidTask(ReachTask):
     def clearance(self, env: BridgeEnv, body: str = OBSTACLE) -> tuple[float, np.ndarray]:
         """(distance [m] from the surface of `body` to the arm's centre line, the vector from
         the nearest point of that line to the body's centre)."""
+        _, gaps, dirs = self.clearances(env)
+        i = BODIES.index(body)
+        return gaps[i], np.array(dirs[i])
+
+    def clearances(self, env: BridgeEnv) -> tuple[list, list, list]:
+        """Both obstacles at once, once per control step, in BODIES order and as plain floats:
+        their centres, surface clearances [m] to the arm line, and the vectors from the line's
+        nearest points to the centres."""
         def compute():
-            centre = env.engine.object_pose(body).position
-            radius = OBSTACLE_RADIUS if body == OBSTACLE else POST_RADIUS
-            distance, near = segment_distance(self.arm_line(env), centre)
-            return distance - radius, centre - near
-        return env.cached(f"clearance:{body}", compute)
+            centres = [env.engine.object_pose(b).position for b in BODIES]
+            distances, near = segments_distance(self.arm_line(env), np.array(centres))
+            centres = [c.tolist() for c in centres]
+            return (centres, [d - r for d, r in zip(distances, RADII)],
+                    [[c - n for c, n in zip(cs, ns)] for cs, ns in zip(centres, near)])
+        return env.cached("clearances", compute)
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
@@ -219,6 +251,19 @@ class ReachAvoidTask(ReachTask):
                                (self.post - pos) / ob.RELATIVE_SCALE,
                                post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE]])
 
+    def observation_values(self, env: BridgeEnv) -> list:
+        # observation()'s entries as plain floats, with the same operation on each
+        pos = env.ee_pose()[0].tolist()
+        centres, (ball_gap, post_gap), dirs = self.clearances(env)
+        rel, vel = ob.RELATIVE_SCALE, ob.LINEAR_VELOCITY_SCALE
+        (ball, _), (ball_dir, post_dir), post = centres, dirs, self.post.tolist()
+        return (super().observation_values(env)
+                + [(b - p) / rel for b, p in zip(ball, pos)]
+                + [v / vel for v in self.velocity.tolist()]
+                + [d / rel for d in ball_dir] + [ball_gap / rel]
+                + [(c - p) / rel for c, p in zip(post, pos)]
+                + [d / rel for d in post_dir] + [post_gap / rel])
+
     # ----- scoring --------------------------------------------------------------------------
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
@@ -228,8 +273,7 @@ class ReachAvoidTask(ReachTask):
         hit = touching and env.steps > 0
         self.collided = self.collided or hit
         success = distance < SUCCESS_DISTANCE and not self.collided
-        ball_gap, _ = self.clearance(env, OBSTACLE)
-        post_gap, _ = self.clearance(env, POST)
+        ball_gap, post_gap = self.clearances(env)[1]
         penalty = -CLEARANCE_WEIGHT * (max(0.0, 1.0 - ball_gap / CLEARANCE_MARGIN)
                                        + max(0.0, 1.0 - post_gap / CLEARANCE_MARGIN))
         if hit:
