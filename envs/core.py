@@ -346,14 +346,17 @@ class BridgeEnv(gym.Env):
         if action.size != shape[0]:
             raise InvalidArgument(f"action must be {shape[0]} numbers in [-1, 1] ({self.control}"
                                   f"), got shape {action.shape}")
-        action = action.reshape(shape)
+        if action.shape != shape:
+            action = action.reshape(shape)
+        values = action.tolist()
         # checked before clipping, which would turn inf into a valid ±1; the sum of the
         # entries is finite only if every entry is (physics_bridge.engine's _joint_vector says
         # why), and the exact test decides the rare huge actions whose sum overflows
-        if not math.isfinite(sum(action.tolist())) and not np.isfinite(action).all():
+        if not math.isfinite(sum(values)) and not np.isfinite(action).all():
             raise InvalidArgument(f"action contains NaN or inf: {action}")
-        # np.clip's arithmetic without its Python wrapper
-        action = np.minimum(np.maximum(action, -1.0), 1.0)
+        # np.minimum(np.maximum(action, -1.0), 1.0) on the plain floats: every entry is finite,
+        # and `a if a > b else b` returns the second operand on a tie, as numpy does
+        action = np.array([(v if v < 1.0 else 1.0) if v > -1.0 else -1.0 for v in values])
         self.action_change = action - self._last_action
         self._last_action = action
         self._queue.append(action)

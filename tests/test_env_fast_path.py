@@ -58,11 +58,12 @@ def test_quick_paths_match_the_plain_computation_every_step(task, backend):
     assert _same(obs, _plain_observation(env))
     clipped_steps = 0
     for action in _actions(env.action_space.shape, rng):
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=float), -1.0), 1.0)
         quick, general = env._joint_delta_targets(a), env._general_targets(a)
         assert _same(quick[0], general[0]) and _same(quick[1], general[1])
         clipped_steps += bool(np.any(general[0] == env.lower) or np.any(general[0] == env.upper))
         obs, reward, terminated, truncated, info = env.step(action)
+        assert _same(env._last_action, a)
         assert _same(obs, _plain_observation(env))
         assert _same(np.asarray(env.task.observation_values(env), dtype=float),
                      env.task.observation(env))
