@@ -256,7 +256,10 @@ class BridgeEnv(gym.Env):
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position [m] and rotation matrix (cached until the state changes)."""
-        return self.cached("ee_pose", self._read_ee_pose)
+        pose = self._cache.get("ee_pose")  # `cached` spelt out: read several times a step
+        if pose is None:
+            pose = self._cache["ee_pose"] = self._read_ee_pose()
+        return pose
 
     def _read_ee_pose(self):
         pose = self.engine.link_pose(self.robot.ee_link)
@@ -294,8 +297,11 @@ class BridgeEnv(gym.Env):
     def robot_touches(self, body: str) -> frozenset:
         """The robot links in contact with `body` (an object name or 'ground'); empty if none.
         Cheaper than `robot_contacts_with`: no contact forces are computed."""
-        return self.cached(f"touching:{body}",
-                           lambda: self.engine.touching(body) & self._link_set)
+        key = f"touching:{body}"  # `cached` spelt out: called for every obstacle every step
+        links = self._cache.get(key)
+        if links is None:
+            links = self._cache[key] = self.engine.touching(body) & self._link_set
+        return links
 
     # ----- gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

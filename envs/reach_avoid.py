@@ -68,26 +68,40 @@ def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.
     return math.sqrt(d2[k]), near[k]
 
 
-def segments_distance(points: np.ndarray, centres: np.ndarray) -> tuple[list, list]:
-    """`segment_distance` for several centres (m, 3) at once: the distances [m] and the
-    nearest points, as lists of floats. Each is bitwise what `segment_distance` gives for that
-    centre: the same elementwise operations, np.add.reduce (what .sum calls) over the same
-    three entries, the same clip; only the segment terms are computed once for all centres
-    (tests/test_env_fast_path.py compares the two)."""
-    a = points[:-1]
-    ab = points[1:] - a
-    if not len(ab):
-        nearest = [segment_distance(points, c) for c in centres]
+def segments_distance(points: np.ndarray, centres) -> tuple[list, list]:
+    """`segment_distance` for several centres (each 3 floats) at once: the distances [m] and
+    the nearest points, as lists of floats, bitwise what `segment_distance` gives for each.
+
+    Written on plain floats: for a polyline of a few points a numpy call (broadcast, reduced)
+    costs more than the arithmetic, and the arm's clearance to both obstacles is needed every
+    step. Each value gets the same IEEE operations in the same order as in the array code:
+    numpy sums the three products of a row of a (k, 3) array as (x + y) + z; np.clip(t, 0, 1)
+    keeps t unless it lies outside [0, 1] (so -0.0 stays -0.0, as here); argmin picks the first
+    smallest entry (a strict < here). Positions are finite, so no NaN reaches the comparisons.
+    tests/test_env_fast_path.py compares the two on random and degenerate polylines."""
+    if len(points) < 2:
+        nearest = [segment_distance(points, np.asarray(c, dtype=float)) for c in centres]
         return [d for d, _ in nearest], [p.tolist() for _, p in nearest]
-    length2 = np.add.reduce(ab * ab, 1)
-    length2[length2 == 0.0] = 1.0
-    t = np.add.reduce((centres[:, None] - a) * ab, 2) / length2
-    near = a + t.clip(0.0, 1.0, out=t)[:, :, None] * ab
-    gap = near - centres[:, None]
-    d2 = np.add.reduce(gap * gap, 2)
-    k = d2.argmin(axis=1).tolist()
-    return ([math.sqrt(d2[i, j]) for i, j in enumerate(k)],
-            [near[i, j].tolist() for i, j in enumerate(k)])
+    pts = points.tolist()
+    segments = []
+    for (a0, a1, a2), (b0, b1, b2) in zip(pts, pts[1:]):
+        d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+        length2 = (d0 * d0 + d1 * d1) + d2 * d2
+        segments.append((a0, a1, a2, d0, d1, d2, 1.0 if length2 == 0.0 else length2))
+    distances, nearest = [], []
+    for c0, c1, c2 in centres:
+        best = near = None
+        for a0, a1, a2, d0, d1, d2, length2 in segments:
+            t = (((c0 - a0) * d0 + (c1 - a1) * d1) + (c2 - a2) * d2) / length2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            n0, n1, n2 = a0 + t * d0, a1 + t * d1, a2 + t * d2
+            g0, g1, g2 = n0 - c0, n1 - c1, n2 - c2
+            gap2 = (g0 * g0 + g1 * g1) + g2 * g2
+            if best is None or gap2 < best:
+                best, near = gap2, [n0, n1, n2]
+        distances.append(math.sqrt(best))
+        nearest.append(near)
+    return distances, nearest
 
 
 def points_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -138,9 +152,12 @@ class ReachAvoidTask(ReachTask):
                           rgba=(0.9, 0.6, 0.1, 1.0))]
 
     def obstacle_position(self, t: float) -> np.ndarray:
-        pos = self.crossing + self.velocity * (t - self.crossing_time)
+        # crossing + velocity * (t - crossing_time), entry by entry on plain floats (the same
+        # operations as the array expression; cheaper for three entries, every step)
+        dt = t - self.crossing_time
+        pos = [c + v * dt for c, v in zip(self.crossing.tolist(), self.velocity.tolist())]
         pos[2] = max(pos[2], MIN_HEIGHT)
-        return pos
+        return np.array(pos)
 
     # ----- layout ---------------------------------------------------------------------------
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
@@ -236,9 +253,8 @@ class ReachAvoidTask(ReachTask):
         their centres, surface clearances [m] to the arm line, and the vectors from the line's
         nearest points to the centres."""
         def compute():
-            centres = [env.engine.object_pose(b).position for b in BODIES]
-            distances, near = segments_distance(self.arm_line(env), np.array(centres))
-            centres = [c.tolist() for c in centres]
+            centres = [env.engine.object_pose(b).position.tolist() for b in BODIES]
+            distances, near = segments_distance(self.arm_line(env), centres)
             return (centres, [d - r for d, r in zip(distances, RADII)],
                     [[c - n for c, n in zip(cs, ns)] for cs, ns in zip(centres, near)])
         return env.cached("clearances", compute)

@@ -101,7 +101,7 @@ def test_segments_distance_gives_segment_distance_for_each_centre():
             centres[1] = points[int(rng.integers(k))]  # on a vertex
         if k > 1 and rng.random() < 0.2:
             centres[0] = points[0] + 0.5 * (points[1] - points[0])  # on a segment
-        distances, nearest = segments_distance(points, centres)
+        distances, nearest = segments_distance(points, centres.tolist())
         for centre, d, near in zip(centres, distances, nearest):
             d_ref, near_ref = segment_distance(points, centre)
             assert d == d_ref and _same(np.array(near), near_ref)
