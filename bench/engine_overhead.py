@@ -8,8 +8,9 @@ and, on MuJoCo, a 1 kHz control loop as a controller runs it, against raw `mj_st
 copy of qpos and qvel (what a hand-written loop reads back):
   loop       apply_pd_control(q, kp=400, kd=40, gravity_compensation=True) + step(1) + sync_state()
   step+sync  step(1) + sync_state() alone
-All run in the same process, interleaved, best of several repeats; the ratio is what
-counts, since absolute times move with the machine's load.
+All run in the same process, interleaved, best of several repeats, timed in CPU seconds of
+this process (on a shared machine the wall clock also counts the time other jobs held the
+core); the ratio is what counts, since absolute times move with the machine's load.
 
     python bench/engine_overhead.py [--steps 5000] [--repeats 5]
 """
@@ -120,9 +121,9 @@ def best_of_interleaved(fns, repeats: int) -> list[float]:
     best = [float("inf")] * len(fns)
     for _ in range(repeats):
         for i, fn in enumerate(fns):
-            start = time.perf_counter()
+            start = time.process_time()
             fn()
-            best[i] = min(best[i], time.perf_counter() - start)
+            best[i] = min(best[i], time.process_time() - start)
     return best
 
 

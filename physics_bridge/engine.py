@@ -13,6 +13,7 @@ from __future__ import annotations
 import abc
 import math
 import numbers
+import operator
 from dataclasses import dataclass, field
 from enum import Enum
 from types import MappingProxyType
@@ -142,6 +143,7 @@ LIMIT_TOLERANCE = 1e-6
 # driven at 1000 N·m sit 10 rad past it, each without a word.
 LIMIT_BREACH = 0.1
 _SPEED_SQUARED = DIVERGENCE_SPEED ** 2
+_le = operator.le
 
 MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
 # [m/s²] about 10 g; a larger gravity is a units mistake (9810 is mm/s²), and the engines blow
@@ -238,10 +240,8 @@ class BasePhysicsEngine(abc.ABC):
         # preallocated for the per-call checks (see _check_state, _joint_vector)
         self._zeros = np.zeros(self._n_joints)
         self._zeros.flags.writeable = False  # also the dq_des of every PD call without one
-        # q >= lower, then q <= upper, for the state check's quick test
-        self._within_both = np.zeros(2 * self._n_joints, dtype=bool)
-        self._within = self._within_both[:self._n_joints], self._within_both[self._n_joints:]
-        self._within_n = 2 * self._n_joints
+        # the breach bounds as Python floats, for the state check's quick test
+        self._breach_lists = self._breach_lower.tolist(), self._breach_upper.tolist()
         # the last gains checked, per name: (what was passed, the checked read-only array)
         self._gains_checked: dict = {}
         self._closed = False
@@ -373,18 +373,19 @@ class BasePhysicsEngine(abc.ABC):
     def _check_state(self, time: float, q: np.ndarray, dq: np.ndarray) -> None:
         """Raise SimulationDiverged when (q, dq) at `time` is not a physical state."""
         # On every step() (and every PyBullet substep), so it starts with a quick test that
-        # passes only states the full test below passes, in four numpy calls and no reduction
-        # (a reduction such as min() costs several of them):
+        # passes only states the full test below passes:
+        # - lower <= q_i <= upper for each i, compared exactly as Python floats (a float64
+        #   converts to a Python float exactly); NaN compares False, so it fails too. Right
+        #   after a physics step this costs less than numpy comparisons on 7-9 values, whose
+        #   ufunc machinery the step has pushed out of the CPU's caches;
         # - dq.dq < 80² implies |dq_i| < 80 for each i (a sum of non-negative squares rounds to
-        #   no less than its largest term);
-        # - q >= lower and q <= upper compared exactly, counted in one call; NaN compares
-        #   False, so it fails too.
+        #   no less than its largest term).
         # What fails it (NaN, inf, an overflowing dq.dq, a joint on or past a bound) goes to
         # the full test, which says which joint failed and why.
-        within_lower, within_upper = self._within
-        np.greater_equal(q, self._breach_lower, out=within_lower)
-        np.less_equal(q, self._breach_upper, out=within_upper)
-        if dq.dot(dq) < _SPEED_SQUARED and np.count_nonzero(self._within_both) == self._within_n:
+        lower, upper = self._breach_lists
+        q_list = q.tolist()
+        if all(map(_le, lower, q_list)) and all(map(_le, q_list, upper)) \
+                and dq.dot(dq) < _SPEED_SQUARED:
             return
         bad = ~np.isfinite(q) | ~(np.abs(dq) < DIVERGENCE_SPEED)
         if bad.any():

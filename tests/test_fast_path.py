@@ -84,13 +84,50 @@ def test_mujoco_actuators_hold_the_pd_laws_reference_arithmetic(panda):
                 eng.set_link_mass(eng.link_names[2], 2.5)
             kd = 30.0
             eng.apply_pd_control(q_des, dq_des, kp=kp, kd=kd, gravity_compensation=k % 3 > 0)
-            dq_ref = np.zeros(eng.n_joints) if dq_des is None else dq_des
             kd_ref = np.full(eng.n_joints, kd)
-            assert np.array_equal(d.ctrl[act], kp * q_des + kd_ref * dq_ref)
+            if dq_des is None:  # a position servo: gain kp, ctrl q_des
+                assert np.array_equal(m.actuator_gainprm[act, 0], kp)
+                assert np.array_equal(d.ctrl[act], q_des)
+            else:  # a torque motor with the PD command as its ctrl
+                assert np.all(m.actuator_gainprm[act, 0] == 1.0)
+                assert np.array_equal(d.ctrl[act], kp * q_des + kd_ref * dq_des)
             assert np.array_equal(m.actuator_biasprm[act, 1], -kp)
             assert np.array_equal(m.actuator_biasprm[act, 2], -kd_ref)
             assert np.all(m.body_gravcomp[robot_bodies] == (1.0 if k % 3 > 0 else 0.0))
             eng.step(2)
+
+
+def test_mujoco_servo_form_gives_the_torque_forms_forces_bitwise(panda):
+    """Without dq_des the adapter runs its motors as position servos (gain kp, ctrl q_des);
+    their forces must be the torque form's (gain 1, ctrl kp*q_des + kd*0) bit for bit, sign
+    of zero included: on states and targets with exact zeros, -0.0 and zero gains."""
+    if "mujoco" not in pb.available_backends():
+        pytest.skip("MuJoCo is not installed")
+    import mujoco
+    with pb.make_engine("mujoco", panda.path, dt=0.001, home=panda.home, ground=False) as eng:
+        m, d, n = eng.m, eng.d, eng.n_joints
+        rng = np.random.default_rng(11)
+        inside = np.clip(np.zeros(n), eng.model.lower, eng.model.upper)
+        compared = 0
+        for k in range(200):
+            q = inside if k % 4 == 0 else np.clip(panda.home + rng.uniform(-0.3, 0.3, n),
+                                                  eng.model.lower, eng.model.upper)
+            dq = np.zeros(n) if k % 3 == 0 else rng.uniform(-1.0, 1.0, n)
+            eng.reset(q, dq)
+            q_des = np.where(rng.uniform(size=n) < 0.5, -0.0, 0.0) if k % 2 else \
+                panda.home + rng.uniform(-0.2, 0.2, n)
+            kp = np.where(rng.uniform(size=n) < 0.3, 0.0, rng.uniform(10.0, 500.0, n))
+            kd = 0.0 if k % 5 == 0 else float(rng.uniform(1.0, 50.0))
+            forces = []
+            for dq_des in (None, np.zeros(n)):  # a fresh zeros array takes the torque form
+                eng.apply_pd_control(q_des, dq_des, kp=kp, kd=kd)
+                mujoco.mj_forward(m, d)
+                forces.append(d.qfrc_actuator[eng._dadr].copy())
+            servo, torque = forces
+            assert np.array_equal(servo, torque)
+            assert np.array_equal(np.signbit(servo), np.signbit(torque))
+            compared += int(np.count_nonzero(servo == 0.0))
+        assert compared > 100  # exact zeros were among the forces compared
 
 
 def _reference_failure(eng, q, dq):

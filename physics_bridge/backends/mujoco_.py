@@ -43,6 +43,7 @@ _INSTABILITY_INDEX = np.array([int(w) for w in _INSTABILITY_WARNINGS])
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}
 
 _new_tuple = tuple.__new__
+_UNIT_GAIN = object()  # gainprm holds 1: the actuators are torque motors
 
 # what a batch saves before it runs, to replay it step by step when it went unstable
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -246,9 +247,12 @@ class MujocoEngine(BasePhysicsEngine):
             self._tau_view, self._ctrl_view = d.qfrc_actuator[self._d_ix], d.ctrl[self._act_ix]
             bias = m.actuator_biasprm[self._act_ix]
             self._bias_q, self._bias_dq = bias[:, 1], bias[:, 2]
+            self._gain_view = m.actuator_gainprm[self._act_ix, 0]
         self._pd_terms = np.empty(self.n_joints), np.empty(self.n_joints)
         # the gain arrays whose negatives biasprm holds now; None once anything else wrote it
         self._bias_gains = None
+        # what gainprm holds: _UNIT_GAIN (1, a torque motor), or the kp array of a servo
+        self._gain_now = _UNIT_GAIN
 
     # ----- state ----------------------------------------------------------------------------
     def _current_time(self) -> float:
@@ -279,6 +283,7 @@ class MujocoEngine(BasePhysicsEngine):
     def _set_torque(self, tau) -> None:
         self.m.actuator_biasprm[self._act_ix, 1:3] = 0.0
         self._bias_gains = None
+        self._unit_gain()
         self._set_gravcomp(False)
         self.d.ctrl[self._act_ix] = tau
 
@@ -291,7 +296,7 @@ class MujocoEngine(BasePhysicsEngine):
             self._set_gravcomp(gravity_compensation)
             self.d.ctrl[self._act_ix] = kp * q_des + kd * dq_des
             return
-        # The same arithmetic as above, into held arrays. biasprm is written only here and in
+        # The same forces as above, into held arrays. biasprm is written only here and in
         # _set_torque, so when kp and kd are the very arrays of the last call, biasprm still
         # holds their negatives: the base class hands over the same read-only arrays for the
         # same gains (its gain check remembers them), and any other gain array is a new object
@@ -300,17 +305,32 @@ class MujocoEngine(BasePhysicsEngine):
         if last is None or last[0] is not kp or last[1] is not kd:
             np.negative(kp, out=self._bias_q)
             np.negative(kd, out=self._bias_dq)
-            # kd * 0, the velocity term of every call without dq_des, for these gains
-            last = self._bias_gains = (kp, kd, kd * self._zeros)
+            self._bias_gains = (kp, kd)
         if gravity_compensation is not self._gravcomp_on:  # a bool, or None when unknown
             self._set_gravcomp(gravity_compensation)
+        if dq_des is self._zeros:
+            # Without dq_des the motor works as a position servo: gain kp, ctrl q_des, so the
+            # force kp*q_des + bias needs no arithmetic here. It is the torque motor's force
+            # bit for bit: there ctrl = kp*q_des + kd*0 differs from kp*q_des only by turning
+            # -0.0 into +0.0, and the affine bias MuJoCo adds is never -0.0 (it includes
+            # biasprm[0] = +0.0), so both sums give +0.0 there; tests/test_fast_path.py checks
+            # the forces bit for bit on states, targets and gains with exact zeros and -0.0.
+            if self._gain_now is not kp:
+                self._gain_view[:] = kp
+                self._gain_now = kp
+            self._ctrl_view[:] = q_des
+            return
+        self._unit_gain()
         p_term, d_term = self._pd_terms
         np.multiply(kp, q_des, out=p_term)
-        if dq_des is self._zeros:
-            d_term = last[2]
-        else:
-            np.multiply(kd, dq_des, out=d_term)
+        np.multiply(kd, dq_des, out=d_term)
         np.add(p_term, d_term, out=self._ctrl_view)
+
+    def _unit_gain(self) -> None:
+        """gainprm back to 1: ctrl is the whole command (a torque, or kp*q_des + kd*dq_des)."""
+        if self._gain_now is not _UNIT_GAIN:
+            self.m.actuator_gainprm[self._act_ix, 0] = 1.0
+            self._gain_now = _UNIT_GAIN
 
     def _set_gravcomp(self, on: bool) -> None:
         if on != self._gravcomp_on:
