@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 import physics_bridge as pb
+from physics_bridge import InvalidArgument
 
 from . import observation as ob
 from .core import BridgeEnv, StepResult
@@ -244,6 +245,9 @@ class ReachAvoidTask(ReachTask):
     def clearance(self, env: BridgeEnv, body: str = OBSTACLE) -> tuple[float, np.ndarray]:
         """(distance [m] from the surface of `body` to the arm's centre line, the vector from
         the nearest point of that line to the body's centre)."""
+        if body not in BODIES:
+            raise InvalidArgument(f"clearance is kept for the obstacles {', '.join(BODIES)}; "
+                                  f"got {body!r}")
         _, gaps, dirs = self.clearances(env)
         i = BODIES.index(body)
         return gaps[i], np.array(dirs[i])
