@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 import physics_bridge as pb
+from physics_bridge import InvalidArgument
 
 from . import observation as ob
 from .core import BridgeEnv, StepResult
@@ -47,6 +48,7 @@ COLLISION_PENALTY = -2.0
 CLEARANCE_MARGIN = 0.10  # [m] from an obstacle's surface to the arm's centre line
 CLEARANCE_WEIGHT = 0.1   # reward per step at zero clearance, per obstacle, falling linearly
 ACTION_RATE_WEIGHT = 0.05
+BODIES, RADII = (OBSTACLE, POST), (OBSTACLE_RADIUS, POST_RADIUS)
 
 
 def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.ndarray]:
@@ -65,6 +67,42 @@ def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.
     d2 = (gap * gap).sum(axis=1)
     k = int(d2.argmin())
     return math.sqrt(d2[k]), near[k]
+
+
+def segments_distance(points: np.ndarray, centres) -> tuple[list, list]:
+    """`segment_distance` for several centres (each 3 floats) at once: the distances [m] and
+    the nearest points, as lists of floats, bitwise what `segment_distance` gives for each.
+
+    Written on plain floats: for a polyline of a few points a numpy call (broadcast, reduced)
+    costs more than the arithmetic, and the arm's clearance to both obstacles is needed every
+    step. Each value gets the same IEEE operations in the same order as in the array code:
+    numpy sums the three products of a row of a (k, 3) array as (x + y) + z; np.clip(t, 0, 1)
+    keeps t unless it lies outside [0, 1] (so -0.0 stays -0.0, as here); argmin picks the first
+    smallest entry (a strict < here). Positions are finite, so no NaN reaches the comparisons.
+    tests/test_env_fast_path.py compares the two on random and degenerate polylines."""
+    if len(points) < 2:
+        nearest = [segment_distance(points, np.asarray(c, dtype=float)) for c in centres]
+        return [d for d, _ in nearest], [p.tolist() for _, p in nearest]
+    pts = points.tolist()
+    segments = []
+    for (a0, a1, a2), (b0, b1, b2) in zip(pts, pts[1:]):
+        d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+        length2 = (d0 * d0 + d1 * d1) + d2 * d2
+        segments.append((a0, a1, a2, d0, d1, d2, 1.0 if length2 == 0.0 else length2))
+    distances, nearest = [], []
+    for c0, c1, c2 in centres:
+        best = near = None
+        for a0, a1, a2, d0, d1, d2, length2 in segments:
+            t = (((c0 - a0) * d0 + (c1 - a1) * d1) + (c2 - a2) * d2) / length2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            n0, n1, n2 = a0 + t * d0, a1 + t * d1, a2 + t * d2
+            g0, g1, g2 = n0 - c0, n1 - c1, n2 - c2
+            gap2 = (g0 * g0 + g1 * g1) + g2 * g2
+            if best is None or gap2 < best:
+                best, near = gap2, [n0, n1, n2]
+        distances.append(math.sqrt(best))
+        nearest.append(near)
+    return distances, nearest
 
 
 def points_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -115,15 +153,18 @@ class ReachAvoidTask(ReachTask):
                           rgba=(0.9, 0.6, 0.1, 1.0))]
 
     def obstacle_position(self, t: float) -> np.ndarray:
-        pos = self.crossing + self.velocity * (t - self.crossing_time)
+        # crossing + velocity * (t - crossing_time), entry by entry on plain floats (the same
+        # operations as the array expression; cheaper for three entries, every step)
+        dt = t - self.crossing_time
+        pos = [c + v * dt for c, v in zip(self.crossing.tolist(), self.velocity.tolist())]
         pos[2] = max(pos[2], MIN_HEIGHT)
-        return pos
+        return np.array(pos)
 
     # ----- layout ---------------------------------------------------------------------------
     def reset(self, env: BridgeEnv, rng: np.random.Generator) -> None:
         super().reset(env, rng)
         start, _ = env.ee_pose()
-        links = np.array([env.engine.link_pose(n).position for n in env.engine.link_names])
+        links = env.engine.link_positions(env.engine.link_names)
         self._draw_ball(env, rng, start, links)
         self._draw_post(rng, start, links)
         self.collided = False
@@ -149,10 +190,13 @@ class ReachAvoidTask(ReachTask):
             early = np.array([self.obstacle_position(k * env.dt_control)
                               for k in range(START_STEPS + 1)])
             gap = np.sqrt(((links[:, None] - early[None]) ** 2).sum(axis=2)).min()
+            # both tests must pass; the cheap one first, the path only for a clear start
+            if not gap - OBSTACLE_RADIUS > START_CLEARANCE:
+                continue
             path = self.crossing + self.velocity * (times[:, None] - self.crossing_time)
             path[:, 2] = np.maximum(path[:, 2], MIN_HEIGHT)
             near_base = float(points_to_segment(path, column[0], column[1]).min())
-            if gap - OBSTACLE_RADIUS > START_CLEARANCE and near_base > BASE_CLEARANCE:
+            if near_base > BASE_CLEARANCE:
                 break
 
     @staticmethod
@@ -175,14 +219,15 @@ class ReachAvoidTask(ReachTask):
         for k in range(MAX_PATH_DRAWS):
             side = rng.normal(size=3)
             side -= side.dot(axis) * axis
-            side /= max(float(np.linalg.norm(side)), 1e-9)
+            side /= max(math.sqrt(side.dot(side)), 1e-9)  # np.linalg.norm's arithmetic
             widen = POST_WIDEN * k / MAX_PATH_DRAWS
             self.post = (start + rng.uniform(*POST_ROUTE) * route
                          + rng.uniform(POST_OFFSET[0], POST_OFFSET[1] + widen) * side)
             self.post[2] = max(self.post[2], POST_RADIUS + 0.03)
             clear_start = np.sqrt(((links - self.post) ** 2).sum(axis=1)).min() - POST_RADIUS
-            if segment_distance(hand, self.post)[0] > POST_GOAL_CLEARANCE \
-                    and clear_start > POST_START_CLEARANCE:
+            # the start test first: it fails far more often (5 in 6 draws) and costs less
+            if clear_start > POST_START_CLEARANCE \
+                    and segment_distance(hand, self.post)[0] > POST_GOAL_CLEARANCE:
                 return
         self.post = np.array(POST_PARKED)
 
@@ -200,12 +245,23 @@ class ReachAvoidTask(ReachTask):
     def clearance(self, env: BridgeEnv, body: str = OBSTACLE) -> tuple[float, np.ndarray]:
         """(distance [m] from the surface of `body` to the arm's centre line, the vector from
         the nearest point of that line to the body's centre)."""
+        if body not in BODIES:
+            raise InvalidArgument(f"clearance is kept for the obstacles {', '.join(BODIES)}; "
+                                  f"got {body!r}")
+        _, gaps, dirs = self.clearances(env)
+        i = BODIES.index(body)
+        return gaps[i], np.array(dirs[i])
+
+    def clearances(self, env: BridgeEnv) -> tuple[list, list, list]:
+        """Both obstacles at once, once per control step, in BODIES order and as plain floats:
+        their centres, surface clearances [m] to the arm line, and the vectors from the line's
+        nearest points to the centres."""
         def compute():
-            centre = env.engine.object_pose(body).position
-            radius = OBSTACLE_RADIUS if body == OBSTACLE else POST_RADIUS
-            distance, near = segment_distance(self.arm_line(env), centre)
-            return distance - radius, centre - near
-        return env.cached(f"clearance:{body}", compute)
+            centres = [env.engine.object_pose(b).position.tolist() for b in BODIES]
+            distances, near = segments_distance(self.arm_line(env), centres)
+            return (centres, [d - r for d, r in zip(distances, RADII)],
+                    [[c - n for c, n in zip(cs, ns)] for cs, ns in zip(centres, near)])
+        return env.cached("clearances", compute)
 
     def observation(self, env: BridgeEnv) -> np.ndarray:
         pos, _ = env.ee_pose()
@@ -219,6 +275,19 @@ class ReachAvoidTask(ReachTask):
                                (self.post - pos) / ob.RELATIVE_SCALE,
                                post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE]])
 
+    def observation_values(self, env: BridgeEnv) -> list:
+        # observation()'s entries as plain floats, with the same operation on each
+        pos = env.ee_pose()[0].tolist()
+        centres, (ball_gap, post_gap), dirs = self.clearances(env)
+        rel, vel = ob.RELATIVE_SCALE, ob.LINEAR_VELOCITY_SCALE
+        (ball, _), (ball_dir, post_dir), post = centres, dirs, self.post.tolist()
+        return (super().observation_values(env)
+                + [(b - p) / rel for b, p in zip(ball, pos)]
+                + [v / vel for v in self.velocity.tolist()]
+                + [d / rel for d in ball_dir] + [ball_gap / rel]
+                + [(c - p) / rel for c, p in zip(post, pos)]
+                + [d / rel for d in post_dir] + [post_gap / rel])
+
     # ----- scoring --------------------------------------------------------------------------
     def evaluate(self, env: BridgeEnv) -> StepResult:
         pos, _ = env.ee_pose()
@@ -228,8 +297,7 @@ class ReachAvoidTask(ReachTask):
         hit = touching and env.steps > 0
         self.collided = self.collided or hit
         success = distance < SUCCESS_DISTANCE and not self.collided
-        ball_gap, _ = self.clearance(env, OBSTACLE)
-        post_gap, _ = self.clearance(env, POST)
+        ball_gap, post_gap = self.clearances(env)[1]
         penalty = -CLEARANCE_WEIGHT * (max(0.0, 1.0 - ball_gap / CLEARANCE_MARGIN)
                                        + max(0.0, 1.0 - post_gap / CLEARANCE_MARGIN))
         if hit:
