@@ -194,7 +194,7 @@ class AvoidingController:
         is posed for the state they lead to: labels right for the delayed dynamics. With no
         latency nothing is queued and the arm carries its present speed."""
         env = self.env
-        queued = [np.asarray(a)[:env.n_arm] * self.scale for a in env._queue]
+        queued = [np.asarray(a)[:env.n_arm] * self.scale for a in env.pending_actions]
         if not queued:
             return np.zeros(env.n_arm), env.state.dq[env.arm_index] * env.dt_control
         return np.sum(queued, axis=0), queued[-1]
@@ -207,7 +207,7 @@ class AvoidingController:
         engine, arm = env.engine, env.arm_index
         q = env.state.q
         ahead, carry = self._pending()
-        t_ball = (env.steps + len(env._queue) + LOOKAHEAD) * env.dt_control
+        t_ball = (env.steps + len(env.pending_actions) + LOOKAHEAD) * env.dt_control
         ball = task.obstacle_position(t_ball)
         ball_now = self._ball_when_it_lands()
         # (centre, radius, its motion over the step, margin, whether it is the moving ball)
@@ -248,9 +248,9 @@ class AvoidingController:
     def _ball_when_it_lands(self) -> np.ndarray:
         """The moving ball where it will be when the next action starts to move the arm."""
         env = self.env
-        if not env._queue:
+        if not env.pending_actions:
             return env.engine.object_pose(OBSTACLE).position
-        return env.task.obstacle_position((env.steps + len(env._queue)) * env.dt_control)
+        return env.task.obstacle_position((env.steps + len(env.pending_actions)) * env.dt_control)
 
     @staticmethod
     def _point_jacobian(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -302,7 +302,7 @@ class AvoidingController:
         # wait for a coming ball to pass rather than press on into it, and step out of its way
         slow = 1.0 if escape is None else min(1.0, max(0.0, ball_gap - BALL_MARGIN) / SLOW_GAP)
         jac = env.engine.jacobian(env.robot.ee_link, env.state.q)[:, env.arm_index]
-        if env._queue:  # where the queued actions will have taken the hand
+        if env.pending_actions:  # where the queued actions will have taken the hand
             motion = jac @ self._pending()[0]
             pos = pos + motion[:3]
             rot = _rotation(motion[3:]) @ rot

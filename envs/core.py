@@ -254,6 +254,13 @@ class BridgeEnv(gym.Env):
     def q(self) -> np.ndarray:
         return self.state.q
 
+    @property
+    def pending_actions(self) -> tuple[np.ndarray, ...]:
+        """The clipped actions waiting in the latency queue, oldest first: the next step
+        applies the first of them (empty without latency). A controller that knows them can
+        plan for the state they lead to."""
+        return tuple(self._queue)
+
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position [m] and rotation matrix (cached until the state changes)."""
         pose = self._cache.get("ee_pose")  # `cached` spelt out: read several times a step
