@@ -210,8 +210,14 @@ def align(ctx, finish, nominal, delay, max_shift):
     """Residual with the torque delayed by `delay` (the profile's) plus the d0 in
     [0, max_shift] that fits best; the total is stored as ctx.cache['alignment'].
     `finish` completes a residual (the model's dry friction)."""
+    def at_shift(total):
+        return finish(shifted(ctx.fine, ctx.data.t, total, ctx.fine_cols) - nominal)
+
     def residual(d0):
-        return finish(shifted(ctx.fine, ctx.data.t, delay + d0, ctx.fine_cols) - nominal)
+        return at_shift(delay + d0)
+    # the exact residual at any torque shift, the model's dry friction included: a delay's
+    # prediction must go through the friction that holds a stuck joint (`effects.delay`)
+    ctx.cache["residual_at_shift"] = at_shift
     ctx.weights = 1.0 / noise_floor(residual(0.0), ctx) ** 2
     d0 = 0.0
     if max_shift > 0:

@@ -90,6 +90,28 @@ def test_a_delay_and_an_encoder_offset_near_three_times_the_floor_are_found(plan
     assert d.findings[0]["params"]["offset"] == pytest.approx(offset, rel=0.3)
 
 
+@pytest.mark.slow
+def test_a_delay_on_an_arm_whose_model_has_dry_friction_is_found_near_three_times_its_floor(
+        tmp_path):
+    """The xArm6's model carries 1 N·m of dry friction on every joint, which holds its joints
+    still a large part of the time. A 4 ms delay is 3.2x the clean twin's held-out gap there
+    (`case_rules`, same seed and nuisances); it is named only if the delay's prediction goes
+    through that friction (a held joint's friction holds the delayed torque too)."""
+    from sim2real.case_rules import detectability
+    from sim2real.cases_mjplant import _Arm
+    xarm = robot_path("xarm6")
+    arm = _Arm(xarm, SETTINGS, SEED)
+    floor = arm.gaps(run_plant(xarm, (), SETTINGS, seed=SEED))
+    path = tmp_path / "delay.csv"
+    log = run_plant(xarm, [Planted("actuation_delay", params={"delay": 4e-3})], SETTINGS,
+                    seed=SEED, out=path)
+    assert 2.5 < detectability(arm.gaps(log), floor) < 4.0   # near 3x: a hard case
+    d = diagnose(xarm, path)
+    assert [f["effect"] for f in d.findings] == ["actuation_delay"]
+    # the total lag includes the drive's hold of each command (up to half a sample)
+    assert d.findings[0]["params"]["delay"] == pytest.approx(4.4e-3, abs=1.0e-3)
+
+
 def _gaz_friction(joint, phi1, viscous):
     return Planted("joint_friction", joint, params={"phi1": phi1, "phi2": 40.0, "phi3": 0.01,
                                                     "viscous": viscous})

@@ -23,10 +23,21 @@ def shifted(fine, t, delay, cols=None):
 def candidates(ctx):
     t = ctx.data.t
     d0 = ctx.cache.get("alignment", 0.0)
-    base = shifted(ctx.fine, t, d0, ctx.fine_cols)
+    exact = ctx.cache.get("residual_at_shift")
+    if exact is not None:
+        # the change of the nominal residual itself: where the model has dry friction, a
+        # stuck joint's friction holds the delayed torque's difference too, and a prediction
+        # that ignores it (the torque difference alone) puts a residual where there is none
+        # (the xArm6's 1 N·m friction holds its joints a large part of the time)
+        base = exact(d0)
 
-    def predict(d):
-        return base - shifted(ctx.fine, t, d0 + d, ctx.fine_cols)
+        def predict(d):
+            return base - exact(d0 + d)
+    else:
+        base = shifted(ctx.fine, t, d0, ctx.fine_cols)
+
+        def predict(d):
+            return base - shifted(ctx.fine, t, d0 + d, ctx.fine_cols)
 
     def fitter(r, ctx, warm=None):
         step = 1.0 / ctx.fine.rate
