@@ -222,6 +222,24 @@ def test_a_drive_clipping_the_peaks_of_its_command_is_a_saturation(tmp_path):
     assert top["reduction"] >= 0.8
 
 
+@pytest.mark.slow
+def test_a_drive_clipping_just_under_a_quarter_of_its_command_is_a_saturation(tmp_path):
+    """The xArm6's joint 5 saturating at 1.9 N·m, clipping 20-25% of its command (a tuning
+    case of the benchmark, seed 101): its best limit sits just above the search's 25% line,
+    and it is named with that limit, not turned down as resting on a bound."""
+    settings = PlantSettings(duration=10.0, encoder_noise=4.356e-5, velocity_cutoff=149.09,
+                             torque_noise=0.00915, jitter=3.45e-5, drop=0.00829, bandwidth=2.942,
+                             damping_ratio=0.633, feedforward=True, harmonics=2, band=0.6771,
+                             amplitude=0.4642)
+    xarm = robot_path("xarm6")
+    planted = [Planted("torque_saturation", "joint5", params={"limit": 1.9})]
+    log = run_plant(xarm, planted, settings, seed=10100329, out=tmp_path / "sat.csv")
+    assert 0.2 < np.mean(np.abs(log["tau"][:, 4]) >= 1.9 * (1 - 1e-6)) < 0.25
+    top = diagnose(xarm, tmp_path / "sat.csv").findings[0]
+    assert (top["effect"], top["joint"]) == ("torque_saturation", "joint5")
+    assert top["params"]["limit"] == pytest.approx(1.9, rel=0.03)
+
+
 # ----- the hardware proxy -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_panda_log(tmp_path_factory):

@@ -128,6 +128,10 @@ def _armature(ctx, j, name):
 # needs to follow its path (the arm falls behind and the PD command winds up past the limit on
 # 55-85% of the log) is outside this bound too: that is a tracking loss, not a peak saturation.
 MAX_CLIPPED = 0.25
+# the search itself reaches a little lower, so that a limit clipping just under MAX_CLIPPED (a
+# drive at its peaks, chattering there) is fitted at its optimum instead of at the search's
+# edge, where it could not be told from a fit that wants a lower limit still
+SEARCH_CLIPPED = 0.3
 
 
 def _saturation(ctx, j, name):
@@ -137,7 +141,7 @@ def _saturation(ctx, j, name):
     tau = ctx.fine_signal("tau_raw", j)
     mag = np.abs(tau)
     top = float(np.quantile(mag, 0.9995))
-    lowest = max(float(np.quantile(mag, 1.0 - MAX_CLIPPED)), 1e-3)
+    lowest = max(float(np.quantile(mag, 1.0 - SEARCH_CLIPPED)), 1e-3)
 
     def predict(limit):
         pred = np.zeros((ctx.n, len(ctx.idx)))
@@ -152,9 +156,11 @@ def _saturation(ctx, j, name):
         limit = bounded_search(sse, lowest, top, grid=16, log_scale=False,
                                warm=warm[0] if warm else None)
         bound = None
-        if limit <= lowest + 1e-2 * (top - lowest):   # within the search's tolerance
-            bound = (f"limit = {lowest:.4g} N·m, where it would clip {MAX_CLIPPED:.0%} of the "
-                     "samples: a drive saturates at its command's peaks only")
+        clipped = float(np.mean(mag >= limit))
+        if clipped > MAX_CLIPPED:
+            bound = (f"limit = {limit:.4g} N·m, where it would clip {clipped:.0%} of the "
+                     f"samples (> {MAX_CLIPPED:.0%}): a drive saturates at its command's peaks "
+                     "only")
         return Fit({"limit": limit}, predict(limit), 1, (limit,), bound=bound)
 
     return Candidate("torque_saturation", name, None, fitter)
