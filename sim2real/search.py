@@ -28,7 +28,8 @@ from .significance import Gate, Verdict, generalisation, judge, noise_floor
 
 log = logging.getLogger(__name__)
 
-TRIES = 8          # candidates judged per round before concluding that none is significant
+TRIES = 8          # best candidates judged per round (then each other joint's best) before
+#                    concluding that none is significant
 COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
 RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
@@ -181,6 +182,23 @@ def _rerank(scored, selected, r0, r, ctx, base):
     return out + [(g, c, f, None) for g, c, f in scored[len(out):]]
 
 
+def _tried(ranked):
+    """The candidates judged in a round: the TRIES best, then the best of each joint that has
+    none among them. A joint whose floor is inflated by the effect it carries (a play's
+    take-up the nuisance model cannot follow) weighs little in every candidate's gain, so its
+    own candidates may rank below TRIES others and never be judged; the gate judges them with
+    the floor left after them."""
+    head = ranked[:TRIES]
+    seen = {c.joint for _, c, _, _ in head}
+    out = list(head)
+    for item in ranked[TRIES:]:
+        joint = item[1].joint
+        if joint is not None and joint not in seen and item[0] > 0:
+            seen.add(joint)
+            out.append(item)
+    return out
+
+
 def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     """The search; `ctx.weights` is updated in place from the floor at every round."""
     by_label = {c.label: c for c in cands}
@@ -192,9 +210,9 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         skip = {s.cand.label for s in selected}
         scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
         accepted, lower = None, floor
-        for gain, cand, fit, trial in _rerank(scored, selected, r0, r, ctx, base)[:TRIES]:
+        for gain, cand, fit, trial in _tried(_rerank(scored, selected, r0, r, ctx, base)):
             if gain <= 0:
-                break
+                continue
             here = r
             if trial is not None:  # judged on what is left once the others are refitted
                 here = r0 - sum((t.fit.pred for t in trial[:-1]), np.zeros_like(r0))
