@@ -1,5 +1,6 @@
-"""imitate's options for the data it collects and the fit: DART noise in the DAgger rounds
-and a learning rate annealed over each round's epochs (reach_avoid_mujoco uses both)."""
+"""imitate's options for the data it collects and the fit: DART noise in the DAgger rounds,
+starts spread around home, and a learning rate annealed over each round's epochs
+(reach_avoid_mujoco uses all three)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,23 @@ def test_round_noise_out_of_range_is_refused():
         ImitationConfig(round_noise=2.5)
     with pytest.raises(InvalidArgument, match="round_noise"):
         ImitationConfig(round_noise=-0.1)
+
+
+def test_reset_spread_out_of_range_is_refused():
+    with pytest.raises(InvalidArgument, match="reset_spread"):
+        ImitationConfig(reset_spread=-0.1)
+    with pytest.raises(InvalidArgument, match="reset_spread"):
+        ImitationConfig(reset_spread=4.0)
+
+
+def test_reset_spread_changes_the_starts_from_round_0(tmp_path):
+    plain = _run(tmp_path, "plain")
+    spread = _run(tmp_path, "spread", reset_spread=0.3)
+    # the same seeds and goals, other starting poses: other round-0 data (its normalised fit
+    # loss differs) and the option recorded in the manifest
+    assert spread.meta["rounds"][0]["loss"] != plain.meta["rounds"][0]["loss"]
+    assert spread.meta["imitation"]["reset_spread"] == 0.3
+    assert plain.meta["imitation"]["reset_spread"] == 0.0
 
 
 def test_round_noise_moves_only_the_later_rounds_and_anneal_changes_the_fit(tmp_path):

@@ -100,7 +100,8 @@ def cmd_imitate(args) -> int:
 
     fields = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
                                 ("noise", args.noise), ("beta", args.beta),
-                                ("epochs", args.epochs), ("round_noise", args.round_noise))
+                                ("epochs", args.epochs), ("round_noise", args.round_noise),
+                                ("reset_spread", args.reset_spread))
               if v is not None}
     if args.anneal:
         fields["anneal"] = True
@@ -280,6 +281,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--epochs", type=int, default=None, help="epochs per round (default 30)")
     p.add_argument("--round-noise", type=float, default=None, help="std of the noise on the "
                    "acting actions (policy's or controller's) in the later rounds (default 0)")
+    p.add_argument("--reset-spread", type=float, default=None, metavar="RAD",
+                   help="start every collection episode with the arm joints at home + "
+                        "U(-RAD, RAD) (default 0: at home)")
     p.add_argument("--anneal", action="store_true", help="let the learning rate fall to 0 "
                    "along a cosine over each round's epochs (default: constant)")
     p.add_argument("--net-arch", default=None, metavar="N,N", help="hidden layers (default 128,128)")

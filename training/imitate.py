@@ -41,7 +41,10 @@ class ImitationConfig:
     std of the Gaussian added to whichever acts in the later rounds (DART: the data then
     covers the states a slightly wrong policy drifts into, around every trajectory);
     `anneal` lets the learning rate fall to 0 along a cosine over each round's epochs, so the
-    last epochs settle instead of jittering at the full step size."""
+    last epochs settle instead of jittering at the full step size; `reset_spread` [rad] starts
+    every collection episode with the arm joints at home + U(-spread, spread) (the envs'
+    `joint_spread` reset option; 0: at home), so the data covers the starts the robustness
+    table's init-spread test draws, which domain randomisation does not vary."""
 
     episodes: int = 200
     rounds: int = 4
@@ -54,6 +57,7 @@ class ImitationConfig:
     clip_obs: float = 10.0
     round_noise: float = 0.0
     anneal: bool = False
+    reset_spread: float = 0.0
 
     def __post_init__(self):
         if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
@@ -62,6 +66,8 @@ class ImitationConfig:
                 and self.learning_rate > 0):
             raise InvalidArgument(f"noise and round_noise must be in [0, 2), beta in [0, 1] and "
                                   f"the learning rate > 0, got {self}")
+        if not 0 <= self.reset_spread <= np.pi:
+            raise InvalidArgument(f"reset_spread must be in [0, pi] rad, got {self.reset_spread}")
 
 
 class _Student:
@@ -124,7 +130,8 @@ class _Student:
 
 def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -> bool:
     """One episode; appends (observation, controller action) pairs to data; returns success."""
-    obs, _ = env.reset(seed=int(seed))
+    obs, _ = env.reset(seed=int(seed), options={"joint_spread": cfg.reset_spread}
+                       if cfg.reset_spread > 0 else None)
     expert.reset()
     info = {}
     while True:
