@@ -49,6 +49,25 @@ CLEARANCE_MARGIN = 0.10  # [m] from an obstacle's surface to the arm's centre li
 CLEARANCE_WEIGHT = 0.1   # reward per step at zero clearance, per obstacle, falling linearly
 ACTION_RATE_WEIGHT = 0.05
 BODIES, RADII = (OBSTACLE, POST), (OBSTACLE_RADIUS, POST_RADIUS)
+LAST_ACTION = "last sent action"
+PANDA_ACTION_SIZE = 7  # the size the class-level layout (python -m envs, the README) shows
+
+
+def avoid_fields(action_size: int) -> tuple:
+    """ReachAvoid's task part of the observation for an action of `action_size` entries."""
+    return ReachTask.obs_fields + (
+        ob.ObsField("ball - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("ball velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
+        ob.ObsField("ball - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("ball clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post - end effector", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
+        ob.ObsField("post clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
+        # The action the policy sent at the previous step (clipped; zeros after reset). With
+        # latency it is what is still queued, so a policy can tell what the arm will do next
+        # and infer the delay from how the arm answered, as real-robot policies commonly do.
+        ob.ObsField(LAST_ACTION, action_size),
+    )
 
 
 def segment_distance(points: np.ndarray, centre: np.ndarray) -> tuple[float, np.ndarray]:
@@ -128,18 +147,12 @@ class ReachAvoidTask(ReachTask):
     max_episode_steps = 75  # 3 s at 25 Hz
     action_rate_weight = ACTION_RATE_WEIGHT
     outcome_flags = ("collided",)
-    obs_fields = ReachTask.obs_fields + (
-        ob.ObsField("ball - end effector", 3, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("ball velocity", 3, "m/s", ob.LINEAR_VELOCITY_SCALE),
-        ob.ObsField("ball - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("ball clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("post - end effector", 3, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("post - nearest point of the arm", 3, "m", ob.RELATIVE_SCALE),
-        ob.ObsField("post clearance to the arm", 1, "m", ob.RELATIVE_SCALE),
-    )
+    # for the Panda's 7-joint action; objects() sets the instance's for the robot in use
+    obs_fields = avoid_fields(PANDA_ACTION_SIZE)
 
-    def __init__(self):
+    def __init__(self, control: str = "joint_delta"):
         super().__init__()
+        self.control = control
         self.crossing = np.array([0.4, 0.0, 0.4])
         self.velocity = np.zeros(3)
         self.crossing_time = 1.0
@@ -147,6 +160,10 @@ class ReachAvoidTask(ReachTask):
         self.collided = False
 
     def objects(self, robot):
+        # the env asks for the scene before it lays out the observation, so the last action's
+        # size is known here: one entry per arm joint (joint_delta) or the 3 of ee_delta
+        self.obs_fields = avoid_fields(len(robot.arm_joints) if self.control == "joint_delta"
+                                       else 3)
         return [pb.Sphere(OBSTACLE, mass=0.0, position=(2.0, 2.0, 2.0), radius=OBSTACLE_RADIUS,
                           rgba=(0.2, 0.4, 0.9, 1.0)),
                 pb.Sphere(POST, mass=0.0, position=POST_PARKED, radius=POST_RADIUS,
@@ -273,7 +290,14 @@ class ReachAvoidTask(ReachTask):
                                self.velocity / ob.LINEAR_VELOCITY_SCALE,
                                ball_dir / ob.RELATIVE_SCALE, [ball_gap / ob.RELATIVE_SCALE],
                                (self.post - pos) / ob.RELATIVE_SCALE,
-                               post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE]])
+                               post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE],
+                               self.last_action(env)])
+
+    @staticmethod
+    def last_action(env: BridgeEnv) -> np.ndarray:
+        """The clipped action of the previous step: the one the env keeps for the
+        action-change charge (read, never written; zeros after reset)."""
+        return env._last_action
 
     def observation_values(self, env: BridgeEnv) -> list:
         # observation()'s entries as plain floats, with the same operation on each
@@ -286,7 +310,8 @@ class ReachAvoidTask(ReachTask):
                 + [v / vel for v in self.velocity.tolist()]
                 + [d / rel for d in ball_dir] + [ball_gap / rel]
                 + [(c - p) / rel for c, p in zip(post, pos)]
-                + [d / rel for d in post_dir] + [post_gap / rel])
+                + [d / rel for d in post_dir] + [post_gap / rel]
+                + self.last_action(env).tolist())
 
     # ----- scoring --------------------------------------------------------------------------
     def evaluate(self, env: BridgeEnv) -> StepResult:
@@ -316,7 +341,8 @@ class ReachAvoidEnv(BridgeEnv):
     then for the moving ball: ball - EE / 0.25 m (3), its velocity / 0.5 m/s (3), the vector
     from the nearest point of the arm's centre line (the clearance links' origins) to it and
     its surface's clearance to that line / 0.25 m (3 + 1); for the static ball: post - EE,
-    post - nearest arm point, its clearance (3 + 3 + 1); 53 in all for the Panda.
+    post - nearest arm point, its clearance (3 + 3 + 1); then the action sent at the previous
+    step (clipped, zeros after reset; one per arm joint); 60 in all for the Panda.
     Action as Reach. Reward (dense): -distance to the goal [m], minus 0.1 per obstacle whose
     clearance is below 10 cm (linearly to 0 at 10 cm), minus 0.05 x the mean squared change of
     the action, minus 2 for every step in contact with either obstacle. Success (ends the
@@ -330,8 +356,9 @@ class ReachAvoidEnv(BridgeEnv):
     def __init__(self, backend: str = "mujoco", robot="panda",
                  control: str = "joint_delta", reward: str = "dense",
                  render_mode: str | None = None, randomize=None, **kwargs):
-        super().__init__(self.task_class(), backend=backend, robot=robot, control=control,
-                         reward=reward, render_mode=render_mode, randomize=randomize, **kwargs)
+        super().__init__(self.task_class(control), backend=backend, robot=robot,
+                         control=control, reward=reward, render_mode=render_mode,
+                         randomize=randomize, **kwargs)
 
     @property
     def goal(self) -> np.ndarray:

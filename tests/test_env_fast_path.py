@@ -76,6 +76,7 @@ def test_quick_paths_match_the_plain_computation_every_step(task, backend):
         else:
             assert info["distance"] == float(np.linalg.norm(env.task.goal - pos))
         if task == "ReachAvoid":
+            assert _same(obs[env.obs_layout.slice("last sent action")], a.astype(np.float32))
             line = env.task.arm_line(env)
             for body, radius in zip(BODIES, (OBSTACLE_RADIUS, POST_RADIUS)):
                 centre = env.engine.object_pose(body).position

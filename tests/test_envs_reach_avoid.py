@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import envs
-from envs.reach_avoid import (ACTION_RATE_WEIGHT, BASE_CLEARANCE, COLLISION_PENALTY, OBSTACLE, OBSTACLE_RADIUS,
+from envs.reach_avoid import (ACTION_RATE_WEIGHT, BASE_CLEARANCE, COLLISION_PENALTY, LAST_ACTION,
+                              OBSTACLE, OBSTACLE_RADIUS,
                               POST, POST_GOAL_CLEARANCE, POST_PARKED, points_to_segment,
                               segment_distance)
 
@@ -21,7 +22,7 @@ def avoid(backend):
 
 def test_obstacle_follows_its_path(avoid):
     obs, _ = avoid.reset(seed=4)
-    assert obs.shape == (avoid.obs_layout.size,) == (53,)
+    assert obs.shape == (avoid.obs_layout.size,) == (60,)
     for _ in range(5):
         avoid.step(np.zeros(7))
     expected = avoid.task.obstacle_position(5 * avoid.dt_control)
@@ -103,3 +104,32 @@ def test_action_changes_are_charged(avoid):
         rewards[weight] = [avoid.step(a)[1] for a in actions]
     charged = np.subtract(rewards[0.0], rewards[ACTION_RATE_WEIGHT])
     assert charged == pytest.approx(ACTION_RATE_WEIGHT * np.array([0.04, 0.16, 0.0]), abs=1e-9)
+
+
+def test_observation_ends_with_the_last_sent_action(backend):
+    """Zeros after reset, then the clipped action of the previous step; one step late it is
+    the action still queued, which the next step applies."""
+    env = envs.ReachAvoidEnv(backend=backend, randomize={"latency_steps": [1, 1],
+                                                               "obs_noise_std": 0.0})
+    last = env.obs_layout.slice(LAST_ACTION)
+    obs, _ = env.reset(seed=2)
+    assert last.stop == obs.size and np.all(obs[last] == 0.0)
+    for action in (np.full(7, 0.3), np.linspace(-1.5, 1.5, 7)):
+        obs, *_ = env.step(action)
+        sent = np.clip(action, -1.0, 1.0)
+        assert np.array_equal(obs[last], sent.astype(np.float32))
+        assert np.array_equal(env.pending_actions[0], sent)
+    env.close()
+
+
+@pytest.mark.parametrize("robot, control, size", [("xarm6", "joint_delta", 6),
+                                                  ("panda", "ee_delta", 3)])
+def test_last_action_field_has_the_action_size(robot, control, size):
+    env = envs.ReachAvoidEnv(backend="mujoco", robot=robot, control=control)
+    assert env.action_space.shape == (size,)
+    last = env.obs_layout.slice(LAST_ACTION)
+    assert last.stop - last.start == size and last.stop == env.observation_space.shape[0]
+    env.reset(seed=0)
+    obs, *_ = env.step(np.full(size, -0.4))
+    assert np.array_equal(obs[last], np.full(size, -0.4, dtype=np.float32))
+    env.close()

@@ -100,7 +100,7 @@ def test_reach_avoid_imitation_clones_the_avoiding_controller(tmp_path):
     assert r.meta["method"].endswith("envs.avoiding.AvoidingController")
     assert r.meta["rounds"][1]["samples"] > r.meta["rounds"][0]["samples"] > 0
     pol = load_policy(r.out)
-    assert pol.manifest.env == "physics_bridge/ReachAvoid-v0" and pol.manifest.obs_size == 53
+    assert pol.manifest.env == "physics_bridge/ReachAvoid-v0" and pol.manifest.obs_size == 60
 
 
 @pytest.mark.slow
