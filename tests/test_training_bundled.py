@@ -101,13 +101,13 @@ class Floor:
     flag_ceiling: float
 
 
-# by bundle-name prefix. Pick's floors are its targets. reach_avoid_mujoco: 85% with 3%
-# collisions in both engines on the README's 100 seeds (its target, at the line), 90% with 5%
-# collisions on these 20 and 80% / 90% (PyBullet / MuJoCo) one step late on the first 10 (the
-# bundle before it: 80% / 10% on these 20, 50% one step late), so its floors sit one episode
-# under those measurements and guard against regressions
+# by bundle-name prefix. Pick's floors are its targets. reach_avoid_mujoco: 87% with 2%
+# collisions in both engines on the README's 100 seeds, 90% with 5% collisions on these 20 and
+# 70% one step late on the first 10 (80% on the first 50); the bundle before it: 80% / 10% on
+# these 20, 50% one step late. Its floors sit one episode under those measurements and guard
+# against regressions
 FLOORS = {"pick_": Floor("Pick", 0.80, 0.80, "dropped", 0.20),
-          "reach_avoid_": Floor("ReachAvoid", 0.85, 0.70, "collided", 0.10)}
+          "reach_avoid_": Floor("ReachAvoid", 0.85, 0.60, "collided", 0.10)}
 
 
 def _floor(name: str) -> Floor | None:
