@@ -216,10 +216,9 @@ class MujocoEngine(BasePhysicsEngine):
             bid = m.geom_bodyid[g]
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bid)
             self._geom_owner[g] = GROUND if bid == 0 else name
-        self._owner_names = sorted(set(self._geom_owner.values()))
-        self._owner_index = {n: i for i, n in enumerate(self._owner_names)}
-        self._geom_owner_id = np.array([self._owner_index[self._geom_owner[g]]
-                                        for g in range(m.ngeom)], dtype=int)
+        # the owner of each geom as a plain list: a per-step contact check reads a handful of
+        # contacts, for which list indexing costs a fraction of numpy's fancy indexing
+        self._geom_owner_list = [self._geom_owner[g] for g in range(m.ngeom)]
         self._link_ids: dict = {}
         self._initial_qpos = self.d.qpos.copy()
         self._initial_mocap = (self.d.mocap_pos.copy(), self.d.mocap_quat.copy())
@@ -425,13 +424,14 @@ class MujocoEngine(BasePhysicsEngine):
         n = self.d.ncon
         if n == 0:
             return frozenset()
-        geoms = self.d.contact.geom[:n]
-        a, b = self._geom_owner_id[geoms[:, 0]], self._geom_owner_id[geoms[:, 1]]
-        target = self._owner_index.get(body)
-        if target is None:  # a link without geometry touches nothing
-            return frozenset()
-        names = self._owner_names
-        return frozenset([names[i] for i in b[a == target]] + [names[i] for i in a[b == target]])
+        owner, found = self._geom_owner_list, set()
+        for g1, g2 in self.d.contact.geom[:n].tolist():
+            a, b = owner[g1], owner[g2]
+            if a == body:
+                found.add(b)
+            if b == body:
+                found.add(a)
+        return frozenset(found)
 
     def _link_positions(self, names: tuple) -> np.ndarray:
         ids = self._link_ids.get(names)
