@@ -5,6 +5,10 @@ about 1.5 ms of fixed SB3 work (policy forward, VecNormalize, rollout buffer). W
 processes (SubprocVecEnv) add a pipe round trip per step on top, and with 2 envs the main
 process waited on its pipes for half of the run. One process with 16-32 envs amortises the
 fixed work over many env steps instead; see `bench/train_throughput.py` for the measurement.
+Splitting the envs over two processes does not pay on the 2-vCPU machines this project runs
+on: two processes stepping 16 MuJoCo Reach envs each, at the same time on an otherwise idle
+machine, each took 2.2-2.4x as long per step as one alone (13.0-13.9 against 5.9 ms), so a
+vector env with half of its envs in a worker stepped 0.8-0.9x as fast as this one.
 
 What SB3's wrappers did per env is done here inline, with the same results:
 - Monitor's `info["episode"]` (return, length, time) at the end of each episode;
