@@ -8,8 +8,7 @@ fixed work over many env steps instead; see `bench/train_throughput.py` for the 
 Splitting the envs over two processes does not pay on the 2-vCPU machines this project runs
 on: two processes stepping 16 MuJoCo Reach envs each, at the same time on an otherwise idle
 machine, each took 1.9-2.4x as long per step as one alone (10.4-14.9 against 5.5-7.4 ms, three
-trials), so a
-vector env with half of its envs in a worker stepped 0.8-0.9x as fast as this one.
+trials), so a vector env with half of its envs in a worker stepped 0.8-0.9x as fast as this.
 
 What SB3's wrappers did per env is done here inline, with the same results:
 - Monitor's `info["episode"]` (return, length, time) at the end of each episode;
