@@ -8,8 +8,9 @@ selected effects are refitted together (backfitting), the noise floor and the we
 re-estimated from what is left, and the search repeats.
 
 Two refinements keep close calls honest:
-  nesting     backlash with a compliant contact contains elasticity; it is kept only when the
-              play adds held-out gain over elasticity alone that generalises
+  simpler     backlash with a compliant contact contains elasticity, and a payload (7
+              parameters) takes up a link's mass error (1); each is kept only when it adds
+              held-out gain over the simpler effect that generalises
   competing   another effect that passes the gate on the same residual and joints, removing at
               least `COMPETE` of the winner's gain, is reported beside the finding with its own
               numbers: the log cannot tell the two apart
@@ -61,30 +62,57 @@ def _weights(floor: np.ndarray) -> np.ndarray:
     return 1.0 / floor ** 2
 
 
-def _score(cands, r, ctx, warm, skip, progress, label):
+def _refitted_beside(selected) -> dict:
+    """Per fitted joint, the regressors of the findings so far that are linear at their state
+    (the frictions'), refitted beside each candidate while it is scored."""
+    out = {}
+    for s in selected:
+        for j, cols in (s.fit.columns or {}).items():
+            out[j] = np.column_stack([out[j], cols]) if j in out else cols
+    return out
+
+
+def _score(cands, r, ctx, warm, skip, progress, label, selected=()):
+    """Every candidate fitted on the residual `r`, ranked by the weighted held-out residual it
+    removes. Linear effects are scored net of the frictions found so far, refitted beside
+    them (`Context.partial_out`): a friction fitted first has taken up the constant part of a
+    gravity-shaped effect, so on `r` alone that effect would look too small to rank."""
     base = weighted_sse(r, ctx.weights, ~ctx.train)
     scored = []
     items = progress(cands, label) if progress else cands
-    for cand in items:
-        if cand.label in skip:
-            continue
-        fit = cand.fit(r, ctx, warm.get(cand.label))
-        if fit is None:
-            continue
-        if fit.state:
-            warm[cand.label] = fit.state
-        scored.append((base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train), cand, fit))
+    ctx.partial = _refitted_beside(selected) or None
+    try:
+        for cand in items:
+            if cand.label in skip:
+                continue
+            fit = cand.fit(r, ctx, warm.get(cand.label))
+            if fit is None:
+                continue
+            if fit.state:
+                warm[cand.label] = fit.state
+            scored.append((base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train), cand,
+                           fit))
+    finally:
+        ctx.partial = None
     scored.sort(key=lambda s: -s[0])
     return scored, base
 
 
-def _prefer_nested(cand, fit, verdict, r, ctx, gate, by_label):
-    """Backlash with a compliant contact versus elasticity alone at the same joint: keep the
-    simpler one unless the play removes at least NESTED_GAIN of what elasticity leaves on the
-    tail, and that extra gain generalises."""
-    other = by_label.get(f"{cand.nests}@{cand.joint}")
-    if other is None or fit.params.get("form") != "torque":
-        return cand, fit, verdict
+def _simpler(cand, fit, by_label, scored):
+    """The simpler effect a candidate must do better than, or None: elasticity alone at the
+    same joint for backlash with a compliant contact (which contains it), and the best link
+    mass for a payload (a point mass with a free COM and inertia, 7 parameters, also takes up
+    one link's mass error, 1 parameter, on the joints below it)."""
+    if cand.nests and fit.params.get("form") == "torque":
+        return by_label.get(f"{cand.nests}@{cand.joint}")
+    if cand.effect == "payload_mass":
+        return next((c for _, c, _ in scored if c.effect == "link_mass_error"), None)
+    return None
+
+
+def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
+    """Keep the simpler explanation `other` unless the candidate removes at least NESTED_GAIN
+    of what it leaves on the tail, and that extra gain generalises."""
     simple = other.fit(r, ctx)
     if simple is None:
         return cand, fit, verdict
@@ -174,7 +202,9 @@ def _rerank(scored, selected, r0, r, ctx, base):
     for gain, cand, fit in scored[:REFIT_TOP]:
         if gain <= 0:
             break
-        trial = [_Trial(s.cand, s.fit) for s in selected] + [_Trial(cand, fit)]
+        # started from the candidate's own prediction at its joint fit with the frictions,
+        # so that one sweep moves the frictions off what the candidate explains
+        trial = [_Trial(s.cand, s.fit) for s in selected] + [_Trial(cand, fit.alone())]
         rest = backfit(trial, r0, ctx, sweeps=1)
         out.append((base - weighted_sse(rest, ctx.weights, ~ctx.train), cand, trial[-1].fit,
                     trial))
@@ -208,7 +238,8 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     while round_ < max_rounds:
         ctx.weights = _weights(floor)
         skip = {s.cand.label for s in selected}
-        scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}")
+        scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}",
+                              selected)
         accepted, lower = None, floor
         for gain, cand, fit, trial in _tried(_rerank(scored, selected, r0, r, ctx, base)):
             if gain <= 0:
@@ -233,14 +264,15 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
             if not verdict.passed:
                 rejected.append((cand.label, verdict.reasons))
                 continue
-            if cand.nests:
-                cand, fit, verdict = _prefer_nested(cand, fit, verdict, here, ctx, gate,
-                                                    by_label)
+            simpler = _simpler(cand, fit, by_label, scored)
+            if simpler is not None:
+                cand, fit, verdict = _prefer_simpler(cand, fit.alone(), verdict, here, ctx,
+                                                     gate, simpler)
                 gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
             if trial is not None:
                 for s_, t in zip(selected, trial[:-1]):
                     s_.fit = t.fit
-            accepted = (cand, fit, verdict, gain)
+            accepted = (cand, fit.alone(), verdict, gain)
             break
         if accepted is None and redo < 2 and np.any(lower < 0.5 * floor):
             # a candidate showed that some joint's floor was inflated by the effect it

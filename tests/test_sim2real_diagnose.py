@@ -316,3 +316,22 @@ def test_a_log_without_motion_is_rejected_as_not_exciting():
     traj.q[:] = traj.q[0]
     with pytest.raises(LogError, match="not exciting enough"):
         diagnose_log(PANDA, traj)
+
+
+@pytest.mark.slow
+def test_a_base_tilt_is_found_beside_a_friction_on_every_joint():
+    """A tilt's gravity torque is nearly constant on each joint of a small excitation, which
+    is what a friction fitted first takes up in its Coulomb asymmetry. Scored net of the
+    frictions refitted beside it, the tilt is found with all six frictions and nothing else
+    (before, the tilt and the wrist's friction were both missed); its angles within 20%."""
+    xarm = robot_path("xarm6")
+    names = [f"joint{i}" for i in range(1, 7)]
+    coulomb = [1.2, 0.9, 1.4, 2.0, 0.55, 0.3]
+    planted = [HiddenEffect("joint_friction", n, params={"coulomb": c, "viscous": 0.3 + 0.1 * k})
+               for k, (n, c) in enumerate(zip(names, coulomb))]
+    planted.append(HiddenEffect("base_tilt", params={"angle_x": -0.03, "angle_y": 0.02}))
+    d = diagnose_log(xarm, run_proxy(xarm, planted, duration=10.0, seed=7))
+    assert _found(d) == {("joint_friction", n) for n in names} | {("base_tilt", None)}
+    tilt = next(f for f in d.findings if f["effect"] == "base_tilt")["params"]
+    assert tilt["angle_x"] == pytest.approx(-0.03, rel=0.2)
+    assert tilt["angle_y"] == pytest.approx(0.02, rel=0.2)

@@ -34,6 +34,9 @@ class Context:
     last_link: str
     fine_cols: list              # column of each fitted joint in the log-rate arrays
     cache: dict = field(default_factory=dict)
+    # per fitted joint, (N, p) regressors of the findings so far that are refitted beside a
+    # new candidate while it is ranked (`partial_out`); None outside the ranking
+    partial: dict | None = None
 
     @property
     def n(self) -> int:
@@ -66,6 +69,24 @@ class Context:
         phi[:, j, 0] = values
         return phi
 
+    def partial_out(self, phi: np.ndarray) -> np.ndarray:
+        """`phi` (N, n_fitted, p) with each joint's columns made orthogonal, on the train
+        samples, to that joint's regressors in `partial` (Frisch-Waugh-Lovell): a fit on the
+        result gains what the candidate gains once those findings are refitted beside it. A
+        friction fitted first holds a constant torque per joint in its Coulomb asymmetry, so
+        a gravity-shaped effect found after it (a tilt, a link mass, an encoder offset) looks
+        small on the residual it leaves, though the two fitted together explain the log."""
+        if not self.partial:
+            return phi
+        out = phi.copy()
+        m = self.train
+        for j, cols in self.partial.items():
+            if not np.any(phi[:, j]):
+                continue
+            coef = np.linalg.lstsq(cols[m], phi[m, j, :], rcond=None)[0]
+            out[:, j, :] -= cols @ coef
+        return out
+
     def fine_signal(self, name: str, j: int) -> np.ndarray:
         """Log-rate signal `name` (tau_raw, tau_light, dq_light) of fitted joint j."""
         return getattr(self.fine, name)[:, self.fine_cols[j]]
@@ -88,6 +109,19 @@ class Fit:
     # for an effect on the reading: (fitted joint, u, du, ddu), the reading minus the link
     # angle on the analysis grid, so that the first-order prediction can be made exact
     deflection: tuple | None = None
+    # per fitted joint, the regressors (N, p) the prediction is linear in at `state` (a
+    # friction's), for `Context.partial`
+    columns: dict | None = None
+    # when `pred` is net of the findings refitted beside it (`Context.partial`): the effect's
+    # own prediction
+    own: np.ndarray | None = None
+
+    def alone(self) -> Fit:
+        """This fit with its own prediction, not the one net of the refitted findings."""
+        if self.own is None:
+            return self
+        return Fit(self.params, self.own, self.k, self.state, self.bound, self.deflection,
+                   self.columns)
 
     def rescaled(self, alpha: float, pred: np.ndarray) -> Fit:
         """This fit with its deflection scaled by `alpha` and prediction `pred`."""
@@ -237,9 +271,11 @@ def linear_candidate(effect, joint, link, phi_fn, to_params, lower=None, upper=N
         phi = holder["phi"]
         if not np.any(phi):
             return None
-        theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, lower, upper)
+        theta, pred = linear_fit(ctx.partial_out(phi), r, ctx.weights, ctx.train, lower, upper)
+        own = (phi.reshape(-1, phi.shape[2]) @ theta).reshape(phi.shape[:2]) \
+            if ctx.partial else None
         return Fit(to_params(theta), pred, phi.shape[2],
-                   bound=at_bound(theta, lower, upper, f"{effect} parameter"))
+                   bound=at_bound(theta, lower, upper, f"{effect} parameter"), own=own)
 
     return Candidate(effect, joint, link, fitter)
 

@@ -121,11 +121,13 @@ def _payload_candidate(ctx):
     rounding, at a fraction of the cost."""
     holder = {}
 
-    def predict(x):
-        return holder["basis"] @ payload_monomials(x)
+    def predict(x, basis=None):
+        return (holder["basis"] if basis is None else basis) @ payload_monomials(x)
 
-    def factors(ctx):
+    def factors(ctx, basis=None):
         """Per fitted joint, (Q_j, R_j) of its basis on the train samples."""
+        if basis is not None:   # net of refitted findings: changes with them, not kept
+            return [np.linalg.qr(basis[ctx.train][:, j]) for j in range(basis.shape[1])]
         if "qr" not in holder:
             basis = holder["basis"][ctx.train]
             holder["qr"] = [np.linalg.qr(basis[:, j]) for j in range(basis.shape[1])]
@@ -137,16 +139,17 @@ def _payload_candidate(ctx):
             holder["basis"] = payload_basis(holder["phi"], kin, ctx.idx)
         sw = np.sqrt(ctx.weights)
         mask = ctx.train
+        net = ctx.partial_out(holder["basis"]) if ctx.partial else None
         if warm:
             x0 = np.asarray(warm)
         else:
-            theta, _ = linear_fit(holder["phi"], r, ctx.weights, mask,
+            theta, _ = linear_fit(ctx.partial_out(holder["phi"]), r, ctx.weights, mask,
                                   [0.0, -np.inf, -np.inf, -np.inf])
             m0 = max(float(theta[0]), 1e-3)
             x0 = np.concatenate([[m0], np.clip(theta[1:] / m0, -0.9 * MAX_COM, 0.9 * MAX_COM),
                                  [1e-5] * 3])
         rm = r[mask]
-        qr = factors(ctx)
+        qr = factors(ctx, net)
         proj = [q.T @ rm[:, j] for j, (q, _) in enumerate(qr)]
         outside = np.sqrt(sum(sw[j] ** 2 * float(((rm[:, j] - q @ proj[j]) ** 2).sum())
                               for j, (q, _) in enumerate(qr)))
@@ -161,7 +164,8 @@ def _payload_candidate(ctx):
         if x[0] >= 0.999 * MAX_MASS or np.any(np.abs(x[1:4]) >= 0.999 * MAX_COM):
             bound = f"payload mass <= {MAX_MASS} kg, COM within {MAX_COM} m"
         return Fit({"mass": float(x[0]), "com": [float(c) for c in x[1:4]],
-                    "inertia": [float(i) for i in x[4:7]]}, predict(x), 7, tuple(x), bound)
+                    "inertia": [float(i) for i in x[4:7]]}, predict(x, net), 7, tuple(x), bound,
+                   own=None if net is None else predict(x))
 
     return Candidate("payload_mass", None, ctx.last_link, fitter)
 

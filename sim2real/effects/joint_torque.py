@@ -73,12 +73,13 @@ def _friction(ctx, j, name):
             _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
             return weighted_sse(r - pred, ctx.weights, ctx.train)
         v0 = warm[0] if warm else bounded_search(sse, *V0_RANGE, grid=8)
-        theta, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
+        phi = phi_for(v0)
+        theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, lower)
         params = {"form": "smooth", "coulomb": float(0.5 * (theta[0] + theta[1])),
                   "coulomb_pos": float(theta[0]), "coulomb_neg": float(theta[1]),
                   "viscous": float(theta[2]), "transition_velocity": float(v0)}
-        return Fit(params, pred, 4, ("smooth", v0)), weighted_sse(r - pred, ctx.weights,
-                                                                  ctx.train)
+        return Fit(params, pred, 4, ("smooth", v0), columns={j: phi[:, j, :]}), \
+            weighted_sse(r - pred, ctx.weights, ctx.train)
 
     def dry(r, warm):
         slide, hold = stick_slip(ctx, j)
@@ -101,7 +102,9 @@ def _friction(ctx, j, name):
         params = {"form": "dry", "coulomb": float(coulomb), "coulomb_pos": float(coulomb),
                   "coulomb_neg": float(coulomb), "viscous": viscous,
                   "transition_velocity": STICK_VELOCITY}
-        return Fit(params, pred, 3, ("dry", coulomb)), sse(coulomb)
+        # linear while it slides: a level against the motion and a viscous drag
+        cols = np.column_stack([slide * (1.0 - hold), dq * (1.0 - hold)])
+        return Fit(params, pred, 3, ("dry", coulomb), columns={j: cols}), sse(coulomb)
 
     def fitter(r, ctx, warm=None):
         forms = [f for f in (smooth, dry) if not warm or warm[0] == f.__name__]

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import signal
 from scipy.ndimage import gaussian_filter1d
 
-from .base import Candidate, Fit, bounded_search, solve_normal
+from .base import Candidate, Fit, bounded_search, linear_fit, solve_normal
 
 TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
 SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
@@ -251,8 +251,9 @@ def _offset(ctx, j, name):
     ones, zeros = np.ones(ctx.n), np.zeros(ctx.n)
 
     def fitter(r, ctx, warm=None):
+        if ctx.partial:
+            return net_of_partial(r, ctx)
         model = ShiftFit(ctx, j, r)
-        cols = [(ones, zeros, zeros)]
         # ShiftFit keeps theta >= 0; an offset has either sign, so fit both and keep the better
         best = None
         for sign in (1.0, -1.0):
@@ -260,10 +261,21 @@ def _offset(ctx, j, name):
             theta, sse = model.fit(trial)
             if best is None or sse < best[0]:
                 best = (sse, sign * float(theta[0]))
-        offset = float(np.clip(best[1], -np.pi, np.pi))
+        return make(best[1])
+
+    def make(offset, net=None):
+        offset = float(np.clip(offset, -np.pi, np.pi))
         bound = "offset = ±π" if abs(offset) >= np.pi else None
-        return Fit({"offset": offset}, model.predict(cols, [offset]), 1, bound=bound,
-                   deflection=model.deflection(cols, [offset]))
+        own = offset * shift_regressor(ctx, j, ones, zeros, zeros)
+        return Fit({"offset": offset}, own if net is None else offset * net, 1, bound=bound,
+                   deflection=(j, offset * ones, zeros, zeros),
+                   own=None if net is None else own)
+
+    def net_of_partial(r, ctx):
+        """The offset fitted with the findings in `ctx.partial` refitted beside it."""
+        phi = ctx.partial_out(shift_regressor(ctx, j, ones, zeros, zeros)[:, :, None])
+        theta, _ = linear_fit(phi, r, ctx.weights, ctx.train)
+        return make(float(theta[0]), phi[:, :, 0])
 
     return Candidate("encoder_offset", name, None, fitter)
 
