@@ -261,6 +261,13 @@ class BridgeEnv(gym.Env):
         plan for the state they lead to."""
         return tuple(self._queue)
 
+    @property
+    def last_action(self) -> np.ndarray:
+        """The clipped action the previous step received (zeros after reset), which the
+        action-change charge compares against; one step late it is the action still queued.
+        The env's own array: read it, do not write it."""
+        return self._last_action
+
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position [m] and rotation matrix (cached until the state changes)."""
         pose = self._cache.get("ee_pose")  # `cached` spelt out: read several times a step

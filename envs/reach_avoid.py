@@ -291,13 +291,7 @@ class ReachAvoidTask(ReachTask):
                                ball_dir / ob.RELATIVE_SCALE, [ball_gap / ob.RELATIVE_SCALE],
                                (self.post - pos) / ob.RELATIVE_SCALE,
                                post_dir / ob.RELATIVE_SCALE, [post_gap / ob.RELATIVE_SCALE],
-                               self.last_action(env)])
-
-    @staticmethod
-    def last_action(env: BridgeEnv) -> np.ndarray:
-        """The clipped action of the previous step: the one the env keeps for the
-        action-change charge (read, never written; zeros after reset)."""
-        return env._last_action
+                               env.last_action])
 
     def observation_values(self, env: BridgeEnv) -> list:
         # observation()'s entries as plain floats, with the same operation on each
@@ -311,7 +305,7 @@ class ReachAvoidTask(ReachTask):
                 + [d / rel for d in ball_dir] + [ball_gap / rel]
                 + [(c - p) / rel for c, p in zip(post, pos)]
                 + [d / rel for d in post_dir] + [post_gap / rel]
-                + self.last_action(env).tolist())
+                + env.last_action.tolist())
 
     # ----- scoring --------------------------------------------------------------------------
     def evaluate(self, env: BridgeEnv) -> StepResult:
