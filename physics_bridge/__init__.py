@@ -14,7 +14,7 @@ from typing import Mapping, Sequence
 from . import drive_profile
 from .backends import available_backends, engine_class
 from .engine import (EMULATED, GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabilities,
-                     Contact, Feature, JointState, Pose, Support)
+                     MAX_STEPS_PER_CALL, Contact, Feature, JointState, Pose, Support)
 from .errors import (BackendNotAvailable, CapabilityMissing, InvalidArgument, ModelLoadError,
                      PhysicsBridgeError, SimulationDiverged, UnknownNameError)
 from .model import Inertial, JointSpec, RobotModel, load_robot_model
@@ -46,7 +46,7 @@ def make_engine(backend: str, robot, objects: Sequence[SceneObject] = (), dt: fl
 __all__ = [
     "make_engine", "available_backends", "engine_class", "load_robot_model", "BasePhysicsEngine",
     "JointState", "Contact", "Pose", "Capabilities", "Feature", "Support", "NATIVE", "EMULATED",
-    "UNSUPPORTED", "GROUND", "Inertial", "RobotModel",
+    "UNSUPPORTED", "GROUND", "MAX_STEPS_PER_CALL", "Inertial", "RobotModel",
     "JointSpec", "Box", "Sphere", "SceneObject", "PhysicsBridgeError", "BackendNotAvailable",
     "ModelLoadError", "SimulationDiverged", "UnknownNameError", "InvalidArgument",
     "CapabilityMissing",

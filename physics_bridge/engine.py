@@ -146,6 +146,9 @@ _SPEED_SQUARED = DIVERGENCE_SPEED ** 2
 _le = operator.le
 
 MAX_DT = 0.1  # [s]; a physics step longer than this is a units mistake
+# Physics steps one step() call may ask for: MuJoCo's mj_step takes its count as a C int, and
+# every backend keeps the same limit so that a call valid in one is valid in the other.
+MAX_STEPS_PER_CALL = 2**31 - 1
 # [m/s²] about 10 g; a larger gravity is a units mistake (9810 is mm/s²), and the engines blow
 # up under it
 MAX_GRAVITY = 100.0
@@ -344,11 +347,15 @@ class BasePhysicsEngine(abc.ABC):
     def _set_pd(self, q_des, dq_des, kp, kd, gravity_compensation: bool) -> None: ...
 
     def step(self, n: int = 1) -> JointState:
-        """Advance n physics steps of dt; raises SimulationDiverged (with the time of the first
-        bad step) on NaN, runaway speeds, or a joint far beyond a position limit."""
-        if type(n) is not int or n < 1:  # a plain int passes with one test
+        """Advance n physics steps of dt (1 <= n <= MAX_STEPS_PER_CALL); raises
+        SimulationDiverged (with the time of the first bad step) on NaN, runaway speeds, or a
+        joint far beyond a position limit."""
+        if type(n) is not int or not 1 <= n <= MAX_STEPS_PER_CALL:  # a plain int: one test
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 raise InvalidArgument(f"step(n) needs a whole number n >= 1, got {n!r}")
+            if n > MAX_STEPS_PER_CALL:
+                raise InvalidArgument(f"step(n) takes at most {MAX_STEPS_PER_CALL} steps per "
+                                      f"call, got {n}; call it in a loop for longer runs")
             n = int(n)
         if self._closed:
             self._check_open()

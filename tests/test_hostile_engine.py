@@ -394,6 +394,15 @@ def test_normal_operation_never_trips_the_checks(backend, panda):
 
 
 # ----- inputs the suite does not list: any value of any type --------------------------------
+def _bounded_count(n):
+    """A step count as drawn, except that a valid count too long to wait for (up to 2**31 - 1
+    steps: hours) is cut to 1000; counts past the engine's limit are passed as they are and
+    must be refused without running."""
+    if isinstance(n, int) and not isinstance(n, bool) and 1000 < n <= pb.MAX_STEPS_PER_CALL:
+        return 1000
+    return n
+
+
 ODD = st.one_of(
     st.none(), st.booleans(), st.text(max_size=4),
     st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12),
@@ -401,7 +410,7 @@ ODD = st.one_of(
     st.just([]), st.just({}), st.just(object()), st.just(np.zeros((2, 2))),
 )
 METHODS = {
-    "reset": lambda e, a, b: e.reset(a, b), "step": lambda e, a, b: e.step(a),
+    "reset": lambda e, a, b: e.reset(a, b), "step": lambda e, a, b: e.step(_bounded_count(a)),
     "apply_torque": lambda e, a, b: e.apply_torque(a),
     "apply_pd_control": lambda e, a, b: e.apply_pd_control(a, kp=b),
     "link_pose": lambda e, a, b: e.link_pose(a), "jacobian": lambda e, a, b: e.jacobian("arm", a),
@@ -438,6 +447,16 @@ def test_any_argument_gives_a_result_or_a_physics_bridge_error(calls, backend, t
             assert math.isfinite(eng.step(5).q[0])
         except pb.SimulationDiverged:
             pass
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("n", [2**31, 34_996_165_434, np.int64(2**40)])
+def test_a_step_count_past_the_per_call_limit_is_refused_without_running(backend, n):
+    """MuJoCo's mj_step counts in a C int: a larger count was a TypeError from its binding."""
+    with pb.make_engine(backend, bundled_robot("panda").path) as eng:
+        with pytest.raises(pb.InvalidArgument, match="at most 2147483647 steps per call"):
+            eng.step(n)
+        assert eng.sync_state().time == 0.0
 
 
 def test_the_bundled_robot_paths_load(backend):
