@@ -211,14 +211,13 @@ class MujocoEngine(BasePhysicsEngine):
                 self._obj_qadr[name] = (m.jnt_qposadr[j], m.jnt_dofadr[j])
             else:
                 self._obj_qadr[name] = (None, m.body_mocapid[bid])
-        self._geom_owner = {}
-        for g in range(m.ngeom):
-            bid = m.geom_bodyid[g]
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bid)
-            self._geom_owner[g] = GROUND if bid == 0 else name
         # the owner of each geom as a plain list: a per-step contact check reads a handful of
         # contacts, for which list indexing costs a fraction of numpy's fancy indexing
-        self._geom_owner_list = [self._geom_owner[g] for g in range(m.ngeom)]
+        self._geom_owner = []
+        for g in range(m.ngeom):
+            bid = int(m.geom_bodyid[g])
+            self._geom_owner.append(
+                GROUND if bid == 0 else mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bid))
         self._link_ids: dict = {}
         self._initial_qpos = self.d.qpos.copy()
         self._initial_mocap = (self.d.mocap_pos.copy(), self.d.mocap_quat.copy())
@@ -424,7 +423,7 @@ class MujocoEngine(BasePhysicsEngine):
         n = self.d.ncon
         if n == 0:
             return frozenset()
-        owner, found = self._geom_owner_list, set()
+        owner, found = self._geom_owner, set()
         for g1, g2 in self.d.contact.geom[:n].tolist():
             a, b = owner[g1], owner[g2]
             if a == body:
