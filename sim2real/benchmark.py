@@ -21,6 +21,7 @@ import numpy as np
 
 import physics_bridge as pb
 from physics_bridge.errors import InvalidArgument
+from . import case_rules
 from .arms import ARMS, arm_path
 from physics_bridge.parallel import run_jobs
 from .diagnose import Settings, diagnose, diagnose_log
@@ -66,15 +67,32 @@ def _kinds(rng, n: int, null_fraction: float, multi_fraction: float) -> list[tup
     return out
 
 
+def _first_fair(make):
+    """make(k) for the experiments k = 0, 1, ... until one gives a fair case (`case_rules`):
+    (its result, the draws refused on the experiments given up before it)."""
+    for k in range(case_rules.EXPERIMENTS):
+        try:
+            return make(k), k * 4 * case_rules.REDRAWS
+        except case_rules.NoFairCase as exc:
+            last = exc
+    raise last
+
+
 def _run_proxy_case(i, robot, kind, effect, rng, case_seed, duration, backend, settings):
     from .cases_proxy import run_case
     from .proxy import MultiSine
     urdf = robot_path(robot)
-    excitation = MultiSine.random(pb.load_robot_model(urdf), np.random.default_rng(case_seed))
-    case, traj = run_case(rng, robot, case_seed, kind, excitation, duration, effect, backend)
+    model = pb.load_robot_model(urdf)
+
+    def make(k):
+        # the first experiment's excitation is seeded by the case alone, as it always was
+        excitation = MultiSine.random(model, np.random.default_rng(
+            case_seed if k == 0 else [case_seed, k]))
+        return run_case(rng, robot, case_seed, kind, excitation, duration, effect, backend)
+    (case, traj), refused = _first_fair(make)
     diag = diagnose_log(urdf, traj, backend=backend, settings=settings)
     truth = [(e.name, _location(e.name, e.joint, e.link), e.params) for e in case.effects]
-    return truth, diag, {"nuisances": {}, "redraws": case.redraws,
+    return truth, diag, {"nuisances": {}, "redraws": refused + case.redraws,
                          "detectability": case.detectability}
 
 
@@ -83,7 +101,9 @@ def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend,
     urdf = robot_path(robot)
     with tempfile.TemporaryDirectory(prefix="s2r_mjplant_") as tmp:
         path = Path(tmp) / "log.csv"
-        case = run_case(rng, robot, urdf, case_seed, kind, duration, effect, path)
+        # another experiment draws its nuisances and excitation settings on from `rng`
+        case, refused = _first_fair(
+            lambda k: run_case(rng, robot, urdf, case_seed, kind, duration, effect, path))
         diag = diagnose(urdf, path, backend=backend, settings=settings)
     truth = [(p.name, _location(p.name, p.joint, p.link), p.params) for p in case.planted]
     s = case.settings
@@ -91,7 +111,7 @@ def _run_mjplant_case(i, robot, kind, effect, rng, case_seed, duration, backend,
                  "torque_noise": s.torque_noise, "jitter": s.jitter, "drop": s.drop,
                  "bandwidth": s.bandwidth, "feedforward": s.feedforward,
                  "harmonics": s.harmonics, "band": s.band}
-    return truth, diag, {"nuisances": nuisances, "redraws": case.redraws,
+    return truth, diag, {"nuisances": nuisances, "redraws": refused + case.redraws,
                          "detectability": case.detectability}
 
 

@@ -20,7 +20,8 @@ effect), never the diagnosis:
 
 A draw that breaks a rule is drawn again (magnitude and location, from the case's own seeded
 stream), up to REDRAWS times, then another effect is drawn; the number of redraws is reported
-with each case.
+with each case. An experiment on which no effect can be made fair in 4 x REDRAWS draws (a
+weak excitation under heavy noise) is replaced by a new one, up to EXPERIMENTS times.
 """
 
 from __future__ import annotations
@@ -28,10 +29,15 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+
+class NoFairCase(RuntimeError):
+    """No draw on this experiment passes the rules: the case needs another experiment."""
+
 DETECTABLE_RATIO = 3.0
 CLIP_TARGET = (0.03, 0.15)     # fraction of the clean command's samples above the drawn limit
 CLIP_BOUNDS = (0.02, 0.25)     # fraction of the case's own command samples at the limit
 REDRAWS = 6                    # redraws of one effect before another effect is drawn
+EXPERIMENTS = 3                # experiments (excitation and nuisances) tried per case
 CUTOFF = 8.0                   # [Hz] the band the issue states the residual floor in
 HOLDOUT = 0.3                  # the log's tail on which gaps are compared
 SKIP = 1.0                     # [s] the start-up ramp, left out

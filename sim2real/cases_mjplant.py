@@ -297,4 +297,5 @@ def run_case(rng: np.random.Generator, robot: str, urdf, seed: int, kind: str, d
             return PlantCase(robot, kind, case.planted, settings, seed, redraws,
                              ratio if kind == "single" else None)
         redraws += 1
-    raise RuntimeError(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} draws")
+    raise case_rules.NoFairCase(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} "
+                                "draws")

@@ -219,4 +219,5 @@ def run_case(rng: np.random.Generator, robot: str, seed: int, kind: str, excitat
                      if e.name != "joint_friction")
         if ok:
             return ProxyCase(robot, kind, case.effects, seed, excitation, attempt, ratio), log
-    raise RuntimeError(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} draws")
+    raise case_rules.NoFairCase(f"seed {seed}: no fair {kind} case in {4 * case_rules.REDRAWS} "
+                                "draws")

@@ -29,7 +29,7 @@ from physics_bridge.drive_profile import find_profile
 from physics_bridge.errors import InvalidArgument
 from . import search
 from .effects import INFO, build_candidates
-from .effects.base import Context, bounded_search, weighted_sse
+from .effects.base import Context, OwnTerms, bounded_search, weighted_sse
 from .effects.delay import shifted
 from .effects.joint_torque import dry_torque, stick_slip
 from .log_checks import check_against_model
@@ -184,9 +184,13 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     law, counted = profile_friction(profile, fitted, ctx)
     nominal = (ctx.base_id() + robot.damping[idx] * DQ[:, idx]
                + robot.armature[idx] * DDQ[:, idx] + law)
-    dry = dry_friction(ctx, np.maximum(robot.friction[idx] - counted, 0.0))
+    coulomb = np.maximum(robot.friction[idx] - counted, 0.0)
+    ctx.own = OwnTerms(robot.damping[idx], robot.armature[idx], coulomb, None)
     delay = profile.delay if profile is not None else 0.0
-    r0 = align(ctx, dry, nominal, delay, 0.0 if (delay or given) else 0.5 / fine.rate)
+    r0 = align(ctx, dry_friction(ctx, coulomb), nominal, delay,
+               0.0 if (delay or given) else 0.5 / fine.rate)
+    raw = shifted(fine, data.t, ctx.cache["alignment"], ctx.fine_cols) - nominal
+    ctx.own = dataclasses.replace(ctx.own, held=raw - r0)
     return robot, engine, ctx, r0
 
 

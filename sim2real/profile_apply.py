@@ -39,12 +39,16 @@ def reading_minus_link(profile, names, fine: Conditioned) -> np.ndarray | None:
 
 
 def link_side(fine: Conditioned, deflection: np.ndarray) -> Conditioned:
-    """The conditioned log with its positions moved from the readings to the links."""
+    """The conditioned log with its positions moved from the readings to the links; the lightly
+    filtered velocity too, since the model's dry friction sticks and slips with the link."""
     from dataclasses import replace
-    from .signals import differentiate
+    from .signals import LIGHT_CUTOFF, differentiate
     qf = fine.q - lowpass(deflection, fine.cutoff, fine.rate)
     dq, ddq = differentiate(qf, fine.rate)
-    return replace(fine, q=qf, dq=dq, ddq=ddq)
+    light = lowpass(deflection, min(LIGHT_CUTOFF, 0.4 * fine.rate), fine.rate)
+    dq_light = None if fine.dq_light is None else (
+        fine.dq_light - np.gradient(light, 1.0 / fine.rate, axis=0))
+    return replace(fine, q=qf, dq=dq, ddq=ddq, dq_light=dq_light)
 
 
 def applied_torque(profile, names, fine: Conditioned) -> Conditioned:

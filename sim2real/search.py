@@ -269,6 +269,10 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 cand, fit, verdict = _prefer_simpler(cand, fit.alone(), verdict, here, ctx,
                                                      gate, simpler)
                 gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
+                if cand.label in skip:   # the simpler effect is a finding already: no second
+                    rejected.append((cand.label, ["already a finding; the rest of it is "
+                                                  "refitted with that finding"]))
+                    continue
             if trial is not None:
                 for s_, t in zip(selected, trial[:-1]):
                     s_.fit = t.fit
@@ -296,7 +300,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         r = backfit(selected, r0, ctx)
         floor = noise_floor(r, ctx)
     r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
-    if any(s.fit.deflection for s in selected):
+    if any(s.fit.deflection and s.fit.first_order for s in selected):
         r = _polish(selected, r0, ctx)
         floor = noise_floor(r, ctx)
     ctx.weights = _weights(floor)
@@ -312,7 +316,7 @@ def _polish(selected, r0, ctx, sweeps: int = 2):
         for s in selected:
             others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
             target = r0 - others
-            if s.fit.deflection:
+            if s.fit.deflection and s.fit.first_order:
                 j, u, du, ddu = s.fit.deflection
                 exact = exact_prediction(ctx, s.fit.deflection)
                 slope = shift_regressor(ctx, j, u, du, ddu)   # d prediction / d scale

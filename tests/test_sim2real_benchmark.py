@@ -56,6 +56,27 @@ def test_a_small_blind_run_of_each_plant(plant):
     assert all(np.isfinite(r["runtime"]) for r in s["results"])
 
 
+def test_a_case_whose_experiment_admits_no_fair_draw_gets_another_experiment():
+    """An experiment on which no effect can be made fair (a weak excitation under heavy noise)
+    is replaced, and the draws refused on it are counted; after EXPERIMENTS the case fails with
+    the generator's own error instead of a sweep-wide crash of an unrelated type."""
+    from sim2real.benchmark import _first_fair
+    tried = []
+
+    def make(k):
+        tried.append(k)
+        if k < 2:
+            raise case_rules.NoFairCase(f"experiment {k}")
+        return "case"
+    assert _first_fair(make) == ("case", 2 * 4 * case_rules.REDRAWS)
+    assert tried == [0, 1, 2]
+
+    def never(k):
+        raise case_rules.NoFairCase(f"experiment {k}")
+    with pytest.raises(case_rules.NoFairCase, match=f"experiment {case_rules.EXPERIMENTS - 1}"):
+        _first_fair(never)
+
+
 def test_the_benchmark_command_refuses_an_unknown_arm(capsys):
     assert main(["s2r-benchmark", "--robots", "panda,ur5", "--cases", "1"]) == 2
     assert "unknown robot 'ur5'" in capsys.readouterr().err

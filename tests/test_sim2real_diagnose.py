@@ -112,6 +112,23 @@ def test_a_delay_on_an_arm_whose_model_has_dry_friction_is_found_near_three_time
     assert d.findings[0]["params"]["delay"] == pytest.approx(4.4e-3, abs=1.0e-3)
 
 
+def test_an_elastic_joint_held_by_the_models_own_dry_friction_is_found_and_sized(tmp_path):
+    """The xArm6's base joint behind a 500 N·m/rad transmission (0.2-0.3 degrees at its peak
+    torque). The model's 1 N·m of dry friction acts at the link, which sticks at every reversal
+    while the encoder on the motor keeps moving: that, not the rigid-body torque of the
+    deflection, is most of the residual, so the elasticity is named only if its prediction
+    evaluates the model's friction at the link's motion."""
+    xarm = robot_path("xarm6")
+    planted = [Planted("joint_elasticity", "joint1",
+                       params={"stiffness": 500.0, "damping": 1.5, "rotor_inertia": 5e-4})]
+    d = diagnose(xarm, _plant_log(tmp_path, planted, "elastic_base", robot=xarm))
+    assert [(f["effect"], f["joint"]) for f in d.findings][:1] == [("joint_elasticity", "joint1")]
+    # within 25%: the analysis's stick-slip law (a joint below 0.02 rad/s may be stuck) is not
+    # MuJoCo's frictionloss constraint, and the size is read where the link sticks
+    assert d.findings[0]["params"]["stiffness"] == pytest.approx(500.0, rel=0.25)
+    assert d.findings[0]["reduction"] > 0.8
+
+
 def _gaz_friction(joint, phi1, viscous):
     return Planted("joint_friction", joint, params={"phi1": phi1, "phi2": 40.0, "phi3": 0.01,
                                                     "viscous": viscous})

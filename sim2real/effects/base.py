@@ -12,6 +12,19 @@ from scipy.optimize import lsq_linear
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class OwnTerms:
+    """The model's own joint terms on the fitted joints, (n_fitted,) each: viscous damping,
+    armature and dry-friction level, and `held` (N, n_fitted), the torque the model's dry
+    friction takes on the nominal residual. A reading-side effect (the reading is not the link
+    angle) moves these too: they act at the link's motion, not at the reading's."""
+
+    damping: np.ndarray
+    armature: np.ndarray
+    coulomb: np.ndarray
+    held: np.ndarray | None   # None until the nominal residual is aligned
+
+
 @dataclass
 class Context:
     """What the candidates need: the engine (nominal model), conditioned signals at the log
@@ -37,6 +50,7 @@ class Context:
     # per fitted joint, (N, p) regressors of the findings so far that are refitted beside a
     # new candidate while it is ranked (`partial_out`); None outside the ranking
     partial: dict | None = None
+    own: OwnTerms | None = None  # set by `diagnose.prepare` once the nominal residual is known
 
     @property
     def n(self) -> int:
@@ -115,13 +129,16 @@ class Fit:
     # when `pred` is net of the findings refitted beside it (`Context.partial`): the effect's
     # own prediction
     own: np.ndarray | None = None
+    # False when the prediction is not the first-order expansion that `search._polish` makes
+    # exact (an elasticity seen through the model's own dry friction)
+    first_order: bool = True
 
     def alone(self) -> Fit:
         """This fit with its own prediction, not the one net of the refitted findings."""
         if self.own is None:
             return self
         return Fit(self.params, self.own, self.k, self.state, self.bound, self.deflection,
-                   self.columns)
+                   self.columns, first_order=self.first_order)
 
     def rescaled(self, alpha: float, pred: np.ndarray) -> Fit:
         """This fit with its deflection scaled by `alpha` and prediction `pred`."""

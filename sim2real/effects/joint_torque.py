@@ -34,12 +34,15 @@ def stick_slip(ctx, j, v_stick: float = STICK_VELOCITY):
     opposes while the joint slides (in [-1, 1]) and the share of the time it is stuck (in
     [0, 1]); told apart at the log rate from the lightly filtered velocity, then filtered like
     the data."""
-    def compute():
-        v = ctx.fine_signal("dq_light", j)
-        share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
-        return (ctx.like_data(share * np.sign(v)),
-                np.clip(ctx.like_data(1.0 - share), 0.0, 1.0))
-    return ctx.cached(("stick_slip", j, v_stick), compute)
+    return ctx.cached(("stick_slip", j, v_stick),
+                      lambda: stick_slip_at(ctx, ctx.fine_signal("dq_light", j), v_stick))
+
+
+def stick_slip_at(ctx, v: np.ndarray, v_stick: float = STICK_VELOCITY):
+    """(slide, hold) of a joint moving at the log-rate velocity `v`, as `stick_slip`."""
+    share = np.clip(np.abs(v) / v_stick, 0.0, 1.0)
+    both = ctx.like_data(np.column_stack([share * np.sign(v), 1.0 - share]))
+    return both[:, 0], np.clip(both[:, 1], 0.0, 1.0)
 
 
 def dry_torque(r_j, coulomb, viscous, slide, hold, dq):

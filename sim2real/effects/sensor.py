@@ -29,7 +29,8 @@ import numpy as np
 from scipy import signal
 from scipy.ndimage import gaussian_filter1d
 
-from .base import Candidate, Fit, bounded_search, linear_fit, solve_normal
+from .base import Candidate, Fit, bounded_search, linear_fit, solve_normal, weighted_sse
+from .joint_torque import dry_torque, stick_slip, stick_slip_at
 
 TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
 SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
@@ -50,7 +51,11 @@ def _partials(ctx, j):
         DQ = ctx.DQ.copy()
         DQ[:, jj] += 1e-3
         ddq_ = (ctx.inverse_dynamics(DQ=DQ) - base) / 1e-3
-        return dq_, ddq_, ctx.mass_matrices()[:, ctx.idx, jj]
+        mass = ctx.mass_matrices()[:, ctx.idx, jj]
+        if ctx.own is not None:  # the model's own damping and armature act on the link too
+            ddq_[:, j] += ctx.own.damping[j]
+            mass[:, j] += ctx.own.armature[j]
+        return dq_, ddq_, mass
     return ctx.cached(("partials", j), compute)
 
 
@@ -109,22 +114,136 @@ class ShiftFit:
 def _elasticity(ctx, j, name):
     tau = ctx.fine_signal("tau_light", j)
     rate = ctx.fine.rate
+    friction = own_friction(ctx, j)
+    held = None if friction is None else HeldElasticity(ctx, j, friction)
 
     def triplet(lag):
         return ctx.like_data(lagged(tau, lag, rate), derivatives=True)
 
-    def fitter(r, ctx, warm=None):
+    def linear(r, warm):
         model = ShiftFit(ctx, j, r)
         lag = warm[0] if warm else bounded_search(lambda x: model.fit([triplet(x)])[1],
                                                   *TAKE_UP_RANGE, grid=8)
         cols = [triplet(lag)]
         theta, _ = model.fit(cols)
-        c = float(theta[0])
+        return float(theta[0]), lag, model.predict(cols, theta), model.deflection(cols, theta)
+
+    def fitter(r, ctx, warm=None):
+        if held is None:
+            c, lag, pred, deflection = linear(r, warm)
+        else:
+            c, lag, pred, deflection = held.fit(r, triplet, warm)
         return Fit({"stiffness": 1.0 / c if c > 0 else float("inf"), "compliance": c,
-                    "take_up_time": float(lag)}, model.predict(cols, theta), 2, (lag,),
-                   deflection=model.deflection(cols, theta))
+                    "take_up_time": float(lag)}, pred, 2, (lag, c), deflection=deflection,
+                   first_order=held is None)
 
     return Candidate("joint_elasticity", name, None, fitter)
+
+
+def own_friction(ctx, j):
+    """`OwnFriction` of fitted joint j if the model has dry friction there, else None."""
+    own = ctx.own
+    if own is None or own.held is None or not own.coulomb[j] > 0:
+        return None
+    return OwnFriction(ctx, j)
+
+
+class OwnFriction:
+    """The model's own dry friction on fitted joint j, seen by a reading-side effect. The
+    friction acts at the link's motion, and the reading leads or lags the link by the
+    deflection: where the link sticks (at every reversal, and longer on a joint held by 1 N·m
+    as the xArm6's are) the reading may keep moving, through an elastic transmission's wind-up
+    or a play's take-up. The model's friction evaluated at the reading then slides where the
+    link holds, which is most of the residual such a joint leaves (about 5x the rigid-body
+    part of an elasticity on the xArm6's base joint); the first-order rigid-body regressor
+    alone explains a few percent of it. `predict` adds the change of that friction from the
+    reading's motion to the link's, stick and slip included, to a first-order prediction."""
+
+    def __init__(self, ctx, j):
+        self.ctx, self.j = ctx, j
+        self.coulomb = float(ctx.own.coulomb[j])
+        self.held = ctx.own.held[:, j]
+        self.v = ctx.fine_signal("dq_light", j)
+
+    def predict(self, r, first_order, rate):
+        """`first_order` (N, n_fitted), the prediction without the friction's change, plus
+        that change on joint j for a deflection whose rate at the log rate is `rate` (zero
+        change for a zero rate, whatever the other findings took out of r)."""
+        j, ctx = self.j, self.ctx
+        pred = first_order.copy()
+        raw = r[:, j] + self.held   # the residual before the model's friction took its part
+        at_reading = dry_torque(raw, self.coulomb, 0.0, *stick_slip(ctx, j), 0.0)
+        slide, hold = stick_slip_at(ctx, self.v - rate)
+        pred[:, j] += dry_torque(raw - pred[:, j], self.coulomb, 0.0, slide, hold,
+                                 0.0) - at_reading
+        return pred
+
+    def rescale(self, r, first_order, rate, lo=0.05, hi=3.0):
+        """The scale a in [lo, hi] (or 0) of a first-order fit's deflection that fits r best
+        once the friction's change is included: (a, prediction)."""
+        w, m = self.ctx.weights, self.ctx.train
+
+        def sse(a):
+            return weighted_sse(r - self.predict(r, a * first_order, a * rate), w, m)
+        a = bounded_search(sse, lo, hi, grid=8)
+        a = a if sse(a) < weighted_sse(r, w, m) else 0.0
+        return a, self.predict(r, a * first_order, a * rate)
+
+
+class HeldElasticity:
+    """An elastic joint whose model has dry friction of its own (`OwnFriction`): the
+    compliance and its lag are searched with the friction's change included; the rigid-body
+    part stays first order."""
+
+    def __init__(self, ctx, j, friction: OwnFriction):
+        self.ctx, self.j, self.friction = ctx, j, friction
+        self.tau = ctx.fine_signal("tau_light", j)
+        # deflection at the log's peak torque from 1e-4 to 0.05 rad
+        peak = float(np.abs(self.tau).max()) or 1.0
+        self.range = (1e-4 / peak, 0.05 / peak)
+        self.rates: dict = {}
+
+    def _rates(self, lag):
+        """The deflection's rate per unit compliance at the log rate (the last few kept: a
+        long log's are large)."""
+        if lag not in self.rates:
+            if len(self.rates) > 8:
+                self.rates.clear()
+            rate = self.ctx.fine.rate
+            self.rates[lag] = np.gradient(lagged(self.tau, lag, rate)) * rate
+        return self.rates[lag]
+
+    def fit(self, r, triplet, warm):
+        ctx, j = self.ctx, self.j
+        w, m = ctx.weights, ctx.train
+        rigid = {}
+
+        def regressor(lag):
+            if lag not in rigid:
+                rigid[lag] = shift_regressor(ctx, j, *triplet(lag))
+            return rigid[lag]
+
+        def predict(c, lag):
+            return self.friction.predict(r, c * regressor(lag), c * self._rates(lag))
+
+        def sse(c, lag):
+            return weighted_sse(r - predict(c, lag), w, m)
+
+        def best_c(lag, start=None):
+            return bounded_search(lambda c: sse(c, lag), *self.range, grid=6, warm=start)
+
+        if warm:
+            lag, c = warm
+            c = best_c(lag, c if c > 0 else None)
+        else:
+            lags = np.geomspace(*TAKE_UP_RANGE, 5)
+            lag, c = min(((x, best_c(x)) for x in lags), key=lambda y: sse(y[1], y[0]))
+        lag = bounded_search(lambda x: sse(c, x), *TAKE_UP_RANGE, warm=lag)
+        c = best_c(lag, c)
+        if sse(c, lag) >= weighted_sse(r, w, m):   # the search's range starts above zero
+            c = 0.0
+        u, du, ddu = (c * x for x in triplet(lag))
+        return c, lag, predict(c, lag), (j, u, du, ddu)
 
 
 def play(x: np.ndarray, width: float) -> np.ndarray:
@@ -210,14 +329,31 @@ def _backlash(ctx, j, name):
         if crossings < MIN_CROSSINGS:
             bound = (f"its play is crossed {crossings} time(s) on this log: an offset or a "
                      "drift, not backlash")
+        cols = triplets(form, *x)
+        pred = model.predict(cols, theta)
+        if friction is not None:   # sized again with the model's friction at the link's motion
+            scale, pred = friction.rescale(r, pred, fine_rate(form, x, theta))
+            theta = scale * np.asarray(theta)
         params = {"width": float(2 * theta[0]), "form": form, "threshold": float(x[0]),
                   "lead": float(x[1]), "take_up_time": float(x[2])}
         if form == "torque":
             params["compliance"] = float(theta[1])
-        cols = triplets(form, *x)
-        return Fit(params, model.predict(cols, theta), 5 if form == "torque" else 4,
-                   (form, tuple(x)), bound=bound, deflection=model.deflection(cols, theta))
+        return Fit(params, pred, 5 if form == "torque" else 4, (form, tuple(x)), bound=bound,
+                   deflection=model.deflection(cols, theta), first_order=friction is None)
 
+    def fine_rate(form, x, theta):
+        """The fitted deflection's rate at the log rate (the grid's play state, interpolated,
+        then shifted and smoothed there: both commute with the analysis filter)."""
+        threshold, shift, width = x
+        u0 = sign[form] * play(np.cumsum(drivers[form]) / rate, threshold)
+        grid = np.arange(take.start, take.start + step * len(u0), step)[:len(u0)]
+        u = theta[0] * shift_smooth(np.interp(np.arange(len(ctx.fine.t)), grid, u0), shift,
+                                    width, ctx.fine.rate)
+        if form == "torque":
+            u = u + theta[1] * ctx.fine_signal("tau_light", j)
+        return np.gradient(u) * ctx.fine.rate
+
+    friction = own_friction(ctx, j)
     return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
 
 
@@ -290,7 +426,10 @@ def exact_prediction(ctx, deflection) -> np.ndarray:
     Q[:, jj] -= u
     DQ[:, jj] -= du
     DDQ[:, jj] -= ddu
-    return ctx.inverse_dynamics(Q, DQ, DDQ) - ctx.base_id()
+    out = ctx.inverse_dynamics(Q, DQ, DDQ) - ctx.base_id()
+    if ctx.own is not None:
+        out[:, j] -= ctx.own.damping[j] * du + ctx.own.armature[j] * ddu
+    return out
 
 
 def candidates(ctx):
