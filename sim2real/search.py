@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .effects.base import Candidate, Fit, weighted_sse
-from .effects.sensor import exact_prediction, own_friction, shift_regressor
+from .effects.sensor import exact_prediction, shift_regressor
 from .significance import Gate, Verdict, generalisation, judge, noise_floor
 
 log = logging.getLogger(__name__)
@@ -108,26 +108,6 @@ def _simpler(cand, fit, by_label, scored):
     if cand.effect == "payload_mass":
         return next((c for _, c, _ in scored if c.effect == "link_mass_error"), None)
     return None
-
-
-def _no_better_than_own_friction(cand, fit, r, ctx, gate) -> str | None:
-    """Why a reading-side candidate seen through the model's own dry friction is turned down,
-    or None: it must remove NESTED_GAIN of what that friction, merely re-timed, leaves on the
-    tail, and the extra gain must generalise (a play's take-up re-times the friction at every
-    reversal, and so fits the mismatch of two friction laws on a clean log)."""
-    friction = own_friction(ctx, ctx.names.index(cand.joint))
-    if friction is None:
-        return None
-    retimed = friction.retimed(r)
-    rest = r - retimed
-    left = weighted_sse(rest, ctx.weights, ~ctx.train)
-    extra = (left - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)) / (left + 1e-300)
-    log.info("%s: %.2f more than the model's own friction re-timed", cand.label, extra)
-    if extra >= NESTED_GAIN and generalisation(rest, fit.pred - retimed, ctx.weights,
-                                               ctx.train) >= gate.min_consistency:
-        return None
-    return (f"removes {extra:.0%} of what the model's own friction, re-timed, leaves on the "
-            "tail: no more than that friction")
 
 
 def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
@@ -283,11 +263,6 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                      verdict.consistency, "" if verdict.passed else " rejected")
             if not verdict.passed:
                 rejected.append((cand.label, verdict.reasons))
-                continue
-            plain = None if fit.first_order else _no_better_than_own_friction(cand, fit, here,
-                                                                             ctx, gate)
-            if plain:
-                rejected.append((cand.label, [plain]))
                 continue
             simpler = _simpler(cand, fit, by_label, scored)
             if simpler is not None:

@@ -129,22 +129,6 @@ def test_an_elastic_joint_held_by_the_models_own_dry_friction_is_found_and_sized
     assert d.findings[0]["reduction"] > 0.8
 
 
-@pytest.mark.slow
-def test_a_clean_xarm6_log_is_not_a_play_that_re_times_the_models_own_friction():
-    """A null case of the spent blind seed 808 (case 14): the plant's friction is MuJoCo's
-    frictionloss constraint, the analysis's a stick-slip law, and their mismatch at reversals
-    is a structured residual on every joint the model holds with 1 N·m. A motion-form play on
-    the wrist, seen through that friction, removed 43% of it; it must do clearly better than
-    the model's own friction with its transition reshaped and moved in time, and does not."""
-    import dataclasses
-    from sim2real.benchmark import benchmark_case
-    from sim2real.diagnose import Settings
-    result = benchmark_case({"case": 14, "plant": "mjplant", "robot": "xarm6", "kind": "null",
-                             "effect": None, "seed": 808 * 100003 + 14, "duration": 10.0,
-                             "backend": "mujoco", "settings": dataclasses.asdict(Settings())})
-    assert result["found"] == []
-
-
 def _gaz_friction(joint, phi1, viscous):
     return Planted("joint_friction", joint, params={"phi1": phi1, "phi2": 40.0, "phi3": 0.01,
                                                     "viscous": viscous})

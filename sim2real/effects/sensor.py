@@ -30,14 +30,13 @@ from scipy import signal
 from scipy.ndimage import gaussian_filter1d
 
 from .base import Candidate, Fit, bounded_search, linear_fit, solve_normal, weighted_sse
-from .joint_torque import STICK_VELOCITY, dry_torque, stick_slip, stick_slip_at
+from .joint_torque import dry_torque, stick_slip, stick_slip_at
 
 TAKE_UP_RANGE = (1e-3, 0.08)     # [s] lag of an elastic deflection; duration of a take-up
 SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the driver
 # a play crossed fewer times than this on the log is no play: its state is a slow ramp or a
 # constant, i.e. an offset or a drift that the compliance column dresses up as backlash
 MIN_CROSSINGS = 2
-RETIMING = 0.03                  # [s] how far the model's own friction may be moved in time
 
 
 def _partials(ctx, j):
@@ -178,36 +177,6 @@ class OwnFriction:
         pred[:, j] += dry_torque(raw - pred[:, j], self.coulomb, 0.0, slide, hold,
                                  0.0) - at_reading
         return pred
-
-    def retimed(self, r) -> np.ndarray:
-        """The best prediction of r by the model's own friction alone, its stick-slip
-        transition made sharper or softer (the stick velocity from a tenth to 10x the
-        analysis's) and moved in time by up to RETIMING: no unmodelled effect, but what the
-        analysis's stick-slip law gets wrong at reversals about a plant's (MuJoCo's frictionloss
-        constraint, a drive's own friction). A reading-side effect that acts through this
-        friction must do better."""
-        ctx, j = self.ctx, self.j
-        w, m = ctx.weights, ctx.train
-        accel = np.gradient(self.v) * ctx.fine.rate
-        raw = r[:, j] + self.held
-        at_reading = dry_torque(raw, self.coulomb, 0.0, *stick_slip(ctx, j), 0.0)
-
-        def predict(x):
-            v_stick, d = x
-            slide, hold = stick_slip_at(ctx, self.v - d * accel, v_stick)
-            out = np.zeros((ctx.n, len(ctx.idx)))
-            out[:, j] = dry_torque(raw, self.coulomb, 0.0, slide, hold, 0.0) - at_reading
-            return out
-
-        def sse(x):
-            return weighted_sse(r - predict(x), w, m)
-        x = [STICK_VELOCITY, 0.0]
-        for _ in range(2):
-            x[0] = bounded_search(lambda v: sse([v, x[1]]), 0.1 * STICK_VELOCITY,
-                                  10 * STICK_VELOCITY, grid=7)
-            x[1] = bounded_search(lambda d: sse([x[0], d]), -RETIMING, RETIMING, grid=7,
-                                  log_scale=False)
-        return predict(x)
 
     def rescale(self, r, first_order, rate, lo=0.05, hi=3.0):
         """The scale a in [lo, hi] (or 0) of a first-order fit's deflection that fits r best
