@@ -156,7 +156,7 @@ class OwnFriction:
     or a play's take-up. The model's friction evaluated at the reading then slides where the
     link holds, which is most of the residual such a joint leaves (about 5x the rigid-body
     part of an elasticity on the xArm6's base joint); the first-order rigid-body regressor
-    alone explains a few percent of it. `predict` adds the change of that friction from the
+    alone explains a few percent of it. `given(r)` adds the change of that friction from the
     reading's motion to the link's, stick and slip included, to a first-order prediction."""
 
     def __init__(self, ctx, j):
@@ -165,29 +165,34 @@ class OwnFriction:
         self.held = ctx.own.held[:, j]
         self.v = ctx.fine_signal("dq_light", j)
 
-    def predict(self, r, first_order, rate):
-        """`first_order` (N, n_fitted), the prediction without the friction's change, plus
-        that change on joint j for a deflection whose rate at the log rate is `rate` (zero
-        change for a zero rate, whatever the other findings took out of r)."""
+    def given(self, r):
+        """predict(first_order, rate) on residual r: `first_order` (N, n_fitted), a prediction
+        without the friction's change, plus that change on joint j for a deflection whose rate
+        at the log rate is `rate` (zero change for a zero rate, whatever the other findings
+        took out of r). The friction at the reading is computed once per residual."""
         j, ctx = self.j, self.ctx
-        pred = first_order.copy()
         raw = r[:, j] + self.held   # the residual before the model's friction took its part
         at_reading = dry_torque(raw, self.coulomb, 0.0, *stick_slip(ctx, j), 0.0)
-        slide, hold = stick_slip_at(ctx, self.v - rate)
-        pred[:, j] += dry_torque(raw - pred[:, j], self.coulomb, 0.0, slide, hold,
-                                 0.0) - at_reading
-        return pred
+
+        def predict(first_order, rate):
+            pred = first_order.copy()
+            slide, hold = stick_slip_at(ctx, self.v - rate)
+            pred[:, j] += dry_torque(raw - pred[:, j], self.coulomb, 0.0, slide, hold,
+                                     0.0) - at_reading
+            return pred
+        return predict
 
     def rescale(self, r, first_order, rate, lo=0.05, hi=3.0):
         """The scale a in [lo, hi] (or 0) of a first-order fit's deflection that fits r best
         once the friction's change is included: (a, prediction)."""
         w, m = self.ctx.weights, self.ctx.train
+        predict = self.given(r)
 
         def sse(a):
-            return weighted_sse(r - self.predict(r, a * first_order, a * rate), w, m)
+            return weighted_sse(r - predict(a * first_order, a * rate), w, m)
         a = bounded_search(sse, lo, hi, grid=8)
         a = a if sse(a) < weighted_sse(r, w, m) else 0.0
-        return a, self.predict(r, a * first_order, a * rate)
+        return a, predict(a * first_order, a * rate)
 
 
 class HeldElasticity:
@@ -217,6 +222,7 @@ class HeldElasticity:
         ctx, j = self.ctx, self.j
         w, m = ctx.weights, ctx.train
         rigid = {}
+        with_friction = self.friction.given(r)
 
         def regressor(lag):
             if lag not in rigid:
@@ -224,7 +230,7 @@ class HeldElasticity:
             return rigid[lag]
 
         def predict(c, lag):
-            return self.friction.predict(r, c * regressor(lag), c * self._rates(lag))
+            return with_friction(c * regressor(lag), c * self._rates(lag))
 
         def sse(c, lag):
             return weighted_sse(r - predict(c, lag), w, m)
@@ -283,6 +289,7 @@ def _backlash(ctx, j, name):
     drivers = {"torque": ctx.fine.tau[take, col], "motion": ctx.fine.dq[take, col]}
     sign = {"torque": 1.0, "motion": -1.0}
     compliance = ctx.like_data(ctx.fine_signal("tau_light", j), derivatives=True)
+    friction = own_friction(ctx, j)
     states = {}
 
     def state(form, threshold):
@@ -353,7 +360,6 @@ def _backlash(ctx, j, name):
             u = u + theta[1] * ctx.fine_signal("tau_light", j)
         return np.gradient(u) * ctx.fine.rate
 
-    friction = own_friction(ctx, j)
     return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
 
 
