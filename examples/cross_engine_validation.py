@@ -29,9 +29,12 @@ def main(argv=None) -> int:
                         help="train a fresh PyBullet policy for STEPS steps instead of loading "
                         "the bundled one")
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument("--out", default=tempfile.mkdtemp(prefix="pb_cross_engine_"))
+    parser.add_argument("--out", default=None, help="output folder (default: a new folder "
+                        "under the system's temporary directory)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
+    # made only when no --out is given: a default evaluated at parse time would leave an empty
+    # folder behind on every run
+    out = Path(args.out if args.out else tempfile.mkdtemp(prefix="pb_cross_engine_"))
     out.mkdir(parents=True, exist_ok=True)
 
     # 1. A policy trained in PyBullet: train one, or take the bundled one.

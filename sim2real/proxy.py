@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -217,7 +218,10 @@ def run_proxy(urdf, effects=(), duration: float = 20.0, seed: int = 0, backend: 
     real_model = model
     path = _modified_urdf(model, effects, last_link)
     if path is not None:
-        real_model = load_robot_model(path)
+        try:
+            real_model = load_robot_model(path)
+        finally:  # the model holds the text; the folder this run made is not left behind
+            shutil.rmtree(path.parent, ignore_errors=True)
     arm = {e.joint: e.params for e in effects if e.name == "armature"}
     use_native_armature = False
     if arm:

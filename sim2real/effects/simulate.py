@@ -35,13 +35,15 @@ class EffectSimulator:
 
     def __init__(self, model_path, findings=(), backend: str = "mujoco", dt: float = 1e-3):
         from ..write_model import write_model
-        folder = Path(tempfile.mkdtemp(prefix="s2r_sim_"))
         source = load_robot_model(model_path)
-        out, _ = write_model(model_path, _Findings(list(findings)),
-                             folder / f"{source.path.stem}_fitted{source.path.suffix}")
-        self.model = load_robot_model(out)
-        engine = make_engine(backend, self.model, dt=dt, ground=False)
-        self.profile = find_profile(out)
+        # the written model and its profile are read back into memory, so the folder they
+        # are written to goes when they are loaded
+        with tempfile.TemporaryDirectory(prefix="s2r_sim_") as folder:
+            out, _ = write_model(model_path, _Findings(list(findings)),
+                                 Path(folder) / f"{source.path.stem}_fitted{source.path.suffix}")
+            self.model = load_robot_model(out)
+            engine = make_engine(backend, self.model, dt=dt, ground=False)
+            self.profile = find_profile(out)
         self.engine = DrivenEngine(engine, self.profile)
         native = engine.capabilities.features[Feature.ARMATURE] == NATIVE
         self.armature = np.zeros(engine.n_joints) if native else self.model.armature
