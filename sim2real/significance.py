@@ -35,6 +35,9 @@ from .effects.base import Fit, weighted_sse
 FOLDS = 5
 BLOCKS = 20      # contiguous blocks, dealt to the folds in turn
 RIDGE = 1e-4     # relative ridge of the nuisance regressions
+# a prediction whose energy per sample on the fitted part is below this share of the tail's
+# does not act on the fitted part (generalisation)
+INACTIVE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -145,12 +148,24 @@ def affected_joints(pred: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def generalisation(r, pred, w, train) -> float:
-    """Share of the held-out residual removed over the share of the train residual removed."""
+    """Share of the held-out residual removed over the share of the train residual removed.
+
+    A candidate that does not act on the part it was fitted on (a torque limit that only the
+    tail's peaks reach: its prediction there is zero) has nothing to overfit there: its
+    parameters rest on the fitted part and its prediction on the tail is out of sample by
+    construction. The ratio has no power then, and the tail's own tests judge it: 1 if it
+    removes some of the tail, else 0."""
     def share(mask):
         base = weighted_sse(r, w, mask)
         return (base - weighted_sse(r - pred, w, mask)) / (base + 1e-300)
+    held = share(~train)
+    # per-sample weighted energy of the prediction on each part
+    on_fit = weighted_sse(pred, w, train) / max(int(train.sum()), 1)
+    on_tail = weighted_sse(pred, w, ~train) / max(int((~train).sum()), 1)
+    if on_fit <= INACTIVE * on_tail:
+        return 1.0 if held > 0 else 0.0
     fitted = share(train)
-    return float(share(~train) / fitted) if fitted > 0 else 0.0
+    return float(held / fitted) if fitted > 0 else 0.0
 
 
 def _rms(x) -> float:

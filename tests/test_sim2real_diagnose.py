@@ -257,6 +257,22 @@ def test_a_drive_clipping_just_under_a_quarter_of_its_command_is_a_saturation(tm
     assert top["params"]["limit"] == pytest.approx(1.9, rel=0.03)
 
 
+
+def test_a_torque_limit_that_only_the_held_out_tail_reaches_is_a_saturation():
+    """Panda joint 3 clipped at 15.5 N·m on the proxy, where the fitted part of the log peaks
+    at 13.6 N·m: the limit acts on the tail alone (4% of the samples), so the ratio of what it
+    removes there to what it removes on the fitted part has no power; it is named and sized
+    from the tail's tests (it was 'no finding' while that ratio was required)."""
+    clean = run_proxy(PANDA, [], duration=10.0, seed=5)
+    fitted_part = clean.time < 0.7 * clean.duration
+    assert np.abs(clean.tau[fitted_part, 2]).max() < 14.0
+    planted = [HiddenEffect("torque_saturation", "panda_joint3", params={"limit": 15.5})]
+    top = diagnose_log(PANDA, run_proxy(PANDA, planted, duration=10.0, seed=5)).findings[0]
+    assert (top["effect"], top["joint"]) == ("torque_saturation", "panda_joint3")
+    # bounded below by the fitted part's peaks: within 15% of the truth
+    assert top["params"]["limit"] == pytest.approx(15.5, rel=0.15)
+    assert top["reduction"] >= 0.8
+
 # ----- the hardware proxy -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_panda_log(tmp_path_factory):
