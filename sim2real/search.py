@@ -112,15 +112,19 @@ def _simpler(cand, fit, by_label, scored):
 
 def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
     """Keep the simpler explanation `other` unless the candidate removes at least NESTED_GAIN
-    of what it leaves on the tail, and that extra gain generalises."""
+    of what it leaves on the tail of the joints the candidate touches, and that extra gain
+    generalises. Measured on those joints alone: over every joint, the noise of the others
+    makes any remainder look small (a play removing 73% of what elasticity left on its joint
+    removed 7% of the weighted remainder of all six)."""
     simple = other.fit(r, ctx)
     if simple is None:
         return cand, fit, verdict
+    w = ctx.weights * verdict.affected
     rest = r - simple.pred
-    left = weighted_sse(rest, ctx.weights, ~ctx.train)
-    extra = (left - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)) / (left + 1e-300)
+    left = weighted_sse(rest, w, ~ctx.train)
+    extra = (left - weighted_sse(r - fit.pred, w, ~ctx.train)) / (left + 1e-300)
     diff = fit.pred - simple.pred
-    if extra >= NESTED_GAIN and generalisation(rest, diff, ctx.weights, ctx.train) >= \
+    if extra >= NESTED_GAIN and generalisation(rest, diff, w, ctx.train) >= \
             gate.min_consistency:
         return cand, fit, verdict
     v = judge(r, simple, ctx, gate)

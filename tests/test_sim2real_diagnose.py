@@ -2,6 +2,7 @@
 effects are named with their joint and parameters, effects near the noise floor are found,
 several effects at once are all named, and the CLI writes the JSON schema."""
 
+import dataclasses
 import json
 
 import mujoco
@@ -9,8 +10,8 @@ import numpy as np
 import pytest
 
 from commands.cli import main
-from sim2real.benchmark import robot_path
-from sim2real.diagnose import diagnose, diagnose_log
+from sim2real.benchmark import benchmark_case, robot_path
+from sim2real.diagnose import Settings, diagnose, diagnose_log
 from sim2real.log_io import LogError, read_log, write_log
 from sim2real.mjplant import Planted, PlantSettings, run_plant
 from sim2real.mjplant.model import build_arm, gravity_and_inertia
@@ -184,6 +185,19 @@ def test_backlash_is_named_in_each_of_its_forms(tmp_path, form, joint):
     assert top["params"]["width"] == pytest.approx(0.01, rel=0.3)
     assert top["params"]["form"] == ("motion" if form == "measurement" else "torque")
 
+
+def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
+    """The proxy's xArm6 with a 5 mm-rad play on joint 1 (a case of the benchmark's seed 808,
+    since reported): the play removes 78% of the held-out residual on its joints, elasticity
+    alone 58%. Measured over all six joints, whose noise dominates the remainder, the play's
+    extra gain looked like 7% and elasticity was reported; on its own joints it is 73%."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 0, "plant": "proxy", "robot": "xarm6", "kind": "single",
+                        "effect": "backlash", "seed": 80802435, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    assert r["truth"] == [["backlash", "joint1"]]
+    assert r["found"][:1] == [["backlash", "joint1"]]
+    assert r["reductions"][0] >= 0.7
 
 @pytest.mark.slow
 def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
