@@ -117,3 +117,37 @@ def test_a_drawn_saturation_clips_the_peaks_of_the_command_only(tmp_path):
     log = run_plant(PANDA, case.planted, case.settings, seed=11)
     j = log["joints"].index(sat.joint)
     assert 0.02 <= case_rules.clipped_fraction(log["tau"][:, j], sat.params["limit"]) <= 0.25
+
+
+def test_a_plant_run_that_loses_a_joint_is_refused_by_its_own_check():
+    """A reading 0.5 rad from its link (a rotor out of its gear) or a link 0.3 rad past its
+    range is no log an arm writes: the plant names the joint; a run within them passes."""
+    from sim2real.mjplant.model import build_arm
+    from sim2real.mjplant.plant import _joint_lost
+    arm = build_arm(PANDA)
+    m, joints = arm.model, arm.joints
+    link = np.zeros((100, len(joints)))
+    assert _joint_lost(m, joints, link + 0.01, link) is None
+    reading = link.copy()
+    reading[50:, 2] += 0.5
+    assert "lost panda_joint3: its reading moved 0.5 rad" in _joint_lost(m, joints, reading, link)
+    lo, hi = m.jnt_range[m.joint("panda_joint4").id]
+    far = link.copy()
+    far[10, 3] = hi + 0.3
+    assert "lost panda_joint4: its link left the range" in _joint_lost(m, joints, far, far)
+
+
+@pytest.mark.slow
+def test_a_case_whose_plant_lost_a_joint_is_drawn_again():
+    """Case 55 of seed 1010 (since reported): its first backlash draw on the iiwa drove a rotor
+    out of its gear (the reading of joint 5 reached -12.4 rad) and the case failed to run; the
+    draw is now refused and the next one is diagnosed."""
+    import dataclasses
+
+    from sim2real.benchmark import benchmark_case
+    from sim2real.diagnose import Settings
+    r = benchmark_case({"case": 55, "plant": "mjplant", "robot": "iiwa", "kind": "single",
+                        "effect": "backlash", "seed": 101003085, "duration": 10.0,
+                        "backend": "mujoco", "settings": dataclasses.asdict(Settings())})
+    assert r["kind"] == "single" and r["redraws"] >= 1 and not r.get("error")
+    assert r["truth"][0][0] == "backlash"

@@ -274,6 +274,9 @@ def run_plant(urdf, planted=(), settings: PlantSettings = PlantSettings(), seed:
         # MuJoCo resets an unstable simulation and only counts a warning: check the counter
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number or not np.all(np.isfinite(d.qpos)):
             raise PlantUnstable(f"the plant diverged at t={t:.3f} s with {list(planted)}")
+    lost = _joint_lost(m, joints, rows["q"] - rest["offset"], rows["q_link"])
+    if lost:
+        raise PlantUnstable(f"{lost} with {list(planted)}")
     stamps, keep = time_stamps(steps, s.dt, rng, s.jitter, s.drop)
     if s.torque_noise > 0:
         rows["tau"] += rng.normal(0.0, s.torque_noise, rows["tau"].shape)
@@ -283,6 +286,29 @@ def run_plant(urdf, planted=(), settings: PlantSettings = PlantSettings(), seed:
         write_csv(out, result, s.decimals, comments=(f"plant log of {Path(urdf).name}, "
                                                      f"seed {seed}",))
     return result
+
+
+# [rad] a link past its range by this much, or a reading this far from its link (beyond the
+# planted offset), shows a plant that lost the joint (a rotor driven out of its gear's play);
+# no arm logs that, and the controller's targets stay inside the range
+RANGE_MARGIN = 0.2
+
+
+def _joint_lost(m, joints, reading, link) -> str | None:
+    """Why the run lost a joint, or None. `reading` is the encoder's without its offset."""
+    for i, name in enumerate(joints):
+        apart = float(np.abs(reading[:, i] - link[:, i]).max())
+        if apart > RANGE_MARGIN:
+            return (f"the plant lost {name}: its reading moved {apart:.3g} rad away from its "
+                    "link")
+        jid = m.joint(name).id
+        if m.jnt_limited[jid]:
+            lo, hi = m.jnt_range[jid]
+            past = max(lo - float(link[:, i].min()), float(link[:, i].max()) - hi)
+            if past > RANGE_MARGIN:
+                return (f"the plant lost {name}: its link left the range [{lo:.3g}, {hi:.3g}] "
+                        f"rad by {past:.3g} rad")
+    return None
 
 
 def _urdf_efforts(urdf, joints) -> np.ndarray:
