@@ -34,6 +34,7 @@ TRIES = 8          # best candidates judged per round (then each other joint's b
 COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
 RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
+PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying a payload
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
 
@@ -119,6 +120,8 @@ def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
     simple = other.fit(r, ctx)
     if simple is None:
         return cand, fit, verdict
+    if _payload_at_the_flange(cand, other, simple, ctx):
+        return cand, fit, verdict
     w = ctx.weights * verdict.affected
     rest = r - simple.pred
     left = weighted_sse(rest, w, ~ctx.train)
@@ -129,6 +132,18 @@ def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
         return cand, fit, verdict
     v = judge(r, simple, ctx, gate)
     return (other, simple, v) if v.passed else (cand, fit, verdict)
+
+
+def _payload_at_the_flange(cand, other, simple, ctx) -> bool:
+    """A payload is kept over the last link's mass error when that error would more than
+    multiply the link's modelled mass by PAYLOAD_RATIO. A link mass error is a model's error
+    in a link it describes (tens of percent); a last link several times heavier than modelled
+    is a load at the flange, and the payload, whose fit contains that link mass with its
+    position and inertia free, is what it is (a 1.6 kg payload on the xArm6 was reported as
+    link6 x15.7)."""
+    return (cand.effect == "payload_mass" and other.effect == "link_mass_error"
+            and other.link == ctx.last_link
+            and float(simple.params.get("ratio", 1.0)) > PAYLOAD_RATIO)
 
 
 def _rivals(winner, gain, scored, r, ctx, gate, selected_labels):

@@ -199,6 +199,21 @@ def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
     assert r["found"][:1] == [["backlash", "joint1"]]
     assert r["reductions"][0] >= 0.7
 
+def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_mass():
+    """The proxy's xArm6 with friction on every joint, a 1.67 kg payload and a delay (a case of
+    the benchmark's seed 1010, since reported): the last link's mass error explains nearly as
+    much as the payload, but only at 15.7x the link's modelled mass; the payload is reported,
+    with its mass within 5%."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 0, "plant": "proxy", "robot": "xarm6", "kind": "multi",
+                        "effect": None, "seed": 101003086, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    assert ["payload_mass", None] in r["truth"]
+    found = [tuple(f) for f in r["found"]]
+    assert ("payload_mass", None) in found and ("link_mass_error", "link6") not in found
+    payload = r["found_params"][found.index(("payload_mass", None))]
+    assert payload["mass"] == pytest.approx(1.668, rel=0.05)
+
 @pytest.mark.slow
 def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
     """A light wrist behind an elastic transmission whose motor rotor is itself a quarter of
