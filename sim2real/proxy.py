@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -134,11 +133,13 @@ class MultiSine:
         return self.q0 + e * s, e * ds + de * s, e * dds + 2 * de * ds + dde * s
 
 
-def _modified_urdf(model: RobotModel, effects, last_link: str) -> Path | None:
-    """A URDF with the body-level effects (payload, wrong link mass) built in, or None."""
+def _modified_model(model: RobotModel, effects, last_link: str) -> RobotModel:
+    """The model with the body-level effects (payload, wrong link mass) built in (`model`
+    itself when there are none). The modified URDF is written to a folder of its own, loaded
+    (the model holds its text) and the folder removed."""
     body = [e for e in effects if e.name in ("payload_mass", "link_mass_error")]
     if not body:
-        return None
+        return model
     root = ET.fromstring(model.source_text)
     links = {el.get("name"): el for el in root.findall("link")}
     for e in body:
@@ -159,10 +160,10 @@ def _modified_urdf(model: RobotModel, effects, last_link: str) -> Path | None:
             ET.SubElement(joint, "child", link="proxy_payload")
             ET.SubElement(joint, "origin", xyz=" ".join(repr(float(c)) for c in com),
                           rpy="0 0 0")
-    folder = Path(tempfile.mkdtemp(prefix="s2r_proxy_"))
-    path = folder / f"{model.path.stem}_proxy.urdf"
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    return path
+    with tempfile.TemporaryDirectory(prefix="s2r_proxy_") as folder:
+        path = Path(folder) / f"{model.path.stem}_proxy.urdf"
+        path.write_text(ET.tostring(root, encoding="unicode"))
+        return load_robot_model(path)
 
 
 def _tilted_gravity(ax: float, ay: float) -> np.ndarray:
@@ -215,13 +216,7 @@ def run_proxy(urdf, effects=(), duration: float = 20.0, seed: int = 0, backend: 
     kp, kd = controller_gains(nominal, q0_full)
 
     # ----- the "real" robot: nominal model plus body-level and joint-level effects -------------
-    real_model = model
-    path = _modified_urdf(model, effects, last_link)
-    if path is not None:
-        try:
-            real_model = load_robot_model(path)
-        finally:  # the model holds the text; the folder this run made is not left behind
-            shutil.rmtree(path.parent, ignore_errors=True)
+    real_model = _modified_model(model, effects, last_link)
     arm = {e.joint: e.params for e in effects if e.name == "armature"}
     use_native_armature = False
     if arm:

@@ -199,6 +199,7 @@ def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
     assert r["found"][:1] == [["backlash", "joint1"]]
     assert r["reductions"][0] >= 0.7
 
+
 def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_mass():
     """The proxy's xArm6 with friction on every joint, a 1.67 kg payload and a delay (a case of
     the benchmark's seed 1010, since reported): the last link's mass error explains nearly as
@@ -213,6 +214,7 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
     assert ("payload_mass", None) in found and ("link_mass_error", "link6") not in found
     payload = r["found_params"][found.index(("payload_mass", None))]
     assert payload["mass"] == pytest.approx(1.668, rel=0.05)
+
 
 @pytest.mark.slow
 def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
@@ -286,7 +288,6 @@ def test_a_drive_clipping_just_under_a_quarter_of_its_command_is_a_saturation(tm
     assert top["params"]["limit"] == pytest.approx(1.9, rel=0.03)
 
 
-
 def test_a_torque_limit_that_only_the_held_out_tail_reaches_is_a_saturation():
     """Panda joint 3 clipped at 15.5 N·m on the proxy, where the fitted part of the log peaks
     at 13.6 N·m: the limit acts on the tail alone (4% of the samples), so the ratio of what it
@@ -301,6 +302,7 @@ def test_a_torque_limit_that_only_the_held_out_tail_reaches_is_a_saturation():
     # bounded below by the fitted part's peaks: within 15% of the truth
     assert top["params"]["limit"] == pytest.approx(15.5, rel=0.15)
     assert top["reduction"] >= 0.8
+
 
 # ----- the hardware proxy -----------------------------------------------------------------
 @pytest.fixture(scope="module")
