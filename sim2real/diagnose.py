@@ -31,7 +31,7 @@ from . import search
 from .effects import INFO, build_candidates
 from .effects.base import Context, OwnTerms, bounded_search, weighted_sse
 from .effects.delay import shifted
-from .effects.joint_torque import dry_torque, stick_slip
+from .effects.joint_torque import beyond_dry_friction, stick_slip
 from .log_checks import check_against_model
 from .findings_profile import READING_SIDE, profile_from_findings
 from .log_io import LogError, TrajectoryLog, read_log
@@ -199,15 +199,7 @@ def dry_friction(ctx, coulomb):
     function that completes a residual."""
     if not np.any(coulomb):
         return lambda r: r
-    parts = [stick_slip(ctx, j) for j in range(len(coulomb))]
-
-    def finish(r):
-        out = r.copy()
-        for j, (slide, hold) in enumerate(parts):
-            if coulomb[j]:
-                out[:, j] -= dry_torque(r[:, j], coulomb[j], 0.0, slide, hold, 0.0)
-        return out
-    return finish
+    return lambda r: beyond_dry_friction(ctx, r, coulomb)
 
 
 def align(ctx, finish, nominal, delay, max_shift):
@@ -302,6 +294,34 @@ def _common_prefix(a: str, b: str) -> str:
     return a[:k]
 
 
+SLIDES = 0.1    # a joint sliding on this share of the fitted part ...
+NO_SLIDE = 0.02  # ... and on less than this share of the held-out tail is untested there
+
+
+def _unexcited(ctx, moving) -> list[str]:
+    """Warnings for joints the log cannot identify effects on: one that does not move, and one
+    that slides on the fitted part but stays (nearly) still on the held-out tail, where every
+    candidate is tested. A friction on such a joint is fitted and then judged on a tail that
+    cannot show it (the proxy's xArm6 wrist, held by 1.3 N·m, slid on 21% of the fitted part
+    and on none of the tail)."""
+    out = []
+    still = [n for n, m in zip(ctx.names, moving) if not m]
+    if still:
+        out.append(f"{', '.join(still)} move(s) less than 0.05 rad over the log: effects on "
+                   "those joints (friction, armature, a drive's limit, a play) cannot be "
+                   "identified; excite them with a larger reference or stiffer gains")
+    for j, n in enumerate(ctx.names):
+        if not moving[j]:
+            continue
+        sliding = stick_slip(ctx, j)[1] < 0.5
+        fitted, tail = sliding[ctx.train].mean(), sliding[~ctx.train].mean()
+        if fitted >= SLIDES and tail < NO_SLIDE:
+            out.append(f"{n} slides on {fitted:.0%} of the fitted part of the log and on "
+                       f"{tail:.0%} of its held-out tail: an effect acting while it moves "
+                       "cannot be tested there; excite it until the end of the log")
+    return out
+
+
 def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
                  settings: Settings | None = None, progress=None) -> Diagnosis:
     """Diagnose a validated log against the model at `model_path`."""
@@ -325,6 +345,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     if np.abs(ctx.data.ddq).max() < 0.2:
         warnings.append("accelerations stay below 0.2 rad/s²: inertial effects (armature, "
                         "payload inertia) cannot be separated")
+    warnings += _unexcited(ctx, moving)
 
     per_joint = {n: _rms(r0[:, j], test) for j, n in enumerate(names)}
     total_before = _rms(r0, test)

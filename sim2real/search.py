@@ -5,7 +5,9 @@ them by the weighted held-out residual they remove. The best is judged by the si
 (`significance.judge`); when it fails, the next ones are tried (another effect, another joint)
 before the search concludes that nothing more is there. An accepted effect is subtracted, the
 selected effects are refitted together (backfitting), the noise floor and the weights are
-re-estimated from what is left, and the search repeats.
+re-estimated from what is left, and the search repeats. Where the model has dry friction of
+its own, "subtracted" means taken from the torque before that friction holds a stuck joint
+(`joint_torque.rest`).
 
 Two refinements keep close calls honest:
   simpler     backlash with a compliant contact contains elasticity, and a payload (7
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .effects.base import Candidate, Fit, weighted_sse
+from .effects.joint_torque import holds, rest
 from .effects.sensor import exact_prediction, shift_regressor
 from .significance import Gate, Verdict, generalisation, judge, noise_floor
 
@@ -37,6 +40,12 @@ NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must
 PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying a payload
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
+# ... and this large on joints the model's own dry friction holds: what the others leave there
+# carries the imperfection of that friction's law as well (its smoothed stick-slip against the
+# engine's constraint); on the xArm6, 1-2% leftovers passed as a 0.005 N·m friction or a
+# 0.22 rad encoder offset beside a single link mass or payload, while a true second effect
+# beside the frictions of every joint is 5% or more of them
+LEFTOVER_HELD = 0.03
 
 
 @dataclass
@@ -183,9 +192,12 @@ def _leftover(fit, verdict, explained, ctx) -> str | None:
     test = ~ctx.train
     size = np.sqrt(np.mean(fit.pred[test][:, aff] ** 2))
     before = np.sqrt(np.mean(explained[test][:, aff] ** 2))
-    if size < LEFTOVER * before:
-        return (f"{size:.2g} N·m, under {LEFTOVER:.1%} of the {before:.3g} N·m the findings "
-                "so far explain on its joints")
+    held = holds(ctx) and bool(np.any(ctx.own.coulomb[aff] > 0))
+    share = LEFTOVER_HELD if held else LEFTOVER
+    if size < share * before:
+        return (f"{size:.2g} N·m, under {share:.1%} of the {before:.3g} N·m the findings "
+                "so far explain on its joints" + (", which the model's own dry friction holds"
+                                                  if held else ""))
     return None
 
 
@@ -195,12 +207,23 @@ def backfit(selected, r0, ctx, sweeps: int = 2, full: bool = False):
     Nonlinear parameters stay where they were unless `full` (a search from scratch)."""
     for _ in range(sweeps):
         for s in selected:
-            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
             warm = None if full else (s.fit.state or None)
-            refit = s.cand.fit(r0 - others, ctx, warm)
+            refit = s.cand.fit(_without(s, selected, r0, ctx), ctx, warm)
             if refit is not None:
                 s.fit = refit
-    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+    return rest(ctx, r0, (s.fit for s in selected))
+
+
+def _without(s, selected, r0, ctx):
+    """The residual that `s` (one of `selected`) is refitted or judged on: what all of them
+    leave, plus its own prediction. Where the model's dry friction holds a joint, this is not
+    the residual of the others alone (`joint_torque.rest`): the friction holds what is left
+    with `s` modelled too, so `s` is fitted at that friction's state, as in a coordinate
+    descent in which the friction is one more term. Without such a friction, it is the
+    residual of the others."""
+    if not holds(ctx):
+        return rest(ctx, r0, (o.fit for o in selected if o is not s))
+    return rest(ctx, r0, (o.fit for o in selected)) + s.fit.pred
 
 
 class _Trial:
@@ -265,7 +288,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 continue
             here = r
             if trial is not None:  # judged on what is left once the others are refitted
-                here = r0 - sum((t.fit.pred for t in trial[:-1]), np.zeros_like(r0))
+                here = _without(trial[-1], trial, r0, ctx)
             elif round_ > 0 and fit.state:  # a full search, not the warm start, before judging
                 full = cand.fit(r, ctx)
                 if full is not None:
@@ -312,7 +335,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         rivals = _rivals((cand, fit, verdict), gain, scored, r, ctx, gate,
                          skip | {cand.label})
         selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
-        r = backfit(selected, r0, ctx) if len(selected) > 1 else r - fit.pred
+        r = backfit(selected, r0, ctx) if len(selected) > 1 else rest(ctx, r0, [fit])
         floor = noise_floor(r, ctx)
     if len(selected) > 1:  # the nonlinear parameters searched again with everything found
         backfit(selected, r0, ctx, sweeps=1, full=True)
@@ -333,8 +356,7 @@ def _polish(selected, r0, ctx, sweeps: int = 2):
     (and its profile) will replay the log."""
     for _ in range(sweeps):
         for s in selected:
-            others = sum((o.fit.pred for o in selected if o is not s), np.zeros_like(r0))
-            target = r0 - others
+            target = _without(s, selected, r0, ctx)
             if s.fit.deflection and s.fit.first_order:
                 j, u, du, ddu = s.fit.deflection
                 exact = exact_prediction(ctx, s.fit.deflection)
@@ -349,7 +371,7 @@ def _polish(selected, r0, ctx, sweeps: int = 2):
                 refit = s.cand.fit(target, ctx, s.fit.state or None)
                 if refit is not None:
                     s.fit = refit
-    return r0 - sum((s.fit.pred for s in selected), np.zeros_like(r0))
+    return rest(ctx, r0, (s.fit for s in selected))
 
 
 def _prune(selected, r0, r, floor, ctx, gate, rejected):

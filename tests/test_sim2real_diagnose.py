@@ -217,6 +217,52 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
 
 
 @pytest.mark.slow
+def test_a_payload_and_a_tilt_are_taken_before_the_models_own_friction_holds_a_stuck_joint():
+    """The second plant's xArm6 (1 N·m of dry friction on every joint of its model) with
+    friction on every joint, a 2.1 kg payload and a 2.4° base tilt (a case of the benchmark's
+    seed 1111, since reported). Subtracting the payload from the residual that the model's
+    friction had already clipped left a structured remainder where the joints stick: the tilt
+    and four of the six frictions were missed and a link mass error was reported instead.
+    Taken from the torque before that friction, the payload is within 10%, the tilt within
+    15%, and at least five frictions are found, with nothing spurious."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 0, "plant": "mjplant", "robot": "xarm6", "kind": "multi",
+                        "effect": None, "seed": 111103377, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    truth = [tuple(t) for t in r["truth"]]
+    found = [tuple(f) for f in r["found"]]
+    assert ("payload_mass", None) in truth and ("base_tilt", None) in truth
+    assert set(found) <= set(truth), f"spurious: {set(found) - set(truth)}"
+    assert sum(f[0] == "joint_friction" for f in found) >= 5
+    payload = r["found_params"][found.index(("payload_mass", None))]
+    true_payload = r["truth_params"][truth.index(("payload_mass", None))]
+    assert payload["mass"] == pytest.approx(true_payload["mass"], rel=0.1)
+    tilt = r["found_params"][found.index(("base_tilt", None))]
+    true_tilt = r["truth_params"][truth.index(("base_tilt", None))]
+    assert tilt["angle_y"] == pytest.approx(true_tilt["angle_y"], rel=0.15)
+
+
+@pytest.mark.slow
+def test_joints_the_log_does_not_excite_are_named_in_the_warnings():
+    """The proxy's xArm6 with friction on every joint beside a payload and an encoder offset (a
+    case of the benchmark's seed 1111, since reported): joint 4, held by 2.5 N·m, never moves,
+    and joint 5 slides on the fitted part only. Both are named, with what to do."""
+    from physics_bridge import load_robot_model
+    from sim2real.cases_proxy import run_case
+    from sim2real.proxy import MultiSine
+    seed = 111103392
+    excitation = MultiSine.random(load_robot_model(robot_path("xarm6")),
+                                  np.random.default_rng(seed))
+    _, log = run_case(np.random.default_rng([seed, 0]), "xarm6", seed, "multi", excitation,
+                      10.0, None)
+    d = diagnose_log(robot_path("xarm6"), log, backend="mujoco")
+    still = [w for w in d.warnings if "move(s) less than 0.05 rad" in w]
+    assert len(still) == 1 and still[0].startswith("joint4 ") and "excite" in still[0]
+    untested = [w for w in d.warnings if "of its held-out tail" in w]
+    assert [w.split()[0] for w in untested] == ["joint5"]
+
+
+@pytest.mark.slow
 def test_an_elastic_wrist_and_its_rotor_inertia_are_both_reported(tmp_path):
     """A light wrist behind an elastic transmission whose motor rotor is itself a quarter of
     the link's inertia: elasticity and armature are both there, and both are reported."""
@@ -386,10 +432,14 @@ def test_a_log_without_motion_is_rejected_as_not_exciting():
 def test_a_base_tilt_is_found_beside_a_friction_on_every_joint():
     """A tilt's gravity torque is nearly constant on each joint of a small excitation, which
     is what a friction fitted first takes up in its Coulomb asymmetry. Scored net of the
-    frictions refitted beside it, the tilt is found with all six frictions and nothing else
+    frictions refitted beside it, the tilt is found with the frictions and nothing else
     (before, the tilt and the wrist's friction were both missed), tilted the right way. Its
-    size is low (0.023 of 0.036 rad measured: the frictions keep part of its constant
-    torque), so it is asserted within a factor of 2."""
+    size is low (0.028 of 0.036 rad measured: the frictions keep part of its constant
+    torque), so it is asserted within a factor of 2. Joint 6 turns by 0.003 rad on this log,
+    held by the model's own 1 N·m friction on the whole held-out tail, so its friction cannot
+    be seen: it is named in the warnings instead. (It was reported while the tilt was
+    subtracted from what that friction had already held, which left the tilt's torque on
+    joint 6 for a friction to explain.)"""
     xarm = robot_path("xarm6")
     names = [f"joint{i}" for i in range(1, 7)]
     coulomb = [1.2, 0.9, 1.4, 2.0, 0.55, 0.3]
@@ -397,7 +447,8 @@ def test_a_base_tilt_is_found_beside_a_friction_on_every_joint():
                for k, (n, c) in enumerate(zip(names, coulomb))]
     planted.append(HiddenEffect("base_tilt", params={"angle_x": -0.03, "angle_y": 0.02}))
     d = diagnose_log(xarm, run_proxy(xarm, planted, duration=10.0, seed=7))
-    assert _found(d) == {("joint_friction", n) for n in names} | {("base_tilt", None)}
+    assert _found(d) == {("joint_friction", n) for n in names[:5]} | {("base_tilt", None)}
+    assert any(w.startswith("joint4, joint6 move(s) less than 0.05 rad") for w in d.warnings)
     tilt = next(f for f in d.findings if f["effect"] == "base_tilt")["params"]
     assert tilt["angle_x"] < 0 < tilt["angle_y"]
     assert 0.5 * np.hypot(0.03, 0.02) <= tilt["tilt"] <= 2.0 * np.hypot(0.03, 0.02)

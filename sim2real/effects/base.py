@@ -132,13 +132,16 @@ class Fit:
     # False when the prediction is not the first-order expansion that `search._polish` makes
     # exact (an elasticity seen through the model's own dry friction)
     first_order: bool = True
+    # True when `pred` already includes the change of the model's own dry friction (a delay
+    # or a reading-side effect computed through it): `joint_torque.rest` adds it as it is
+    through_own: bool = False
 
     def alone(self) -> Fit:
         """This fit with its own prediction, not the one net of the refitted findings."""
         if self.own is None:
             return self
         return Fit(self.params, self.own, self.k, self.state, self.bound, self.deflection,
-                   self.columns, first_order=self.first_order)
+                   self.columns, first_order=self.first_order, through_own=self.through_own)
 
     def rescaled(self, alpha: float, pred: np.ndarray) -> Fit:
         """This fit with its deflection scaled by `alpha` and prediction `pred`."""

@@ -44,6 +44,7 @@ def candidates(ctx):
         d = bounded_search(lambda d: weighted_sse(r - predict(d), ctx.weights, ctx.train),
                            0.25 * step, MAX_DELAY, grid=int(MAX_DELAY / step) // 2 + 2,
                            log_scale=True, warm=warm[0] if warm else None)
-        return Fit({"delay": float(d0 + d), "beyond_alignment": float(d)}, predict(d), 1, (d,))
+        return Fit({"delay": float(d0 + d), "beyond_alignment": float(d)}, predict(d), 1, (d,),
+                   through_own=exact is not None)
 
     return [Candidate("actuation_delay", None, None, fitter)]

@@ -54,6 +54,43 @@ def dry_torque(r_j, coulomb, viscous, slide, hold, dq):
     return moving + np.clip(r_j - moving, -held, held)
 
 
+def holds(ctx) -> bool:
+    """Whether the model has dry friction of its own on some fitted joint."""
+    own = ctx.own
+    return own is not None and own.held is not None and bool(np.any(own.coulomb > 0))
+
+
+def rest(ctx, r0: np.ndarray, fits) -> np.ndarray:
+    """The nominal residual `r0` less the predictions of `fits`, with the model's own dry
+    friction applied after them rather than before. r0 is what that friction leaves of the
+    torque: on a stuck joint, only the part beyond its Coulomb level. An effect found later
+    (a payload's gravity torque) changes the torque the friction holds, so subtracting its
+    prediction from r0 is wrong where the joint sticks: the friction would have held it (the
+    xArm6's 1 N·m friction holds a light wrist joint 80% of an excitation, and the payload's
+    prediction left a structured residual there that hid its friction). So the predictions
+    are taken from the residual before the friction, and the friction is applied to what is
+    left. Fits computed through that friction already (`Fit.through_own`) are subtracted
+    after it, as they are."""
+    fits = list(fits)
+    total = sum((f.pred for f in fits), np.zeros_like(r0))
+    if not holds(ctx):
+        return r0 - total
+    through = sum((f.pred for f in fits if f.through_own), np.zeros_like(r0))
+    raw = r0 + ctx.own.held - (total - through)
+    return beyond_dry_friction(ctx, raw, ctx.own.coulomb) - through
+
+
+def beyond_dry_friction(ctx, r: np.ndarray, coulomb: np.ndarray) -> np.ndarray:
+    """The residual `r` (N, n_fitted) less what a dry friction of level `coulomb` (per fitted
+    joint, N·m) takes of it: its level against a sliding joint, and on a stuck joint whatever
+    of r it can hold."""
+    out = r.copy()
+    for j in np.flatnonzero(coulomb > 0):
+        slide, hold = stick_slip(ctx, j)
+        out[:, j] -= dry_torque(r[:, j], coulomb[j], 0.0, slide, hold, 0.0)
+    return out
+
+
 def _friction(ctx, j, name):
     """Two forms, the better one kept: a smooth law (Coulomb level per direction through
     tanh(dq/v0), v0 fitted, as identified on a Panda) and a dry friction that sticks (as an

@@ -135,7 +135,7 @@ def _elasticity(ctx, j, name):
             c, lag, pred, deflection = held.fit(r, triplet, warm)
         return Fit({"stiffness": 1.0 / c if c > 0 else float("inf"), "compliance": c,
                     "take_up_time": float(lag)}, pred, 2, (lag, c), deflection=deflection,
-                   first_order=held is None)
+                   first_order=held is None, through_own=held is not None)
 
     return Candidate("joint_elasticity", name, None, fitter)
 
@@ -346,7 +346,8 @@ def _backlash(ctx, j, name):
         if form == "torque":
             params["compliance"] = float(theta[1])
         return Fit(params, pred, 5 if form == "torque" else 4, (form, tuple(x)), bound=bound,
-                   deflection=model.deflection(cols, theta), first_order=friction is None)
+                   deflection=model.deflection(cols, theta), first_order=friction is None,
+                   through_own=friction is not None)
 
     def fine_rate(form, x, theta):
         """The fitted deflection's rate at the log rate (the grid's play state, interpolated,
