@@ -335,7 +335,10 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         rivals = _rivals((cand, fit, verdict), gain, scored, r, ctx, gate,
                          skip | {cand.label})
         selected.append(Selected(cand, fit, verdict, gain / base, rivals, runner))
-        r = backfit(selected, r0, ctx) if len(selected) > 1 else rest(ctx, r0, [fit])
+        # a first finding is refitted too where the model's friction holds: it was fitted on
+        # what that friction had held, and is sized again with the friction applied after it
+        r = backfit(selected, r0, ctx) if len(selected) > 1 or holds(ctx) \
+            else rest(ctx, r0, [fit])
         floor = noise_floor(r, ctx)
     if len(selected) > 1:  # the nonlinear parameters searched again with everything found
         backfit(selected, r0, ctx, sweeps=1, full=True)

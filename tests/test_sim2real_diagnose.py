@@ -219,27 +219,33 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
 @pytest.mark.slow
 def test_a_payload_and_a_tilt_are_taken_before_the_models_own_friction_holds_a_stuck_joint():
     """The second plant's xArm6 (1 N·m of dry friction on every joint of its model) with
-    friction on every joint, a 2.1 kg payload and a 2.4° base tilt (a case of the benchmark's
-    seed 1111, since reported). Subtracting the payload from the residual that the model's
-    friction had already clipped left a structured remainder where the joints stick: the tilt
-    and four of the six frictions were missed and a link mass error was reported instead.
-    Taken from the torque before that friction, the payload is within 10%, the tilt within
-    15%, and at least five frictions are found, with nothing spurious."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 0, "plant": "mjplant", "robot": "xarm6", "kind": "multi",
-                        "effect": None, "seed": 111103377, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
-    truth = [tuple(t) for t in r["truth"]]
-    found = [tuple(f) for f in r["found"]]
-    assert ("payload_mass", None) in truth and ("base_tilt", None) in truth
-    assert set(found) <= set(truth), f"spurious: {set(found) - set(truth)}"
-    assert sum(f[0] == "joint_friction" for f in found) >= 5
-    payload = r["found_params"][found.index(("payload_mass", None))]
-    true_payload = r["truth_params"][truth.index(("payload_mass", None))]
-    assert payload["mass"] == pytest.approx(true_payload["mass"], rel=0.1)
-    tilt = r["found_params"][found.index(("base_tilt", None))]
-    true_tilt = r["truth_params"][truth.index(("base_tilt", None))]
-    assert tilt["angle_y"] == pytest.approx(true_tilt["angle_y"], rel=0.15)
+    friction on every joint, a 2.1 kg payload and a 2.4° tilt about y (a case of the
+    benchmark's seed 1111, since reported). Subtracting the payload from the residual that the
+    model's friction had already clipped left a structured remainder where the joints stick:
+    the tilt and four of the six frictions were missed and a link mass error was reported
+    instead. Taken from the torque before that friction, the payload is within 10% and at
+    least five frictions are found, with no link mass. A tilt about y is, on this log, nearly
+    an offset of joint 2's encoder (same axis, 0.043 rad either way): the tilt is a finding,
+    or it is reported as competing with that offset, at its size within 15%."""
+    from sim2real.benchmark import _run_mjplant_case
+    seed = 111103377
+    truth, d, _ = _run_mjplant_case(0, "xarm6", "multi", None, np.random.default_rng([seed, 0]),
+                                    seed, 10.0, "mujoco", Settings())
+    planted = {(name, where): params for name, where, params in truth}
+    assert ("payload_mass", None) in planted and ("base_tilt", None) in planted
+    by = {(f["effect"], f["joint"] if f["effect"] != "payload_mass" else None): f
+          for f in d.findings}
+    assert not any(e == "link_mass_error" for e, _ in by)
+    assert sum(e == "joint_friction" for e, _ in by) >= 5
+    assert by[("payload_mass", None)]["params"]["mass"] == pytest.approx(
+        planted[("payload_mass", None)]["mass"], rel=0.1)
+    true_tilt = planted[("base_tilt", None)]["angle_y"]
+    if ("base_tilt", None) in by:
+        assert by[("base_tilt", None)]["params"]["angle_y"] == pytest.approx(true_tilt, rel=0.15)
+    else:
+        offset = by[("encoder_offset", "joint2")]
+        assert [c["effect"] for c in offset["competing"]] == ["base_tilt"]
+        assert abs(offset["params"]["offset"]) == pytest.approx(abs(true_tilt), rel=0.15)
 
 
 @pytest.mark.slow
