@@ -302,7 +302,7 @@ def _unexcited(ctx, moving) -> list[str]:
     """Warnings for joints the log cannot identify effects on: one that does not move, and one
     that slides on the fitted part but stays (nearly) still on the held-out tail, where every
     candidate is tested. A friction on such a joint is fitted and then judged on a tail that
-    cannot show it (the proxy's xArm6 wrist, held by 1.3 N·m, slid on 21% of the fitted part
+    cannot show it (the proxy's xArm6 wrist, held by 1.3 N·m, slid on 31% of the fitted part
     and on none of the tail)."""
     out = []
     still = [n for n, m in zip(ctx.names, moving) if not m]

@@ -41,10 +41,10 @@ PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
 # ... and this large on joints the model's own dry friction holds: what the others leave there
-# carries the imperfection of that friction's law as well (its smoothed stick-slip against the
-# engine's constraint); on the xArm6, 1-2% leftovers passed as a 0.005 N·m friction or a
-# 0.22 rad encoder offset beside a single link mass or payload, while a true second effect
-# beside the frictions of every joint is 5% or more of them
+# carries the imperfection of that friction's law as well (likely its smoothed stick-slip
+# against the engine's constraint; not shown); on the xArm6, leftovers of 1.1-2.2% passed as a
+# 0.005 N·m friction or a 0.22 rad encoder offset beside a single link mass or payload. A true
+# second effect beside the frictions of every joint is estimated (not measured) at 5% or more
 LEFTOVER_HELD = 0.03
 
 
