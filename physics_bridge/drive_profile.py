@@ -25,7 +25,7 @@ from .errors import InvalidArgument, ModelLoadError
 
 SUFFIX = ".drive.json"
 VERSION = 1
-BACKLASH_FORMS = ("", "torque", "motion")
+BACKLASH_FORMS = ("", "torque", "motion", "load")
 
 
 @dataclass(frozen=True)
@@ -39,9 +39,11 @@ class JointDrive:
     backlash [rad]              the width of a play between the reading and the link
     backlash_form               "torque": the reading switches sides as the torque's impulse
                                 reverses (motor-side play); "motion": it trails the link by
-                                half the play (play in the measurement)
-    backlash_threshold          impulse [N·m·s] ("torque") or travel [rad] ("motion") that
-                                carries the reading across the play
+                                half the play (play in the measurement); "load": it is
+                                ahead by half the play times tanh(torque / band), a play
+                                taken up over a band of the transmitted torque
+    backlash_threshold          impulse [N·m·s] ("torque"), travel [rad] ("motion") or torque
+                                band [N·m] ("load") that carries the reading across the play
     backlash_lead [s]           how much earlier than that the switch is seen in a log
     backlash_take_up [s]        how long the switch takes (a Gaussian's standard deviation)
     friction_coulomb_pos/_neg   [N·m] the Coulomb level the model's friction adds when moving
@@ -80,7 +82,8 @@ class JointDrive:
         if not self.friction_velocity > 0:
             raise InvalidArgument(f"friction_velocity must be > 0, got {self.friction_velocity}")
         if self.backlash > 0 and not self.backlash_form:
-            raise InvalidArgument("a backlash needs its backlash_form ('torque' or 'motion')")
+            raise InvalidArgument("a backlash needs its backlash_form ('torque', 'motion' or "
+                                  "'load')")
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,7 @@ class DrivenEngine:
         self._take_up = np.array([d.compliance_lag for d in drives])
         self._play = np.array([d.backlash for d in drives])
         self._form = [d.backlash_form for d in drives]
+        self._load = np.array([f == "load" for f in self._form])
         self._threshold = np.array([max(d.backlash_threshold, 1e-12) for d in drives])
         self._steps = int(round(profile.delay / engine.dt))
         if profile.gravity is not None:
@@ -252,5 +256,7 @@ class DrivenEngine:
         if self._driver is not None:
             side = np.clip((self._driver - self._held) / self._threshold, -1.0, 1.0)
             sign = np.where([f == "motion" for f in self._form], -1.0, 1.0)
+            # a take-up over a torque band has no memory: its side is the applied torque's
+            side = np.where(self._load, np.tanh(self._applied / self._threshold), side)
             q += 0.5 * self._play * sign * side
         return state._replace(q=q)

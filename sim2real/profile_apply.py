@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .effects.sensor import lagged, play, shift_smooth
+from .effects.sensor import BACKLASH_DRIVERS, lagged, play_side, shift_smooth
 from .signals import Conditioned, lowpass
 
 
@@ -27,12 +27,9 @@ def reading_minus_link(profile, names, fine: Conditioned) -> np.ndarray | None:
         out[:, j] += d.encoder_offset
         if d.compliance:
             out[:, j] += d.compliance * lagged(fine.tau_light[:, j], d.compliance_lag, fine.rate)
-        if d.backlash and d.backlash_form == "torque":
-            u = play(np.cumsum(fine.tau[:, j]) / fine.rate, d.backlash_threshold)
-            out[:, j] += 0.5 * d.backlash * shift_smooth(u, d.backlash_lead, d.backlash_take_up,
-                                                         fine.rate)
-        elif d.backlash and d.backlash_form == "motion":
-            u = -play(np.cumsum(fine.dq[:, j]) / fine.rate, d.backlash_threshold)
+        if d.backlash:
+            driver = getattr(fine, BACKLASH_DRIVERS[d.backlash_form])[:, j]
+            u = play_side(d.backlash_form, driver, d.backlash_threshold, fine.rate)
             out[:, j] += 0.5 * d.backlash * shift_smooth(u, d.backlash_lead, d.backlash_take_up,
                                                          fine.rate)
     return out if np.any(out) else None

@@ -27,7 +27,7 @@ import numpy as np
 
 from .effects.base import Candidate, Fit, weighted_sse
 from .effects.joint_torque import holds, rest
-from .effects.sensor import exact_prediction, shift_regressor
+from .effects.sensor import TAKE_UP_RANGE, exact_prediction, shift_regressor
 from .significance import Gate, Verdict, generalisation, judge, noise_floor
 
 log = logging.getLogger(__name__)
@@ -37,6 +37,8 @@ TRIES = 8          # best candidates judged per round (then each other joint's b
 COMPETE = 0.6      # a rival removing this share of the winner's held-out gain competes with it
 RIVAL_LEFT = 1.5   # ... unless it leaves more than this many times the winner's remainder
 NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must remove as well
+# the backlash forms with a compliant contact, which contain elasticity at their joint
+NESTING_FORMS = ("torque", "load")
 PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying a payload
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
@@ -113,7 +115,7 @@ def _simpler(cand, fit, by_label, scored):
     same joint for backlash with a compliant contact (which contains it), and the best link
     mass for a payload (a point mass with a free COM and inertia, 7 parameters, also takes up
     one link's mass error, 1 parameter, on the joints below it)."""
-    if cand.nests and fit.params.get("form") == "torque":
+    if cand.nests and fit.params.get("form") in NESTING_FORMS:
         return by_label.get(f"{cand.nests}@{cand.joint}")
     if cand.effect == "payload_mass":
         return next((c for _, c, _ in scored if c.effect == "link_mass_error"), None)
@@ -125,7 +127,8 @@ def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
     of what it leaves on the tail of the joints the candidate touches, and that extra gain
     generalises. Measured on those joints alone: over every joint, the noise of the others
     makes any remainder look small (a play removing 73% of what elasticity left on its joint
-    removed 7% of the weighted remainder of all six)."""
+    removed 7% of the weighted remainder of all six). A play with a slow take-up
+    (`_slow_take_up`) never displaces the simpler explanation."""
     simple = other.fit(r, ctx)
     if simple is None:
         return cand, fit, verdict
@@ -136,11 +139,41 @@ def _prefer_simpler(cand, fit, verdict, r, ctx, gate, other):
     left = weighted_sse(rest, w, ~ctx.train)
     extra = (left - weighted_sse(r - fit.pred, w, ~ctx.train)) / (left + 1e-300)
     diff = fit.pred - simple.pred
-    if extra >= NESTED_GAIN and generalisation(rest, diff, w, ctx.train) >= \
-            gate.min_consistency:
+    if extra >= NESTED_GAIN and not _slow_take_up(fit) and \
+            generalisation(rest, diff, w, ctx.train) >= gate.min_consistency:
         return cand, fit, verdict
     v = judge(r, simple, ctx, gate)
     return (other, simple, v) if v.passed else (cand, fit, verdict)
+
+
+def _slow_take_up(fit) -> bool:
+    """Whether a play is taken up over the longest duration searched. A gear crosses its play
+    in milliseconds to tens of them; a fit that wants more smoothing than the search allows
+    has its switch standing in for a slower process, and beside the elasticity it contains
+    that is the elastic joint's own wind-up against the link's friction (an xArm6 base joint
+    behind a 500 N·m/rad spring was fitted as a play with an 80 ms take-up that did 10% better
+    than the elasticity on its joint). Such a play does not displace that elasticity."""
+    return fit.params.get("take_up_time", 0.0) >= 0.99 * TAKE_UP_RANGE[1]
+
+
+def _prefer_nesting(cand, fit, verdict, r, ctx, gate, cands):
+    """The effect that contains an accepted one at its joint (backlash with a compliant contact
+    contains elasticity), kept instead when it passes and does better by the same test as
+    `_prefer_simpler`. The ranking alone cannot decide between them: it weights the joint by a
+    floor inflated by the very effect both explain, so the other joints' noise decides (a play
+    taken up over a torque band, which left 21% less than elasticity on its joint, ranked 2%
+    below it)."""
+    richer = next((c for c in cands if c.nests == cand.effect and c.joint == cand.joint), None)
+    if richer is None:
+        return cand, fit, verdict
+    other = richer.fit(r, ctx)
+    if other is None or other.params.get("form") not in NESTING_FORMS:
+        return cand, fit, verdict
+    v = judge(r, other, ctx, gate)
+    if not v.passed:
+        return cand, fit, verdict
+    kept = _prefer_simpler(richer, other.alone(), v, r, ctx, gate, cand)
+    return kept if kept[0] is richer else (cand, fit, verdict)
 
 
 def _payload_at_the_flange(cand, other, simple, ctx) -> bool:
@@ -307,7 +340,12 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 rejected.append((cand.label, verdict.reasons))
                 continue
             simpler = _simpler(cand, fit, by_label, scored)
-            if simpler is not None:
+            if simpler is None:
+                kept = _prefer_nesting(cand, fit, verdict, here, ctx, gate, cands)
+                if kept[0] is not cand and kept[0].label not in skip:
+                    cand, fit, verdict = kept
+                    gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
+            else:
                 cand, fit, verdict = _prefer_simpler(cand, fit.alone(), verdict, here, ctx,
                                                      gate, simpler)
                 gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)

@@ -64,3 +64,22 @@ def test_a_driven_engine_delays_clips_and_offsets(iiwa):
     assert read[-1] > 0.1 + 1e-4          # it did move
     driven.close()
     bare.close()
+
+
+def test_a_play_taken_up_over_a_torque_band_reads_ahead_by_its_tanh(iiwa):
+    """A "load" backlash has no memory: under a held torque the reading leads the link by half
+    the play times tanh(torque / band), the same whichever way the torque came."""
+    driven = pb.make_engine("mujoco", iiwa.path, dt=1e-3, ground=False)
+    names = driven.joint_names
+    width, band = 0.01, 0.8
+    e = DrivenEngine(driven, DriveProfile(0.0, (0.0, 0.0, 0.0), {
+        names[6]: JointDrive(backlash=width, backlash_form="load", backlash_threshold=band)}))
+    e.reset(np.zeros(7))
+    for tau in (1.5, -0.4, 0.4):
+        command = np.zeros(7)
+        command[6] = tau
+        e.apply_torque(command)
+        read = e.step(3).q[6]
+        link = driven.sync_state().q[6]
+        assert read - link == pytest.approx(0.5 * width * np.tanh(tau / band), abs=1e-12)
+    driven.close()

@@ -186,6 +186,32 @@ def test_backlash_is_named_in_each_of_its_forms(tmp_path, form, joint):
     assert top["params"]["form"] == ("motion" if form == "measurement" else "torque")
 
 
+@pytest.mark.slow
+def test_a_play_taken_up_over_a_torque_band_is_backlash_and_replays(tmp_path):
+    """The proxy's backlash: the xArm6's base joint reads ahead of its link by half a 6.5
+    mrad play times tanh(torque / 1.2 N·m), a play taken up over a band of the torque. Linear
+    in the torque over most of the log, it was named elasticity in 3 of seed 1313's 4 such
+    cases. It is backlash in its "load" form, with its width and band within 15%, and the
+    model written with it replays the reported gap within 10%."""
+    xarm6 = robot_path("xarm6")
+    log, out, js = tmp_path / "log.csv", tmp_path / "xarm6_calibrated.urdf", tmp_path / "d.json"
+    run_proxy(xarm6, [HiddenEffect("backlash", "joint1", params={"width": 0.0065,
+                                                                  "band": 1.2})],
+              duration=10.0, seed=5, out=log)
+    assert main(["diagnose", xarm6, str(log), "--json", str(js), "--write-model",
+                 str(out)]) == 1
+    first = json.loads(js.read_text())
+    top = first["findings"][0]
+    assert (top["effect"], top["joint"], top["params"]["form"]) == ("backlash", "joint1",
+                                                                   "load")
+    assert top["params"]["width"] == pytest.approx(0.0065, rel=0.15)
+    assert top["params"]["threshold"] == pytest.approx(1.2, rel=0.15)
+    assert top["reduction"] >= 0.7
+    again = diagnose(out, log)
+    assert again.gap["total"] == pytest.approx(first["gap"]["total_after"], rel=0.1)
+    assert again.findings == []
+
+
 def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
     """The proxy's xArm6 with a 5 mm-rad play on joint 1 (a case of the benchmark's seed 808,
     since reported): the play removes 78% of the held-out residual on its joints, elasticity

@@ -17,10 +17,14 @@ and one mass-matrix pass serve every u.
     motion          u = -S(play(q_j)): a reading behind the shaft by half the play in the
                     direction of motion, until the shaft travels back far enough (hysteresis
                     in the measurement)
+    load            u = S(tanh(tau_j / band)) (+ tau_j): a play taken up over a band of the
+                    transmitted torque rather than at once (a preloaded or worn gear whose
+                    contact stiffens as it is loaded: the nonlinear stiffness of a harmonic
+                    drive), no hysteresis
   play() switches between -1 and +1 once its input moves a threshold past its last turning
   point; S() places the switch in time (a shift) and gives it a duration (a Gaussian width).
-  Threshold, shift and duration, the take-up dynamics, are fitted continuously (from a coarse
-  grid); theta = width/2 [rad].
+  Threshold (the band, for "load"), shift and duration, the take-up dynamics, are fitted
+  continuously (from a coarse grid); theta = width/2 [rad].
 """
 
 from __future__ import annotations
@@ -37,6 +41,11 @@ SHIFT_RANGE = (-0.06, 0.06)      # [s] when the play is crossed, relative to the
 # a play crossed fewer times than this on the log is no play: its state is a slow ramp or a
 # constant, i.e. an offset or a drift that the compliance column dresses up as backlash
 MIN_CROSSINGS = 2
+# the torque bands of a "load" take-up tried, as shares of the joint's RMS torque: a band much
+# narrower is a play taken up at once (the "torque" form), one much wider a linear compliance
+LOAD_BAND = (0.02, 2.0)
+# scales of a first-order deflection tried once the model's own friction is applied
+RESCALE_RANGE = (0.05, 3.0)
 
 
 def _partials(ctx, j):
@@ -182,7 +191,7 @@ class OwnFriction:
             return pred
         return predict
 
-    def rescale(self, r, first_order, rate, lo=0.05, hi=3.0):
+    def rescale(self, r, first_order, rate, lo=RESCALE_RANGE[0], hi=RESCALE_RANGE[1]):
         """The scale a in [lo, hi] (or 0) of a first-order fit's deflection that fits r best
         once the friction's change is included: (a, prediction)."""
         w, m = self.ctx.weights, self.ctx.train
@@ -266,6 +275,26 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
     return out
 
 
+BACKLASH_DRIVERS = {"torque": "tau", "motion": "dq", "load": "tau"}   # what moves each form
+
+
+def play_side(form: str, driver: np.ndarray, threshold: float, rate: float) -> np.ndarray:
+    """Which side of its play a reading is on, in [-1, 1], for a backlash of `form` driven by
+    `driver` (the signal BACKLASH_DRIVERS names, sampled at `rate`): the play operator on the
+    torque's impulse ("torque") or on the shaft's travel, against it ("motion"), or a take-up
+    over a torque band of width `threshold` ("load")."""
+    if form == "load":
+        return np.tanh(driver / threshold)
+    sign = 1.0 if form == "torque" else -1.0
+    return sign * play(np.cumsum(driver) / rate, threshold)
+
+
+def side_crossings(form: str, side: np.ndarray) -> int:
+    """How many times a reading goes from one side of its play to the other: a full swing of
+    the play state, or for "load" of the torque from one edge of its band to the other."""
+    return play_crossings(side, np.tanh(1.0) if form == "load" else 0.999)
+
+
 def shift_smooth(x, shift, width, rate):
     """x advanced by `shift` [s] (a negative shift delays it) and smoothed by a Gaussian of
     standard deviation `width` [s]. Both are linear and time-invariant, so they commute with the
@@ -286,8 +315,8 @@ def _backlash(ctx, j, name):
     rate = ctx.data.rate
     take = ctx.data.take
     step = take.step or 1
-    drivers = {"torque": ctx.fine.tau[take, col], "motion": ctx.fine.dq[take, col]}
-    sign = {"torque": 1.0, "motion": -1.0}
+    fine = {"tau": ctx.fine.tau[take, col], "dq": ctx.fine.dq[take, col]}
+    drivers = {form: fine[signal] for form, signal in BACKLASH_DRIVERS.items()}
     compliance = ctx.like_data(ctx.fine_signal("tau_light", j), derivatives=True)
     friction = own_friction(ctx, j)
     states = {}
@@ -298,8 +327,7 @@ def _backlash(ctx, j, name):
         if key not in states:
             if len(states) > 64:
                 states.clear()
-            d = drivers[form]
-            u0 = sign[form] * play(np.cumsum(d) / rate, threshold)
+            u0 = play_side(form, drivers[form], threshold, rate)
             fine = np.interp(np.arange(len(ctx.fine.t)), np.arange(take.start,
                              take.start + step * len(u0), step)[:len(u0)], u0)
             states[key] = ctx.like_data(fine, derivatives=True)
@@ -315,37 +343,75 @@ def _backlash(ctx, j, name):
                 smoothed.clear()
             smoothed[key] = [shift_smooth(x, 0.0, width, rate) for x in state(form, threshold)]
         cols = [tuple(shift_smooth(x, shift, 0.0, rate) for x in smoothed[key])]
-        return cols + [compliance] if form == "torque" else cols
+        return cols + [compliance] if form != "motion" else cols
 
     def fitter(r, ctx, warm=None):
         model = ShiftFit(ctx, j, r)
+        through = None if friction is None else friction.given(r)
+
+        def sized(form, x):
+            """(weighted train SSE, theta) of the play with take-up x; through the model's own
+            friction where it has one, whose stick and slip follow the link, not the
+            reading. x may carry a fourth entry, the scale of the first-order theta (else
+            it is searched)."""
+            cols = triplets(form, *x[:3])
+            theta, sse = model.fit(cols)
+            if friction is None:
+                return sse, theta
+            first_order, rate_ = model.predict(cols, theta), fine_rate(form, x[:3], theta)
+            if len(x) > 3:
+                scale, pred = x[3], through(x[3] * first_order, x[3] * rate_)
+            else:
+                scale, pred = friction.rescale(r, first_order, rate_)
+            return weighted_sse(r - pred, ctx.weights, ctx.train), scale * np.asarray(theta)
+
+        def polished(form, ranges, x):
+            """x refined with every parameter at once; where the model has dry friction, on
+            the fit through it, its scale searched with the take-up. (Searched without the
+            friction and sized through it afterwards, a take-up 10 ms behind a torque band on
+            the xArm6's base joint stopped at a lead and a duration that left 1.7x the
+            optimum's RMS on the joint.)"""
+            if friction is None:
+                return _polish_play(lambda y: sized(form, y)[0], ranges, x)
+            first_order = model.fit(triplets(form, *x))[0]
+            scaled = sized(form, x)[1]
+            scale = float(scaled[0] / first_order[0]) if first_order[0] > 0 else 1.0
+            lo, hi = RESCALE_RANGE
+            y = _polish_play(lambda y: sized(form, y)[0], ranges + [RESCALE_RANGE],
+                             list(x) + [float(np.clip(scale, lo, hi))])
+            return y[:3]
+
         best = None
         for form, d in drivers.items():
             if warm and warm[0] != form:
                 continue
             scale = float(np.sqrt(np.mean(d ** 2))) or 1.0  # x 1 s: units of the integral
-            ranges = [(1e-4 * scale, 0.05 * scale), SHIFT_RANGE, TAKE_UP_RANGE]
+            # a band is a share of the torque itself; an impulse or a travel, of its integral
+            band = LOAD_BAND if form == "load" else (1e-4, 0.05)
+            ranges = [(band[0] * scale, band[1] * scale), SHIFT_RANGE, TAKE_UP_RANGE]
             x = _search_play(lambda y: model.fit(triplets(form, *y))[1], ranges,
                              warm[1] if warm else None)
-            theta, sse = model.fit(triplets(form, *x))
+            sse, theta = sized(form, x)
             if best is None or sse < best[0]:
-                best = (sse, form, x, theta)
-        _, form, x, theta = best
-        crossings = play_crossings(sign[form] * play(np.cumsum(drivers[form]) / rate, x[0]))
+                best = (sse, form, x, theta, ranges)
+        _, form, x, theta, ranges = best
+        if not warm:   # the best form's take-up refined (the polish costs more than the grid)
+            x = polished(form, ranges, x)
+            theta = sized(form, x)[1]
+        crossings = side_crossings(form, play_side(form, drivers[form], x[0], rate))
         bound = None
         if crossings < MIN_CROSSINGS:
             bound = (f"its play is crossed {crossings} time(s) on this log: an offset or a "
                      "drift, not backlash")
         cols = triplets(form, *x)
         pred = model.predict(cols, theta)
-        if friction is not None:   # sized again with the model's friction at the link's motion
-            scale, pred = friction.rescale(r, pred, fine_rate(form, x, theta))
-            theta = scale * np.asarray(theta)
+        if friction is not None:   # theta is sized with the model's friction at the link
+            pred = through(pred, fine_rate(form, x, theta))
         params = {"width": float(2 * theta[0]), "form": form, "threshold": float(x[0]),
                   "lead": float(x[1]), "take_up_time": float(x[2])}
-        if form == "torque":
+        if form != "motion":
             params["compliance"] = float(theta[1])
-        return Fit(params, pred, 5 if form == "torque" else 4, (form, tuple(x)), bound=bound,
+        return Fit(params, pred, 5 if form != "motion" else 4, (form, tuple(x)), bound=bound,
                    deflection=model.deflection(cols, theta), first_order=friction is None,
                    through_own=friction is not None)
 
@@ -353,20 +419,21 @@ def _backlash(ctx, j, name):
         """The fitted deflection's rate at the log rate (the grid's play state, interpolated,
         then shifted and smoothed there: both commute with the analysis filter)."""
         threshold, shift, width = x
-        u0 = sign[form] * play(np.cumsum(drivers[form]) / rate, threshold)
+        u0 = play_side(form, drivers[form], threshold, rate)
         grid = np.arange(take.start, take.start + step * len(u0), step)[:len(u0)]
         u = theta[0] * shift_smooth(np.interp(np.arange(len(ctx.fine.t)), grid, u0), shift,
                                     width, ctx.fine.rate)
-        if form == "torque":
+        if form != "motion":
             u = u + theta[1] * ctx.fine_signal("tau_light", j)
         return np.gradient(u) * ctx.fine.rate
 
     return Candidate("backlash", name, None, fitter, nests="joint_elasticity")
 
 
-def play_crossings(u: np.ndarray) -> int:
-    """How many times a play state goes from one side of the play (+1) to the other (-1)."""
-    sides = np.sign(u[np.abs(u) >= 0.999])
+def play_crossings(u: np.ndarray, edge: float = 0.999) -> int:
+    """How many times a play state goes from one side of the play (beyond +edge) to the other
+    (beyond -edge)."""
+    sides = np.sign(u[np.abs(u) >= edge])
     return int(np.count_nonzero(np.diff(sides))) if sides.size else 0
 
 
@@ -388,6 +455,34 @@ def _search_play(objective, ranges, warm):
                 return objective(y)
             x[i] = bounded_search(f, lo, hi, warm=x[i], log_scale=(i != 1))
     return x
+
+
+def _polish_play(objective, ranges, x, evaluations: int = 60):
+    """x refined by a simplex search over all its parameters at once. A take-up's shift and
+    its duration trade against each other (a delay plus a smoothing mimics a lag), so searches
+    one parameter at a time stall in that valley. Threshold, shift and width, then any further
+    parameter (log-scaled, as the first and third)."""
+    from scipy.optimize import minimize
+    logs = [True, False, True] + [True] * (len(x) - 3)
+
+    def to_unit(y):
+        return [(np.log(v) - np.log(lo)) / (np.log(hi) - np.log(lo)) if lg else (v - lo) / (hi - lo)
+                for v, (lo, hi), lg in zip(y, ranges, logs)]
+
+    def from_unit(u):
+        u = np.clip(u, 0.0, 1.0)
+        return [float(np.exp(np.log(lo) + c * (np.log(hi) - np.log(lo)))) if lg
+                else float(lo + c * (hi - lo)) for c, (lo, hi), lg in zip(u, ranges, logs)]
+
+    start = np.array(to_unit(x))
+    dim = len(x)
+    res = minimize(lambda u: objective(from_unit(u)), start, method="Nelder-Mead",
+                   bounds=[(0.0, 1.0)] * dim,
+                   options={"maxfev": evaluations, "xatol": 1e-3, "fatol": 0.0,
+                            "initial_simplex": np.vstack([start] + [
+                                start + 0.05 * np.eye(dim)[k] if start[k] < 0.95
+                                else start - 0.05 * np.eye(dim)[k] for k in range(dim)])})
+    return from_unit(res.x) if res.fun < objective(list(x)) else list(x)
 
 
 def _offset(ctx, j, name):
