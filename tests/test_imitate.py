@@ -1,6 +1,6 @@
 """imitate's options for the data it collects and the fit: DART noise in the DAgger rounds,
-starts spread around home, and a learning rate annealed over each round's epochs
-(reach_avoid_mujoco uses all three)."""
+starts spread around home, a learning rate annealed over each round's epochs (reach_avoid_mujoco
+uses all three), and the states near the goal weighted in the fit."""
 
 from __future__ import annotations
 
@@ -65,3 +65,37 @@ def test_round_noise_moves_only_the_later_rounds_and_anneal_changes_the_fit(tmp_
     assert annealed.meta["rounds"][1]["samples"] == plain.meta["rounds"][1]["samples"]
     assert any((a - b).abs().max() > 1e-6 for a, b in zip(_weights(annealed), _weights(plain)))
     assert annealed.meta["imitation"]["anneal"] is True
+
+
+@pytest.mark.parametrize("goal_weight,expected", [(1.0, 0.0), (3.0, 0.3)])
+def test_goal_weight_weights_the_states_near_the_goal_in_the_fit(goal_weight, expected):
+    """Half the samples near the goal ask +0.6 and half far from it -0.6 of the same
+    observation: the least-squares action is their mean weighted by goal_weight, within
+    0.05 (0 unweighted, (3 x 0.6 - 0.6) / 4 = 0.3 with weight 3)."""
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from training.imitate import _Student
+
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), norm_reward=False)
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=2, batch_size=2,
+                policy_kwargs={"net_arch": [8]})
+    student = _Student(model, venv, 10.0)
+    n = 512
+    obs = np.zeros((n, 3))
+    near = np.arange(n) % 2 == 0
+    actions = np.where(near, 0.6, -0.6)[:, None]
+    distance = np.where(near, 0.01, 0.3)
+    student.set_statistics(obs)
+    cfg = ImitationConfig(epochs=40, batch_size=64, goal_weight=goal_weight, goal_radius=0.04)
+    student.fit(obs, actions, cfg, np.random.default_rng(0), distance)
+    assert float(student.act(obs[0])[0]) == pytest.approx(expected, abs=0.05)
+
+
+def test_goal_weight_and_radius_must_be_positive():
+    with pytest.raises(InvalidArgument, match="goal_weight"):
+        ImitationConfig(goal_weight=0.0)
+    with pytest.raises(InvalidArgument, match="goal_radius"):
+        ImitationConfig(goal_radius=-0.01)

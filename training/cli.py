@@ -101,7 +101,9 @@ def cmd_imitate(args) -> int:
     fields = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
                                 ("noise", args.noise), ("beta", args.beta),
                                 ("epochs", args.epochs), ("round_noise", args.round_noise),
-                                ("reset_spread", args.reset_spread))
+                                ("reset_spread", args.reset_spread),
+                                ("goal_weight", args.goal_weight),
+                                ("goal_radius", args.goal_radius))
               if v is not None}
     if args.anneal:
         fields["anneal"] = True
@@ -284,6 +286,12 @@ def add_commands(subparsers) -> None:
     p.add_argument("--reset-spread", type=float, default=None, metavar="RAD",
                    help="start every collection episode with the arm joints at home + "
                         "U(-RAD, RAD) (default 0: at home)")
+    p.add_argument("--goal-weight", type=float, default=None, metavar="W",
+                   help="weight in the least squares of the states within --goal-radius of the "
+                        "goal (default 1: every state alike)")
+    p.add_argument("--goal-radius", type=float, default=None, metavar="M",
+                   help="distance to the goal [m] under which --goal-weight applies "
+                        "(default 0.04)")
     p.add_argument("--anneal", action="store_true", help="let the learning rate fall to 0 "
                    "along a cosine over each round's epochs (default: constant)")
     p.add_argument("--net-arch", default=None, metavar="N,N", help="hidden layers (default 128,128)")

@@ -44,7 +44,13 @@ class ImitationConfig:
     last epochs settle instead of jittering at the full step size; `reset_spread` [rad] starts
     every collection episode with the arm joints at home + U(-spread, spread) (the envs'
     `joint_spread` reset option; 0: at home), so the data covers the starts the robustness
-    table's init-spread test draws, which domain randomisation does not vary."""
+    table's init-spread test draws, which domain randomisation does not vary; `goal_weight`
+    is the weight in the least squares of the states within `goal_radius` [m] of the task's
+    goal (`info["distance"]`), 1 for every other state (1: plain least squares). An episode
+    ends on success, so the states of the final approach are few (5% of the avoiding
+    controller's are within 4 cm on ReachAvoid), yet they decide success: a clone that stops
+    2.1-2.4 cm short of a 2 cm goal fails as surely as one that collides (half the bundled
+    clone's failures on ReachAvoid's tuning seeds, trained with goal_weight 1)."""
 
     episodes: int = 200
     rounds: int = 4
@@ -58,6 +64,8 @@ class ImitationConfig:
     round_noise: float = 0.0
     anneal: bool = False
     reset_spread: float = 0.0
+    goal_weight: float = 1.0
+    goal_radius: float = 0.04
 
     def __post_init__(self):
         if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
@@ -66,6 +74,8 @@ class ImitationConfig:
                 and self.learning_rate > 0):
             raise InvalidArgument(f"noise and round_noise must be in [0, 2), beta in [0, 1] and "
                                   f"the learning rate > 0, got {self}")
+        if not (self.goal_weight > 0 and self.goal_radius > 0):
+            raise InvalidArgument(f"goal_weight and goal_radius must be > 0, got {self}")
         if not 0 <= self.reset_spread <= np.pi:
             raise InvalidArgument(f"reset_spread must be in [0, pi] rad, got {self.reset_spread}")
 
@@ -101,11 +111,17 @@ class _Student:
             return np.clip(self.mean(x).numpy()[0].astype(np.float64), -1.0, 1.0)
 
     def fit(self, obs: np.ndarray, actions: np.ndarray, cfg: ImitationConfig,
-            rng: np.random.Generator) -> float:
-        """Least squares on the data set; returns the last epoch's mean loss."""
+            rng: np.random.Generator, distance: np.ndarray | None = None) -> float:
+        """Least squares on the data set, the states within cfg.goal_radius of the goal
+        (`distance` [m], per sample) weighted by cfg.goal_weight; returns the last epoch's mean
+        loss."""
         torch = self.torch
         x = torch.as_tensor(self.normalize(obs))
         y = torch.as_tensor(actions.astype(np.float32))
+        weight = None
+        if cfg.goal_weight != 1.0 and distance is not None:
+            w = np.where(distance < cfg.goal_radius, cfg.goal_weight, 1.0)
+            weight = torch.as_tensor((w / w.mean()).astype(np.float32))[:, None]
         opt = torch.optim.Adam(self.params, lr=cfg.learning_rate)
         n, loss_sum = len(x), 0.0
         batches_per_epoch = -(-n // cfg.batch_size)
@@ -116,7 +132,8 @@ class _Student:
             loss_sum, batches = 0.0, 0
             for start in range(0, n, cfg.batch_size):
                 idx = order[start:start + cfg.batch_size]
-                loss = ((self.mean(x[idx]) - y[idx]) ** 2).mean()
+                err = (self.mean(x[idx]) - y[idx]) ** 2
+                loss = err.mean() if weight is None else (weight[idx] * err).mean()
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -129,11 +146,11 @@ class _Student:
 
 
 def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -> bool:
-    """One episode; appends (observation, controller action) pairs to data; returns success."""
-    obs, _ = env.reset(seed=int(seed), options={"joint_spread": cfg.reset_spread}
+    """One episode; appends (observation, controller action, distance to the goal) triples to
+    data; returns success."""
+    obs, info = env.reset(seed=int(seed), options={"joint_spread": cfg.reset_spread}
                        if cfg.reset_spread > 0 else None)
     expert.reset()
-    info = {}
     while True:
         label = expert.act()
         if student is None:
@@ -146,6 +163,7 @@ def _episode(env, expert, seed: int, student, cfg: ImitationConfig, rng, data) -
                                  -1, 1)
         data[0].append(obs)
         data[1].append(label)
+        data[2].append(float(info.get("distance", np.inf)))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             return bool(info.get("is_success", False))
@@ -193,7 +211,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
     expert_class = demonstrator(env)
     expert = expert_class(env_)
     rng = np.random.default_rng(seed)
-    data: tuple[list, list] = ([], [])
+    data: tuple[list, list, list] = ([], [], [])
     rounds, steps = [], 0
     t0 = time.perf_counter()
     folder.prepare()
@@ -209,7 +227,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
                 steps += len(data[0]) - before
                 obs, actions = np.array(data[0]), np.array(data[1])
                 student.set_statistics(obs)
-                loss = student.fit(obs, actions, cfg, rng)
+                loss = student.fit(obs, actions, cfg, rng, np.array(data[2]))
                 rounds.append({"round": r, "acting": "controller + noise" if r == 0
                                else f"policy (controller with p={cfg.beta:g})",
                                "success": wins / cfg.episodes, "samples": int(len(obs)),
