@@ -383,6 +383,16 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         r = backfit(selected, r0, ctx)
         floor = noise_floor(r, ctx)
     r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
+    # a finding whose refit came to rest on a bound of its physics or its search explains
+    # nothing physical, however it was judged before the refit (a null log's wrist play, at a
+    # 57 ms lead when judged, went to the search's 60 ms edge once refitted)
+    bounded = [s for s in selected if s.fit.bound]
+    if bounded:
+        for s in bounded:
+            selected.remove(s)
+            rejected.append((s.cand.label, [f"refitted to a bound ({s.fit.bound})"]))
+        r = backfit(selected, r0, ctx) if selected else rest(ctx, r0, [])
+        floor = noise_floor(r, ctx)
     if any(s.fit.deflection and s.fit.first_order for s in selected):
         r = _polish(selected, r0, ctx)
         floor = noise_floor(r, ctx)

@@ -212,6 +212,22 @@ def test_a_play_taken_up_over_a_torque_band_is_backlash_and_replays(tmp_path):
     assert again.findings == []
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["proxy", "mjplant"])
+def test_a_play_at_the_edge_of_its_take_up_search_is_no_finding_on_a_null_log(plant):
+    """Null xArm6 logs of seed 1414 (case 80 of both plants, since reported): the wrist roll's
+    residual was fitted as a reading-side play switching at once at every reversal of the
+    motion (1.0 ms take-up, the shortest searched; proxy) or 57 ms after its torque, which its
+    refit moved to the search's 60 ms edge (second plant), each passing the gate. Both rest on
+    a bound of their search now, and the clean logs give no finding."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 80, "plant": plant, "robot": "xarm6", "kind": "null",
+                        "effect": None, "seed": 141404322, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    assert r["truth"] == []
+    assert r["found"] == []
+
+
 def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
     """The proxy's xArm6 with a 5 mm-rad play on joint 1 (a case of the benchmark's seed 808,
     since reported): the play removes 78% of the held-out residual on its joints, elasticity

@@ -403,6 +403,14 @@ def _backlash(ctx, j, name):
         if crossings < MIN_CROSSINGS:
             bound = (f"its play is crossed {crossings} time(s) on this log: an offset or a "
                      "drift, not backlash")
+        elif abs(x[1]) >= 0.99 * SHIFT_RANGE[1]:
+            bound = (f"its switch is placed {x[1] * 1e3:+.0f} ms from its driver, the edge of "
+                     "the search: no play is crossed that long before or after its cause")
+        elif form == "motion" and friction is not None and x[2] < 2 * TAKE_UP_RANGE[0]:
+            bound = (f"its take-up lasts {x[2] * 1e3:.1f} ms, about the shortest searched: a "
+                     "reading that jumps by the play at once at every reversal of the motion "
+                     "is, on a joint whose model has dry friction, a change of that friction's "
+                     "level, not a play")
         cols = triplets(form, *x)
         pred = model.predict(cols, theta)
         if friction is not None:   # theta is sized with the model's friction at the link
