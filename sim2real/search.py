@@ -176,6 +176,17 @@ def _prefer_nesting(cand, fit, verdict, r, ctx, gate, cands):
     return kept if kept[0] is richer else (cand, fit, verdict)
 
 
+def _contained(selected, cands, ctx) -> set:
+    """Labels of the candidates that a finding contains, which are not searched beside it: a
+    payload (a point mass with a free position and inertia at the last link) contains that
+    link's mass error (its modelled body scaled). Beside the payload, the link's mass error
+    only takes up what the payload's fit left of its own signature (on the iiwa, a second
+    finding at link 7 that removed 47% of a payload's leftover)."""
+    if not any(s.cand.effect == "payload_mass" for s in selected):
+        return set()
+    return {c.label for c in cands if c.effect == "link_mass_error" and c.link == ctx.last_link}
+
+
 def _payload_at_the_flange(cand, other, simple, ctx) -> bool:
     """A payload is kept over the last link's mass error when that error would more than
     multiply the link's modelled mass by PAYLOAD_RATIO. A link mass error is a model's error
@@ -312,7 +323,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     round_, redo = 0, 0
     while round_ < max_rounds:
         ctx.weights = _weights(floor)
-        skip = {s.cand.label for s in selected}
+        skip = {s.cand.label for s in selected} | _contained(selected, cands, ctx)
         scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}",
                               selected)
         accepted, lower = None, floor

@@ -1,6 +1,7 @@
 """The diagnosis's fast paths give what the direct computations give (real MuJoCo engine, a
 short log of the second plant): the payload's regrouped basis and its fit on the factored
-residual, the block sums of the noise floor's folds, the scalar box QP; a long log averaged
+residual, the block sums of the noise floor's folds, the scalar box QP; a friction refitted
+from the warm start of another residual fits as well as from scratch; a long log averaged
 down early gives the findings of its full rate; and the benchmark prints a progress line per
 case when stderr is not a terminal."""
 
@@ -14,9 +15,9 @@ from commands.cli import main
 from physics_bridge import load_robot_model
 from sim2real.benchmark import robot_path
 from sim2real import diagnose as diagnose_module
-from sim2real.diagnose import Settings, diagnose_log, prepare
+from sim2real.diagnose import Settings, build_candidates, diagnose_log, prepare
 from sim2real.effects import bodies
-from sim2real.effects.base import _box_qp
+from sim2real.effects.base import _box_qp, bounded_search, weighted_sse
 from sim2real.log_io import read_log
 from sim2real.mjplant import Planted, PlantSettings, run_plant
 from sim2real.significance import BLOCKS, FOLDS, RIDGE, _fold_operators, noise_floor
@@ -92,6 +93,33 @@ def test_the_noise_floor_from_block_sums_equals_the_fold_by_fold_fit(payload_log
             sq += float(((r0[~keep, j] - a[~keep] @ coef) ** 2).sum())
         direct.append(min(np.sqrt(sq / ctx.n), np.sqrt(np.mean(r0[:, j] ** 2))))
     np.testing.assert_allclose(noise_floor(r0, ctx), direct, rtol=1e-9)
+
+
+def test_a_warm_search_walks_to_a_minimum_far_from_its_start():
+    # the minimum at 50 lies 5 neighbourhoods (of 15% of the log range each) from the start
+    x = bounded_search(lambda v: (np.log(v) - np.log(50.0)) ** 2, 1e-3, 1e3, warm=0.01)
+    assert abs(x / 50.0 - 1.0) < 0.01
+
+
+def test_a_friction_refitted_from_another_residuals_warm_start_fits_as_from_scratch(
+        payload_log):
+    """The payload's residual dominates the base joint when the friction is first fitted; on a
+    residual that is the base joint's friction alone (0.3 N·m), the refit from that warm start
+    must leave what a fit from scratch leaves (within 1%), in the form that fits it best."""
+    ctx, r0 = payload_log
+    ctx.weights = np.ones(r0.shape[1])
+    cand = next(c for c in build_candidates(ctx) if c.label == "joint_friction@panda_joint1")
+    first = cand.fit(r0, ctx)
+    friction = np.zeros_like(r0)
+    friction[:, 0] = 0.3 * np.tanh(ctx.data.dq[:, 0] / 0.01)
+    cold, warm = cand.fit(friction, ctx), cand.fit(friction, ctx, first.state)
+
+    def left(fit):
+        return weighted_sse(friction - fit.pred, ctx.weights, ctx.train)
+    assert left(cold) < 0.05 * weighted_sse(friction, ctx.weights, ctx.train)
+    assert left(warm) <= 1.01 * left(cold)
+    assert warm.params["form"] == cold.params["form"]
+    assert abs(warm.params["coulomb"] / cold.params["coulomb"] - 1.0) < 0.02
 
 
 def _box_qp_general(gram, c, lo, hi):

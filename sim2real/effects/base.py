@@ -303,17 +303,34 @@ def linear_candidate(effect, joint, link, phi_fn, to_params, lower=None, upper=N
 def bounded_search(objective, lo: float, hi: float, grid: int = 12, log_scale: bool = True,
                    warm: float | None = None) -> float:
     """Minimise a 1-D objective on [lo, hi]: a coarse grid (or the warm start's neighbourhood)
-    brackets the minimum, then Brent's method refines it to a continuous value."""
+    brackets the minimum, then Brent's method refines it to a continuous value. From a warm
+    start, the neighbourhood walks downhill, a step at a time, while its lowest point is at
+    its edge: the objective may have moved far since the warm start was found (a residual
+    that another effect dominated when it was)."""
     from scipy.optimize import minimize_scalar
     f = (lambda u: objective(float(np.exp(u)))) if log_scale else (lambda u: objective(float(u)))
     a, b = (np.log(lo), np.log(hi)) if log_scale else (lo, hi)
     if warm is not None:
-        c = np.log(warm) if log_scale else warm
+        c = float(np.clip(np.log(warm) if log_scale else warm, a, b))
         width = 0.15 * (b - a)
-        xs = np.clip([c - width, c, c + width], a, b)
+        xs = sorted({float(x) for x in np.clip([c - width, c, c + width], a, b)})
+        vals = [f(x) for x in xs]
+        while True:
+            k = int(np.argmin(vals))
+            if len(xs) < 2:
+                break
+            if k == 0 and xs[0] > a and vals[0] < vals[1]:
+                xs.insert(0, max(xs[0] - width, a))
+                vals.insert(0, f(xs[0]))
+            elif k == len(xs) - 1 and xs[-1] < b and vals[-1] < vals[-2]:
+                xs.append(min(xs[-1] + width, b))
+                vals.append(f(xs[-1]))
+            else:
+                break
+        xs = np.asarray(xs)
     else:
         xs = np.linspace(a, b, grid)
-    vals = [f(x) for x in xs]
+        vals = [f(x) for x in xs]
     k = int(np.argmin(vals))
     left, right = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
     if right - left <= 0:

@@ -112,14 +112,14 @@ def _friction(ctx, j, name):
         def sse(v0):
             _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
             return weighted_sse(r - pred, ctx.weights, ctx.train)
-        v0 = warm[0] if warm else bounded_search(sse, *V0_RANGE, grid=8)
+        v0 = bounded_search(sse, *V0_RANGE, grid=8, warm=warm)
         phi = phi_for(v0)
         theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, lower)
         params = {"form": "smooth", "coulomb": float(0.5 * (theta[0] + theta[1])),
                   "coulomb_pos": float(theta[0]), "coulomb_neg": float(theta[1]),
                   "viscous": float(theta[2]), "transition_velocity": float(v0)}
-        return Fit(params, pred, 4, ("smooth", v0), columns={j: phi[:, j, :]}), \
-            weighted_sse(r - pred, ctx.weights, ctx.train)
+        return Fit(params, pred, 4, columns={j: phi[:, j, :]}), \
+            weighted_sse(r - pred, ctx.weights, ctx.train), v0
 
     def dry(r, warm):
         slide, hold = stick_slip(ctx, j)
@@ -137,19 +137,26 @@ def _friction(ctx, j, name):
 
         def sse(coulomb):
             return weighted_sse(r - predict(coulomb)[0], ctx.weights, ctx.train)
-        coulomb = warm[0] if warm else bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8)
+        coulomb = bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8, warm=warm)
         pred, viscous = predict(coulomb)
         params = {"form": "dry", "coulomb": float(coulomb), "coulomb_pos": float(coulomb),
                   "coulomb_neg": float(coulomb), "viscous": viscous,
                   "transition_velocity": STICK_VELOCITY}
         # linear while it slides: a level against the motion and a viscous drag
         cols = np.column_stack([slide * (1.0 - hold), dq * (1.0 - hold)])
-        return Fit(params, pred, 3, ("dry", coulomb), columns={j: cols}), sse(coulomb)
+        return Fit(params, pred, 3, columns={j: cols}), sse(coulomb), coulomb
 
     def fitter(r, ctx, warm=None):
-        forms = [f for f in (smooth, dry) if not warm or warm[0] == f.__name__]
-        fits = [f(r, warm[1:] if warm else None) for f in forms]
-        return min(fits, key=lambda x: x[1])[0]
+        # Both forms are refitted at every round, each from the neighbourhood of its own last
+        # optimum. The warm start is a starting point, not the answer: a friction first
+        # fitted on a residual that another effect dominated (a payload's inertia on the
+        # iiwa's base joint took its Coulomb level to 2.3 N·m) and then held at that level
+        # predicts worse than nothing once that effect is found, ranks last, and is never
+        # judged (a 1.1 N·m friction missed beside six others).
+        fits = [f(r, w) for f, w in zip((smooth, dry), warm or (None, None))]
+        best, _, _ = min(fits, key=lambda x: x[1])
+        best.state = tuple(x[2] for x in fits)
+        return best
 
     return Candidate("joint_friction", name, None, fitter)
 
