@@ -187,6 +187,23 @@ def _contained(selected, cands, ctx) -> set:
     return {c.label for c in cands if c.effect == "link_mass_error" and c.link == ctx.last_link}
 
 
+def _flange_load(cand, fit, r, ctx, gate, cands):
+    """The payload (candidate, fit, verdict) in place of a last link's mass error that
+    multiplies the link's modelled mass by more than PAYLOAD_RATIO, if that payload passes;
+    else None. The converse of `_payload_at_the_flange`, for when the link's mass ranks above
+    the payload (a 1.5 kg payload on the xArm6 was reported as link6 x12, its COM offset left
+    to an encoder offset and a second link mass)."""
+    if cand.effect != "link_mass_error" or cand.link != ctx.last_link or \
+            float(fit.params.get("ratio", 1.0)) <= PAYLOAD_RATIO:
+        return None
+    payload = next((c for c in cands if c.effect == "payload_mass"), None)
+    other = payload.fit(r, ctx) if payload is not None else None
+    if other is None:
+        return None
+    v = judge(r, other, ctx, gate)
+    return (payload, other.alone(), v) if v.passed else None
+
+
 def _payload_at_the_flange(cand, other, simple, ctx) -> bool:
     """A payload is kept over the last link's mass error when that error would more than
     multiply the link's modelled mass by PAYLOAD_RATIO. A link mass error is a model's error
@@ -351,7 +368,11 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 rejected.append((cand.label, verdict.reasons))
                 continue
             simpler = _simpler(cand, fit, by_label, scored)
-            if simpler is None:
+            load = _flange_load(cand, fit, here, ctx, gate, cands)
+            if load is not None and load[0].label not in skip:
+                cand, fit, verdict = load
+                gain = base - weighted_sse(here - fit.pred, ctx.weights, ~ctx.train)
+            elif simpler is None:
                 kept = _prefer_nesting(cand, fit, verdict, here, ctx, gate, cands)
                 if kept[0] is not cand and kept[0].label not in skip:
                     cand, fit, verdict = kept

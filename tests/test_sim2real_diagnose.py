@@ -259,6 +259,22 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
 
 
 @pytest.mark.slow
+def test_a_payload_ranked_below_the_last_links_mass_is_still_a_payload():
+    """The proxy's xArm6 with friction on every joint and a 1.49 kg payload (case 14 of the
+    benchmark's seed 1616, since reported): the last link's mass error ranks first, at 12x the
+    link's modelled mass, and is replaced by the payload, which then leaves nothing for the
+    offset and the second link mass that stood in for its COM."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 14, "plant": "proxy", "robot": "xarm6", "kind": "multi",
+                        "effect": None, "seed": 161604862, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    found = [tuple(f) for f in r["found"]]
+    assert set(map(tuple, r["truth"])) <= set(found) and len(found) == len(r["truth"])
+    payload = r["found_params"][found.index(("payload_mass", None))]
+    assert payload["mass"] == pytest.approx(1.485, rel=0.05)
+
+
+@pytest.mark.slow
 def test_a_payload_and_a_tilt_are_taken_before_the_models_own_friction_holds_a_stuck_joint():
     """The second plant's xArm6 (1 N·m of dry friction on every joint of its model) with
     friction on every joint, a 2.1 kg payload and a 2.4° tilt about y (a case of the
