@@ -1,7 +1,7 @@
 """The diagnosis's fast paths give what the direct computations give (real MuJoCo engine, a
 short log of the second plant): the payload's regrouped basis and its fit on the factored
-residual, the block sums of the noise floor's folds, the scalar box QP; a friction refitted
-from the warm start of another residual fits as well as from scratch; a long log averaged
+residual, the block sums of the noise floor's folds, the scalar box QP; a dry friction
+refitted from the warm start of another residual fits as well as from scratch; a long log averaged
 down early gives the findings of its full rate; and the benchmark prints a progress line per
 case when stderr is not a terminal."""
 
@@ -97,28 +97,32 @@ def test_the_noise_floor_from_block_sums_equals_the_fold_by_fold_fit(payload_log
 
 def test_a_warm_search_walks_to_a_minimum_far_from_its_start():
     # the minimum at 50 lies 5 neighbourhoods (of 15% of the log range each) from the start
-    x = bounded_search(lambda v: (np.log(v) - np.log(50.0)) ** 2, 1e-3, 1e3, warm=0.01)
+    x = bounded_search(lambda v: (np.log(v) - np.log(50.0)) ** 2, 1e-3, 1e3, warm=0.01,
+                       walk=True)
     assert abs(x / 50.0 - 1.0) < 0.01
 
 
-def test_a_friction_refitted_from_another_residuals_warm_start_fits_as_from_scratch(
+def test_a_dry_friction_refitted_from_another_residuals_warm_start_fits_as_from_scratch(
         payload_log):
-    """The payload's residual dominates the base joint when the friction is first fitted; on a
-    residual that is the base joint's friction alone (0.3 N·m), the refit from that warm start
-    must leave what a fit from scratch leaves (within 1%), in the form that fits it best."""
-    ctx, r0 = payload_log
-    ctx.weights = np.ones(r0.shape[1])
+    """A dry friction's level is its nonlinear parameter. Fitted first where the base joint
+    carries ten times the friction (3 N·m; another effect's torque had been taken for it),
+    then refitted from that warm start on the friction alone (0.3 N·m), it must leave what a
+    fit from scratch leaves (within 1%), at the same level (within 2%). Held at its first
+    level (as before), it left 3800 times as much."""
+    ctx, _ = payload_log
+    ctx.weights = np.ones(ctx.data.dq.shape[1])
     cand = next(c for c in build_candidates(ctx) if c.label == "joint_friction@panda_joint1")
-    first = cand.fit(r0, ctx)
-    friction = np.zeros_like(r0)
+    friction = np.zeros((ctx.n, len(ctx.idx)))
     friction[:, 0] = 0.3 * np.tanh(ctx.data.dq[:, 0] / 0.01)
+    first = cand.fit(10.0 * friction, ctx)
+    assert first.params["form"] == "dry"
     cold, warm = cand.fit(friction, ctx), cand.fit(friction, ctx, first.state)
 
     def left(fit):
         return weighted_sse(friction - fit.pred, ctx.weights, ctx.train)
+    assert cold.params["form"] == warm.params["form"] == "dry"
     assert left(cold) < 0.05 * weighted_sse(friction, ctx.weights, ctx.train)
     assert left(warm) <= 1.01 * left(cold)
-    assert warm.params["form"] == cold.params["form"]
     assert abs(warm.params["coulomb"] / cold.params["coulomb"] - 1.0) < 0.02
 
 

@@ -301,12 +301,12 @@ def linear_candidate(effect, joint, link, phi_fn, to_params, lower=None, upper=N
 
 
 def bounded_search(objective, lo: float, hi: float, grid: int = 12, log_scale: bool = True,
-                   warm: float | None = None) -> float:
+                   warm: float | None = None, walk: bool = False) -> float:
     """Minimise a 1-D objective on [lo, hi]: a coarse grid (or the warm start's neighbourhood)
-    brackets the minimum, then Brent's method refines it to a continuous value. From a warm
-    start, the neighbourhood walks downhill, a step at a time, while its lowest point is at
-    its edge: the objective may have moved far since the warm start was found (a residual
-    that another effect dominated when it was)."""
+    brackets the minimum, then Brent's method refines it to a continuous value. With `walk`,
+    the warm start's neighbourhood walks downhill, a step at a time, while its lowest point is
+    at its edge: for a parameter whose objective may have moved far since the warm start was
+    found (a residual that another effect dominated when it was)."""
     from scipy.optimize import minimize_scalar
     f = (lambda u: objective(float(np.exp(u)))) if log_scale else (lambda u: objective(float(u)))
     a, b = (np.log(lo), np.log(hi)) if log_scale else (lo, hi)
@@ -315,7 +315,7 @@ def bounded_search(objective, lo: float, hi: float, grid: int = 12, log_scale: b
         width = 0.15 * (b - a)
         xs = sorted({float(x) for x in np.clip([c - width, c, c + width], a, b)})
         vals = [f(x) for x in xs]
-        while True:
+        while walk:
             k = int(np.argmin(vals))
             if len(xs) < 2:
                 break

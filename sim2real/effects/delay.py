@@ -12,6 +12,12 @@ import numpy as np
 from .base import Candidate, Fit, bounded_search, weighted_sse
 
 MAX_DELAY = 0.04  # [s]
+# A drive applies a sampled command through a hold, which alone lags it by half a sample; every
+# log carries that, and so does the velocity the analysis derives from q. A total delay under
+# half of the log's sample period is therefore the log's own timing, not an actuation delay
+# (beside a UR5 elbow's 2 N·m·s/rad viscous friction, a 0.37 ms "delay" took up the timing of
+# that friction's velocity and removed 41% of what it left). Such a fit rests on a bound.
+MIN_DELAY_SAMPLES = 0.5
 
 
 def shifted(fine, t, delay, cols=None):
@@ -44,7 +50,10 @@ def candidates(ctx):
         d = bounded_search(lambda d: weighted_sse(r - predict(d), ctx.weights, ctx.train),
                            0.25 * step, MAX_DELAY, grid=int(MAX_DELAY / step) // 2 + 2,
                            log_scale=True, warm=warm[0] if warm else None)
+        short = d0 + d < MIN_DELAY_SAMPLES * step
         return Fit({"delay": float(d0 + d), "beyond_alignment": float(d)}, predict(d), 1, (d,),
-                   through_own=exact is not None)
+                   through_own=exact is not None,
+                   bound=f"a delay under {MIN_DELAY_SAMPLES:g} of the log's sample period"
+                   if short else None)
 
     return [Candidate("actuation_delay", None, None, fitter)]

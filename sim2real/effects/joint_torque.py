@@ -112,7 +112,9 @@ def _friction(ctx, j, name):
         def sse(v0):
             _, pred = linear_fit(phi_for(v0), r, ctx.weights, ctx.train, lower)
             return weighted_sse(r - pred, ctx.weights, ctx.train)
-        v0 = bounded_search(sse, *V0_RANGE, grid=8, warm=warm)
+        # a warm start keeps its transition velocity: the levels it scales are refitted
+        # linearly on every residual, so they cannot go stale
+        v0 = warm if warm else bounded_search(sse, *V0_RANGE, grid=8)
         phi = phi_for(v0)
         theta, pred = linear_fit(phi, r, ctx.weights, ctx.train, lower)
         params = {"form": "smooth", "coulomb": float(0.5 * (theta[0] + theta[1])),
@@ -137,7 +139,8 @@ def _friction(ctx, j, name):
 
         def sse(coulomb):
             return weighted_sse(r - predict(coulomb)[0], ctx.weights, ctx.train)
-        coulomb = bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8, warm=warm)
+        coulomb = bounded_search(sse, 1e-3 * scale, 2.0 * scale, grid=8, warm=warm,
+                                 walk=True)
         pred, viscous = predict(coulomb)
         params = {"form": "dry", "coulomb": float(coulomb), "coulomb_pos": float(coulomb),
                   "coulomb_neg": float(coulomb), "viscous": viscous,
@@ -147,16 +150,20 @@ def _friction(ctx, j, name):
         return Fit(params, pred, 3, columns={j: cols}), sse(coulomb), coulomb
 
     def fitter(r, ctx, warm=None):
-        # Both forms are refitted at every round, each from the neighbourhood of its own last
-        # optimum. The warm start is a starting point, not the answer: a friction first
-        # fitted on a residual that another effect dominated (a payload's inertia on the
-        # iiwa's base joint took its Coulomb level to 2.3 N·m) and then held at that level
-        # predicts worse than nothing once that effect is found, ranks last, and is never
-        # judged (a 1.1 N·m friction missed beside six others).
-        fits = [f(r, w) for f, w in zip((smooth, dry), warm or (None, None))]
-        best, _, _ = min(fits, key=lambda x: x[1])
-        best.state = tuple(x[2] for x in fits)
-        return best
+        # A warm start keeps the form it found (the form is chosen again only from scratch,
+        # as before a candidate is judged). The dry form's level is its nonlinear parameter,
+        # so from a warm start it is searched again from the neighbourhood of its last
+        # optimum, walking as far as the residual has moved: held at its first value, a dry
+        # friction first fitted on a residual that another effect dominated (a payload's
+        # inertia on the iiwa's base joint took its level to 2.3 N·m) predicted worse than
+        # nothing once that effect was found, ranked last and was never judged (a 1.1 N·m
+        # friction missed beside six others). Letting the smooth form's transition velocity
+        # walk as well drove light wrists to an asymmetric step (v0 at its 2 mm/s bound)
+        # whose constant part took up a tilt's torque; it stays where it was found.
+        forms = [f for f in (smooth, dry) if not warm or warm[0] == f.__name__]
+        fit, _, x = min((f(r, warm[1] if warm else None) for f in forms), key=lambda x: x[1])
+        fit.state = (fit.params["form"], x)
+        return fit
 
     return Candidate("joint_friction", name, None, fitter)
 
