@@ -494,11 +494,12 @@ def test_a_log_without_motion_is_rejected_as_not_exciting():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "known regression: since the dry friction's level is refitted from its warm start, the "
-    "one-sweep refit of the ranking lets joint 2's encoder offset (-0.0046 rad) rank above "
-    "joint 4's friction right after the tilt, and it passes (SNR 2.4) before that friction "
-    "is found; joint 4 never moves, so its floor (1e-9) weighs it out of all proportion. "
-    "The tilt and the five frictions are still found"))
+    "known regression since the dry friction's level is refitted from its warm start: joint "
+    "2's encoder offset (-0.0046 rad) passes beside the tilt, which comes out with angle_y "
+    "0.011 of the planted 0.02; a tilt about joint 2's axis turns gravity for every link "
+    "beyond it as an offset of joint 2 does. Bounding the unmoving joint 4's floor (1e-9) at "
+    "1e-3 of the largest leaves the same findings, so that floor is not the cause. The tilt "
+    "and the five frictions are still found"))
 def test_a_base_tilt_is_found_beside_a_friction_on_every_joint():
     """A tilt's gravity torque is nearly constant on each joint of a small excitation, which
     is what a friction fitted first takes up in its Coulomb asymmetry. Scored net of the
