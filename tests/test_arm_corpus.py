@@ -81,6 +81,22 @@ def test_both_engines_load_the_repaired_and_the_shipped_file(fixed, name):
                 assert np.isfinite(state.q).all(), (path, backend)
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_the_written_mjcf_loads_in_both_engines_with_self_collision_on(fixed, name):
+    """urdf-fix's MJCF already holds the interface's self-collision excludes. Loading it with
+    self_collision=True (as `check`, the tasks and the home search do) used to add them again
+    under the same names, which MuJoCo refuses ("repeated name ... in exclude")."""
+    _, urdf, _, report = fixed(name)
+    mjcf = urdf.parent / report["outputs"]["mjcf"]
+    for backend in pb.available_backends():
+        with pb.make_engine(backend, mjcf, self_collision=True) as eng:
+            assert np.isfinite(eng.step(10).q).all(), (mjcf, backend)
+            if backend == "mujoco":  # each body pair excluded once (signature: b1 << 16 | b2)
+                pairs = [frozenset((int(s) >> 16, int(s) & 0xFFFF))
+                         for s in eng.m.exclude_signature]
+                assert pairs and len(pairs) == len(set(pairs)), mjcf
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_check_passes_or_every_gap_is_explained(fixed, name):

@@ -120,11 +120,21 @@ def add_torque_actuators(spec: mujoco.MjSpec, model: RobotModel, joints=None,
 
 
 def exclude_self_collision_pairs(spec: mujoco.MjSpec, model: RobotModel) -> list[tuple]:
-    """Exclude the link pairs the interface never lets collide (see RobotModel)."""
+    """Exclude the link pairs the interface never lets collide (see RobotModel). A pair the
+    spec already excludes (an MJCF that `urdf-fix` or a user wrote with these excludes) is
+    left as it is: adding it again would repeat its name, which MuJoCo refuses."""
     pairs = model.self_collision_exclusions()
+    present = {frozenset((e.bodyname1, e.bodyname2)) for e in spec.excludes}
+    names = {e.name for e in spec.excludes}
     for a, b in pairs:
+        if frozenset((a, b)) in present:
+            continue
         exclude = spec.add_exclude()
-        exclude.name = f"exclude_{a}_{b}"
+        name, k = f"exclude_{a}_{b}", 1
+        while name in names:  # a user's exclude of other bodies under this name
+            name, k = f"exclude_{a}_{b}_{k}", k + 1
+        exclude.name = name
+        names.add(name)
         exclude.bodyname1, exclude.bodyname2 = a, b
     return pairs
 
