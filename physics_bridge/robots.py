@@ -272,6 +272,14 @@ def _derive(spec: RobotSpec, path: Path, dt: float, fixed: frozenset) -> dict:
             grip = tuple(dict.fromkeys(grip + tuple(
                 j.name for j in model.joints if j.mimic is not None and j.mimic[0] in grip)))
         arm = spec.arm_joints or _arm_to(model, chain, grip, spec.ee_link)
+        if not arm:
+            # a wheeled or gripper-only model (pybullet_data's r2d2): the tasks, the home
+            # search and the gains all act on an arm, so there is nothing to derive them for
+            raise InvalidArgument(
+                f"{path}: no arm found: no chain of movable joints leads from the root link "
+                f"{model.root_link!r} to an end effector outside the gripper (movable joints: "
+                f"{', '.join(names) or 'none'}). If the model is an arm, name its joints: "
+                f"robot_spec(path, arm_joints=(...), ee_link=...)")
         chain = Chain(arm, grip, spec.ee_link or chain.ee_link,
                       spec.finger_links or chain.finger_links, chain.base)
         if spec.home:

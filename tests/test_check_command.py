@@ -25,3 +25,15 @@ def test_check_on_missing_file_exits_2_without_traceback(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "missing.urdf" in err and "not found" in err
     assert "Traceback" not in err
+
+
+def test_check_on_a_model_with_no_arm_exits_2_naming_its_joints(tmp_path, capsys):
+    """pybullet_data's r2d2: wheels, a gripper and a head, no chain to an end effector. The
+    home search used to index an empty Jacobian (IndexError, exit 3)."""
+    import pybullet_data
+
+    r2d2 = f"{pybullet_data.getDataPath()}/r2d2.urdf"
+    assert main(["check", r2d2, "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "r2d2.urdf" in err and "no arm found" in err and "head_swivel" in err
+    assert "arm_joints" in err and "Traceback" not in err
