@@ -152,6 +152,20 @@ def replacing(path) -> Iterator[Path]:
         raise
 
 
+@contextlib.contextmanager
+def staging_beside(path) -> Iterator[Path]:
+    """Yield a temporary folder beside `path` for outputs built there and then installed, the
+    folders above it made as `replacing` makes them (and removed again on failure)."""
+    path = Path(path)
+    created = _make_dirs(path.parent)
+    try:
+        with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
+            yield Path(tmp)
+    except BaseException:
+        _remove_if_empty(created)
+        raise
+
+
 def install(src: Path, path: Path, mode: int | None = None) -> None:
     """Rename a finished file over `path` (same file system), with the mode of the file it
     replaces, or `mode`, or the umask's."""

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import logging
-import tempfile
 from pathlib import Path
 
 from physics_bridge import available_backends
 from physics_bridge.drive_profile import profile_path
-from physics_bridge.outputs import install, output_file, output_files, write_file
+from physics_bridge.outputs import (install, output_file, output_files, staging_beside,
+                                    write_file)
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
 
 log = logging.getLogger(__name__)
@@ -69,12 +69,13 @@ def _check_outputs(args, inputs) -> dict:
 
 
 def _write_report(d, path: Path) -> Path:
-    """The report and its plots, built in a temporary folder beside them and moved in place."""
+    """The report and its plots, built in a temporary folder beside them and moved in place
+    (the folder is made if missing, as --json's is)."""
     from .report import write_report
 
-    with tempfile.TemporaryDirectory(prefix=f".{path.name}.", dir=path.parent) as tmp:
-        write_report(d, Path(tmp) / path.name)
-        for item in Path(tmp).iterdir():
+    with staging_beside(path) as tmp:
+        write_report(d, tmp / path.name)
+        for item in tmp.iterdir():
             install(item, path.parent / item.name)
     return path
 

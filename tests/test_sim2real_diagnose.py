@@ -452,7 +452,8 @@ def test_cli_writes_json_schema_and_report(tmp_path, capsys):
     traj = run_proxy(PANDA, [HiddenEffect("link_mass_error", "panda_joint3", "panda_link3",
                                           params={"ratio": 1.3})], duration=8.0, seed=7)
     log = write_log(tmp_path / "mass.csv", traj)
-    out, rep = tmp_path / "d.json", tmp_path / "r.md"
+    # the report's folder does not exist yet: it is made, as --json's is
+    out, rep = tmp_path / "d.json", tmp_path / "reports" / "r.md"
     assert main(["diagnose", PANDA, str(log), "--json", str(out), "--report", str(rep)]) == 1
     data = json.loads(out.read_text())
     assert set(data) >= {"gap", "where", "findings", "groups", "noise_floor", "unexplained"}
@@ -462,7 +463,7 @@ def test_cli_writes_json_schema_and_report(tmp_path, capsys):
     assert f["params"]["ratio"] == pytest.approx(1.3, abs=0.05)
     assert 0.0 <= data["unexplained"] < 0.3
     assert all(w["phase"] for w in data["where"]) and abs(sum(w["share"] for w in data["where"])) <= 1.0001
-    assert (tmp_path / "r_residual.png").stat().st_size > 10_000
+    assert (tmp_path / "reports" / "r_residual.png").stat().st_size > 10_000
     assert "link_mass_error" in rep.read_text()
     assert "link_mass_error at panda_link3" in capsys.readouterr().out
 
