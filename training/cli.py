@@ -302,7 +302,7 @@ def add_commands(subparsers) -> None:
     p.set_defaults(func=cmd_imitate)
 
     p = subparsers.add_parser("validate", help="run a policy with the same seeds in each engine",
-                              description="Success (95%% Wilson CI), return and length per "
+                              description="Success (95% Wilson CI), return and length per "
                               "engine, paired bootstrap gap, open-loop divergence. Exit 1 on a "
                               "transfer failure.")
     p.add_argument("policy", metavar="POLICY", help="policy directory, SB3 .zip or .onnx")

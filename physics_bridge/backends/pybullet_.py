@@ -652,7 +652,10 @@ class PyBulletEngine(BasePhysicsEngine):
                 setattr(self, attr, None)
 
     def __del__(self):
-        self.close()
+        # an engine left open until the interpreter exits may be collected after this module's
+        # globals are cleared (`p` is then None); the physics server ends with the process
+        if p is not None:
+            self.close()
 
 
 ENGINE_CLASS = PyBulletEngine
