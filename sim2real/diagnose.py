@@ -457,4 +457,12 @@ def diagnose(model_path, log_path, backend: str = "mujoco", settings: Settings |
     robot = load_robot_model(model_path)
     trajectory = read_log(log_path, list(robot.joint_names), robot.effort_limits,
                           progress=read_progress)
-    return diagnose_log(model_path, trajectory, backend, settings, progress)
+    try:
+        return diagnose_log(model_path, trajectory, backend, settings, progress)
+    except LogError as error:
+        # the checks against the model (units, limits, a dead torque channel) see the log's
+        # arrays, not its file; the message names the file as the reader's own errors do
+        text = str(error)
+        if str(log_path) in text:
+            raise
+        raise LogError(f"{log_path}: {text}") from None

@@ -309,8 +309,8 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
         for k in bad_cols:
             bad_rows |= ~np.isfinite(columns[k])
         rows_bad = np.flatnonzero(bad_rows)
-        raise LogError(f"{path}: NaN or empty values in {len(rows_bad)} rows (first at data "
-                       f"row {rows_bad[0] + 1}) in columns {', '.join(sorted(bad_cols))}; "
+        raise LogError(f"{path}: NaN, infinite or empty values in {len(rows_bad)} rows (first "
+                       f"at data row {rows_bad[0] + 1}) in columns {', '.join(sorted(bad_cols))}; "
                        "drop or interpolate those rows")
     if len(t) < MIN_SAMPLES:
         raise LogError(f"{path}: only {len(t)} samples; at least {MIN_SAMPLES} are needed")

@@ -51,6 +51,7 @@ def test_a_dead_torque_sensor_is_an_error_not_a_negative_mass(clean, tmp_path, c
     assert main(["diagnose", PANDA, str(write_log(tmp_path / "dead.csv", dead))]) == 2
     err = capsys.readouterr().err
     assert "dead torque sensor" in err and "Traceback" not in err
+    assert f"{tmp_path / 'dead.csv'}: tau is constant" in err  # the message names the log
 
 
 def test_a_torque_channel_stuck_at_a_constant_is_warned_and_left_out(payload):
@@ -94,6 +95,7 @@ def test_positions_in_degrees_are_an_error_that_says_degrees(clean, tmp_path, ca
     assert main(["diagnose", PANDA, str(write_log(tmp_path / "deg.csv", deg))]) == 2
     err = capsys.readouterr().err
     assert "panda_joint4.q leaves its limits" in err and "Traceback" not in err
+    assert str(tmp_path / "deg.csv") in err
 
 
 def test_an_encoder_wrap_around_is_unwrapped_with_a_warning(clean):

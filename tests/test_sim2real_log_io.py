@@ -51,7 +51,12 @@ def test_bad_logs_raise_log_error_naming_the_problem(tmp_path, header, rows, mes
 def test_nan_and_non_monotonic_time_are_located(tmp_path):
     rows = _rows()
     rows[100][1] = float("nan")
-    with pytest.raises(LogError, match="NaN or empty values in 1 rows .first at data row 101"):
+    with pytest.raises(LogError, match="NaN, infinite or empty values in 1 rows .first at data "
+                                       "row 101"):
+        read_log(_write(tmp_path, ["time", "j1.q", "j1.tau"], rows), JOINTS)
+    rows = _rows()
+    rows[100][1] = float("inf")  # an overflowed sensor reading, named as such
+    with pytest.raises(LogError, match="infinite"):
         read_log(_write(tmp_path, ["time", "j1.q", "j1.tau"], rows), JOINTS)
     rows = _rows()
     rows[500][0] = rows[498][0]
