@@ -55,3 +55,18 @@ def test_unknown_link_lists_valid_names(backend, tmp_path):
     with pb.make_engine(backend, path, ground=False) as eng:
         with pytest.raises(pb.UnknownNameError, match="valid link names: base, arm"):
             eng.link_pose("hand")
+
+
+def test_pybullet_refusing_a_joint_without_limits_names_the_joint_and_the_repair(tmp_path):
+    """PyBullet refuses a revolute joint with no <limit> (MuJoCo loads it) and says why only
+    in its C++ log; the error names the joint and what to do."""
+    from urdf_tools.cli import main as urdf_fix
+
+    path = tmp_path / "pendulum.urdf"
+    path.write_text(PENDULUM.format(ixx="0.01").replace(
+        '<limit effort="10" lower="-3" upper="3" velocity="5"/>', ""))
+    with pytest.raises(pb.ModelLoadError, match="joint hinge has no <limit> element.*urdf-fix"):
+        pb.make_engine("pybullet", path)
+    assert urdf_fix([str(path), "-o", str(tmp_path / "out")]) in (0, 1)
+    with pb.make_engine("pybullet", tmp_path / "out" / "pendulum.urdf") as eng:
+        assert eng.joint_names == ("hinge",)

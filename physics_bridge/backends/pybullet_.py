@@ -213,7 +213,16 @@ class PyBulletEngine(BasePhysicsEngine):
                 fh.write(text)
             return p.loadURDF(tmp, useFixedBase=self.fixed_base, flags=flags, physicsClientId=cid)
         except p.error as exc:
-            raise ModelLoadError(self.model.path, f"PyBullet cannot load the URDF: {exc}") from None
+            # PyBullet's own reason goes to the C++ log only; name what it is known to refuse
+            unlimited = [j.name for j in self.model.joints if j.type in ("revolute", "prismatic")
+                         and np.isinf(j.lower) and np.isinf(j.upper) and np.isinf(j.effort)]
+            hint = (f"{'joints' if len(unlimited) > 1 else 'joint'} {', '.join(unlimited)} "
+                    "has no <limit> element, which PyBullet "
+                    "requires of a revolute or prismatic joint (MuJoCo does not). Add one "
+                    "(lower, upper, effort, velocity), make the joint continuous, or run "
+                    f"urdf-fix on the file, which adds one" if unlimited else None)
+            raise ModelLoadError(self.model.path, "PyBullet cannot load the URDF: "
+                                 f"{str(exc).rstrip('.')}", hint=hint) from None
         finally:
             os.unlink(tmp)
 
