@@ -8,6 +8,7 @@ from pathlib import Path
 
 from physics_bridge import available_backends
 from physics_bridge.drive_profile import profile_path
+from physics_bridge.robots import resolve_robot
 from physics_bridge.outputs import (install, output_file, output_files, staging_beside,
                                     write_file)
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
@@ -84,6 +85,8 @@ def _diagnose(args) -> int:
     from .diagnose import Settings, diagnose
     from .report import summary_lines
     settings = Settings(holdout=args.holdout)
+    if not Path(args.model).exists():  # a bundled robot's name, as `check` and the envs take
+        args.model = str(resolve_robot(args.model)[0])
     outputs = _check_outputs(args, [args.model, args.log])
     d = diagnose(args.model, args.log, backend=args.backend, settings=settings,
                  progress=_progress("fitting effects"), read_progress=_read_progress(args.log))
@@ -146,7 +149,7 @@ def add_commands(subparsers) -> None:
                               description="Diagnose where a robot log and a model disagree, "
                               "which catalogue effect explains it, and how far the gap shrinks "
                               "on the held-out tail once it is modelled.")
-    p.add_argument("model", help="URDF or MJCF of the robot")
+    p.add_argument("model", help="URDF or MJCF of the robot, or a bundled robot's name")
     p.add_argument("log", help="CSV log: time, <joint>.q, <joint>.tau, optional dq/q_des/dq_des")
     p.add_argument("--backend", default="mujoco", choices=available_backends())
     p.add_argument("--json", help="write the machine-readable result here")

@@ -474,6 +474,9 @@ def test_cli_bad_log_exits_2_with_message(tmp_path, capsys):
     assert main(["diagnose", PANDA, str(bad)]) == 2
     err = capsys.readouterr().err
     assert "unknown joint 'wrist'" in err and "panda_joint1.tau" in err and "Traceback" not in err
+    # a bundled robot's name reads the same model
+    assert main(["diagnose", "panda", str(bad)]) == 2
+    assert "unknown joint 'wrist'" in capsys.readouterr().err
 
 
 def test_pybullet_backend_names_friction_on_the_iiwa():
