@@ -234,6 +234,18 @@ def test_broken_profile_exits_2_naming_it(profile, tmp_path, capsys):
     assert tree(tmp_path) == before
 
 
+@pytest.mark.hostile("silent_wrong")
+def test_profile_with_an_unknown_top_level_key_exits_2_naming_it(tmp_path, capsys):
+    """`nosuchjoint: {damping: 1}` without `joints:` exited 0 with '0 changes' and no message:
+    the table was skipped in silence."""
+    src = _write(tmp_path / "in", {"in.urdf": PENDULUM, "p.yaml": "nosuchjoint: {damping: 1}\n"})
+    before = tree(tmp_path)
+    outcome = cli(main, [src, "-o", tmp_path / "out", "--profile", tmp_path / "in" / "p.yaml"],
+                  capsys)
+    assert_error(outcome, "p.yaml", "nosuchjoint", "joints", "links", "density", "under 'joints:'")
+    assert tree(tmp_path) == before
+
+
 @pytest.mark.hostile("traceback")
 @pytest.mark.parametrize("what", ["missing", "directory"])
 def test_missing_or_directory_input_exits_2(what, tmp_path, capsys):
@@ -272,6 +284,22 @@ def test_chain_beyond_pybullet_dof_limit_exits_1_with_the_limit_named(tmp_path, 
     assert_ok(outcome, code=1)
     remaining = _report(tmp_path / "out")["remaining_errors"]
     assert [f["code"] for f in remaining] == ["ENGINE_LIMIT"] and "128" in remaining[0]["message"]
+
+
+@pytest.mark.hostile("silent_wrong")
+@pytest.mark.parametrize("name,code,error", [("triangle", 1, "INERTIA_TRIANGLE"),
+                                             ("duplicate_link", 2, "NAME_DUPLICATE")],
+                         ids=["errors_left", "fatal"])
+def test_check_json_lists_the_errors_it_exits_on(name, code, error, capsys):
+    """--json --check exited 1 (or 2) with "remaining_errors": [] and a count of 0 beside
+    "error": 1: a CI script reading the JSON passed a broken file."""
+    outcome = cli(main, [FIX / f"{name}.urdf", "--json", "--check"], capsys)
+    assert outcome.rc == code and "Traceback" not in outcome.err
+    report = json.loads(outcome.out)
+    errors = [f for f in report["findings"] if f["severity"] == "error"]
+    assert [f["code"] for f in report["remaining_errors"]] == [error]
+    assert report["remaining_errors"] == errors
+    assert report["summary"]["remaining_errors"] == report["summary"]["error"] == 1
 
 
 @pytest.mark.hostile("silent_wrong")
@@ -395,6 +423,22 @@ def test_force_writes_beside_foreign_files_and_deletes_none(tmp_path, capsys):
 
 
 @pytest.mark.hostile("data_loss")
+def test_force_never_replaces_a_file_it_did_not_write(tmp_path, capsys):
+    """--force in a folder urdf-fix did not write replaced the user's arm.urdf and report.md
+    (the refusal without --force had promised that none of them is touched)."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    for name, text in {"arm.urdf": "my hand-tuned arm", "report.md": "my notes",
+                       "thesis.tex": "years of work"}.items():
+        (out / name).write_text(text)
+    before = tree(tmp_path)
+    outcome = _fix(FIX / "clean.urdf", out, capsys, "--force")
+    assert_error(outcome, "-o", str(out), "arm.urdf", "report.md", "another -o", "move")
+    assert "thesis.tex" not in outcome.err  # not a clash: --force may write beside it
+    assert tree(tmp_path) == before  # nothing replaced, nothing added, no staging left
+
+
+@pytest.mark.hostile("data_loss")
 def test_a_hand_edited_output_is_not_replaced_without_force(tmp_path, capsys):
     out = tmp_path / "out"
     assert_ok(_fix(FIX / "clean.urdf", out, capsys))
@@ -498,3 +542,31 @@ def test_the_bundled_panda_fully_repaired_exits_0(tmp_path, capsys, panda):
     report = json.loads(outcome.out)
     assert report["remaining_errors"] == [] and report["summary"]["error"] == 13
     assert np.all([f["fixed"] for f in report["findings"] if f["severity"] == "error"])
+
+
+NO_MOVABLE_JOINT = """<robot name="block"><link name="base"><inertial><mass value="1"/>
+  <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial>
+  <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link></robot>"""
+
+
+@pytest.mark.hostile("silent_wrong")
+@pytest.mark.parametrize("what", ["error", "warning"])
+def test_messages_name_the_input_not_the_staging_folder(what, tmp_path):
+    """`error: .../.out.tmpnbcn2hh3/cube.urdf (joint): the robot has no movable joint` and
+    `WARNING ...: .../.out.tmpx_f5yd8g/so_arm100.urdf: joint shoulder_lift has no effort limit`
+    named the temporary folder the output is built in, gone by the time the user reads it."""
+    src = tmp_path / "in" / "robot.urdf"
+    if what == "error":
+        _write(src.parent, {src.name: NO_MOVABLE_JOINT})
+    else:
+        _write(src.parent, {src.name: FIX / "zero_effort.urdf"})
+    outcome = subprocess_cli("urdf_tools.cli", [src, "-o", tmp_path / "out"])
+    expected = "the robot has no movable joint" if what == "error" else "has no effort limit"
+    lines = [line for line in outcome.err.splitlines() if expected in line]
+    assert lines, outcome.err
+    assert all(f"{src}: " in line or f"{src} (" in line for line in lines), lines
+    assert ".tmp" not in outcome.err and "urdf_fix_picture_" not in outcome.err, outcome.err
+    if what == "error":
+        assert_error(outcome, str(src))
+    else:
+        assert_ok(outcome)

@@ -33,7 +33,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         "earlier urdf-fix output is refreshed, any other non-empty folder is "
                         "refused without --force")
     parser.add_argument("--force", action="store_true",
-                        help="write into a non-empty folder that is not a urdf-fix output, and "
+                        help="write beside the files of a non-empty folder that is not a "
+                        "urdf-fix output (never over them: a name clash is refused), and "
                         "replace output files changed since urdf-fix wrote them (files that are "
                         "not outputs are never deleted)")
     parser.add_argument("--check", action="store_true",
@@ -113,7 +114,7 @@ def _run(args) -> int:
             _emit(exc.report, args)
             raise
         _emit(report, args)
-        return EXIT_FINDINGS if report.summary().get("error") else EXIT_OK
+        return EXIT_FINDINGS if report.remaining else EXIT_OK
     result = fix(args.input, args.outdir, options, force=args.force)
     _emit(result.report, args)
     if not args.json:

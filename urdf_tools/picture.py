@@ -20,6 +20,8 @@ from physics_bridge.errors import InvalidArgument
 from physics_bridge.model.inertia import Inertial
 from physics_bridge.viz import scenes
 
+from .user_paths import naming_user_paths
+
 __all__ = ["PICTURE_FILE", "Picture", "inertia_links", "draw_picture"]
 
 PICTURE_FILE = "picture.png"
@@ -102,7 +104,8 @@ def draw_picture(urdf: Path, path: Path, before=None, changes: Sequence[dict] = 
             ellipsoids.setdefault(name, {})[label] = None if e is None else e.semi_axes
             if e is not None:
                 shapes[label].append(e)
-    with tempfile.TemporaryDirectory(prefix="urdf_fix_picture_") as scratch:
+    with tempfile.TemporaryDirectory(prefix="urdf_fix_picture_") as scratch, \
+            naming_user_paths(scratch={scratch: urdf}):  # each scene is a view of `urdf`
         scratch = Path(scratch)
         scene = scenes.write_scene(scenes.collision_view(model.source_text), scratch, "collision")
         engines = []

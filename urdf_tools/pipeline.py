@@ -3,7 +3,8 @@
 `lint` checks only; `fix` runs every stage and writes the output folder. Both raise
 `FatalFindings` (a ModelLoadError) when the input has a defect no repair can fix, and
 ModelLoadError on unreadable input; the CLI (`urdf_tools.cli`) turns them into exit code 2.
-`Report.remaining` lists the errors left after repair (exit code 1).
+`Report.remaining` lists the errors left after repair (exit code 1); when no repair ran
+(`lint`, or fatal findings) that is every error of the input.
 
 An MJCF input is first converted to URDF from its compiled model
 (`physics_bridge.model.mjcf_to_urdf`, into a temporary folder); what URDF cannot hold becomes
@@ -21,19 +22,20 @@ temporary folder, then moved into place file by file; an earlier urdf-fix output
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import re
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping
+from typing import Iterator, Mapping
 
-from physics_bridge.errors import ModelLoadError, PhysicsBridgeError
+from physics_bridge.errors import ModelLoadError, OutputError, PhysicsBridgeError
 from physics_bridge.model.mjcf_to_urdf import ConversionOptions, MjcfConversion, convert_mjcf
 from physics_bridge.model.mjcf_twin import mjcf_files
 from physics_bridge.model.source import is_mjcf
-from physics_bridge.outputs import OutputFolder
+from physics_bridge.outputs import MANIFEST, OutputFolder
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
@@ -41,6 +43,7 @@ from .mjcf import to_mjcf, write_urdf
 from .profiles import Profile
 from .repairs import JUDGED_INERTIA, RepairOptions, repair
 from .report import Report, build_report, write_markdown
+from .user_paths import naming_user_paths
 from .validate import captured_output, validate
 
 log = logging.getLogger(__name__)
@@ -52,7 +55,7 @@ class FatalFindings(ModelLoadError):
     """The input has defects only its author can fix; `report` lists every finding."""
 
     def __init__(self, path, findings: tuple[Finding, ...], report: Report):
-        self.findings, self.report = findings, report
+        self.findings, self.report = findings, replace(report, fatal=True)
         super().__init__(path, "; ".join(f.message for f in findings))
         # one line per defect, each naming the file, the line and the element
         self.text = "\n".join(f"{f.where(path)}: {f.message}" for f in findings)
@@ -181,11 +184,43 @@ def _picture(urdf_path: Path, loaded: LoadedURDF, changes, home, folder: Path,
         timings["picture"] = time.perf_counter() - t0
 
 
+@contextlib.contextmanager
+def _staging(folder: OutputFolder, name: str, source) -> Iterator[Path]:
+    """The folder to build the output in; on any failure it is discarded (the output folder
+    stays as it was). Messages from within name the user's files, not the staging folder."""
+    tmp = folder.stage()
+    try:
+        # the staged URDF is the input repaired: what is still wrong is fixed in the input
+        with naming_user_paths(files={tmp / f"{name}.urdf": source},
+                               folders={tmp: folder.path}):
+            yield tmp
+    except BaseException:
+        folder.discard()
+        raise
+
+
+def _refuse_replacing_foreign_files(folder: OutputFolder, staged: Path) -> None:
+    """--force lets urdf-fix write beside files it did not write, never over them: in a folder
+    without its manifest, any output name that is already taken (the manifest included) stops
+    the run before a file is moved in. A folder urdf-fix wrote keeps OutputFolder's rules."""
+    if folder.is_own or not folder.path.is_dir():
+        return
+    names = [p.relative_to(staged).as_posix() for p in staged.rglob("*") if p.is_file()]
+    taken = sorted(rel for rel in [*names, MANIFEST] if (folder.path / rel).exists()
+                   or (folder.path / rel).is_symlink())
+    if taken:
+        shown = ", ".join(taken[:5]) + (f" (and {len(taken) - 5} more)" if len(taken) > 5 else "")
+        raise OutputError(f"-o {folder.path} was not written by urdf-fix and already holds "
+                          f"{shown}, which urdf-fix would write; --force writes beside other "
+                          "files but never replaces them. Choose another -o folder, or move "
+                          "those files away. Nothing was written")
+
+
 def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
     """Repair `path` (a URDF, xacro or MJCF file) and write `<robot>.urdf`, `<robot>.xml`,
     `meshes/`, `report.json`, `report.md` and `picture.png` into `outdir` (default
     ./<robot>_fixed/); the input is untouched. `force` allows a non-empty folder that is not
-    an earlier urdf-fix output (nothing in it is deleted)."""
+    an earlier urdf-fix output (nothing in it is deleted or replaced: a clash is refused)."""
     options = options or FixOptions()
     if not is_mjcf(path):
         return _fix(path, outdir, options, force, None)
@@ -218,8 +253,7 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                                                     progress=options.progress,
                                                     reference=conversion is not None))
     timings["repair"] = time.perf_counter() - t1
-    tmp = folder.stage()
-    try:
+    with _staging(folder, name, source) as tmp:
         t1 = time.perf_counter()
         urdf_path, moves = write_urdf(repaired, tmp, name)
         compile_output: list[str] = []
@@ -266,10 +300,8 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                               remaining=remaining)
         report.write(tmp / "report.json")
         write_markdown(report, tmp / "report.md", picture, why_not)
+        _refuse_replacing_foreign_files(folder, tmp)
         folder.commit(tmp)
-    except BaseException:
-        folder.discard()
-        raise
     outdir = folder.path
     return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report,
                      outdir / picture.path.name if picture else None)

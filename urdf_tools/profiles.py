@@ -27,6 +27,7 @@ __all__ = ["Profile", "load_profile", "bundled_profiles", "resolve_profile"]
 BUNDLED = ("data", "profiles")  # inside the urdf_tools package
 SUFFIXES = (".yaml", ".yml", ".json")
 
+TOP_KEYS = {"robot", "source", "density", "joints", "links"}
 JOINT_KEYS = {"damping", "frictionloss", "armature", "effort", "velocity"}
 LINK_KEYS = {"density"}
 
@@ -108,6 +109,15 @@ def load_profile(spec) -> Profile:
         raise ModelLoadError(path, f"profile is not valid YAML/JSON: {exc}") from None
     if not isinstance(data, dict):
         raise ModelLoadError(path, "profile must be a mapping with a 'joints' table")
+    # an unknown key is a table the repair would silently skip: a joint written at the top
+    # level instead of under joints:, or a misspelled 'joints'
+    unknown = sorted(str(k) for k in data if k not in TOP_KEYS)
+    if unknown:
+        raise ModelLoadError(path, f"unknown top-level key{'s' if len(unknown) > 1 else ''} "
+                             f"{unknown}; expected only {', '.join(sorted(TOP_KEYS))}",
+                             hint="Put per-joint values under 'joints:' (e.g. joints: "
+                             "{joint1: {damping: 1.0}}) and per-link density under 'links:', "
+                             "or fix the key's spelling")
     density = data.get("density")
     if density is not None:
         try:

@@ -25,6 +25,8 @@ class Report:
     packages: dict = field(default_factory=dict)
     # the findings of severity error that the written model still has (exit code 1)
     remaining: tuple[dict, ...] = ()
+    # a defect no repair can fix stopped the run (exit 2, not 1)
+    fatal: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {"robot": self.robot, "input": self.input, "findings": list(self.findings),
@@ -52,8 +54,14 @@ def _key(code: str, element: str) -> tuple[str, str]:
 
 
 def build_report(robot: str, input_path, findings, changes, residual=None, validation=None,
-                 outputs=None, timings=None, packages=None, remaining=()) -> Report:
-    """Findings get `fixed` (a change addresses them and the re-check no longer reports them)."""
+                 outputs=None, timings=None, packages=None, remaining=None) -> Report:
+    """Findings get `fixed` (a change addresses them and the re-check no longer reports them).
+
+    `remaining` is the errors the written model still has; None means no repair ran (--check,
+    or a defect only the author can fix), so every finding of severity error remains: a CI
+    script reading `remaining_errors` must not see a broken file as clean."""
+    if remaining is None:
+        remaining = tuple(f for f in findings if f.severity == "error")
     changed = {_key(c.code, c.element) for c in changes}
     still = {_key(f.code, f.element) for f in (residual or ())}
     rows = []
@@ -116,7 +124,8 @@ def summary_line(report: Report) -> str:
                  f"{v['gravity_torque_max_error_Nm']:.2g} N·m")
     if report.remaining:
         n = len(report.remaining)
-        line += f"; {n} error{'s' if n > 1 else ''} remain{'' if n > 1 else 's'} (exit 1)"
+        line += (f"; {n} error{'s' if n > 1 else ''} remain{'' if n > 1 else 's'} "
+                 f"{'(exit 2: fix the input)' if report.fatal else '(exit 1)'}")
     return line
 
 
