@@ -134,6 +134,10 @@ BAD_INPUT = {
                         "traceback"),
     "mesh_scale_nan": ({"in.urdf": with_mesh("box.stl", "nan 1 1"), "box.stl": BOX_STL},
                        ["link[arm]/collision[0]", "finite"], [], "traceback"),
+    # was scaled by 0.001 as millimetres, still 100 km across, and exited 0
+    "mesh_scale_1e9": ({"in.urdf": with_mesh("box.stl", "1e9 1e9 1e9"), "box.stl": BOX_STL},
+                       ["link[arm]/collision[0]/mesh", "even read as millimetres",
+                        "scale attribute"], [], "silent_wrong"),
     "mesh_missing": ({"in.urdf": with_mesh("nope.stl")}, ["link[arm]/collision[0]/mesh",
                                                           "not found"], [], "traceback"),
     "mesh_empty_filename": ({"in.urdf": with_mesh("")}, ["link[arm]/collision[0]/mesh",

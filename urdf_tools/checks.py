@@ -31,7 +31,8 @@ __all__ = ["Finding", "CheckResult", "check", "FATAL_CODES", "SEVERITIES", "MOVA
 
 MOVABLE = MOVABLE_TYPES
 READABLE_MESH = tuple(sorted(MUJOCO_FORMATS))  # what both engines read
-FATAL_CODES = LOAD_FATAL
+# A mesh scale no unit mix-up explains is a defect only the author can fix (MESH_SCALE).
+FATAL_CODES = LOAD_FATAL | {"MESH_SCALE"}
 # An inertia whose trace differs from the one of the link's geometry (at the same mass) by more
 # than this factor is taken for a placeholder.
 PLAUSIBLE_INERTIA_FACTOR = 4.0
@@ -93,7 +94,15 @@ def _mesh_units(info: UrdfLink, loaded, add):
                     path, None, info.name)
                 continue
             extent = float(np.max(mesh.extents * np.asarray(scale)))
-            if extent > MESH_UNITS_EXTENT:
+            if extent > 1000.0 * MESH_UNITS_EXTENT:
+                # still wider than a robot cell when read as millimetres: scaling by 0.001
+                # would hand both engines a link kilometres across with exit 0
+                add("MESH_SCALE", "error", f"link[{info.name}]/{role}[{i}]/mesh",
+                    f"mesh is {extent:.3g} m across with scale {' '.join(f'{v:g}' for v in scale)}; "
+                    f"even read as millimetres it is {extent / 1000.0:.3g} m. Fix the mesh's "
+                    "scale attribute (or re-export the mesh in metres)", extent, None,
+                    info.name)
+            elif extent > MESH_UNITS_EXTENT:
                 add("MESH_UNITS", "warning", f"link[{info.name}]/{role}[{i}]/mesh",
                     f"mesh is {extent:.1f} m across; it looks like millimetres, expected metres "
                     "(scale 0.001 will be applied)", extent, None, info.name)
