@@ -70,3 +70,19 @@ def test_pybullet_refusing_a_joint_without_limits_names_the_joint_and_the_repair
     assert urdf_fix([str(path), "-o", str(tmp_path / "out")]) in (0, 1)
     with pb.make_engine("pybullet", tmp_path / "out" / "pendulum.urdf") as eng:
         assert eng.joint_names == ("hinge",)
+
+
+def test_a_load_error_sends_to_urdf_fix_only_what_urdf_fix_repairs(backend, tmp_path):
+    """A duplicate link name is refused by urdf-fix too (exit 2), so the advice is to fix the
+    file; an inverted limit is one urdf-fix repairs, so it is named."""
+    fine = PENDULUM.format(ixx="0.01")
+    duplicate = tmp_path / "duplicate.urdf"
+    duplicate.write_text(fine.replace('<link name="base"/>',
+                                      '<link name="base"/><link name="arm"/>'))
+    with pytest.raises(pb.ModelLoadError, match="2 links are named 'arm'") as err:
+        pb.make_engine(backend, duplicate)
+    assert str(err.value).endswith("Fix the element in the file")
+    inverted = tmp_path / "inverted.urdf"
+    inverted.write_text(fine.replace('lower="-3" upper="3"', 'lower="3" upper="-3"'))
+    with pytest.raises(pb.ModelLoadError, match="or run `urdf-fix` on it"):
+        pb.make_engine(backend, inverted)

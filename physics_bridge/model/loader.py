@@ -13,7 +13,7 @@ from ..errors import ModelLoadError
 from .resources import PackageResolver
 from .robot import JointSpec, RobotModel, default_home
 from .source import XmlSource, read_source
-from .urdf import UrdfDescription, UrdfJoint, read_urdf
+from .urdf import LOAD_FATAL, UrdfDescription, UrdfJoint, read_urdf
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,10 @@ def robot_model_from_urdf(source: XmlSource, packages: Mapping[str, str] | None 
                              if more else ""),
                              f"line {first.line}, {first.element}" if first.line
                              else first.element,
-                             "Fix the element in the file, or run `urdf-fix` on it")
+                             # urdf-fix refuses what only the author can fix (a duplicate
+                             # name, a broken tree): do not send the user there for it
+                             "Fix the element in the file" if first.code in LOAD_FATAL
+                             else "Fix the element in the file, or run `urdf-fix` on it")
     for mesh in description.meshes:
         mesh.element.set("filename", str(mesh.path))
     movable = [j for j in description.joints.values() if j.movable]
