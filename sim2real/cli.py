@@ -8,10 +8,10 @@ from pathlib import Path
 
 from physics_bridge import available_backends
 from physics_bridge.drive_profile import profile_path
+from physics_bridge.robots import resolve_robot
 from physics_bridge.outputs import (install, output_file, output_files, staging_beside,
                                     write_file)
 from physics_bridge.parallel import add_executor_arguments, executor_from_args
-from physics_bridge.robots import resolve_robot
 
 log = logging.getLogger(__name__)
 

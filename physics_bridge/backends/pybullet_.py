@@ -23,9 +23,11 @@ native damping and the friction motor.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import tempfile
+import weakref
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -133,6 +135,7 @@ class PyBulletEngine(BasePhysicsEngine):
                             "(not simulated)", source, joint.armature, joint.name)
         self.cid = self._dyn_cid = None
         self.cid = p.connect(p.DIRECT)
+        _OPEN.add(self)
         try:
             self._load()
         except Exception:
@@ -665,6 +668,21 @@ class PyBulletEngine(BasePhysicsEngine):
         # globals are cleared (`p` is then None); the physics server ends with the process
         if p is not None:
             self.close()
+
+
+# Engines still open when the interpreter exits are closed while pybullet is whole: collected
+# later, during module teardown, they would disconnect through a half-destroyed module (a test
+# process once died with a segmentation fault after its last test; this removes one candidate)
+_OPEN: "weakref.WeakSet[PyBulletEngine]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_engines() -> None:
+    for engine in list(_OPEN):
+        try:
+            engine.close()
+        except Exception:  # exiting: a failed disconnect must not hide the real exit status
+            pass
 
 
 ENGINE_CLASS = PyBulletEngine
