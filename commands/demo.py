@@ -25,6 +25,17 @@ POLICY = "reach_pybullet"  # the bundled Reach policy trained in PyBullet
 STAGES = ("repair", "agreement", "validation", "diagnosis", "report")
 
 
+def demo_files() -> tuple[str, ...]:
+    """What the stages write beside panda_fixed/ (urdf-fix's own output folder, with its own
+    rules): under --force, a file of the user's with one of these names is refused before any
+    stage runs."""
+    from sim2real.report import plot_names  # lazily: the CLI imports this module at start
+
+    return ("proxy_log.csv", "reach.gif", "mujoco.png", "pybullet.png", "agreement.png",
+            "validation.png", "diagnosis.md", *plot_names("diagnosis"), "report.md",
+            "demo.json")
+
+
 class StageFailed(PhysicsBridgeError):
     """A demo stage failed; the message names it."""
 
@@ -185,7 +196,7 @@ def run_demo(out: Path, seed: int = 3, episodes: int = 50, console=None,
     from rich.console import Console
 
     console = console or Console()
-    folder = OutputFolder(out, "demo", force=force, what="--out")
+    folder = OutputFolder(out, "demo", force=force, what="--out", writes=demo_files())
     out = folder.prepare()
     try:
         results = _run_stages(out, seed, episodes, console)

@@ -205,7 +205,7 @@ class OutputFolder:
     folder as it was (and removes it if this run created it)."""
 
     def __init__(self, path, command: str, inputs: Iterable = (), force: bool = False,
-                 what: str = "output folder"):
+                 what: str = "output folder", writes: Iterable[str] = ()):
         self.path = Path(path).expanduser().absolute()
         self.command, self.force, self.what = command, bool(force), what
         self.inputs = [Path(p) for p in inputs if p is not None]
@@ -241,6 +241,9 @@ class OutputFolder:
                     f"{'it' if len(changed) == 1 else 'them'}; move "
                     f"{'it' if len(changed) == 1 else 'them'} away, or pass --force to replace "
                     "the outputs")
+        # `writes`: the files a command writing directly (prepare) will write, checked now,
+        # before the work; staged files are checked again at commit
+        self._refuse_replacing_others([*writes, MANIFEST])
         self._staging: Path | None = None
         self._created: list[Path] = []
         self._snapshot: set[str] = set()
@@ -298,6 +301,12 @@ class OutputFolder:
         the manifest. Returns the relative paths it holds."""
         staged_files = _files_under(staged) if staged is not None else []
         direct = [d for d in direct if d not in staged_files]
+        if staged_files:
+            try:
+                self._refuse_replacing_others([*staged_files, MANIFEST])
+            except OutputError:
+                self.discard()
+                raise
         conflicts = [c for c in (self._conflict(rel) for rel in staged_files) if c]
         if conflicts:
             self.discard()
@@ -346,16 +355,35 @@ class OutputFolder:
         for item in self.inputs:
             if item.exists() and same_file(dst, item):
                 return f"{rel} is an input of this command"
+        recorded = (self.old or {}).get(rel)
+        if recorded is None:  # --force replaces this command's outputs, never a user's file
+            return (f"{rel} exists and was not written by {self.command}; move it away" if
+                    self.force else f"{rel} exists and was not written by {self.command} (pass "
+                    "--force to replace it)")
         if self.force:
             return None
-        recorded = (self.old or {}).get(rel)
-        if recorded is None:
-            return (f"{rel} exists and was not written by {self.command} (pass --force to "
-                    "replace it)")
         if sha256(dst) != recorded:
             return (f"{rel} was changed since {self.command} wrote it (pass --force to "
                     "replace it, or move it away)")
         return None
+
+    def _refuse_replacing_others(self, names: list[str]) -> None:
+        """--force lets a command write beside files it did not write, never over them: in a
+        folder that is not its own, an output name already taken (its manifest included) stops
+        the run. A folder the command wrote keeps _conflict's rules, where --force replaces the
+        command's own outputs even if they were edited since."""
+        if not self.force or self.is_own or not self.path.is_dir():
+            return
+        taken = sorted({rel for rel in names if (self.path / rel).exists()
+                        or (self.path / rel).is_symlink()})
+        if taken:
+            shown = ", ".join(taken[:5]) + (f" (and {len(taken) - 5} more)" if len(taken) > 5
+                                            else "")
+            raise OutputError(
+                f"{self.what} {self.path} was not written by {self.command} and already holds "
+                f"{shown}, which {self.command} would write; --force writes beside other files "
+                f"but never replaces them. Choose another {self.what} folder, or move those "
+                "files away. Nothing was written")
 
     def _delete_stale(self, keep: set[str]) -> None:
         """Delete the files of the old manifest that this run did not write again, unless they

@@ -38,7 +38,7 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
     axes[-1, 0].set_xlabel("time [s] (dashed: start of the held-out tail)")
     fig.suptitle("torque residual per joint, phases shaded")
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    p1 = folder / f"{stem}_residual.png"
+    p1, p2 = (folder / name for name in plot_names(stem))
     fig.savefig(p1, dpi=90)
     plt.close(fig)
 
@@ -50,7 +50,6 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
     ax.set_ylabel("held-out RMS residual [N·m]")
     ax.legend()
     fig.tight_layout()
-    p2 = folder / f"{stem}_gap.png"
     fig.savefig(p2, dpi=90)
     plt.close(fig)
     return [p1, p2]
@@ -95,6 +94,11 @@ def summary_lines(d: Diagnosis) -> list[str]:
     for w in d.warnings:
         lines.append(f"warning: {w}")
     return lines
+
+
+def plot_names(stem: str) -> tuple[str, str]:
+    """The PNGs a report `<stem>.md` (or .html) writes beside itself: residual, gap."""
+    return f"{stem}_residual.png", f"{stem}_gap.png"
 
 
 def write_report(d: Diagnosis, path) -> Path:

@@ -25,6 +25,10 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path):
     for name in ("report.md", "agreement.png", "validation.png", "diagnosis.md",
                  "panda_fixed/panda.urdf", "panda_fixed/panda.xml", "proxy_log.csv"):
         assert (tmp_path / name).is_file(), name
+    # --force checks these names before any stage runs, so they must be all the demo writes
+    from physics_bridge.outputs import MANIFEST
+    written = {p.name for p in tmp_path.iterdir()} - {"panda_fixed", MANIFEST}
+    assert written == set(demo.demo_files())
 
 
 def test_a_failing_stage_is_named_and_exits_2(tmp_path, monkeypatch, capsys):

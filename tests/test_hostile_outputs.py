@@ -228,6 +228,78 @@ def test_another_commands_folder_is_not_its_own(tmp_path):
         OutputFolder(out, "train")
 
 
+# --force writes beside a user's files and never over them, in every command that takes it
+# (urdf-fix has its own test in test_hostile_urdf). view's name clash is known only once its
+# frames are staged, so it renders first; demo and train know theirs before any work.
+FORCED = {
+    "demo": (["demo", "--out", "{out}", "--force"], "report.md", "--out"),
+    "view": (["view", "panda", "--backend", "pybullet", "--seconds", "0.04", "--width", "64",
+              "--height", "48", "--offscreen", "{out}", "--force"], "frame_00001.png",
+             "--offscreen"),
+    "train": (["train", "Reach", "--backend", "mujoco", "--steps", "64", "--n-envs", "1",
+               "--vec", "dummy", "--no-progress", "--out", "{out}", "--force"], "actor.pt",
+              "--out"),
+}
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("command", sorted(FORCED))
+def test_force_never_replaces_a_users_file(command, tmp_path, capsys, monkeypatch):
+    import commands.demo
+    import training.train
+
+    monkeypatch.setattr(commands.demo, "_run_stages", _never)
+    monkeypatch.setattr(training.train, "_run_ppo", _never)
+    if command == "train":
+        pytest.importorskip("stable_baselines3", reason="train needs the rl extra")
+    argv, clash, option = FORCED[command]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / clash).write_bytes(b"the user's own")
+    (mine / "thesis.tex").write_text("years of work")
+    before = tree(tmp_path)
+    outcome = cli(main, [str(mine) if a == "{out}" else a for a in argv], capsys)
+    assert_error(outcome, option, str(mine), clash, "never replaces", "Nothing was written")
+    assert "thesis.tex" not in outcome.err  # not a clash: --force may write beside it
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("force", [False, True])
+def test_a_users_file_in_a_commands_own_folder_is_never_replaced(force, tmp_path):
+    """A folder the command wrote, then a file of the user's with the name of an output the
+    first run did not write: a refresh refuses it, with --force or without."""
+    out = tmp_path / "out"
+    first = OutputFolder(out, "urdf-fix")
+    staged = first.stage()
+    (staged / "robot.urdf").write_text("ours")
+    first.commit(staged)
+    (out / "picture.png").write_bytes(b"the user's own")
+    before = tree(tmp_path)
+    again = OutputFolder(out, "urdf-fix", force=force)
+    staged = again.stage()
+    for name in ("robot.urdf", "picture.png"):
+        (staged / name).write_text("ours again")
+    with pytest.raises(OutputError, match="picture.png exists and was not written by urdf-fix"):
+        again.commit(staged)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("data_loss")
+def test_force_never_replaces_another_commands_manifest(tmp_path):
+    """view --offscreen --force into a urdf-fix output would have written its manifest over
+    urdf-fix's, and urdf-fix would no longer know its files."""
+    out = tmp_path / "out"
+    first = OutputFolder(out, "urdf-fix")
+    staged = first.stage()
+    (staged / "robot.urdf").write_text("ours")
+    first.commit(staged)
+    before = tree(tmp_path)
+    with pytest.raises(OutputError, match=f"already holds {MANIFEST}"):
+        OutputFolder(out, "view", force=True)
+    assert tree(tmp_path) == before
+
+
 @pytest.mark.slow
 @pytest.mark.hostile("data_loss")
 def test_diagnose_replaces_its_outputs_whole(tmp_path, capsys):

@@ -164,7 +164,10 @@ def policy_output(out, command: str, force: bool) -> tuple[Path, OutputFolder, d
     if (out / MANIFEST).exists() and not force:
         raise PolicyFileError(out, "already holds a trained policy",
                               hint="Choose another --out folder, or pass --force to replace it")
-    folder = OutputFolder(out, command, force=force, what="--out")
+    # --force replaces a policy on purpose; in a folder without one it only writes beside the
+    # user's files, so a file already named like the bundle's is refused
+    writes = () if (out / MANIFEST).exists() else (MANIFEST, ACTOR, NORM, ONNX)
+    folder = OutputFolder(out, command, force=force, what="--out", writes=writes)
     return out, folder, bundle_files(out) if force else {}
 
 

@@ -31,11 +31,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Iterator, Mapping
 
-from physics_bridge.errors import ModelLoadError, OutputError, PhysicsBridgeError
+from physics_bridge.errors import ModelLoadError, PhysicsBridgeError
 from physics_bridge.model.mjcf_to_urdf import ConversionOptions, MjcfConversion, convert_mjcf
 from physics_bridge.model.mjcf_twin import mjcf_files
 from physics_bridge.model.source import is_mjcf
-from physics_bridge.outputs import MANIFEST, OutputFolder
+from physics_bridge.outputs import OutputFolder
 
 from .checks import CheckResult, Finding, check
 from .load import LoadedURDF, load
@@ -199,23 +199,6 @@ def _staging(folder: OutputFolder, name: str, source) -> Iterator[Path]:
         raise
 
 
-def _refuse_replacing_foreign_files(folder: OutputFolder, staged: Path) -> None:
-    """--force lets urdf-fix write beside files it did not write, never over them: in a folder
-    without its manifest, any output name that is already taken (the manifest included) stops
-    the run before a file is moved in. A folder urdf-fix wrote keeps OutputFolder's rules."""
-    if folder.is_own or not folder.path.is_dir():
-        return
-    names = [p.relative_to(staged).as_posix() for p in staged.rglob("*") if p.is_file()]
-    taken = sorted(rel for rel in [*names, MANIFEST] if (folder.path / rel).exists()
-                   or (folder.path / rel).is_symlink())
-    if taken:
-        shown = ", ".join(taken[:5]) + (f" (and {len(taken) - 5} more)" if len(taken) > 5 else "")
-        raise OutputError(f"-o {folder.path} was not written by urdf-fix and already holds "
-                          f"{shown}, which urdf-fix would write; --force writes beside other "
-                          "files but never replaces them. Choose another -o folder, or move "
-                          "those files away. Nothing was written")
-
-
 def fix(path, outdir=None, options: FixOptions | None = None, force: bool = False) -> FixResult:
     """Repair `path` (a URDF, xacro or MJCF file) and write `<robot>.urdf`, `<robot>.xml`,
     `meshes/`, `report.json`, `report.md` and `picture.png` into `outdir` (default
@@ -300,7 +283,6 @@ def _fix(path, outdir, options: FixOptions, force: bool, conversion: MjcfConvers
                               remaining=remaining)
         report.write(tmp / "report.json")
         write_markdown(report, tmp / "report.md", picture, why_not)
-        _refuse_replacing_foreign_files(folder, tmp)
         folder.commit(tmp)
     outdir = folder.path
     return FixResult(outdir, outdir / f"{name}.urdf", outdir / f"{name}.xml", report,
