@@ -250,6 +250,41 @@ def test_profile_with_an_unknown_top_level_key_exits_2_naming_it(tmp_path, capsy
     assert tree(tmp_path) == before
 
 
+@pytest.mark.hostile("silent_wrong")
+@pytest.mark.parametrize("table,name,near", [("joints", "hinj", "hinge"), ("links", "arm_2", "arm"),
+                                             ("joints", "panda_joint1", None)],
+                         ids=["joint_misspelt", "link_misspelt", "another_robots_profile"])
+def test_profile_naming_what_the_model_lacks_exits_2(table, name, near, tmp_path, capsys):
+    """A profile joint missing from the model was a log warning and an exit 0: its damping was
+    dropped, and the report did not say so."""
+    key = "damping: 1" if table == "joints" else "density: 500"
+    src = _write(tmp_path / "in", {"in.urdf": PENDULUM,
+                                   "p.yaml": f"{table}:\n  {name}: {{{key}}}\n"})
+    before = tree(tmp_path)
+    outcome = cli(main, [src, "-o", tmp_path / "out", "--profile", tmp_path / "in" / "p.yaml"],
+                  capsys)
+    assert_error(outcome, "p.yaml", repr(name), "not in the model",
+                 "hinge" if table == "joints" else "base, arm")
+    assert (f"did you mean {near!r}" in outcome.err) == (near is not None)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_profile_effort_reaches_a_joint_without_a_limit(tmp_path, capsys):
+    """A profile's effort and velocity for a continuous joint with no <limit> were dropped in
+    silence; the joint now gets a <limit> with just those values."""
+    spin = PENDULUM.replace('type="revolute"', 'type="continuous"').replace(
+        '<limit effort="10" lower="-2" upper="2" velocity="5"/>', "")
+    src = _write(tmp_path / "in", {"in.urdf": spin,
+                                   "p.yaml": "joints:\n  hinge: {effort: 7, velocity: 3}\n"})
+    assert_ok(cli(main, [src, "-o", tmp_path / "out", "--profile", tmp_path / "in" / "p.yaml"],
+                  capsys))
+    written = next((tmp_path / "out").glob("*.urdf")).read_text()
+    limit = ET.fromstring(written).find("joint/limit")
+    assert float(limit.get("effort")) == 7.0 and float(limit.get("velocity")) == 3.0
+    assert limit.get("lower") is None and limit.get("upper") is None
+
+
 @pytest.mark.hostile("traceback")
 @pytest.mark.parametrize("what", ["missing", "directory"])
 def test_missing_or_directory_input_exits_2(what, tmp_path, capsys):

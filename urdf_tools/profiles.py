@@ -13,6 +13,7 @@ density, read from YAML or JSON. `--profile` takes a file or the name of a profi
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import os
@@ -39,6 +40,24 @@ class Profile:
     joints: dict = field(default_factory=dict)   # joint -> {key: float}
     links: dict = field(default_factory=dict)    # link -> {"density": float}
     density: float | None = None
+    path: str = ""  # the file it was read from, for messages
+
+    def check_names(self, joints, links) -> None:
+        """Refuse a joint or link the model does not have: its values would be dropped in
+        silence, and a misspelt name or another robot's profile is what it usually means."""
+        for kind, table, names in (("joint", self.joints, list(joints)),
+                                   ("link", self.links, list(links))):
+            missing = [n for n in table if n not in names]
+            if not missing:
+                continue
+            near = {n: difflib.get_close_matches(n, names, n=1) for n in missing}
+            said = ", ".join(f"{n!r}" + (f" (did you mean {near[n][0]!r}?)" if near[n] else "")
+                             for n in missing)
+            raise ModelLoadError(self.path or self.name,
+                                 f"{kind}s: {said} {'is' if len(missing) == 1 else 'are'} not "
+                                 f"in the model, whose {kind}s are {', '.join(names)}",
+                                 hint=f"Use the model's {kind} names, or the profile made for "
+                                 "this robot")
 
 
 def _numbers(path, where, table, allowed):
@@ -129,4 +148,4 @@ def load_profile(spec) -> Profile:
     return Profile(name=str(data.get("robot", path.stem)), source=str(data.get("source", "")),
                    joints=_numbers(path, "joints", data.get("joints") or {}, JOINT_KEYS),
                    links=_numbers(path, "links", data.get("links") or {}, LINK_KEYS),
-                   density=density)
+                   density=density, path=str(path))

@@ -216,11 +216,10 @@ def _apply_profile(root, result: CheckResult, options: RepairOptions, changes):
     profile = options.profile
     if profile is None:
         return
+    profile.check_names((j.get("name") for j in root.findall("joint")),
+                        (link.get("name") for link in root.findall("link")))
     for name, values in profile.joints.items():
         joint = named_element(root, "joint", name)
-        if joint is None:
-            log.warning("profile joint %r is not in the model; skipped", name)
-            continue
         dyn = joint.find("dynamics")
         if dyn is None and ({"damping", "frictionloss"} & set(values)):
             dyn = ET.SubElement(joint, "dynamics")
@@ -233,8 +232,11 @@ def _apply_profile(root, result: CheckResult, options: RepairOptions, changes):
                                       None if before is None else float(before),
                                       float(values[key])))
         limit = joint.find("limit")
+        if limit is None and ({"effort", "velocity"} & set(values)):
+            # a continuous joint needs no bounds; the repairs gave any other joint its limit
+            limit = ET.SubElement(joint, "limit")
         for key in ("effort", "velocity"):
-            if key in values and limit is not None:
+            if key in values:
                 before = limit.get(key)
                 limit.set(key, _fmt(values[key]))
                 changes.append(Change("PROFILE", f"joint[{name}]/limit@{key}",
