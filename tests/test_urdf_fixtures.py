@@ -71,6 +71,17 @@ def load_both(urdf: Path):
     return model, masses
 
 
+@pytest.mark.parametrize("name,advice,not_advised", [
+    ("package_uri", "--package fixture_meshes=DIR", None),
+    ("missing_mesh", "read from the URDF's folder", "--package")])
+def test_a_missing_mesh_gets_advice_that_can_help(name, advice, not_advised, capsys):
+    """A missing relative mesh path was told to pass --package NAME=DIR, which only redirects
+    package:// URIs."""
+    assert main([str(FIX / f"{name}.urdf"), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert advice in err and (not_advised is None or not_advised not in err), err
+
+
 def test_fixture_set_has_one_file_per_defect_class():
     files = {f.stem for f in FIX.glob("*.urdf")} - {"clean", "malformed"}
     assert files == set(DEFECTS)

@@ -243,6 +243,19 @@ def _number(elem, attr: str, add, where: str, name: str):
         return None
 
 
+def _missing_mesh_advice(ref: str) -> str:
+    """What to do about a mesh reference that resolves to no file: only a package:// URI can be
+    redirected with urdf-fix's --package; any other path is read as it is written."""
+    if ref.startswith("package://"):
+        package = ref[len("package://"):].split("/", 1)[0]
+        return (f"pass --package {package}=DIR (the folder holding the package {package!r}) "
+                "or fix the path")
+    if ref.startswith("file://") or Path(ref).is_absolute():
+        return "the path is absolute: fix it, or make it relative to the URDF's folder"
+    return ("a relative path is read from the URDF's folder: put the mesh there or fix the "
+            "path")
+
+
 def read_urdf(source: XmlSource, resolver: PackageResolver) -> UrdfDescription:
     """Parse a URDF tree into typed values; never raises on a bad model: every problem is a
     Finding in the result."""
@@ -261,7 +274,7 @@ def read_urdf(source: XmlSource, resolver: PackageResolver) -> UrdfDescription:
                 "package:// URI", m.ref, m.element, m.link)
         elif not m.exists:
             add("MESH_MISSING", "error", where, f"mesh {m.ref!r} not found (looked at {m.path}); "
-                "pass --package NAME=DIR or fix the path", m.ref, m.element, m.link)
+                + _missing_mesh_advice(m.ref), m.ref, m.element, m.link)
         elif (problem := mesh_problem(m.path)) is not None:
             add("MESH_UNREADABLE", "error", where, f"mesh {m.ref!r} {problem}", m.ref, m.element,
                 m.link)
