@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import sys
 
+from physics_bridge.cli_logging import configure as configure_logging
 from physics_bridge.exit_codes import EXIT_BAD_INPUT, run_guarded
 from physics_bridge.installation import version_text
 
@@ -45,8 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    configure_logging(args.verbose)
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT

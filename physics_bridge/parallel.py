@@ -195,10 +195,9 @@ def _worker_logging() -> None:
     that captures stderr (urdf-fix collects MuJoCo's compile messages so) would take the
     project's own warnings for the engine's: a worker's result would differ from serial's.
     """
-    root = logging.getLogger()
-    if not root.handlers:
-        logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
-                            format="%(levelname)s %(name)s: %(message)s")
+    from .cli_logging import configure
+
+    configure()
 
 
 def attempt(fn: Callable, job: dict) -> dict:

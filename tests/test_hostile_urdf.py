@@ -583,6 +583,18 @@ def test_the_bundled_panda_fully_repaired_exits_0(tmp_path, capsys, panda):
     assert np.all([f["fixed"] for f in report["findings"] if f["severity"] == "error"])
 
 
+def test_a_warning_about_the_model_is_printed_once(tmp_path):
+    """urdf-fix loads the model four times (input, staged output, both engines) and printed
+    `joint hinge has no effort limit` at each load, from the staged copy as from the input."""
+    src = tmp_path / "in" / "robot.urdf"
+    _write(src.parent, {src.name: PENDULUM.replace('effort="10" ', "")})
+    outcome = subprocess_cli("urdf_tools.cli", [src, "-o", tmp_path / "out"])
+    assert_ok(outcome)
+    lines = [line for line in outcome.err.splitlines() if "has no effort limit" in line]
+    assert lines == [f"WARNING physics_bridge.model.loader: {src}: joint hinge has no effort "
+                     "limit; torques will not be clipped"], outcome.err
+
+
 NO_MOVABLE_JOINT = """<robot name="block"><link name="base"><inertial><mass value="1"/>
   <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial>
   <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link></robot>"""

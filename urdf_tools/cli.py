@@ -14,6 +14,7 @@ import logging
 import sys
 from pathlib import Path
 
+from physics_bridge.cli_logging import configure as configure_logging
 from physics_bridge.exit_codes import EXIT_FINDINGS, EXIT_OK, run_guarded
 from physics_bridge.model.mjcf_to_urdf import DROPPABLE
 from physics_bridge.installation import version_text
@@ -138,8 +139,7 @@ def _run_folder(args) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    configure_logging(args.verbose)
     return run(args)
 
 

@@ -89,7 +89,9 @@ def naming_user_paths(files: Mapping | None = None, folders: Mapping | None = No
     with _lock:
         _open.append(rename)
         for handler in handlers:
-            handler.addFilter(_RENAMER)  # once per handler, however deep the nesting
+            if _RENAMER not in handler.filters:  # once per handler, however deep the nesting
+                # first, so that a filter after it (cli_logging's) reads the renamed message
+                handler.filters.insert(0, _RENAMER)
     try:
         yield
     except (PhysicsBridgeError, OSError) as exc:
