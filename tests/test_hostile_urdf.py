@@ -174,6 +174,12 @@ BAD_INPUT = {
                      "${[c for c in ().__class__.__base__.__subclasses__() if c.__name__ == "
                      "'Popen'][0](['touch', 'PWNED'])}\"/></robot>"},
         ["in.xacro", "xacro expansion failed"], [], "code_execution"),
+    "xacro_includes_a_file_that_is_not_xml": (
+        {"in.xacro": '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="r"><link '
+                     'name="a"/><xacro:include filename="notes.txt"/></robot>',
+         "notes.txt": "user: me\npassword: hunter2\n"},
+        ["in.xacro", "xacro expansion failed (in ", "notes.txt", "line and column are in that "
+         "file"], ["hunter2"], "silent_wrong"),
     "xacro_open_file": ({"in.xacro": '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" '
                          'name="r"><link name="${open(\'/etc/passwd\').read()}"/></robot>'},
                         ["in.xacro", "xacro expansion failed"], ["root:"], "code_execution"),

@@ -104,8 +104,14 @@ def _expand_xacro(path: Path, args: Mapping[str, str]) -> str:
     try:
         doc = xacro.process_file(str(path), mappings=dict(args))
     except Exception as exc:  # xacro raises many types; report them as a load error
-        raise ModelLoadError(path, f"xacro expansion failed: {exc}",
-                             hint="Check the macro arguments (--xacro-arg name:=value)") from None
+        # xacro's file stack still holds the included files it was reading: a line number in
+        # an include's text would otherwise be read as one of the input's
+        stack = [str(f) for f in (getattr(xacro, "filestack", None) or [])[1:] if f]
+        where = f" (in {' included from '.join(reversed(stack))})" if stack else ""
+        hint = ("A line and column are in that file" if stack else "Check") + (
+            " the macro arguments (--xacro-arg name:=value)" if not stack else
+            "; check it (an include must be a xacro or URDF XML file) and the macro arguments")
+        raise ModelLoadError(path, f"xacro expansion failed{where}: {exc}", hint=hint) from None
     return doc.toxml()
 
 
