@@ -168,3 +168,33 @@ def test_a_joint_that_turns_only_a_point_mass_on_its_axis_loads_in_pybullet(tmp_
         assert eng.joint_names == ("j1", "j2")
         m = eng.mass_matrix(np.zeros(2))
         assert abs(m[1, 1]) < 1e-9 and m[0, 0] == pytest.approx(0.01)  # the arm alone
+
+
+DEGREE_ARM = """<mujoco model="deg"><worldbody>
+ <body name="l1" pos="0 0 0.1"><joint name="j1" type="hinge" axis="0 0 1" range="-90 90"/>
+  <geom type="capsule" size="0.03" fromto="0 0 0 0 0 0.3" mass="1"/>
+  <body name="l2" pos="0 0 0.3" euler="0 30 0"><joint name="j2" type="hinge" axis="0 1 0"
+    range="-90 90"/><geom type="capsule" size="0.03" fromto="0 0 0 0 0 0.3" mass="1"/>
+   <body name="l3" pos="0 0 0.3"><joint name="j3" type="slide" axis="0 0 1" range="-0.05 0.1"/>
+    <geom type="capsule" size="0.03" fromto="0 0 0 0 0 0.2" mass="0.5"/></body></body></body>
+</worldbody></mujoco>"""
+
+
+def test_an_mjcf_in_degrees_keeps_its_joint_ranges(tmp_path, backend):
+    """MuJoCo reads an MJCF's angles in degrees by default; the engine set the model's limits
+    (radians) on the spec, which converted them again: ±90° was simulated as ±1.57° while
+    `model.lower` said ±90°, and a PD target of 1 rad stopped at 0.03 rad in MuJoCo only."""
+    path = tmp_path / "deg.xml"
+    path.write_text(DEGREE_ARM)
+    eng = pb.make_engine(backend, path, dt=1e-3, ground=False)
+    try:
+        assert eng.model.upper[:2] == pytest.approx([np.pi / 2] * 2, rel=1e-12)
+        assert eng.model.upper[2] == pytest.approx(0.1, rel=1e-12)  # a slide stays in metres
+        eng.reset(np.zeros(3))
+        eng.apply_pd_control([0.0, 1.0, 0.0], kp=200, kd=10, gravity_compensation=True)
+        assert eng.step(2000).q[1] == pytest.approx(1.0, abs=2e-3)
+        eng.reset(np.zeros(3))
+        eng.apply_pd_control([0.0, 2.5, 0.0], kp=200, kd=10, gravity_compensation=True)
+        assert eng.step(2000).q[1] == pytest.approx(np.pi / 2, abs=0.02)  # held at 90°
+    finally:
+        eng.close()

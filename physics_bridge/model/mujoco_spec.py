@@ -65,6 +65,11 @@ def actuator_name(joint: str) -> str:
 def apply_joint_properties(spec: mujoco.MjSpec, model: RobotModel, dt: float) -> None:
     """Damping, friction loss, armature, limits and effort of every movable joint."""
     timeconst = constraint_timeconst(dt)
+    # An MJCF's compiler reads angles in degrees unless it says otherwise (MuJoCo's default),
+    # and converts a range set on the spec at compile time as it would the file's: the model's
+    # limits, in radians, went in as degrees and came out 57.3 times narrower (±90° as ±1.57°)
+    to_spec_angle = np.degrees(1.0) if spec.compiler.degree else 1.0
+    angular = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_BALL)
     for joint in model.joints:
         js = spec.joint(joint.name)
         if js is None:
@@ -84,7 +89,8 @@ def apply_joint_properties(spec: mujoco.MjSpec, model: RobotModel, dt: float) ->
             js.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
         if np.isfinite(joint.lower) and np.isfinite(joint.upper):
             js.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-            js.range = [joint.lower, joint.upper]
+            unit = to_spec_angle if js.type in angular else 1.0
+            js.range = [joint.lower * unit, joint.upper * unit]
             js.solref_limit = [timeconst, 1.0]
         else:
             js.limited = mujoco.mjtLimited.mjLIMITED_FALSE
