@@ -115,7 +115,7 @@ def test_a_failed_pybullet_load_leaves_no_temporary_file(tmp_path, monkeypatch):
     from physics_bridge.backends.pybullet_ import PyBulletEngine
     model = pb.load_robot_model(path)
     monkeypatch.setattr("physics_bridge.backends.pybullet_.with_readable_meshes",
-                        lambda root, formats: None)  # hand PyBullet the PLY as it is
+                        lambda root, formats, source=None: None)  # hand PyBullet the PLY
     with pytest.raises(pb.ModelLoadError, match="PyBullet cannot load"):
         PyBulletEngine(model, (), 0.002, (0, 0, -9.81), True, True, False)
     assert list((tmp_path / "tmp").iterdir()) == []
@@ -198,3 +198,47 @@ def test_an_mjcf_in_degrees_keeps_its_joint_ranges(tmp_path, backend):
         assert eng.step(2000).q[1] == pytest.approx(np.pi / 2, abs=0.02)  # held at 90°
     finally:
         eng.close()
+
+
+BOX_STL = struct.pack("<80sI", b"", 1) + struct.pack("<12fH", 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0)
+
+
+def _mesh_hazard(tmp_path, kind: str) -> str:
+    """A mesh reference of the kind, with what the user would have beside the URDF."""
+    if kind == "symlink_loop":
+        os.symlink("b.stl", tmp_path / "a.stl")
+        os.symlink("a.stl", tmp_path / "b.stl")
+        return "a.stl"
+    if kind == "folder_loop":
+        os.symlink("loop", tmp_path / "loop")
+        return "loop/x.stl"
+    if kind == "no_extension":
+        (tmp_path / "box").write_bytes(BOX_STL)
+        return "box"
+    if kind == "system_file":
+        return "/etc/passwd"
+    (tmp_path / "junk.dae").write_text("<not-collada")
+    return "junk.dae"
+
+
+# PyBullet reads COLLADA itself, so only MuJoCo converts (and can refuse) a broken one
+MESH_HAZARDS = [(b, k) for b in pb.available_backends()
+                for k in ("symlink_loop", "folder_loop", "no_extension", "system_file",
+                          "junk_collada") if not (k == "junk_collada" and b == "pybullet")]
+
+
+@pytest.mark.parametrize("backend,kind", MESH_HAZARDS)
+def test_a_mesh_no_engine_can_read_is_a_load_error_naming_the_link(tmp_path, backend, kind):
+    """A symlink loop (RuntimeError from Path.resolve), a mesh without an extension or at
+    /etc/passwd (NotImplementedError from trimesh) and a broken COLLADA file left make_engine,
+    check and train with a raw exception: exit 3, 'a bug in physics-bridge'."""
+    ref = _mesh_hazard(tmp_path, kind)
+    geom = f'<collision><geometry><mesh filename="{ref}"/></geometry></collision>'
+    path = write(tmp_path, two_link_urdf(geom=geom))
+    with pytest.raises(pb.ModelLoadError) as caught:
+        pb.make_engine(backend, path, ground=False).close()
+    text = str(caught.value)
+    assert str(path) in text and "link[arm]" in text, text
+    expected = {"symlink_loop": "symlink", "folder_loop": "symlink", "no_extension": "not a mesh",
+                "system_file": "not a mesh", "junk_collada": "cannot read the mesh"}[kind]
+    assert expected in text, text

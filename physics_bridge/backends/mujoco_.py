@@ -112,7 +112,7 @@ class MujocoEngine(BasePhysicsEngine):
                 spec = mujoco.MjSpec.from_file(str(model.path))
             else:
                 urdf = ET.fromstring(model.source_text)
-                with_readable_meshes(urdf, MUJOCO_FORMATS)
+                with_readable_meshes(urdf, MUJOCO_FORMATS, model.path)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     spec = mujoco.MjSpec.from_string(

@@ -154,7 +154,7 @@ class PyBulletEngine(BasePhysicsEngine):
         self._urdf = _with_complete_dynamics(_with_explicit_massless_links(
             ET.fromstring(self.model.source_text)))
         root_link_first(self._urdf)  # for the main body and the dynamics copy alike
-        with_readable_meshes(self._urdf, PYBULLET_FORMATS)
+        with_readable_meshes(self._urdf, PYBULLET_FORMATS, self.model.path)
         self._urdf_links = {el.get("name"): el for el in self._urdf.findall("link")}
         body = self._load_urdf(ET.tostring(self._urdf, encoding="unicode"), cid, flags)
         self.body = body

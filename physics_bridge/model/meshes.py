@@ -104,16 +104,28 @@ def readable_mesh(path, formats) -> Path:
     return out
 
 
-def with_readable_meshes(root: ET.Element, formats) -> None:
-    """Point every <mesh> of a URDF tree (absolute filenames) at a file the engine reads."""
-    for mesh in root.iter("mesh"):
-        name = mesh.get("filename")
-        if name and Path(name).is_file():
-            mesh.set("filename", str(readable_mesh(name, formats)))
+def with_readable_meshes(root: ET.Element, formats, source=None) -> None:
+    """Point every <mesh> of a URDF tree (absolute filenames) at a file the engine reads; a
+    mesh no conversion can read is a ModelLoadError naming `source`, the link and the file."""
+    from ..errors import ModelLoadError, describe
+
+    for link in root.iter("link"):
+        for mesh in link.iter("mesh"):
+            name = mesh.get("filename")
+            if not (name and Path(name).is_file()):
+                continue
+            try:
+                mesh.set("filename", str(readable_mesh(name, formats)))
+            except Exception as exc:  # trimesh raises many types on a file it cannot parse
+                raise ModelLoadError(source or name, f"cannot read the mesh {name} "
+                                     f"({describe(exc)})", f"link[{link.get('name')}]",
+                                     "Re-export the mesh as STL or OBJ") from None
 
 
 # ----- files no conversion can save -------------------------------------------------
 CHECKED_FORMATS = ("stl", "obj")
+# formats trimesh reads as a triangle mesh, which readable_mesh converts for the engines
+CONVERTED_FORMATS = frozenset({"dae", "zae", "ply", "off", "glb", "gltf", "3mf", "3dxml"})
 _OBJ_VERTEX = re.compile(rb"^v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _STL_VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", re.I)
 _BLOCK = 256  # vertices parsed at a time until they span a volume
@@ -121,12 +133,18 @@ _FLAT = 1e-9  # relative size of the smallest principal extent that counts as fl
 
 
 def mesh_problem(path) -> str | None:
-    """Why neither engine can use this STL or OBJ file as a solid, or None (other formats and
-    unreadable paths are not judged here: a missing file is its own finding)."""
+    """Why neither engine can use this mesh file as a solid, or None: an STL or OBJ that holds
+    no solid, or a file in no format the engines read or `convert_mesh` converts (other
+    formats' contents and unreadable paths are not judged here: a missing file is its own
+    finding)."""
     p = Path(path)
     fmt = p.suffix.lower().lstrip(".")
     if fmt not in CHECKED_FORMATS:
-        return None
+        if fmt in CONVERTED_FORMATS:
+            return None
+        return (f"is not a mesh file ({'no extension' if not fmt else f'extension .{fmt}'}); "
+                "the engines read STL and OBJ, and DAE, PLY, OFF, glTF and 3MF are converted "
+                "for them: re-export it in one of those")
     try:
         st = p.stat()
     except OSError:

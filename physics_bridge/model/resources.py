@@ -136,17 +136,26 @@ class PackageResolver:
         uri = uri.strip()
         if uri.startswith("file://"):
             path = Path(uri[len("file://"):])
-            return path if path.is_absolute() else (self.base_dir / path).resolve()
+            return path if path.is_absolute() else _resolved(self.base_dir / path)
         if uri.startswith("package://"):
             rest = uri[len("package://"):]
             name, _, sub = rest.partition("/")
             pkg = self.package_dir(name, sub)
             if pkg is not None:
-                return (pkg / sub).resolve()
-            relative = (self.base_dir / rest).resolve()
+                return _resolved(pkg / sub)
+            relative = _resolved(self.base_dir / rest)
             if relative.exists():
                 self.found[name] = PackageLocation(name, self.base_dir / name,
                                                    "relative to the URDF's folder")
             return relative
         path = Path(uri)
-        return path if path.is_absolute() else (self.base_dir / path).resolve()
+        return path if path.is_absolute() else _resolved(self.base_dir / path)
+
+
+def _resolved(path: Path) -> Path:
+    """`path` with its symlinks resolved; a symlink loop (which Path.resolve raises on) is kept
+    as written, so that callers find no file there and report the mesh as missing."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError):
+        return Path(os.path.abspath(path))

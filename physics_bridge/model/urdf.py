@@ -243,6 +243,14 @@ def _number(elem, attr: str, add, where: str, name: str):
         return None
 
 
+def _dangling_link(path: Path) -> bool:
+    """A symlink on the way to `path` (itself or a folder) that leads nowhere."""
+    try:
+        return any(p.is_symlink() and not p.exists() for p in (path, *path.parents))
+    except OSError:
+        return True
+
+
 def _missing_mesh_advice(ref: str) -> str:
     """What to do about a mesh reference that resolves to no file: only a package:// URI can be
     redirected with urdf-fix's --package; any other path is read as it is written."""
@@ -273,7 +281,9 @@ def read_urdf(source: XmlSource, resolver: PackageResolver) -> UrdfDescription:
             add("MESH_MISSING", "error", where, "<mesh> has no filename; expected a path or a "
                 "package:// URI", m.ref, m.element, m.link)
         elif not m.exists:
-            add("MESH_MISSING", "error", where, f"mesh {m.ref!r} not found (looked at {m.path}); "
+            found = ("is a symlink that leads to no file (a loop, or a missing target)"
+                     if _dangling_link(m.path) else "not found")
+            add("MESH_MISSING", "error", where, f"mesh {m.ref!r} {found} (looked at {m.path}); "
                 + _missing_mesh_advice(m.ref), m.ref, m.element, m.link)
         elif (problem := mesh_problem(m.path)) is not None:
             add("MESH_UNREADABLE", "error", where, f"mesh {m.ref!r} {problem}", m.ref, m.element,
