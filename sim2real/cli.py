@@ -8,6 +8,7 @@ from pathlib import Path
 
 from physics_bridge import available_backends
 from physics_bridge.drive_profile import profile_path
+from physics_bridge.errors import OutputError
 from physics_bridge.robots import resolve_robot
 from physics_bridge.outputs import (install, output_file, output_files, staging_beside,
                                     write_file)
@@ -52,20 +53,28 @@ def _case_progress(label):
 def _check_outputs(args, inputs) -> dict:
     """Every file diagnose will write, checked before the work: none is an input, a folder or
     unwritable, and no two are the same (the report writes two PNGs beside itself)."""
-    wanted = {}
+    wanted, derived = {}, {}
     if args.json:
         wanted["--json"] = args.json
     if args.report:
+        from .report import is_own_plot, plot_names
         report = Path(args.report)
         wanted["--report"] = report
-        for suffix in ("residual", "gap"):  # the names sim2real.report gives its plots
-            wanted[f"--report's plot {report.stem}_{suffix}.png"] = \
-                report.with_name(f"{report.stem}_{suffix}.png")
+        for name in plot_names(report.stem):
+            derived[f"--report's plot {name}"] = (report.with_name(name), is_own_plot)
     if args.write_model:
-        from .write_model import check_output
+        from .write_model import check_output, is_own_profile
         model = check_output(args.model, args.write_model)
         wanted["--write-model"] = model
-        wanted["--write-model's drive profile"] = profile_path(model)
+        derived["--write-model's drive profile"] = (profile_path(model), is_own_profile)
+    # a file named on the command line is replaced, as any tool's output is; one whose name is
+    # derived from it (a plot, a drive profile) only if an earlier diagnose wrote it
+    for what, (path, is_own) in derived.items():
+        if path.exists() and not is_own(path):
+            raise OutputError(f"{what} {path} already exists and was not written by diagnose; "
+                              "move it away, or choose another name for the output it goes "
+                              "with. Nothing was written")
+        wanted[what] = path
     return output_files(wanted, inputs)
 
 

@@ -39,7 +39,7 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
     fig.suptitle("torque residual per joint, phases shaded")
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
     p1, p2 = (folder / name for name in plot_names(stem))
-    fig.savefig(p1, dpi=90)
+    fig.savefig(p1, dpi=90, metadata={"Software": SOFTWARE})
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 3))
@@ -50,7 +50,7 @@ def _plots(d: Diagnosis, folder: Path, stem: str) -> list[Path]:
     ax.set_ylabel("held-out RMS residual [N·m]")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(p2, dpi=90)
+    fig.savefig(p2, dpi=90, metadata={"Software": SOFTWARE})
     plt.close(fig)
     return [p1, p2]
 
@@ -99,6 +99,21 @@ def summary_lines(d: Diagnosis) -> list[str]:
 def plot_names(stem: str) -> tuple[str, str]:
     """The PNGs a report `<stem>.md` (or .html) writes beside itself: residual, gap."""
     return f"{stem}_residual.png", f"{stem}_gap.png"
+
+
+# the PNG text chunk the plots carry: how a later run knows a plot beside a report is its own
+SOFTWARE = "physics-bridge diagnose"
+
+
+def is_own_plot(path) -> bool:
+    """A PNG this module wrote (its Software chunk says so)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            return image.info.get("Software") == SOFTWARE
+    except Exception:  # not an image, or unreadable: not ours either way
+        return False
 
 
 def write_report(d: Diagnosis, path) -> Path:

@@ -134,6 +134,19 @@ def _mjcf(model, findings, out_dir: Path) -> str:
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
+# marks a drive profile this module wrote: a later --write-model may replace it, and only it
+WRITTEN_BY = "physics-bridge diagnose --write-model"
+
+
+def is_own_profile(path) -> bool:
+    """A drive profile written by --write-model (its `written_by` says so)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("written_by") == WRITTEN_BY
+
+
 def check_output(model_path, out) -> Path:
     """The calibrated model's path, checked before any work: it keeps the input's format and
     is not the input model."""
@@ -162,5 +175,5 @@ def write_model(model_path, diagnosis, out) -> tuple[Path, Path]:
     base = find_profile(model_path) if Path(model_path).is_file() else None
     profile = profile_from_findings(findings, base, diagnosis.gap.get("alignment", 0.0))
     path = profile_path(out)
-    write_file(path, json.dumps(profile.to_dict(), indent=2) + "\n")
+    write_file(path, json.dumps({**profile.to_dict(), "written_by": WRITTEN_BY}, indent=2) + "\n")
     return out, path

@@ -76,6 +76,24 @@ def test_diagnose_outputs_are_checked_before_the_log_is_read(case, inputs, tmp_p
     assert tree(tmp_path) == before
 
 
+@pytest.mark.hostile("data_loss")
+@pytest.mark.parametrize("argv,theirs", [
+    (["--report", "{out}/r.md"], "r_gap.png"),
+    (["--write-model", "{out}/m.urdf"], "m.drive.json")], ids=["report_plot", "drive_profile"])
+def test_diagnose_never_replaces_a_file_beside_its_output_it_did_not_write(
+        argv, theirs, inputs, tmp_path, capsys, no_diagnosis):
+    """`--write-model m.urdf` replaced the user's m.drive.json, and `--report r.md` their
+    r_gap.png: files whose names diagnose derives, not ones the user named."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / theirs).write_text("the user's own")
+    argv = [a.format(out=out) for a in argv]
+    before = tree(tmp_path)
+    outcome = cli(main, ["diagnose", inputs / "robot.urdf", inputs / "log.csv", *argv], capsys)
+    assert_error(outcome, str(out / theirs), "not written by diagnose", "Nothing was written")
+    assert tree(tmp_path) == before
+
+
 @pytest.mark.hostile("traceback")
 def test_diagnose_unwritable_report_fails_before_the_work(inputs, tmp_path, capsys,
                                                           no_diagnosis):
@@ -312,13 +330,14 @@ def test_diagnose_replaces_its_outputs_whole(tmp_path, capsys):
     log = tmp_path / "log.csv"
     run_proxy(model, [], duration=4.0, seed=5, out=log)
     out = tmp_path / "out"
-    out.mkdir()
+    argv = ["diagnose", model, log, "--json", out / "d.json", "--report", out / "r.md"]
+    assert cli(main, argv, capsys).rc == 0  # the plots beside the report are then its own
     for name in ("d.json", "r.md", "r_residual.png", "r_gap.png"):
-        (out / name).write_text("old")
+        if not name.endswith(".png"):
+            (out / name).write_text("old")
         (out / name).chmod(0o640)
     before = tree(tmp_path)["log.csv"]
-    outcome = cli(main, ["diagnose", model, log, "--json", out / "d.json", "--report",
-                         out / "r.md"], capsys)
+    outcome = cli(main, argv, capsys)
     assert outcome.rc == 0, outcome.err
     assert tree(tmp_path)["log.csv"] == before
     assert sorted(p.name for p in out.iterdir()) == ["d.json", "r.md", "r_gap.png",
