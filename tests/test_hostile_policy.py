@@ -159,6 +159,11 @@ def _damage(kind: str, folder: Path) -> None:
         norm["mean"], norm["var"] = norm["mean"][:5], norm["var"][:5]
         (folder / "obs_norm.json").write_text(json.dumps(norm))
         _rehash(folder, "obs_norm.json")
+    elif kind == "norm_beyond_float32":
+        norm = json.loads((folder / "obs_norm.json").read_text())
+        norm["mean"][0], norm["var"][0] = 1e300, 1e308
+        (folder / "obs_norm.json").write_text(json.dumps(norm))
+        _rehash(folder, "obs_norm.json")
     elif kind == "norm_negative_var":
         norm = json.loads((folder / "obs_norm.json").read_text())
         norm["var"][0] = -1.0
@@ -191,6 +196,8 @@ DAMAGED = {
     "norm_garbage": ("obs_norm.json", "unreadable", "traceback"),
     "norm_wrong_size": ("obs_norm.json", "observations", "silent_wrong"),
     "norm_negative_var": ("obs_norm.json", "var", "silent_wrong"),
+    # export wrote an ONNX graph whose every action was NaN, and left it on disk
+    "norm_beyond_float32": ("obs_norm.json", "float32", "silent_wrong"),
 }
 
 

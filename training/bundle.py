@@ -53,9 +53,14 @@ class ObsNormalizer:
         if self.mean.shape != self.var.shape or self.mean.ndim != 1:
             raise InvalidArgument(f"mean {self.mean.shape} and var {self.var.shape} must be "
                                   "equal 1-D shapes")
+        # finite in float32 too: the exported ONNX graph computes in float32, where a mean
+        # of 1e300 is inf and every action NaN
+        big = float(np.finfo(np.float32).max)
         if not (np.isfinite(self.mean).all() and np.isfinite(self.var).all()
+                and (np.abs(self.mean) < big).all() and (self.var + self.epsilon < big).all()
                 and (self.var >= 0).all() and self.clip > 0 and self.epsilon > 0):
-            raise InvalidArgument("normalisation statistics must be finite, var >= 0, clip and "
+            raise InvalidArgument("normalisation statistics must be finite (within float32's "
+                                  "±3.4e38, as the ONNX graph computes), var >= 0, clip and "
                                   "epsilon > 0")
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
