@@ -123,3 +123,24 @@ def test_imitation_end_to_end(tmp_path):
     a, b = load_policy(r.out), load_policy(again.out)
     for (name, pa), (_, pb_) in zip(a.module.state_dict().items(), b.module.state_dict().items()):
         assert np.array_equal(pa.numpy(), pb_.numpy()), name  # the seed reproduces the policy
+
+
+@pytest.mark.slow
+def test_robustness_runs_a_policy_of_another_robot_with_its_robot(tmp_path, capsys):
+    """robustness had no --robot: a policy trained on any arm but the Panda could not be
+    checked, and the error told the user to pick the robot it was trained for."""
+    from commands.cli import main
+
+    run = tmp_path / "iiwa_run"
+    train("Reach", "mujoco", 256, seed=1, out=run, n_envs=1, vec="dummy",
+          config=config_for("Reach", **TINY), checkpoints=0, progress_bar=False,
+          env_kwargs={"robot": "iiwa"})
+    argv = ["robustness", str(run), "--env", "Reach", "--backend", "mujoco", "--episodes", "1",
+            "--no-progress"]
+    assert main(argv) == 2
+    assert "robot panda (policy: iiwa" in capsys.readouterr().err
+    assert main([*argv, "--robot", "iiwa", "--json", str(tmp_path / "r.json")]) == 0
+    import json
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert result["env_kwargs"] == {"robot": "iiwa"}
+    assert len(result["tests"]) > 5 and all("mujoco" in row for row in result["tests"])

@@ -175,8 +175,8 @@ class Manifest:
             problems.append(f"control {control} (policy: {self.control})")
         if problems:
             raise PolicyFileError(path, f"does not fit {what}: " + "; ".join(problems),
-                                  hint="Validate it on the env, robot and control mode it was "
-                                  "trained for")
+                                  hint="Run it on the env, robot (--robot) and control mode it "
+                                  "was trained for")
 
 
 def _text(v) -> str:

@@ -182,7 +182,8 @@ def cmd_robustness(args) -> int:
     outputs = _outputs(args, _policy_inputs(args.policy), "json")
     result = robustness(args.policy, args.env, backends, args.episodes, args.seed,
                         show_progress=not args.no_progress, executor=executor_from_args(args),
-                      episodes_per_job=args.episodes_per_job)
+                        episodes_per_job=args.episodes_per_job,
+                        env_kwargs={"robot": args.robot} if args.robot else None)
     print(format_table(result))
     if "json" in outputs:
         write_file(outputs["json"], json.dumps(result, indent=2) + "\n")
@@ -334,6 +335,7 @@ def add_commands(subparsers) -> None:
                               "latency perturbations")
     p.add_argument("policy", metavar="POLICY")
     p.add_argument("--env", required=True)
+    robot_argument(p)
     p.add_argument("--backend", default=",".join(available_backends()),
                    help="engine, or a comma-separated list (default both)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per test and engine")

@@ -199,9 +199,12 @@ def test_named(name: str) -> RobustnessTest:
 
 
 def robustness_jobs(policy: str, env: str, backends: Sequence[str], episodes: int, seed: int,
-                    tests: Sequence[str], per_job: int = EPISODES_PER_JOB) -> list[dict]:
-    """The sweep as jobs: every test in every engine, its seeds split into ranges."""
-    return [{"policy": policy, "env": env, "backend": b, "test": t, "seeds": r}
+                    tests: Sequence[str], per_job: int = EPISODES_PER_JOB,
+                    env_kwargs: dict | None = None) -> list[dict]:
+    """The sweep as jobs: every test in every engine, its seeds split into ranges;
+    `env_kwargs` (the robot) go to every env, under each test's own."""
+    return [{"policy": policy, "env": env, "backend": b, "test": t, "seeds": r,
+             "env_kwargs": dict(env_kwargs or {})}
             for t in tests for b in backends for r in seed_ranges(seed, episodes, per_job)]
 
 
@@ -214,8 +217,8 @@ def robustness_job(job: dict) -> dict:
     one_torch_thread()
     test = test_named(job["test"])
     first, n = job["seeds"]
-    rep = evaluate(policy, job["env"], job["backend"], range(first, first + n), test.env_kwargs,
-                   test.wrappers)
+    rep = evaluate(policy, job["env"], job["backend"], range(first, first + n),
+                   {**job.get("env_kwargs", {}), **test.env_kwargs}, test.wrappers)
     return {"success": [bool(e.success) for e in rep.episodes],
             "length": [int(e.length) for e in rep.episodes]}
 
@@ -249,10 +252,12 @@ def robustness_table(jobs: Sequence[dict], results: Sequence[dict], policy: str,
 def robustness(policy, env: str, backends: Sequence[str] | None = None,
                episodes: int = 50, seed: int = HELD_OUT_SEED,
                tests: Sequence[RobustnessTest | str] = TESTS, show_progress: bool = False,
-               executor: Executor | None = None, episodes_per_job: int = EPISODES_PER_JOB) -> dict:
+               executor: Executor | None = None, episodes_per_job: int = EPISODES_PER_JOB,
+               env_kwargs: dict | None = None) -> dict:
     """Success of `policy` under each test, in each backend (seeds seed..seed+episodes-1).
 
-    The tests are those of TESTS (given by name or as the test); every (test, engine) cell is
+    The tests are those of TESTS (given by name or as the test), on the env made with
+    `env_kwargs` (e.g. {"robot": a model file}); every (test, engine) cell is
     split into jobs of `episodes_per_job` seeds that run on `executor` (default: serially, in
     this process). The result does not depend on the executor or the split.
     """
@@ -268,12 +273,14 @@ def robustness(policy, env: str, backends: Sequence[str] | None = None,
     names = [t if isinstance(t, str) else t.name for t in tests]
     for name in names:
         test_named(name)
-    check_policy(pol, env, backends[0])  # a policy for another env fails once, here
-    jobs = robustness_jobs(str(pol.path), env, backends, episodes, seed, names, episodes_per_job)
+    check_policy(pol, env, backends[0], env_kwargs)  # a policy for another env fails here
+    jobs = robustness_jobs(str(pol.path), env, backends, episodes, seed, names, episodes_per_job,
+                           env_kwargs)
     with progress(episodes * len(backends) * len(names), "robustness", show_progress) as tick:
         sweep = run_jobs(robustness_job, jobs, executor, describe=_describe,
                          weights=[job["seeds"][1] for job in jobs], tick=tick)
-    return robustness_table(jobs, sweep.results, str(pol.path), env, backends, episodes, seed)
+    result = robustness_table(jobs, sweep.results, str(pol.path), env, backends, episodes, seed)
+    return {**result, "env_kwargs": dict(env_kwargs or {})}
 
 
 def format_table(result: dict) -> str:
