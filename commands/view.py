@@ -294,10 +294,7 @@ def _run(args) -> int:
         folder = None
     else:
         folder = OutputFolder(args.offscreen, "view", force=args.force, what="--offscreen")
-    target = resolve(args.robot)
-    if target.path.suffix.lower() == ".xml" and "pybullet" in backends:
-        raise ModelLoadError(target.path, "PyBullet loads URDF only",
-                             hint="Use --backend mujoco for an MJCF file")
+    target = resolve(args.robot)  # an MJCF runs in PyBullet as its URDF twin, as everywhere
     # PyBullet's window process starts now, so that it opens while the model loads here
     early = {} if args.offscreen is not None else {
         b: w for b in backends if (w := prestart(b, args.width, args.height)) is not None}

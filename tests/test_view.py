@@ -53,6 +53,20 @@ def test_bad_input_exits_2_without_traceback(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_an_mjcf_runs_in_pybullet_as_its_twin(tmp_path):
+    """view refused an MJCF in PyBullet ("PyBullet loads URDF only"), under the default
+    --backend both too, where make_engine, check and validate run its URDF twin."""
+    from commands.cli import main
+    from tests.test_engine_load_hazards import DEGREE_ARM
+
+    mjcf = tmp_path / "arm.xml"
+    mjcf.write_text(DEGREE_ARM)
+    out = tmp_path / "frames"
+    assert main(["view", str(mjcf), "--backend", "pybullet", "--offscreen", str(out),
+                 "--seconds", "0.08", "--width", "64", "--height", "48"]) == 0
+    assert json.loads((out / "frames.json").read_text())["backends"] == ["pybullet"]
+
+
 def test_offscreen_writes_side_by_side_frames_that_move(tmp_path):
     need_two_backends()
     from commands.cli import main
