@@ -168,6 +168,23 @@ def test_contacts_name_bodies_and_orient_from_queried_body(backend, panda):
         assert friction < 0.01  # nothing pushes the cube sideways
 
 
+def test_contacts_follow_an_object_moved_by_hand_before_any_step(backend, panda):
+    """PyBullet reported the contacts of its last step: a box moved onto the hand (as a
+    task's reset places an obstacle) touched nothing until the next step, where MuJoCo
+    reported the contact at once; and a box moved away still touched."""
+    box = pb.Box("cube", size=(0.06,) * 3, mass=0.0, position=(0.0, 0.6, 0.5))
+    with pb.make_engine(backend, panda.path, objects=[box], home=panda.home,
+                        ground=False) as eng:
+        eng.reset(panda.home)
+        assert eng.touching("cube") == frozenset()
+        hand = eng.link_pose("panda_hand").position
+        eng.set_object_pose("cube", hand)
+        assert "panda_hand" in eng.touching("cube")
+        assert any(c.body_b == "panda_hand" for c in eng.contact_forces("cube"))
+        eng.set_object_pose("cube", hand + [0.0, 0.6, 0.0])
+        assert eng.touching("cube") == frozenset()
+
+
 def test_joint_damping_from_urdf_brakes_motion(backend, iiwa):
     with pb.make_engine(backend, iiwa.path, gravity=ZERO_G, home=iiwa.home, ground=False) as eng:
         assert eng.model.damping == pytest.approx([0.5] * 7)

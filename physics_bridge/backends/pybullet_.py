@@ -80,6 +80,7 @@ class PyBulletEngine(BasePhysicsEngine):
     """A robot in PyBullet, behind the shared interface."""
 
     backend = "pybullet"
+    _contacts_stale = True  # see _fresh_contacts
     CAPABILITIES = Capabilities(
         features={
             Feature.INERTIA_FROM_FILE: NATIVE, Feature.JOINT_DAMPING: EMULATED,
@@ -383,6 +384,7 @@ class PyBulletEngine(BasePhysicsEngine):
                                               physicsClientId=cid)
             p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         self._time = 0.0
+        self._contacts_stale = True
         self._tau = np.zeros(self.n_joints)
         self._friction_warm = np.zeros(self.n_joints)
         self._set_torque(np.zeros(self.n_joints))
@@ -447,6 +449,8 @@ class PyBulletEngine(BasePhysicsEngine):
             p.stepSimulation(physicsClientId=cid)
             self._time += self.dt
         self._tau = np.array(tau, dtype=float)
+        if n:
+            self._contacts_stale = False  # the step detected them for its state
 
     # ----- scene queries --------------------------------------------------------------------
     def _com_to_link(self, name, com_pos, com_orn) -> Pose:
@@ -477,6 +481,7 @@ class PyBulletEngine(BasePhysicsEngine):
             quaternion = self._object_pose(name).quaternion
         p.resetBasePositionAndOrientation(b, position.tolist(), xyzw(quaternion),
                                           physicsClientId=self.cid)
+        self._contacts_stale = True
         lin = [0, 0, 0] if linear_velocity is None else linear_velocity.tolist()
         p.resetBaseVelocity(b, lin, [0, 0, 0], physicsClientId=self.cid)
 
@@ -498,6 +503,7 @@ class PyBulletEngine(BasePhysicsEngine):
         bid = self._obj_body.get(body)
         if bid is None:  # a link or the ground: from the full list
             return super()._touching(body)
+        self._fresh_contacts()
         found = set()
         for c in p.getContactPoints(bodyA=bid, physicsClientId=self.cid):
             if c[8] > 0.0 or self._static_pair(c[1], c[3], c[2], c[4]):
@@ -513,7 +519,17 @@ class PyBulletEngine(BasePhysicsEngine):
                                  physicsClientId=self.cid)
         return np.array([s[4] for s in states])
 
+    def _fresh_contacts(self) -> None:
+        """PyBullet's contact points are those of its last step: after a reset or an object
+        moved by hand it would report the contacts of the old state (none at a reset that
+        placed an object inside the arm, where MuJoCo, which detects on demand, reports it).
+        Collision detection is run once for the new state, as MuJoCo's adapter does."""
+        if self._contacts_stale:
+            p.performCollisionDetection(physicsClientId=self.cid)
+            self._contacts_stale = False
+
     def _contacts(self) -> list[Contact]:
+        self._fresh_contacts()
         out = []
         for c in p.getContactPoints(physicsClientId=self.cid):
             if c[8] > 0.0:
