@@ -33,6 +33,7 @@ POST_ROUTE = (0.35, 0.75)  # where along the direct route the post stands (fract
 POST_OFFSET = (0.0, 0.07)  # [m] its centre's distance from the route
 POST_WIDEN = 0.15  # [m] added to the largest offset, gradually, when draws keep failing
 POST_PARKED = (2.0, -2.0, 2.0)  # [m] out of every arm's reach
+BALL_PARKED = (-2.0, 2.0, 2.0)   # [m] likewise, for a ball no path of which starts clear
 # [m] from the post's centre to the goal and to the 15 cm of hand above it (the hand reaches
 # the goal from above), and from its surface to every link origin at the start
 POST_GOAL_CLEARANCE = POST_RADIUS + 0.07
@@ -124,6 +125,14 @@ def segments_distance(points: np.ndarray, centres) -> tuple[list, list]:
     return distances, nearest
 
 
+def _touches_arm(env, body: str, position: np.ndarray) -> bool:
+    """Does `body`, placed at `position`, touch the robot's collision geometry? The line
+    tests see the arm as its skeleton; a bulky link (the Puma 560's shoulder) reaches
+    further than their margin."""
+    env.engine.set_object_pose(body, position)
+    return bool(env.engine.touching(body) & set(env.engine.link_names))
+
+
 def points_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distances [m] from each of `points` (k, 3) to the segment a-b."""
     ab = b - a
@@ -182,13 +191,25 @@ class ReachAvoidTask(ReachTask):
         super().reset(env, rng)
         start, _ = env.ee_pose()
         links = env.engine.link_positions(env.engine.link_names)
-        self._draw_ball(env, rng, start, links)
-        self._draw_post(rng, start, links)
+        skeleton = self.skeleton(env)
+        self._draw_ball(env, rng, start, links, skeleton)
+        self._draw_post(env, rng, start, links, skeleton)
         self.collided = False
         env.engine.set_object_pose(OBSTACLE, self.obstacle_position(0.0))
         env.engine.set_object_pose(POST, self.post)
 
-    def _draw_ball(self, env, rng, start, links) -> None:
+    @staticmethod
+    def skeleton(env: BridgeEnv) -> np.ndarray:
+        """The arm as a polyline: the origins of the root link and of every link an arm joint
+        moves, to the end effector. A start test against the link origins alone let a ball
+        sit on a long link between two of them (UR10's 0.6 m upper arm: 4 of 20 seeds began
+        inside the arm, and MuJoCo's contact threw it while PyBullet's did not)."""
+        model = env.engine.model
+        chain = [model.root_link] + [j.child for j in model.joints
+                                     if j.name in env.robot.arm_joints] + [env.robot.ee_link]
+        return env.engine.link_positions(list(dict.fromkeys(chain)))
+
+    def _draw_ball(self, env, rng, start, links, skeleton) -> None:
         # A path whose start lies inside the arm would drop the static ball into a link at the
         # first step: the contact solver then throws the arm away (and the run diverges); one
         # through the base column cannot be avoided. Draw again until neither holds; the
@@ -210,11 +231,19 @@ class ReachAvoidTask(ReachTask):
             # both tests must pass; the cheap one first, the path only for a clear start
             if not gap - OBSTACLE_RADIUS > START_CLEARANCE:
                 continue
+            if not min(segment_distance(skeleton, p)[0] for p in early) - OBSTACLE_RADIUS \
+                    > START_CLEARANCE:
+                continue
             path = self.crossing + self.velocity * (times[:, None] - self.crossing_time)
             path[:, 2] = np.maximum(path[:, 2], MIN_HEIGHT)
             near_base = float(points_to_segment(path, column[0], column[1]).min())
-            if near_base > BASE_CLEARANCE:
+            if near_base > BASE_CLEARANCE and not _touches_arm(env, OBSTACLE,
+                                                               self.obstacle_position(0.0)):
                 break
+        else:
+            # no path fits this start (a compact arm folded across the route): the ball is
+            # parked out of reach, still, as the post is, rather than left inside the arm
+            self.crossing, self.velocity = np.array(BALL_PARKED), np.zeros(3)
 
     @staticmethod
     def base_column(env: BridgeEnv) -> np.ndarray:
@@ -226,7 +255,7 @@ class ReachAvoidTask(ReachTask):
         return np.array([env.engine.link_pose(model.root_link).position,
                          env.engine.link_pose(shoulder).position])
 
-    def _draw_post(self, rng, start, links) -> None:
+    def _draw_post(self, env, rng, start, links, skeleton) -> None:
         """Beside the direct route; on a route too short to hold it clear of the start and the
         goal, further out on later draws, and parked out of reach if none fits."""
         route = self.goal - start
@@ -244,7 +273,9 @@ class ReachAvoidTask(ReachTask):
             clear_start = np.sqrt(((links - self.post) ** 2).sum(axis=1)).min() - POST_RADIUS
             # the start test first: it fails far more often (5 in 6 draws) and costs less
             if clear_start > POST_START_CLEARANCE \
-                    and segment_distance(hand, self.post)[0] > POST_GOAL_CLEARANCE:
+                    and segment_distance(hand, self.post)[0] > POST_GOAL_CLEARANCE \
+                    and segment_distance(skeleton, self.post)[0] - POST_RADIUS \
+                    > POST_START_CLEARANCE and not _touches_arm(env, POST, self.post):
                 return
         self.post = np.array(POST_PARKED)
 

@@ -181,6 +181,25 @@ def test_reach_avoid_and_pick_run(fixed, name):
             env.close()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_reach_avoid_starts_with_both_obstacles_clear_of_the_arm(fixed, name):
+    """On the UR10, 4 of 20 held-out seeds began with the ball on the upper arm (between two
+    link origins, which were all the start test looked at) and on the xArm7 2 of 20 (no path
+    fitted, and the last draw was kept): MuJoCo's contact threw the arm at once, PyBullet's
+    did not. Every start is now at least START_CLEARANCE clear, in both engines alike."""
+    from envs.reach_avoid import START_CLEARANCE
+
+    robot = robot_of(fixed, name)
+    for backend in pb.available_backends():
+        env = make("ReachAvoid", backend=backend, robot=robot)
+        for seed in range(1_000_000, 1_000_020):
+            _, info = env.reset(seed=seed)
+            assert info["clearance"] > 0.9 * START_CLEARANCE, (backend, seed, info["clearance"])
+            assert not (info["collided"] or info["obstacle_contact"]), (backend, seed)
+        env.close()
+
+
 def test_gym_make_takes_a_shipped_file_path():
     """The issue's example: a UR5 file as a user finds it, straight into gym.make."""
     import gymnasium as gym
