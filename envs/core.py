@@ -318,7 +318,14 @@ class BridgeEnv(gym.Env):
         return links
 
     # ----- gymnasium API --------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self.engine is None:
+            raise InvalidArgument(f"this {self.task.name} env is closed; make a new one with "
+                                  "envs.make or gymnasium.make")
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self.engine is None:
+            self._check_open()
         spread = _reset_spread(options)
         super().reset(seed=seed)
         rng = self.np_random
@@ -357,6 +364,8 @@ class BridgeEnv(gym.Env):
         return obs, self._info(result)
 
     def step(self, action):
+        if self.engine is None:
+            self._check_open()
         shape = self.action_space.shape
         try:
             action = np.asarray(action, dtype=float)

@@ -112,3 +112,15 @@ def test_any_action_steps_or_is_an_invalid_argument(action, reach):
     except pb.InvalidArgument:
         return
     assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("call", ["step", "reset"])
+def test_a_closed_env_says_so(call, backend):
+    """step() after close() raised AttributeError: 'NoneType' object has no attribute
+    'apply_pd_control'."""
+    env = envs.make("Reach", backend=backend)
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(pb.InvalidArgument, match="env is closed; make a new one"):
+        env.step(np.zeros(env.action_space.shape)) if call == "step" else env.reset(seed=1)
