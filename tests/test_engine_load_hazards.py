@@ -242,3 +242,19 @@ def test_a_mesh_no_engine_can_read_is_a_load_error_naming_the_link(tmp_path, bac
     expected = {"symlink_loop": "symlink", "folder_loop": "symlink", "no_extension": "not a mesh",
                 "system_file": "not a mesh", "junk_collada": "cannot read the mesh"}[kind]
     assert expected in text, text
+
+
+@pytest.mark.parametrize("edit,names", [
+    (('mass="1"/>', 'mass="nan"/>'), ["mass='nan'", "<geom", "finite"]),
+    (('range="-90 90"/>', 'range="90 -90"/>'), ["<joint name='j1'>", "above upper", "Swap"]),
+], ids=["mass_nan", "range_inverted"])
+def test_an_mjcf_value_the_urdf_path_refuses_is_refused_too(tmp_path, edit, names):
+    """MuJoCo warned about a NaN mass and gave the body its density's mass instead, and left
+    a joint whose range was upside down unlimited; both loaded, and check said the engines
+    agree. The URDF path refuses both, naming the element."""
+    path = tmp_path / "arm.xml"
+    path.write_text(DEGREE_ARM.replace(*edit, 1))
+    with pytest.raises(pb.ModelLoadError) as caught:
+        pb.load_robot_model(path)
+    for name in [str(path), *names]:
+        assert name in str(caught.value), str(caught.value)

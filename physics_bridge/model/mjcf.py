@@ -13,6 +13,7 @@ force, and a joint without actuator has no bound in the file).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import mujoco
@@ -112,7 +113,51 @@ def _inertial(m: mujoco.MjModel, b: int) -> Inertial:
                     tuple(map(tuple, tensor.tolist())))
 
 
+# attributes that hold names or paths, never numbers (a mesh may be called "inf")
+_NAMES = frozenset({"name", "file", "class", "childclass", "mesh", "material", "texture",
+                    "hfield", "joint", "body", "site", "target", "tendon", "actuator", "objname",
+                    "geom1", "geom2", "body1", "body2", "joint1", "joint2", "prefix", "meshdir",
+                    "texturedir", "assetdir", "model", "content_type"})
+
+
+def _non_finite_numbers(value: str) -> bool:
+    """A list of numbers (every token one) of which one is NaN or infinite."""
+    tokens = value.split()
+    try:
+        numbers = [float(t) for t in tokens]
+    except ValueError:
+        return False
+    return bool(numbers) and not all(math.isfinite(x) for x in numbers)
+
+
+def _check_spec(path: Path) -> None:
+    """What MuJoCo takes silently and the URDF path refuses: a NaN or infinite number in an
+    attribute (MuJoCo warns, then a NaN mass becomes the density's: NaN is its "unset"), and a
+    joint range whose lower end is above its upper (the joint becomes unlimited)."""
+    from .source import read_source  # the guarded parser (entities, depth, size)
+
+    root = read_source(path).root
+    for elem in root.iter():
+        for attr, value in elem.attrib.items():
+            if attr not in _NAMES and _non_finite_numbers(value):
+                name = elem.get("name")
+                raise ModelLoadError(path, f"{attr}={value!r} is not a finite number",
+                                     f"<{elem.tag}{f' name={name!r}' if name else ''}>",
+                                     "Give a finite value")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError:
+        return
+    for joint in spec.joints:
+        lower, upper = (float(v) for v in joint.range)
+        if joint.limited != mujoco.mjtLimited.mjLIMITED_FALSE and lower > upper:
+            raise ModelLoadError(path, f"range lower {lower:g} is above upper {upper:g}",
+                                 f"<joint name={joint.name!r}>",
+                                 "Swap the two values (MuJoCo would leave the joint unlimited)")
+
+
 def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
+    _check_spec(path)
     m = compile_mjcf(path)
     couplings = joint_couplings(m)
     joints = []
