@@ -26,6 +26,10 @@ from .errors import InvalidArgument, ModelLoadError
 SUFFIX = ".drive.json"
 VERSION = 1
 BACKLASH_FORMS = ("", "torque", "motion", "load")
+# [s] the longest delay a profile may state: a delay line holds one command per engine step
+# (10 s at dt = 1e-4 is 10^5 of them), and no drive between a controller and its joints lags
+# by more; a profile's 1e9 s ran an engine out of memory
+MAX_DELAY = 10.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,9 @@ class JointDrive:
     friction_coulomb_pos/_neg   [N·m] the Coulomb level the model's friction adds when moving
                                 forwards / backwards (their mean is in the model file)
     friction_velocity [rad/s]   transition velocity of that Coulomb term (tanh(dq / v))
+    timing [s]                  this joint's torque acts the profile's delay plus this late (it
+                                may be negative, down to minus the delay): how a log of this
+                                joint lines up, within a sample, beside the others
     """
 
     encoder_offset: float = 0.0
@@ -63,6 +70,7 @@ class JointDrive:
     friction_coulomb_pos: float = 0.0
     friction_coulomb_neg: float = 0.0
     friction_velocity: float = 0.02
+    timing: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -71,8 +79,9 @@ class JointDrive:
                 if value not in BACKLASH_FORMS:
                     raise InvalidArgument(f"backlash_form must be one of {BACKLASH_FORMS[1:]}, "
                                           f"got {value!r}")
-            elif not isinstance(value, (int, float)) or math.isnan(value):
-                raise InvalidArgument(f"{f.name} must be a number, got {value!r}")
+            elif (not isinstance(value, (int, float)) or isinstance(value, bool)
+                  or math.isnan(value) or (math.isinf(value) and f.name != "torque_limit")):
+                raise InvalidArgument(f"{f.name} must be a finite number, got {value!r}")
         for name in ("compliance", "compliance_lag", "backlash", "backlash_threshold",
                      "backlash_take_up", "friction_coulomb_pos", "friction_coulomb_neg"):
             if getattr(self, name) < 0:
@@ -81,6 +90,12 @@ class JointDrive:
             raise InvalidArgument(f"torque_limit must be > 0 N·m, got {self.torque_limit}")
         if not self.friction_velocity > 0:
             raise InvalidArgument(f"friction_velocity must be > 0, got {self.friction_velocity}")
+        if not abs(self.encoder_offset) < 2 * math.pi:
+            raise InvalidArgument(f"encoder_offset must be within a turn (±2π rad), got "
+                                  f"{self.encoder_offset}: a larger one is a wrap-around or a "
+                                  "unit error (degrees?)")
+        if not abs(self.timing) <= MAX_DELAY:
+            raise InvalidArgument(f"timing must be within ±{MAX_DELAY:g} s, got {self.timing}")
         if self.backlash > 0 and not self.backlash_form:
             raise InvalidArgument("a backlash needs its backlash_form ('torque', 'motion' or "
                                   "'load')")
@@ -96,8 +111,12 @@ class DriveProfile:
     joints: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if not (math.isfinite(self.delay) and self.delay >= 0):
-            raise InvalidArgument(f"delay must be >= 0 s, got {self.delay}")
+        if not 0 <= self.delay <= MAX_DELAY:
+            raise InvalidArgument(f"delay must be in [0, {MAX_DELAY:g}] s, got {self.delay}")
+        for name, drive in self.joints.items():
+            if self.delay + drive.timing < 0:
+                raise InvalidArgument(f"joint {name}: timing {drive.timing} s would make its "
+                                      f"delay negative (delay {self.delay} s)")
         if self.gravity is not None and (len(self.gravity) != 3 or
                                          not all(math.isfinite(g) for g in self.gravity)):
             raise InvalidArgument(f"gravity must be 3 finite numbers, got {self.gravity}")
@@ -130,7 +149,14 @@ class DriveProfile:
                                  hint="Write it with the same physics_bridge version")
         known = {f.name for f in fields(JointDrive)}
         joints = {}
-        for name, values in (data.get("joints") or {}).items():
+        table = data.get("joints") or {}
+        if not isinstance(table, dict):
+            raise ModelLoadError(path, "joints must map joint names to their fields",
+                                 "joints", 'Write it as {"joint1": {"encoder_offset": 0.01}}')
+        for name, values in table.items():
+            if not isinstance(values, dict):
+                raise ModelLoadError(path, "must map field names to values", f"joints/{name}",
+                                     'Write it as {"encoder_offset": 0.01}')
             unknown = set(values) - known
             if unknown:
                 raise ModelLoadError(path, f"unknown fields {sorted(unknown)}",
@@ -145,8 +171,9 @@ class DriveProfile:
             gravity = data.get("gravity")
             return cls(float(data.get("delay", 0.0)),
                        tuple(float(g) for g in gravity) if gravity is not None else None, joints)
-        except InvalidArgument as exc:
-            raise ModelLoadError(path, str(exc)) from None
+        except (InvalidArgument, TypeError, ValueError) as exc:
+            raise ModelLoadError(path, str(exc), hint="delay is a number of seconds and gravity "
+                                 "three numbers or null") from None
 
 
 def profile_path(model_path) -> Path:
@@ -190,7 +217,11 @@ class DrivenEngine:
         self._form = [d.backlash_form for d in drives]
         self._load = np.array([f == "load" for f in self._form])
         self._threshold = np.array([max(d.backlash_threshold, 1e-12) for d in drives])
-        self._steps = int(round(profile.delay / engine.dt))
+        # per joint, the steps its torque lags the command by (the delay plus its timing)
+        self._lags = np.array([int(round((profile.delay + d.timing) / engine.dt))
+                               for d in drives])
+        self._steps = int(self._lags.max()) if len(self._lags) else 0
+        self._uniform = bool(np.all(self._lags == self._steps))
         if profile.gravity is not None:
             engine.set_gravity(profile.gravity)
         self._reset_drive()
@@ -200,7 +231,8 @@ class DrivenEngine:
 
     def _reset_drive(self, q=None):
         n = self.engine.n_joints
-        self._queue = deque([np.zeros(n)] * self._steps)
+        # the last _steps + 1 commands, newest last
+        self._queue = deque([np.zeros(n)] * (self._steps + 1), maxlen=self._steps + 1)
         self._command = np.zeros(n)
         self._applied = np.zeros(n)
         self._deflection = np.zeros(n)
@@ -225,7 +257,10 @@ class DrivenEngine:
             tau = self._command
             if self._steps:
                 self._queue.append(tau)
-                tau = self._queue.popleft()
+                if self._uniform:
+                    tau = self._queue[0]
+                else:  # each joint's own lag
+                    tau = np.array([self._queue[-1 - k][j] for j, k in enumerate(self._lags)])
             self._applied = np.clip(tau, -self._limit, self._limit)
             self.engine.apply_torque(self._applied)
             state = self.engine.step(1)

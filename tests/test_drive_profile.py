@@ -27,6 +27,7 @@ def test_a_profile_round_trips_and_lives_beside_its_model(tmp_path):
     ({"torque_limit": 0.0}, "torque_limit must be > 0"),
     ({"backlash": 0.01}, "needs its backlash_form"),
     ({"backlash_form": "gear"}, "backlash_form must be one of"),
+    ({"encoder_offset": 1e308}, "within a turn"),
 ])
 def test_unphysical_joint_drives_are_refused(fields, message):
     with pytest.raises(InvalidArgument, match=message):
@@ -82,4 +83,44 @@ def test_a_play_taken_up_over_a_torque_band_reads_ahead_by_its_tanh(iiwa):
         read = e.step(3).q[6]
         link = driven.sync_state().q[6]
         assert read - link == pytest.approx(0.5 * width * np.tanh(tau / band), abs=1e-12)
+    driven.close()
+
+
+@pytest.mark.parametrize("text,names", [
+    ('{"version": 1, "delay": 1e9}', ["delay", "[0, 10] s"]),
+    ('{"version": 1, "delay": "soon"}', ["delay is a number"]),
+    ('{"version": 1, "joints": [1, 2]}', ["joints must map"]),
+    ('{"version": 1, "joints": {"j1": 5}}', ["joints/j1", "must map field names"]),
+    ('{"version": 1, "joints": {"j1": {"encoder_offset": 1e400}}}', ["encoder_offset", "finite"]),
+    ('{"version": 1, "delay": 0.001, "joints": {"j1": {"timing": -0.002}}}',
+     ["j1", "timing", "negative"]),
+], ids=["delay_1e9", "delay_text", "joints_a_list", "joint_not_a_table", "offset_infinite",
+        "timing_before_the_command"])
+def test_a_profile_out_of_range_is_refused_naming_the_file(tmp_path, text, names):
+    """A delay of 1e9 s ran make_engine out of memory building its delay line (exit 3 in
+    train); a joints table that was a list, or a joint that was a number, raised TypeError."""
+    path = tmp_path / "arm.drive.json"
+    path.write_text(text)
+    with pytest.raises(ModelLoadError) as caught:
+        DriveProfile.load(path)
+    for name in [str(path), *names]:
+        assert name in str(caught.value), str(caught.value)
+
+
+def test_each_joint_lags_by_the_delay_plus_its_timing(iiwa):
+    """A per-joint timing moves that joint's torque by whole engine steps, the others keep the
+    common delay: joint 7 under 3 + 2 steps, joint 6 under 3."""
+    driven = pb.make_engine("mujoco", iiwa.path, dt=1e-3, ground=False)
+    names = driven.joint_names
+    e = DrivenEngine(driven, DriveProfile(0.003, (0.0, 0.0, 0.0), {
+        names[6]: JointDrive(timing=0.002)}))
+    e.reset(np.zeros(7))
+    step = np.zeros(7)
+    step[5:] = 1.0
+    e.apply_torque(step)
+    applied = []
+    for _ in range(7):
+        e.step(1)
+        applied.append(e._applied[5:].copy())
+    assert [list(a) for a in applied] == [[0, 0]] * 3 + [[1, 0]] * 2 + [[1, 1]] * 2
     driven.close()
