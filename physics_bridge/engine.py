@@ -667,6 +667,8 @@ class BasePhysicsEngine(abc.ABC):
         if type(value) is np.ndarray and value.dtype == np.float64 \
                 and value.shape == self._zeros.shape and math.isfinite(sum(value.tolist())):
             return value
+        if np.iscomplexobj(value):  # numpy would drop the imaginary part with a warning
+            raise InvalidArgument(f"{what} must be real numbers, one per joint, got {value!r}")
         try:
             arr = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):

@@ -187,8 +187,9 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
             base = ROBOTS[text]
         else:
             path = Path(text)
-            if not path.is_file() and (path.suffix or os.sep in text):
-                raise ModelLoadError(path, "file not found", hint="Pass a URDF or MJCF file, or "
+            if not path.is_file() and (path.suffix or os.sep in text or path.exists()):
+                raise ModelLoadError(path, "is a folder, not a model file" if path.is_dir()
+                                     else "file not found", hint="Pass a URDF or MJCF file, or "
                                      f"one of the known robots: {', '.join(ROBOTS)}")
             if not path.is_file():
                 raise InvalidArgument(f"unknown robot {text!r}: not a model file, and not one "

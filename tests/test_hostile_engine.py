@@ -165,6 +165,9 @@ def _calls(eng):
         "inverse_dynamics_short": (lambda: eng.inverse_dynamics([0.0], [0.0], []), ["ddq"],
                                    "traceback"),
         "contacts_unknown_body": (lambda: eng.contact_forces("table"), ["table"], "traceback"),
+        # numpy dropped the imaginary part with a ComplexWarning
+        "torque_complex": (lambda: eng.apply_torque(np.array([1 + 1j])), ["tau", "real numbers"],
+                           "silent_wrong"),
         "render_tiny": (lambda: eng.render(width=0, height=10), ["image size"], "traceback"),
         "render_fraction": (lambda: eng.render(width=100.5), ["image size"], "traceback"),
         "render_eye_is_target": (lambda: eng.render(eye=(0, 0, 1), target=(0, 0, 1)),

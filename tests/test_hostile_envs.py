@@ -85,6 +85,8 @@ CONSTRUCTOR = {
     "render_size_huge": ({"render_size": (10**6, 10)}, pb.InvalidArgument, ["render_size"]),
     "dt_string": ({"dt": "0.002"}, pb.InvalidArgument, ["dt"]),
     "randomize_string": ({"randomize": "yes"}, pb.InvalidArgument, ["randomize"]),
+    # an existing folder was reported as "file not found"
+    "robot_a_folder": ({"robot": "/tmp"}, pb.ModelLoadError, ["/tmp", "is a folder"]),
 }
 
 

@@ -237,7 +237,8 @@ def add_commands(subparsers) -> None:
     p.add_argument("env", metavar="ENV", help="Reach, Pick, ReachAvoid or a full gymnasium id")
     p.add_argument("--backend", required=True, choices=available_backends())
     robot_argument(p)
-    p.add_argument("--steps", type=int, required=True, help="environment steps in total")
+    p.add_argument("--steps", type=int, required=True, help="environment steps in total, "
+                   "rounded up to whole PPO rollouts (the run records both)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seeds", metavar="S,S,...", default=None,
                    help="one run per seed (e.g. 0,1,2), each into OUT/seed_<S>/, as jobs of "
