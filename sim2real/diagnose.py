@@ -29,14 +29,14 @@ from physics_bridge.drive_profile import find_profile
 from physics_bridge.errors import InvalidArgument
 from . import search
 from .effects import INFO, build_candidates
-from .effects.base import Context, OwnTerms, bounded_search, weighted_sse
+from .effects.base import Context, OwnTerms
 from .effects.delay import shifted
 from .effects.joint_torque import beyond_dry_friction, stick_slip
 from .log_checks import check_against_model
 from .findings_profile import READING_SIDE, profile_from_findings
 from .log_io import LogError, TrajectoryLog, read_log
 from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
-from .significance import Gate, noise_floor
+from .significance import TORQUE_RESOLUTION, Gate, noise_floor
 from .signals import LIGHT_CUTOFF, MAX_RATE, condition, velocity_lag
 
 log = logging.getLogger(__name__)
@@ -144,9 +144,11 @@ def log_rate(trajectory: TrajectoryLog, settings: Settings) -> float | None:
 
 
 def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Settings,
-            exclude=(), profile=None):
+            exclude=(), profile=None, alignment=None):
     """Engine, context and nominal residual for a validated log. The model is its file plus
-    the drive profile beside it, if any (or `profile`, which then fixes the delay too).
+    the drive profile beside it, if any (or `profile`, which then fixes the delay too). The
+    per-joint timing is searched, or taken from `alignment` (an earlier pass's totals) or
+    from the profile's joints' `timing`.
     Joints in `exclude` (a dead torque channel) keep their positions in the dynamics but are
     not fitted."""
     robot = load_robot_model(model_path)
@@ -181,15 +183,22 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     links = [(robot.joints[i].child, robot.joints[i].name) for i in idx]
     ctx = Context(engine, idx, fitted, data, fine, Q, DQ, DDQ, train,
                   np.ones(len(idx)), scale, links, _last_arm_link(robot), cols)
+    effort = robot.effort_limits[idx]
+    # an arm without effort limits: its logged peaks stand for the range its channel reads
+    span = np.where(np.isfinite(effort) & (effort > 0), effort, np.abs(data.tau).max(axis=0))
+    ctx.resolution = TORQUE_RESOLUTION * span
     law, counted = profile_friction(profile, fitted, ctx)
     nominal = (ctx.base_id() + robot.damping[idx] * DQ[:, idx]
                + robot.armature[idx] * DDQ[:, idx] + law)
     coulomb = np.maximum(robot.friction[idx] - counted, 0.0)
     ctx.own = OwnTerms(robot.damping[idx], robot.armature[idx], coulomb, None)
     delay = profile.delay if profile is not None else 0.0
+    timed = profile is not None and any(profile.joint(n).timing for n in fitted)
+    if alignment is None and timed:  # a written model's per-joint timing, as it was found
+        alignment = delay + np.array([profile.joint(n).timing for n in fitted])
     r0 = align(ctx, dry_friction(ctx, coulomb), nominal, delay,
-               0.0 if (delay or given) else 0.5 / fine.rate)
-    raw = shifted(fine, data.t, ctx.cache["alignment"], ctx.fine_cols) - nominal
+               0.0 if (delay or given or timed) else 0.5 / fine.rate, alignment)
+    raw = shifted(fine, data.t, ctx.cache["alignment_per_joint"], ctx.fine_cols) - nominal
     ctx.own = dataclasses.replace(ctx.own, held=raw - r0)
     return robot, engine, ctx, r0
 
@@ -202,10 +211,21 @@ def dry_friction(ctx, coulomb):
     return lambda r: beyond_dry_friction(ctx, r, coulomb)
 
 
-def align(ctx, finish, nominal, delay, max_shift):
-    """Residual with the torque delayed by `delay` (the profile's) plus the d0 in
-    [0, max_shift] that fits best; the total is stored as ctx.cache['alignment'].
-    `finish` completes a residual (the model's dry friction)."""
+def align(ctx, finish, nominal, delay, max_shift, fixed=None):
+    """Residual with the torque delayed by `delay` (the profile's) plus, per joint, the d0 in
+    [0, max_shift] that fits that joint best (or the per-joint totals `fixed`: an earlier
+    pass's, or a profile's delay plus its joints' timing); the totals are stored as
+    ctx.cache['alignment_per_joint'] and their median as ctx.cache['alignment']. `finish`
+    completes a residual (the model's dry friction).
+
+    Per joint, because the sub-sample timing of a log is not one number when the log comes
+    from a simulator: its integrator puts the velocity a joint's damping acts on part of a
+    step away from the positions, so a damped joint lines up at another shift than a joint
+    whose torque is gravity and inertia. One shift for all, on a noise-free iiwa log (damping
+    0.5 N·m·s/rad on every joint, 0.25 ms physics steps), lined up the wrists at 0.5 ms and
+    left joint 2 three times the residual of its own best shift, which the search then named
+    a friction. A shift under half a sample is below any delay the diagnosis reports
+    (`effects.delay.MIN_DELAY_SAMPLES`), so no effect can hide in it."""
     def at_shift(total):
         return finish(shifted(ctx.fine, ctx.data.t, total, ctx.fine_cols) - nominal)
 
@@ -215,13 +235,38 @@ def align(ctx, finish, nominal, delay, max_shift):
     # prediction must go through the friction that holds a stuck joint (`effects.delay`)
     ctx.cache["residual_at_shift"] = at_shift
     ctx.weights = 1.0 / noise_floor(residual(0.0), ctx) ** 2
-    d0 = 0.0
-    if max_shift > 0:
-        cost = lambda d: weighted_sse(residual(d), ctx.weights, ctx.train)  # noqa: E731
-        d0 = bounded_search(cost, 0.0, max_shift, grid=6, log_scale=False)
-        d0 = d0 if cost(d0) < cost(0.0) else 0.0
-    ctx.cache["alignment"] = delay + d0
+    n = len(ctx.fine_cols)
+    if fixed is not None:
+        d0 = np.maximum(np.asarray(fixed, dtype=float), 0.0) - delay  # may be below delay
+    elif max_shift > 0:
+        d0 = _best_shift_per_joint(residual, ctx.train, max_shift, n)
+    else:
+        d0 = np.zeros(n)
+    ctx.cache["alignment_per_joint"] = delay + d0
+    ctx.cache["alignment"] = float(np.median(delay + d0))
     return residual(d0)
+
+
+def _best_shift_per_joint(residual, train, max_shift: float, n: int,
+                          points: int = 21) -> np.ndarray:
+    """Per joint, the shift in [0, max_shift] that minimises its residual on the fitted part:
+    a joint's residual depends on its own torque's shift only, so one grid of common shifts
+    gives every joint's cost curve; each minimum is refined by the parabola through its three
+    nearest grid points. A joint no shift improves keeps 0."""
+    grid = np.linspace(0.0, max_shift, points)
+    cost = np.array([np.sum(residual(g)[train] ** 2, axis=0) for g in grid])  # (points, n)
+    out = np.zeros(n)
+    step = grid[1] - grid[0]
+    for j in range(n):
+        k = int(np.argmin(cost[:, j]))
+        x = grid[k]
+        if 0 < k < points - 1:
+            y0, y1, y2 = cost[k - 1:k + 2, j]
+            curvature = y0 - 2 * y1 + y2
+            if curvature > 0:
+                x = grid[k] + 0.5 * (y0 - y2) / curvature * step
+        out[j] = float(np.clip(x, 0.0, max_shift)) if cost[k, j] < cost[0, j] else 0.0
+    return out
 
 
 def _round_params(p: dict) -> dict:
@@ -387,7 +432,9 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
            "per_joint": {k: round(v, 5) for k, v in per_joint.items()},
            "total_after": round(total_after, 5),
            "per_joint_after": {n: round(_rms(r[:, j], test), 5) for j, n in enumerate(names)},
-           "alignment": round(float(ctx.cache.get("alignment", 0.0)), 6)}
+           "alignment": round(float(ctx.cache.get("alignment", 0.0)), 6),
+           "alignment_per_joint": {n: round(float(v), 6) for n, v in zip(
+               names, np.broadcast_to(ctx.cache.get("alignment_per_joint", 0.0), len(names)))}}
     floor = {n: round(float(v), 6) for n, v in zip(names, outcome.floor)}
     misfit_joints = [n for j, n in enumerate(names)
                      if gap["per_joint_after"][n] > max(UNEXPLAINED_SHARE * ctx.scale[j], 0.1)]
@@ -419,12 +466,13 @@ def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcom
     base = find_profile(model_path) if Path(model_path).is_file() else None
     reading = [s for s in outcome.selected if s.cand.effect in READING_SIDE]
     others = [s for s in outcome.selected if s.cand.effect not in READING_SIDE]
-    alignment = ctx.cache.get("alignment", 0.0)
     for k in range(passes):
         prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
                    "params": s.fit.params} for s in reading]
-        profile = profile_from_findings(prelim, base, alignment, effects=READING_SIDE)
-        *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile)
+        # the first pass's per-joint timing is passed to prepare as it is, not as a delay
+        profile = profile_from_findings(prelim, base, 0.0, effects=READING_SIDE)
+        *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile,
+                               ctx.cache.get("alignment_per_joint"))
         ctx2.weights = ctx.weights
         fresh = {c.label: c for c in build_candidates(ctx2)}
         for s in others:

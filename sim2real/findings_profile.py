@@ -20,10 +20,13 @@ def _tilted_gravity(angle_x: float, angle_y: float) -> tuple:
 
 
 def profile_from_findings(findings, base: DriveProfile | None = None,
-                          alignment: float = 0.0, effects=None) -> DriveProfile:
+                          alignment: float | dict = 0.0, effects=None) -> DriveProfile:
     """`base` (a model's own profile, or None) with `findings` (JSON finding dicts; only those
     of `effects` when given) added. Without a delay finding, the sub-sample alignment the
-    residual used becomes the delay: it is part of how this robot's logs line up."""
+    residual used becomes the delay: it is part of how this robot's logs line up. `alignment`
+    is one shift for every joint, or one per joint (joint name -> s, as `gap` reports it):
+    then the delay takes their median and each joint's `timing` the rest, so that the written
+    profile lines the log up as the diagnosis did."""
     joints = dict(base.joints) if base else {}
     delay = base.delay if base else 0.0
     gravity = base.gravity if base else None
@@ -56,7 +59,17 @@ def profile_from_findings(findings, base: DriveProfile | None = None,
             update(j, friction_coulomb_pos=float(p["coulomb_pos"]),
                    friction_coulomb_neg=float(p["coulomb_neg"]),
                    friction_velocity=float(p["transition_velocity"]))
-    if not delay_found:
+    per_joint = alignment if isinstance(alignment, dict) else {}
+    typical = float(np.median(list(per_joint.values()))) if per_joint else float(alignment)
+    beyond = 0.0
+    if delay_found:
+        beyond = float(next(f["params"].get("beyond_alignment", 0.0) for f in findings
+                            if f["effect"] == "actuation_delay"))
+    else:
         # the sub-sample alignment the residual used is part of how this robot's log lines up
-        delay = max(delay, float(alignment))
+        delay = max(delay, typical)
+    for name, shift in per_joint.items():
+        timing = float(shift) + beyond - delay
+        if abs(timing) > 1e-7:  # a joint that lines up with the delay needs no entry
+            update(name, timing=timing)
     return DriveProfile(delay, gravity, joints)

@@ -10,6 +10,8 @@ is noise: the encoder noise differentiated twice, torque-sensor noise, jitter. T
 from the residual itself, so a closed loop whose logged torque is full of controller noise (the
 command reacts to every encoder tick) does not inflate it.
 
+The floor is never taken below what the log's torque channel resolves (TORQUE_RESOLUTION).
+
 Tests, on the held-out tail of the log:
   gain share    the candidate removes at least `min_gain` of the weighted residual
   reduction     and at least `min_reduction` of the RMS on the joints it touches
@@ -38,6 +40,13 @@ RIDGE = 1e-4     # relative ridge of the nuisance regressions
 # a prediction whose energy per sample on the fitted part is below this share of the tail's
 # does not act on the fitted part (generalisation)
 INACTIVE = 1e-3
+# The smallest noise floor, as a share of the joint's effort limit: a drive's torque (its
+# current sense, or a joint torque sensor) is read over ±effort with 16-17 bits, steps of
+# 1.5-3e-5 of the effort and an RMS of 4-9e-6. A noise-free log (a simulator's, with no
+# encoder or torque noise) has a floor far below that, down to its integrator's own structure,
+# and a fit to that structure passed every relative test: on second-plant iiwa logs with no
+# effect and no noise, frictions and armatures of 1e-5 to 1e-4 N·m on the wrists.
+TORQUE_RESOLUTION = 1e-5
 
 
 @dataclass(frozen=True)
@@ -137,7 +146,7 @@ def noise_floor(r: np.ndarray, ctx) -> np.ndarray:
         # worse than none (a collinear basis on a poor excitation), the residual itself bounds
         # the floor
         out[j] = min(np.sqrt(sq / r.shape[0]), np.sqrt(np.mean(r[:, j] ** 2)))
-    return np.maximum(out, 1e-9)
+    return np.maximum(out, 1e-9 if ctx.resolution is None else ctx.resolution)
 
 
 def affected_joints(pred: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -173,7 +173,8 @@ def write_model(model_path, diagnosis, out) -> tuple[Path, Path]:
     out.parent.mkdir(parents=True, exist_ok=True)
     write_file(out, text)
     base = find_profile(model_path) if Path(model_path).is_file() else None
-    profile = profile_from_findings(findings, base, diagnosis.gap.get("alignment", 0.0))
+    profile = profile_from_findings(findings, base, diagnosis.gap.get(
+        "alignment_per_joint", diagnosis.gap.get("alignment", 0.0)))
     path = profile_path(out)
     write_file(path, json.dumps({**profile.to_dict(), "written_by": WRITTEN_BY}, indent=2) + "\n")
     return out, path

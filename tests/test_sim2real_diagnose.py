@@ -51,6 +51,28 @@ def test_a_null_log_from_the_second_plant_gives_no_finding(plant_null):
     assert d.gap["total"] < 0.03
 
 
+# the bottom of the issue's nuisance ranges: no encoder or torque noise, no jitter, no lost
+# samples, and the CSV written at full precision (the encoder's own 2^-20-turn counts remain)
+NOISELESS = dataclasses.replace(SETTINGS, encoder_noise=0.0, torque_noise=0.0, jitter=0.0,
+                                drop=0.0, decimals=9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 6, 7])
+def test_a_noise_free_null_log_of_a_damped_arm_gives_no_finding(seed, tmp_path):
+    """The iiwa's joints carry 0.5 N·m·s/rad of damping, which the second plant integrates
+    within its 0.25 ms steps: its damping torque lines up with the positions at another
+    sub-sample shift than its gravity does. With one shift for every joint (set by the wrists,
+    whose floors were the lowest), joint 2 kept three times its own best residual, and with no
+    noise the floor fell to 1e-5 N·m on the wrists: 3 to 7 findings on each of 9 such logs (a
+    0.008 N·m·s/rad friction on joint 2, armatures of 1e-5 kg·m² on the wrists). Each joint
+    now lines up at its own shift, and no floor is below what a torque channel resolves."""
+    path = _plant_log(tmp_path, [], "noiseless", NOISELESS, seed=seed, robot=IIWA)
+    d = diagnose(IIWA, path)
+    assert d.findings == [], [(f["effect"], f["joint"]) for f in d.findings]
+    assert max(d.gap["per_joint"].values()) < 0.005  # N·m: the alignment left joint 2 ~0.01
+
+
 @pytest.mark.slow
 def test_a_delay_and_an_encoder_offset_near_three_times_the_floor_are_found(plant_null,
                                                                             tmp_path):

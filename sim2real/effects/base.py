@@ -51,6 +51,9 @@ class Context:
     # new candidate while it is ranked (`partial_out`); None outside the ranking
     partial: dict | None = None
     own: OwnTerms | None = None  # set by `diagnose.prepare` once the nominal residual is known
+    # per fitted joint, the smallest noise floor [N·m]: what the log's torque channel resolves
+    # (`significance.TORQUE_RESOLUTION`); None: no bound
+    resolution: np.ndarray | None = None
 
     @property
     def n(self) -> int:

@@ -1,8 +1,9 @@
 """Actuation delay: the drives apply the commanded torque d seconds late, on every joint.
 
 r(t) = tau(t - d0) - tau(t - d0 - d), with tau the filtered log-rate torque and d0 the
-sub-sample alignment the nominal residual already uses (see `diagnose.align`); d is searched
-continuously (grid, then Brent). The reported delay is the total, d0 + d.
+sub-sample alignment per joint that the nominal residual already uses (see `diagnose.align`);
+d is searched continuously (grid, then Brent). The reported delay is the total, d + the
+alignment's median over the joints.
 """
 
 from __future__ import annotations
@@ -21,14 +22,20 @@ MIN_DELAY_SAMPLES = 0.5
 
 
 def shifted(fine, t, delay, cols=None):
-    """The filtered log-rate torque `fine.tau` delayed by `delay` [s], sampled at times t."""
-    cols = range(fine.tau.shape[1]) if cols is None else cols
-    return np.column_stack([np.interp(t - delay, fine.t, fine.tau[:, j]) for j in cols])
+    """The filtered log-rate torque `fine.tau` delayed by `delay` [s] (one for every column, or
+    one per column), sampled at times t."""
+    cols = list(range(fine.tau.shape[1]) if cols is None else cols)
+    per_col = np.broadcast_to(np.asarray(delay, dtype=float), (len(cols),))
+    return np.column_stack([np.interp(t - d, fine.t, fine.tau[:, j])
+                            for d, j in zip(per_col.tolist(), cols)])
 
 
 def candidates(ctx):
     t = ctx.data.t
-    d0 = ctx.cache.get("alignment", 0.0)
+    # the per-joint alignment the residual uses; a delay adds the same d to every joint, and
+    # the reported total takes the alignment's typical (median) value
+    d0 = ctx.cache.get("alignment_per_joint", 0.0)
+    d0_typical = ctx.cache.get("alignment", 0.0)
     exact = ctx.cache.get("residual_at_shift")
     if exact is not None:
         # the change of the nominal residual itself: where the model has dry friction, a
@@ -50,8 +57,9 @@ def candidates(ctx):
         d = bounded_search(lambda d: weighted_sse(r - predict(d), ctx.weights, ctx.train),
                            0.25 * step, MAX_DELAY, grid=int(MAX_DELAY / step) // 2 + 2,
                            log_scale=True, warm=warm[0] if warm else None)
-        short = d0 + d < MIN_DELAY_SAMPLES * step
-        return Fit({"delay": float(d0 + d), "beyond_alignment": float(d)}, predict(d), 1, (d,),
+        short = d0_typical + d < MIN_DELAY_SAMPLES * step
+        return Fit({"delay": float(d0_typical + d), "beyond_alignment": float(d)}, predict(d), 1,
+                   (d,),
                    through_own=exact is not None,
                    bound=f"a delay under {MIN_DELAY_SAMPLES:g} of the log's sample period"
                    if short else None)
