@@ -28,6 +28,13 @@ def _range(value, what: str, low_bound: float = 0.0) -> tuple[float, float]:
     return lo, hi
 
 
+# Beyond these a draw is no longer a perturbation of the task: a latency longer than an episode
+# (the actions of the first 100 steps never arrive), a noise larger than the observation's own
+# scale (every observation is clipped noise).
+MAX_LATENCY_STEPS = 100
+MAX_OBS_NOISE = 1.0
+
+
 @dataclass(frozen=True)
 class Randomization:
     """Ranges sampled uniformly at every reset.
@@ -56,15 +63,21 @@ class Randomization:
         object.__setattr__(self, "joint_damping", _range(self.joint_damping, "joint_damping"))
         try:
             lat = tuple(int(v) for v in self.latency_steps)
-        except (TypeError, ValueError):
-            lat = ()
-        if len(lat) != 2 or not 0 <= lat[0] <= lat[1]:
-            raise InvalidArgument(f"latency_steps must be 0 <= lo <= hi, got {self.latency_steps}")
+            # a whole number of control steps: int() would truncate 1.9 to 1 in silence
+            whole = all(float(v) == int(v) for v in self.latency_steps)
+        except (TypeError, ValueError, OverflowError):
+            lat, whole = (), False
+        if len(lat) != 2 or not whole or not 0 <= lat[0] <= lat[1] <= MAX_LATENCY_STEPS:
+            raise InvalidArgument(f"latency_steps must be whole numbers 0 <= lo <= hi <= "
+                                  f"{MAX_LATENCY_STEPS} (control steps), got "
+                                  f"{self.latency_steps}")
         object.__setattr__(self, "latency_steps", lat)
         if isinstance(self.obs_noise_std, bool) \
                 or not isinstance(self.obs_noise_std, (int, float, np.integer, np.floating)) \
-                or not (np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
-            raise InvalidArgument(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
+                or not (np.isfinite(self.obs_noise_std)
+                        and 0 <= self.obs_noise_std <= MAX_OBS_NOISE):
+            raise InvalidArgument(f"obs_noise_std must be in [0, {MAX_OBS_NOISE:g}] (the "
+                                  f"observation's own scale), got {self.obs_noise_std}")
 
     @classmethod
     def from_arg(cls, value) -> "Randomization | None":

@@ -393,9 +393,14 @@ def _train(out, *extra):
     (["--randomize", '{"friction_scale": 3}'], ["friction_scale"]),
     (["--randomize", '{"obs_noise_std": "loud"}'], ["obs_noise_std"]),
     (["--randomize", '{"gravity": 1}'], ["gravity", "latency_steps"]),
+    # accepted in silence before: truncated to (0, 1), 18 s of queue per 1024 steps, clipped noise
+    (["--randomize", '{"latency_steps": [0.5, 1.9]}'], ["latency_steps", "whole numbers"]),
+    (["--randomize", '{"latency_steps": [0, 100000000]}'], ["latency_steps", "<= 100"]),
+    (["--randomize", '{"obs_noise_std": 1e308}'], ["obs_noise_std", "[0, 1]"]),
 ], ids=["lr_nan", "lr_zero", "lr_negative", "lr_inf", "seed_negative", "seed_too_large",
         "randomize_not_json", "randomize_bad_field", "randomize_not_a_range",
-        "randomize_noise_string", "randomize_unknown_field"])
+        "randomize_noise_string", "randomize_unknown_field", "randomize_latency_fraction",
+        "randomize_latency_huge", "randomize_noise_huge"])
 def test_bad_train_options_exit_2_and_write_nothing(argv, names, tmp_path, capsys):
     """`train --lr nan` gave a torch traceback; `--lr 0` was silently ignored."""
     before = tree(tmp_path)
