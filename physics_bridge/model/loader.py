@@ -27,7 +27,7 @@ def load_robot_model(path, packages: Mapping[str, str] | None = None, home=None,
     source = read_source(path, xacro_args)
     if source.root.tag == "mujoco":
         from .mjcf import robot_model_from_mjcf
-        return robot_model_from_mjcf(source.path, home)
+        return robot_model_from_mjcf(source.path, home, source.root)
     if source.root.tag != "robot":
         raise ModelLoadError(source.path, f"root element is <{source.root.tag}>, expected "
                              "<robot> or <mujoco>", hint="Pass a URDF or MJCF file")

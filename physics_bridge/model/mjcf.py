@@ -130,13 +130,11 @@ def _non_finite_numbers(value: str) -> bool:
     return bool(numbers) and not all(math.isfinite(x) for x in numbers)
 
 
-def _check_spec(path: Path) -> None:
+def _check_spec(path: Path, root) -> None:
     """What MuJoCo takes silently and the URDF path refuses: a NaN or infinite number in an
-    attribute (MuJoCo warns, then a NaN mass becomes the density's: NaN is its "unset"), and a
-    joint range whose lower end is above its upper (the joint becomes unlimited)."""
-    from .source import read_source  # the guarded parser (entities, depth, size)
-
-    root = read_source(path).root
+    attribute of `root` (the file as the loader parsed it; MuJoCo warns, then a NaN mass
+    becomes the density's: NaN is its "unset"), and a joint range whose lower end is above its
+    upper (the joint becomes unlimited)."""
     for elem in root.iter():
         for attr, value in elem.attrib.items():
             if attr not in _NAMES and _non_finite_numbers(value):
@@ -156,8 +154,13 @@ def _check_spec(path: Path) -> None:
                                  "Swap the two values (MuJoCo would leave the joint unlimited)")
 
 
-def robot_model_from_mjcf(path: Path, home=None) -> RobotModel:
-    _check_spec(path)
+def robot_model_from_mjcf(path: Path, home=None, root=None) -> RobotModel:
+    """The robot of an MJCF file; `root` is its parsed tree when the caller has it (the
+    loader's guarded parse), else the file is parsed here the same way."""
+    if root is None:
+        from .source import read_source  # the guarded parser (entities, depth, size)
+        root = read_source(path).root
+    _check_spec(path, root)
     m = compile_mjcf(path)
     couplings = joint_couplings(m)
     joints = []
