@@ -9,13 +9,17 @@ re-estimated from what is left, and the search repeats. Where the model has dry 
 its own, "subtracted" means taken from the torque before that friction holds a stuck joint
 (`joint_torque.rest`).
 
-Two refinements keep close calls honest:
+Three refinements keep close calls honest:
   simpler     backlash with a compliant contact contains elasticity, and a payload (7
               parameters) takes up a link's mass error (1); each is kept only when it adds
               held-out gain over the simpler effect that generalises
   competing   another effect that passes the gate on the same residual and joints, removing at
               least `COMPETE` of the winner's gain, is reported beside the finding with its own
               numbers: the log cannot tell the two apart
+  pairs       before the search concludes that nothing more is there, the best candidates it
+              turned down are fitted in pairs with those acting on their joint: two effects
+              at one joint, each sized wrong while the other is missing, can both fail alone
+              and both pass together (`_pair`)
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ NESTED_GAIN = 0.1  # share of elasticity's held-out remainder that backlash must
 NESTING_FORMS = ("torque", "load")
 PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying a payload
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
+PAIR_FAILED = 3    # at a search's end, the best turned-down candidates tried in pairs (`_pair`)
+PAIR_PARTNERS = 3  # ... each with this many partners acting on its joint
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
 # ... and this large on joints the model's own dry friction holds: what the others leave there
 # carries the imperfection of that friction's law as well (likely its smoothed stick-slip
@@ -343,7 +349,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         skip = {s.cand.label for s in selected} | _contained(selected, cands, ctx)
         scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}",
                               selected)
-        accepted, lower = None, floor
+        accepted, lower, failed = None, floor, []
         for gain, cand, fit, trial in _tried(_rerank(scored, selected, r0, r, ctx, base)):
             if gain <= 0:
                 continue
@@ -366,6 +372,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                      verdict.consistency, "" if verdict.passed else " rejected")
             if not verdict.passed:
                 rejected.append((cand.label, verdict.reasons))
+                failed.append((cand, fit))
                 continue
             simpler = _simpler(cand, fit, by_label, scored)
             load = _flange_load(cand, fit, here, ctx, gate, cands)
@@ -398,7 +405,22 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         redo = 0
         round_ += 1
         if accepted is None:
-            break
+            pair = _pair(failed, scored, selected, r0, ctx, gate)
+            if pair is None:
+                break
+            trial, verdicts = pair
+            for s_, t in zip(selected, trial[:-2]):
+                s_.fit = t.fit
+            for t, verdict in zip(trial[-2:], verdicts):
+                here = _without(t, trial, r0, ctx)
+                gain = weighted_sse(here, ctx.weights, ~ctx.train) - weighted_sse(
+                    here - t.fit.pred, ctx.weights, ~ctx.train)
+                log.info("round %d: %s accepted beside %s", round_, t.cand.label,
+                         next(o.cand.label for o in trial[-2:] if o is not t))
+                selected.append(Selected(t.cand, t.fit, verdict, gain / base))
+            r = backfit(selected, r0, ctx)
+            floor = noise_floor(r, ctx)
+            continue
         cand, fit, verdict, gain = accepted
         runner = next(((c.label, g / base) for g, c, _ in scored if c.effect != cand.effect),
                       None)
@@ -430,6 +452,61 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         floor = noise_floor(r, ctx)
     ctx.weights = _weights(floor)
     return Outcome(selected, r, floor, rejected)
+
+
+def _pair(failed, scored, selected, r0, ctx, gate):
+    """Two effects on one joint, each significant beside the other, that neither passes alone:
+    (the trial, the pair's two verdicts) or None. Each alone is fitted with the other's
+    signature in its residual, so both are sized wrong and neither generalises (a link's mass
+    error and an asymmetric friction at the xArm6's shoulder: the friction's constant part
+    takes up the weight's, and the tail, in other postures, shows the misfit). Tried only when
+    a round accepts nothing: the PAIR_FAILED best turned-down candidates, each with the
+    PAIR_PARTNERS candidates that remove most of what it leaves, refitted together with the
+    findings so far. Each of the pair is judged on its own share, as any later finding is."""
+    names = list(ctx.names)
+    test = ~ctx.train
+    found = [s.fit for s in selected]
+    best, seen = None, set()
+    for cand, fit in failed[:PAIR_FAILED]:
+        if cand.joint not in names:
+            continue
+        j = names.index(cand.joint)
+        left = rest(ctx, r0, found + [fit.alone()])
+        base = weighted_sse(left, ctx.weights, test)
+        partners = []
+        for _, other, other_fit in scored:
+            if other.label == cand.label or not np.any(other_fit.pred[:, j]):
+                continue
+            refit = other.fit(left, ctx, other_fit.state or None)
+            if refit is not None:
+                gain = base - weighted_sse(left - refit.pred, ctx.weights, test)
+                if gain > 0:
+                    partners.append((gain, other, refit))
+        partners.sort(key=lambda x: -x[0])
+        for _, other, other_fit in partners[:PAIR_PARTNERS]:
+            key = frozenset((cand.label, other.label))
+            if key in seen:
+                continue
+            seen.add(key)
+            trial = [_Trial(s.cand, s.fit) for s in selected] + [
+                _Trial(cand, fit.alone()), _Trial(other, other_fit.alone())]
+            left_both = backfit(trial, r0, ctx)
+            verdicts = []
+            for t in trial[-2:]:
+                here = _without(t, trial, r0, ctx)
+                verdict = judge(here, t.fit, ctx, gate)
+                small = _leftover(t.fit, verdict, r0 - here, ctx)
+                if small:
+                    verdict.passed = False
+                    verdict.reasons.append(small)
+                verdicts.append(verdict)
+            log.info("pair %s + %s: %s", cand.label, other.label,
+                     "passed" if all(v.passed for v in verdicts) else "rejected")
+            if all(v.passed for v in verdicts):
+                sse = weighted_sse(left_both, ctx.weights, test)
+                if best is None or sse < best[0]:
+                    best = (sse, trial, verdicts)
+    return None if best is None else best[1:]
 
 
 def _polish(selected, r0, ctx, sweeps: int = 2):

@@ -281,6 +281,31 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
 
 
 @pytest.mark.slow
+def test_a_link_mass_error_and_a_friction_at_one_joint_are_found_together():
+    """The second plant's xArm6 with friction on every joint and link 2 at 0.75 of its modelled
+    mass (case 14 of tuning seed 78). At the shoulder, joint 2's asymmetric friction and the
+    lighter link explain each other's torque: fitted alone, the friction removes 47% as much
+    of the held-out tail as of the part it was fitted on and the mass error does worse on the
+    tail than nothing, so the search stopped with 0.49 N·m left on joint 2 and neither named.
+    Fitted as a pair, each passes the gate on its own share."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 14, "plant": "mjplant", "robot": "xarm6", "kind": "multi",
+                        "effect": None, "seed": 7800248, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    truth = [tuple(t) for t in r["truth"]]
+    assert ("link_mass_error", "link2") in truth and ("joint_friction", "joint2") in truth
+    found = [tuple(f) for f in r["found"]]
+    assert set(truth) <= set(found)
+    mass = r["found_params"][found.index(("link_mass_error", "link2"))]
+    planted = r["truth_params"][truth.index(("link_mass_error", "link2"))]["ratio"]
+    # lighter, as planted (0.75); the friction's asymmetry keeps part of the missing weight
+    # (0.84 measured), so its size is asserted within a factor of 2
+    assert 0.5 * (1 - planted) <= 1 - mass["ratio"] <= 2 * (1 - planted)
+    for pair in (("link_mass_error", "link2"), ("joint_friction", "joint2")):
+        assert r["reductions"][found.index(pair)] >= 0.5
+
+
+@pytest.mark.slow
 def test_a_payload_ranked_below_the_last_links_mass_is_still_a_payload():
     """The proxy's xArm6 with friction on every joint and a 1.49 kg payload (case 14 of the
     benchmark's seed 1616, since reported): the last link's mass error ranks first, at 12x the
