@@ -29,14 +29,14 @@ from physics_bridge.drive_profile import find_profile
 from physics_bridge.errors import InvalidArgument
 from . import search
 from .effects import INFO, build_candidates
-from .effects.base import Context, OwnTerms
+from .effects.base import Context, OwnTerms, weighted_sse
 from .effects.delay import shifted
 from .effects.joint_torque import beyond_dry_friction, stick_slip
 from .log_checks import check_against_model
 from .findings_profile import READING_SIDE, profile_from_findings
 from .log_io import LogError, TrajectoryLog, read_log
 from .profile_apply import applied_torque, link_side, profile_friction, reading_minus_link
-from .significance import TORQUE_RESOLUTION, Gate, noise_floor
+from .significance import TORQUE_RESOLUTION, Gate, judge, noise_floor
 from .signals import LIGHT_CUTOFF, MAX_RATE, condition, velocity_lag
 
 log = logging.getLogger(__name__)
@@ -47,6 +47,8 @@ PHASES = ("near_torque_limit", "velocity_reversal", "high_acceleration", "high_s
 UNEXPLAINED_SHARE = 0.2   # a residual above this share of a joint's torque RMS is a misfit
 LOG_RATE_PER_ANALYSIS = 10        # a long log's log-rate signals, per analysis-grid sample
 MIN_LOG_RATE = 5 * LIGHT_CUTOFF   # [Hz] and at least this
+LINK_SIDE_TRIES = 2   # reading-side candidates turned down by the search, judged on the link side
+LINK_SIDE_LAGS = (0.005, 0.015, 0.04)   # [s] an elasticity's take-up times tried there
 
 
 @dataclass(frozen=True)
@@ -408,6 +410,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     cands = build_candidates(ctx)
     rounds = settings.max_findings or (3 * len(names) + 6)
     outcome = search.run(cands, r0, ctx, settings.gate, rounds, progress)
+    _judge_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx)
     r, report_ctx = outcome.residual, ctx
     if any(s.cand.effect in READING_SIDE for s in outcome.selected):
         r, report_ctx = _refit_on_link_side(model_path, trajectory, backend, settings, stuck,
@@ -453,6 +456,95 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     return Diagnosis(gap, where[:10], findings, round(float(unexplained), 4), warnings, series,
                      _time.perf_counter() - start, group_findings(findings, robot.joint_names),
                      floor, bool(misfit_joints))
+
+
+def _judge_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx):
+    """Reading-side candidates that the search turned down for their SNR or generalisation
+    alone (they removed enough), judged again on the link side; each that passes is added to
+    `outcome.selected`. On the reading side the findings are fitted at the encoder's positions
+    and velocities. An elastic joint's reading runs ahead of its link by the deflection, so a
+    friction found there switches at the wrong moments, and what it leaves inflates that
+    joint's floor: on a proxy Panda with friction on every joint and its elbow at 3000
+    N·m/rad, the elasticity removed 26% at SNR 1.0, while with the deflection known every
+    joint's residual fell, the elbow's from 0.087 to 0.014 N·m. Here a candidate is judged by
+    what it removes once the log is prepared again with the readings corrected by it and the
+    other findings are refitted there: the same gate, on the residual of the same findings."""
+    gate = settings.gate
+    tries = [(c, f) for c, f, v in outcome.turned_down
+             if c.effect in READING_SIDE and not f.bound and v.share >= gate.min_gain
+             and v.reduction >= gate.min_reduction][:LINK_SIDE_TRIES]
+    if not tries:
+        return
+    base = None   # the link-side residual of the findings so far, computed when needed
+    for cand, fit in tries:
+        if any(s.cand.effect in READING_SIDE and s.cand.joint == cand.joint
+               for s in outcome.selected):
+            continue
+        if base is None:
+            base = _link_side_residual(model_path, trajectory, backend, settings, stuck,
+                                       outcome.selected, ctx, outcome.residual)
+        fit, after = _best_on_link_side(model_path, trajectory, backend, settings, stuck,
+                                        outcome.selected, ctx, cand, fit)
+        trial = search.Selected(cand, fit, None, 0.0)
+        seen = dataclasses.replace(fit, pred=base - after)
+        verdict = judge(base, seen, ctx, gate)
+        log.info("%s judged on the link side: share %.3f reduction %.2f snr %.1f t %.1f%s",
+                 cand.label, verdict.share, verdict.reduction, verdict.snr,
+                 verdict.consistency, "" if verdict.passed else " rejected")
+        if verdict.passed:
+            trial.fit, trial.verdict, trial.gain_share = seen, verdict, verdict.share
+            outcome.selected.append(trial)
+            base = after
+
+
+def _best_on_link_side(model_path, trajectory, backend, settings, stuck, selected, ctx, cand,
+                       fit):
+    """(the fit, what it and `selected` leave on the link side). An elasticity's take-up time
+    is chosen again there, from LINK_SIDE_LAGS and its own, by the weighted residual on the
+    fitted part of the log (the held-out tail stays out of sample): on the reading side, with
+    the frictions at the encoder's velocity, the proxy Panda's elbow above took the longest
+    searched (80 ms) for its 10 ms, and failed the gate on the link side too (SNR 1.4); at
+    10 or 20 ms it passes (SNR 2.1)."""
+    lags = [None]
+    if cand.effect == "joint_elasticity":
+        lags += [lag for lag in LINK_SIDE_LAGS
+                 if not np.isclose(lag, fit.params.get("take_up_time", 0.0), rtol=0.2)]
+    best = None
+    for lag in lags:
+        # the state, (take-up time, compliance), warm-starts the link-side refits after it
+        tried = fit if lag is None else dataclasses.replace(
+            fit, params={**fit.params, "take_up_time": float(lag)},
+            state=(float(lag), fit.params["compliance"]))
+        after = _link_side_residual(model_path, trajectory, backend, settings, stuck,
+                                    selected + [search.Selected(cand, tried, None, 0.0)], ctx)
+        sse = weighted_sse(after, ctx.weights, ctx.train)
+        if best is None or sse < best[0]:
+            best = (sse, tried, after)
+    return best[1:]
+
+
+def _link_side_residual(model_path, trajectory, backend, settings, stuck, selected, ctx,
+                        residual=None):
+    """What `selected` leave with the readings corrected by their reading-side members and
+    the others refitted there (a copy: `selected` is not changed). Without reading-side
+    members that is `residual`, the search's own, when given."""
+    reading = [s for s in selected if s.cand.effect in READING_SIDE]
+    if not reading and residual is not None:
+        return residual
+    prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
+               "params": s.fit.params} for s in reading]
+    base = find_profile(model_path) if Path(model_path).is_file() else None
+    profile = profile_from_findings(prelim, base, 0.0, effects=READING_SIDE)
+    *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile,
+                           ctx.cache.get("alignment_per_joint"))
+    try:
+        ctx2.weights = ctx.weights
+        fresh = {c.label: c for c in build_candidates(ctx2)}
+        others = [dataclasses.replace(s, cand=fresh[s.cand.label]) for s in selected
+                  if s.cand.effect not in READING_SIDE]
+        return search.backfit(others, r0, ctx2) if others else r0
+    finally:
+        ctx2.engine.close()
 
 
 def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx,

@@ -74,6 +74,8 @@ class Outcome:
     residual: np.ndarray
     floor: np.ndarray
     rejected: list        # (label, reasons) of candidates judged and turned down
+    # (Candidate, Fit, Verdict) of those the search's last round judged and turned down
+    turned_down: list = field(default_factory=list)
 
 
 def _weights(floor: np.ndarray) -> np.ndarray:
@@ -341,7 +343,7 @@ def _tried(ranked):
 def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     """The search; `ctx.weights` is updated in place from the floor at every round."""
     by_label = {c.label: c for c in cands}
-    r, selected, rejected, warm = r0.copy(), [], [], {}
+    r, selected, rejected, warm, turned_down = r0.copy(), [], [], {}, []
     floor = noise_floor(r, ctx)
     round_, redo = 0, 0
     while round_ < max_rounds:
@@ -372,7 +374,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                      verdict.consistency, "" if verdict.passed else " rejected")
             if not verdict.passed:
                 rejected.append((cand.label, verdict.reasons))
-                failed.append((cand, fit))
+                failed.append((cand, fit, verdict))
                 continue
             simpler = _simpler(cand, fit, by_label, scored)
             load = _flange_load(cand, fit, here, ctx, gate, cands)
@@ -407,6 +409,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         if accepted is None:
             pair = _pair(failed, scored, selected, r0, ctx, gate)
             if pair is None:
+                turned_down = failed
                 break
             trial, verdicts = pair
             for s_, t in zip(selected, trial[:-2]):
@@ -451,7 +454,7 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         r = _polish(selected, r0, ctx)
         floor = noise_floor(r, ctx)
     ctx.weights = _weights(floor)
-    return Outcome(selected, r, floor, rejected)
+    return Outcome(selected, r, floor, rejected, turned_down)
 
 
 def _pair(failed, scored, selected, r0, ctx, gate):
@@ -467,7 +470,7 @@ def _pair(failed, scored, selected, r0, ctx, gate):
     test = ~ctx.train
     found = [s.fit for s in selected]
     best, seen = None, set()
-    for cand, fit in failed[:PAIR_FAILED]:
+    for cand, fit, _ in failed[:PAIR_FAILED]:
         if cand.joint not in names:
             continue
         j = names.index(cand.joint)

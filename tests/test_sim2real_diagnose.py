@@ -306,6 +306,30 @@ def test_a_link_mass_error_and_a_friction_at_one_joint_are_found_together():
 
 
 @pytest.mark.slow
+def test_an_elastic_elbow_beside_friction_on_every_joint_is_judged_on_the_link_side():
+    """The proxy's Panda with friction on every joint, a payload and joint 4 at 3050 N·m/rad
+    (case 6 of tuning seed 78). On the reading side the frictions are fitted at the encoder's
+    velocity, which runs ahead of the link by the deflection's rate, so the elasticity removed
+    26% at SNR 1.0 with its take-up at the longest searched (80 ms), and was no finding. Judged
+    on the link side, with its take-up chosen again there, it passes, and the elbow's friction
+    and the payload stay found."""
+    settings = dataclasses.asdict(Settings())
+    r = benchmark_case({"case": 6, "plant": "proxy", "robot": "panda", "kind": "multi",
+                        "effect": None, "seed": 7800240, "duration": 10.0,
+                        "backend": "mujoco", "settings": settings})
+    truth = [tuple(t) for t in r["truth"]]
+    assert ("joint_elasticity", "panda_joint4") in truth
+    found = [tuple(f) for f in r["found"]]
+    assert set(truth) <= set(found)
+    stiffness = r["truth_params"][truth.index(("joint_elasticity", "panda_joint4"))]["stiffness"]
+    fitted = r["found_params"][found.index(("joint_elasticity", "panda_joint4"))]
+    # measured 16% soft: the link-side correction adds compliance and never takes it away
+    assert fitted["stiffness"] == pytest.approx(stiffness, rel=0.3)
+    # the proxy's deflection follows the torque within about 10 ms
+    assert 0.004 <= fitted["take_up_time"] <= 0.03
+
+
+@pytest.mark.slow
 def test_a_payload_ranked_below_the_last_links_mass_is_still_a_payload():
     """The proxy's xArm6 with friction on every joint and a 1.49 kg payload (case 14 of the
     benchmark's seed 1616, since reported): the last link's mass error ranks first, at 12x the
