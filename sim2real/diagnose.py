@@ -531,20 +531,28 @@ def _link_side_residual(model_path, trajectory, backend, settings, stuck, select
     reading = [s for s in selected if s.cand.effect in READING_SIDE]
     if not reading and residual is not None:
         return residual
-    prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
-               "params": s.fit.params} for s in reading]
-    base = find_profile(model_path) if Path(model_path).is_file() else None
-    profile = profile_from_findings(prelim, base, 0.0, effects=READING_SIDE)
-    *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile,
-                           ctx.cache.get("alignment_per_joint"))
+    ctx2, r0, fresh = _prepared_on_link_side(model_path, trajectory, backend, settings, stuck,
+                                             reading, ctx)
     try:
-        ctx2.weights = ctx.weights
-        fresh = {c.label: c for c in build_candidates(ctx2)}
         others = [dataclasses.replace(s, cand=fresh[s.cand.label]) for s in selected
                   if s.cand.effect not in READING_SIDE]
         return search.backfit(others, r0, ctx2) if others else r0
     finally:
         ctx2.engine.close()
+
+
+def _prepared_on_link_side(model_path, trajectory, backend, settings, stuck, reading, ctx):
+    """(context, nominal residual, candidates by label) of the log prepared again with its
+    readings corrected by the reading-side findings `reading`, weighted as `ctx`."""
+    prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
+               "params": s.fit.params} for s in reading]
+    base = find_profile(model_path) if Path(model_path).is_file() else None
+    # the first pass's per-joint timing is passed to prepare as it is, not as a delay
+    profile = profile_from_findings(prelim, base, 0.0, effects=READING_SIDE)
+    *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile,
+                           ctx.cache.get("alignment_per_joint"))
+    ctx2.weights = ctx.weights
+    return ctx2, r0, {c.label: c for c in build_candidates(ctx2)}
 
 
 def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcome, ctx,
@@ -555,18 +563,11 @@ def _refit_on_link_side(model_path, trajectory, backend, settings, stuck, outcom
     torque depends on the arm's pose, so fitting it at the readings of an encoder that is
     0.02 rad off leaves a residual as large as the noise floor. The reading-side findings are
     then corrected by what they still explain on that side, and the pass repeated."""
-    base = find_profile(model_path) if Path(model_path).is_file() else None
     reading = [s for s in outcome.selected if s.cand.effect in READING_SIDE]
     others = [s for s in outcome.selected if s.cand.effect not in READING_SIDE]
     for k in range(passes):
-        prelim = [{"effect": s.cand.effect, "joint": s.cand.joint, "link": s.cand.link,
-                   "params": s.fit.params} for s in reading]
-        # the first pass's per-joint timing is passed to prepare as it is, not as a delay
-        profile = profile_from_findings(prelim, base, 0.0, effects=READING_SIDE)
-        *_, ctx2, r0 = prepare(model_path, trajectory, backend, settings, stuck, profile,
-                               ctx.cache.get("alignment_per_joint"))
-        ctx2.weights = ctx.weights
-        fresh = {c.label: c for c in build_candidates(ctx2)}
+        ctx2, r0, fresh = _prepared_on_link_side(model_path, trajectory, backend, settings,
+                                                 stuck, reading, ctx)
         for s in others:
             s.cand = fresh[s.cand.label]
         r = search.backfit(others, r0, ctx2) if others else r0

@@ -270,6 +270,17 @@ def _leftover(fit, verdict, explained, ctx) -> str | None:
     return None
 
 
+def _judged(here, fit, r0, ctx, gate) -> Verdict:
+    """The gate's verdict on a fit to the residual `here`, failed as well when the fit is too
+    small beside what the findings so far explain on its joints (`_leftover`)."""
+    verdict = judge(here, fit, ctx, gate)
+    small = _leftover(fit, verdict, r0 - here, ctx)
+    if small:
+        verdict.passed = False
+        verdict.reasons.append(small)
+    return verdict
+
+
 def backfit(selected, r0, ctx, sweeps: int = 2, full: bool = False):
     """Refit each selected effect on the residual left by the others (coordinate descent), so
     that an effect found early does not keep absorbing the signature of one found later.
@@ -363,12 +374,8 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
                 if full is not None:
                     fit = full
                     gain = base - weighted_sse(r - fit.pred, ctx.weights, ~ctx.train)
-            verdict = judge(here, fit, ctx, gate)
+            verdict = _judged(here, fit, r0, ctx, gate)
             lower = np.minimum(lower, verdict.floor)
-            small = _leftover(fit, verdict, r0 - here, ctx)
-            if small:
-                verdict.passed = False
-                verdict.reasons.append(small)
             log.info("round %d: %s share %.3f reduction %.2f snr %.1f t %.1f%s", round_ + 1,
                      cand.label, verdict.share, verdict.reduction, verdict.snr,
                      verdict.consistency, "" if verdict.passed else " rejected")
@@ -496,13 +503,7 @@ def _pair(failed, scored, selected, r0, ctx, gate):
             left_both = backfit(trial, r0, ctx)
             verdicts = []
             for t in trial[-2:]:
-                here = _without(t, trial, r0, ctx)
-                verdict = judge(here, t.fit, ctx, gate)
-                small = _leftover(t.fit, verdict, r0 - here, ctx)
-                if small:
-                    verdict.passed = False
-                    verdict.reasons.append(small)
-                verdicts.append(verdict)
+                verdicts.append(_judged(_without(t, trial, r0, ctx), t.fit, r0, ctx, gate))
             log.info("pair %s + %s: %s", cand.label, other.label,
                      "passed" if all(v.passed for v in verdicts) else "rejected")
             if all(v.passed for v in verdicts):
