@@ -482,7 +482,10 @@ def _polish_play(objective, ranges, x, evaluations: int = 60):
         return [float(np.exp(np.log(lo) + c * (np.log(hi) - np.log(lo)))) if lg
                 else float(lo + c * (hi - lo)) for c, (lo, hi), lg in zip(u, ranges, logs)]
 
-    start = np.array(to_unit(x))
+    # a warm start may lie outside the ranges searched now (they are redrawn from the log);
+    # from_unit clips it anyway, and a simplex built around the clipped point is not flattened
+    # against the bound the way scipy's own clipping of an outside simplex flattens it
+    start = np.clip(to_unit(x), 0.0, 1.0)
     dim = len(x)
     res = minimize(lambda u: objective(from_unit(u)), start, method="Nelder-Mead",
                    bounds=[(0.0, 1.0)] * dim,
