@@ -9,7 +9,7 @@ re-estimated from what is left, and the search repeats. Where the model has dry 
 its own, "subtracted" means taken from the torque before that friction holds a stuck joint
 (`joint_torque.rest`).
 
-Three refinements keep close calls honest:
+Four refinements keep close calls honest:
   simpler     backlash with a compliant contact contains elasticity, and a payload (7
               parameters) takes up a link's mass error (1); each is kept only when it adds
               held-out gain over the simpler effect that generalises
@@ -20,6 +20,9 @@ Three refinements keep close calls honest:
               turned down are fitted in pairs with those acting on their joint: two effects
               at one joint, each sized wrong while the other is missing, can both fail alone
               and both pass together (`_pair`)
+  locations   once everything is found, a finding of a joint- or link-located effect moves
+              to another location of its effect that leaves less of the held-out residual
+              with all refitted beside it (`_relocate`)
 """
 
 from __future__ import annotations
@@ -47,6 +50,12 @@ PAYLOAD_RATIO = 2.0  # a last link this many times its modelled mass is carrying
 REFIT_TOP = 4      # candidates re-ranked per round with the findings so far refitted beside them
 PAIR_FAILED = 3    # at a search's end, the best turned-down candidates tried in pairs (`_pair`)
 PAIR_PARTNERS = 3  # ... each with this many partners acting on its joint
+# once everything is found, a finding of these effects moves to another location of its
+# effect that leaves RELOCATE_GAIN less of the held-out residual (`_relocate`); the
+# reading-side effects are placed by their own link-side steps, and their fits cost more
+RELOCATABLE = ("link_mass_error", "joint_friction", "armature", "torque_saturation")
+RELOCATE_GAIN = 0.05
+RELOCATE_TRIES = 6    # ... of the other locations, this many tried, the best alone first
 LEFTOVER = 0.005   # a finding must be this large beside what the others explain on its joints
 # ... and this large on joints the model's own dry friction holds: what the others leave there
 # carries the imperfection of that friction's law as well (likely its smoothed stick-slip
@@ -446,6 +455,9 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
         backfit(selected, r0, ctx, sweeps=1, full=True)
         r = backfit(selected, r0, ctx)
         floor = noise_floor(r, ctx)
+        if _relocate(selected, cands, r0, r, ctx, gate, rejected):
+            r = backfit(selected, r0, ctx)
+            floor = noise_floor(r, ctx)
     r, floor = _prune(selected, r0, r, floor, ctx, gate, rejected)
     # a finding whose refit came to rest on a bound of its physics or its search explains
     # nothing physical, however it was judged before the refit (a null log's wrist play, at a
@@ -536,6 +548,58 @@ def _polish(selected, r0, ctx, sweeps: int = 2):
                 if refit is not None:
                     s.fit = refit
     return rest(ctx, r0, (s.fit for s in selected))
+
+
+def _relocate(selected, cands, r0, r, ctx, gate, rejected) -> bool:
+    """Each finding of a RELOCATABLE effect moved to another location of that effect where,
+    with every other finding refitted beside it, the held-out residual is lower by
+    RELOCATE_GAIN of it and the moved finding passes the gate on its own share; True if any
+    moved. A location is chosen when found, against the residual of that round: on a
+    second-plant xArm6 with link 3 at 0.76 of its mass beside friction on every joint, link
+    2's mass error was taken in round 3, before most frictions, and at 0.60 of its mass stood
+    in for link 3's on joint 2. Once everything was found, link 3 in its place, refitted with
+    the frictions, left 44% of the held-out residual that link 2 left; fitted alone on what
+    the others leave it did worse than link 2 (the frictions held part of its torque), so
+    every other location is tried with all refitted, the RELOCATE_TRIES best alone first. A
+    location already found is not a place to move to."""
+    moved = False
+    test = ~ctx.train
+    for k in range(len(selected)):
+        s = selected[k]
+        if s.cand.effect not in RELOCATABLE:
+            continue
+        taken = {o.cand.label for o in selected}
+        here = _without(s, selected, r0, ctx)
+        places = []
+        for c in cands:
+            if c.effect == s.cand.effect and c.label not in taken:
+                fit = c.fit(here, ctx)
+                if fit is not None and not fit.bound:
+                    places.append((weighted_sse(here - fit.pred, ctx.weights, test), c, fit))
+        places.sort(key=lambda x: x[0])
+        now, best = weighted_sse(r, ctx.weights, test), None
+        for _, c, fit in places[:RELOCATE_TRIES]:
+            trial = [_Trial(o.cand, o.fit) for o in selected]
+            trial[k] = _Trial(c, fit)
+            left = backfit(trial, r0, ctx)
+            sse = weighted_sse(left, ctx.weights, test)
+            if sse < (1.0 - RELOCATE_GAIN) * now and (best is None or sse < best[0]):
+                best = (sse, trial, left)
+        if best is None:
+            continue
+        _, trial, left = best
+        t = trial[k]
+        verdict = _judged(_without(t, trial, r0, ctx), t.fit, r0, ctx, gate)
+        log.info("%s moved to %s: held-out residual %.3g -> %.3g%s", s.cand.label,
+                 t.cand.label, now, best[0], "" if verdict.passed else " (rejected)")
+        if not verdict.passed:
+            continue
+        rejected.append((s.cand.label, [f"moved to {t.cand.label}, which leaves less"]))
+        for o, tr in zip(selected, trial):
+            o.fit = tr.fit
+        selected[k] = Selected(t.cand, t.fit, verdict, s.gain_share)
+        r, moved = left, True
+    return moved
 
 
 def _prune(selected, r0, r, floor, ctx, gate, rejected):

@@ -30,6 +30,15 @@ def _plant_log(tmp_path, planted, name, settings=SETTINGS, seed=SEED, robot=PAND
     return path
 
 
+def _benchmark_case(case, plant, robot, kind, seed, effect=None):
+    """One benchmark case, drawn and diagnosed as `s2r-benchmark` does (10 s, default
+    settings)."""
+    return benchmark_case({"case": case, "plant": plant, "robot": robot, "kind": kind,
+                           "effect": effect, "seed": seed, "duration": 10.0,
+                           "backend": "mujoco",
+                           "settings": dataclasses.asdict(Settings())})
+
+
 def _found(d):
     return {(f["effect"], f["link"] if f["effect"] == "link_mass_error" else f["joint"])
             for f in d.findings}
@@ -242,10 +251,7 @@ def test_a_play_at_the_edge_of_its_take_up_search_is_no_finding_on_a_null_log(pl
     motion (1.0 ms take-up, the shortest searched; proxy) or 57 ms after its torque, which its
     refit moved to the search's 60 ms edge (second plant), each passing the gate. Both rest on
     a bound of their search now, and the clean logs give no finding."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 80, "plant": plant, "robot": "xarm6", "kind": "null",
-                        "effect": None, "seed": 141404322, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(80, plant, "xarm6", "null", 141404322)
     assert r["truth"] == []
     assert r["found"] == []
 
@@ -255,10 +261,7 @@ def test_a_play_that_elasticity_explains_only_in_part_stays_backlash():
     since reported): the play removes 78% of the held-out residual on its joints, elasticity
     alone 58%. Measured over all six joints, whose noise dominates the remainder, the play's
     extra gain looked like 7% and elasticity was reported; on its own joints it is 73%."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 0, "plant": "proxy", "robot": "xarm6", "kind": "single",
-                        "effect": "backlash", "seed": 80802435, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(0, "proxy", "xarm6", "single", 80802435, effect="backlash")
     assert r["truth"] == [["backlash", "joint1"]]
     assert r["found"][:1] == [["backlash", "joint1"]]
     assert r["reductions"][0] >= 0.7
@@ -269,10 +272,7 @@ def test_a_payload_beside_seven_frictions_is_not_a_last_link_fifteen_times_its_m
     the benchmark's seed 1010, since reported): the last link's mass error explains nearly as
     much as the payload, but only at 15.7x the link's modelled mass; the payload is reported,
     with its mass within 5%."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 0, "plant": "proxy", "robot": "xarm6", "kind": "multi",
-                        "effect": None, "seed": 101003086, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(0, "proxy", "xarm6", "multi", 101003086)
     assert ["payload_mass", None] in r["truth"]
     found = [tuple(f) for f in r["found"]]
     assert ("payload_mass", None) in found and ("link_mass_error", "link6") not in found
@@ -288,10 +288,7 @@ def test_a_link_mass_error_and_a_friction_at_one_joint_are_found_together():
     of the held-out tail as of the part it was fitted on and the mass error does worse on the
     tail than nothing, so the search stopped with 0.49 N·m left on joint 2 and neither named.
     Fitted as a pair, each passes the gate on its own share."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 14, "plant": "mjplant", "robot": "xarm6", "kind": "multi",
-                        "effect": None, "seed": 7800248, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(14, "mjplant", "xarm6", "multi", 7800248)
     truth = [tuple(t) for t in r["truth"]]
     assert ("link_mass_error", "link2") in truth and ("joint_friction", "joint2") in truth
     found = [tuple(f) for f in r["found"]]
@@ -306,6 +303,24 @@ def test_a_link_mass_error_and_a_friction_at_one_joint_are_found_together():
 
 
 @pytest.mark.slow
+def test_a_link_mass_error_found_at_the_neighbouring_link_is_moved_to_its_own():
+    """The second plant's xArm6 with friction on every joint and link 3 at 0.76 of its
+    modelled mass (case 8 of tuning seed 78). Link 2's mass error was taken early, against
+    that round's residual, and at 0.60 of its mass stood in for link 3's on joint 2. Once
+    everything is found, link 3 in its place, refitted with the frictions, leaves less than
+    half of the held-out residual that link 2 left, and the finding moves there."""
+    r = _benchmark_case(8, "mjplant", "xarm6", "multi", 7800242)
+    truth = [tuple(t) for t in r["truth"]]
+    assert ("link_mass_error", "link3") in truth
+    found = [tuple(f) for f in r["found"]]
+    assert set(truth) == set(found)
+    mass = r["found_params"][found.index(("link_mass_error", "link3"))]["ratio"]
+    planted = r["truth_params"][truth.index(("link_mass_error", "link3"))]["ratio"]
+    # measured 0.757 for 0.759
+    assert mass == pytest.approx(planted, abs=0.05)
+
+
+@pytest.mark.slow
 def test_an_elastic_elbow_beside_friction_on_every_joint_is_judged_on_the_link_side():
     """The proxy's Panda with friction on every joint, a payload and joint 4 at 3050 N·m/rad
     (case 6 of tuning seed 78). On the reading side the frictions are fitted at the encoder's
@@ -313,10 +328,7 @@ def test_an_elastic_elbow_beside_friction_on_every_joint_is_judged_on_the_link_s
     26% at SNR 1.0 with its take-up at the longest searched (80 ms), and was no finding. Judged
     on the link side, with its take-up chosen again there, it passes, and the elbow's friction
     and the payload stay found."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 6, "plant": "proxy", "robot": "panda", "kind": "multi",
-                        "effect": None, "seed": 7800240, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(6, "proxy", "panda", "multi", 7800240)
     truth = [tuple(t) for t in r["truth"]]
     assert ("joint_elasticity", "panda_joint4") in truth
     found = [tuple(f) for f in r["found"]]
@@ -335,10 +347,7 @@ def test_a_payload_ranked_below_the_last_links_mass_is_still_a_payload():
     benchmark's seed 1616, since reported): the last link's mass error ranks first, at 12x the
     link's modelled mass, and is replaced by the payload, which then leaves nothing for the
     offset and the second link mass that stood in for its COM."""
-    settings = dataclasses.asdict(Settings())
-    r = benchmark_case({"case": 14, "plant": "proxy", "robot": "xarm6", "kind": "multi",
-                        "effect": None, "seed": 161604862, "duration": 10.0,
-                        "backend": "mujoco", "settings": settings})
+    r = _benchmark_case(14, "proxy", "xarm6", "multi", 161604862)
     found = [tuple(f) for f in r["found"]]
     assert set(map(tuple, r["truth"])) <= set(found) and len(found) == len(r["truth"])
     payload = r["found_params"][found.index(("payload_mass", None))]
