@@ -597,7 +597,9 @@ def _relocate(selected, cands, r0, r, ctx, gate, rejected) -> bool:
         rejected.append((s.cand.label, [f"moved to {t.cand.label}, which leaves less"]))
         for o, tr in zip(selected, trial):
             o.fit = tr.fit
-        selected[k] = Selected(t.cand, t.fit, verdict, s.gain_share)
+        # its share of what the others leave, as the link-side findings report theirs: the
+        # share it was ranked by belonged to the location it left
+        selected[k] = Selected(t.cand, t.fit, verdict, verdict.share)
         r, moved = left, True
     return moved
 
