@@ -254,6 +254,42 @@ def test_a_policy_for_another_env_exits_2_before_any_episode(source, bundle, cap
     assert_error(outcome, "does not fit", "observation")
 
 
+def _panda_copy(tmp_path, forearm: str = "0.384") -> Path:
+    """pybullet_data's Panda saved as `panda.urdf` in a folder of its own (its meshes linked
+    beside it), with the forearm (joint 5's offset from joint 4, 0.384 m) as given."""
+    import pybullet_data
+
+    src = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    folder = tmp_path / f"panda_{forearm}"
+    folder.mkdir()
+    (folder / "meshes").symlink_to(src.parent / "meshes")
+    text = src.read_text()
+    assert text.count('xyz="-0.0825 0.384 0"') == 1
+    (folder / "panda.urdf").write_text(text.replace('xyz="-0.0825 0.384 0"',
+                                                    f'xyz="-0.0825 {forearm} 0"'))
+    return folder / "panda.urdf"
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_a_policy_refuses_another_arm_saved_under_its_robots_name(bundle, tmp_path, capsys):
+    """A model file is known by its name: a Panda with a 5 cm longer forearm saved as
+    panda.urdf has the bundled policy's robot name and joints. Its end-effector Jacobian at the
+    policy's home is not the one in the manifest, so the policy is refused before any episode;
+    the unchanged copy, whose home is derived from the file, runs."""
+    longer = _panda_copy(tmp_path, "0.434")
+    outcome = cli(main, _validate(bundle, "--robot", str(longer)), capsys)
+    assert_error(outcome, "does not fit", "Jacobian", "robot panda")
+    assert_ok(cli(main, _validate(bundle, "--robot", str(_panda_copy(tmp_path))), capsys))
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_robot_kinematics_in_a_manifest_are_checked_when_read(bundle, capsys):
+    manifest = json.loads((bundle / "manifest.json").read_text())
+    manifest["robot_kinematics"]["ee_jacobian_at_home"][0][0] = float("nan")
+    (bundle / "manifest.json").write_text(json.dumps(manifest))
+    assert_error(cli(main, _validate(bundle), capsys), "manifest.json", "robot_kinematics")
+
+
 @pytest.mark.hostile("traceback")
 @pytest.mark.parametrize("argv,names", [
     (["--episodes", "0"], ["--episodes"]),

@@ -1,8 +1,9 @@
 """Policy bundles: a folder that describes a trained policy and loads without running any code.
 
     manifest.json   what the policy is for (env id, robot, control mode, observation and action
-                    sizes, action bounds), its network (architecture, activation), a sha256 per
-                    file, and how it was made (command, seed, steps, wall time, versions)
+                    sizes, action bounds, the robot's kinematics: `robot_match`), its network
+                    (architecture, activation), a sha256 per file, and how it was made
+                    (command, seed, steps, wall time, versions)
     actor.pt        the deterministic actor's weights: a torch state_dict of plain tensors,
                     read with torch.load(weights_only=True)
     obs_norm.json   the observation statistics (mean, var, clip, epsilon), when normalised
@@ -26,6 +27,8 @@ import numpy as np
 from physics_bridge.errors import DamagedInstallation, InvalidArgument, ModelLoadError, describe
 from physics_bridge.installation import data_path, installation, shipped
 from physics_bridge.outputs import write_file
+
+from . import robot_match
 
 FORMAT = "physics_bridge.policy/1"
 MANIFEST, ACTOR, NORM, ONNX = "manifest.json", "actor.pt", "obs_norm.json", "policy.onnx"
@@ -99,6 +102,9 @@ class Manifest:
     normalized: bool
     files: dict          # file name -> sha256
     provenance: dict     # how it was made
+    # the robot's kinematics (`robot_match`), compared with the env's before any episode;
+    # None in bundles written before it was recorded, which are matched by robot name only
+    robot_kinematics: dict | None = None
 
     def to_json(self) -> dict:
         return {"format": FORMAT, "env": self.env, "robot": self.robot, "control": self.control,
@@ -106,7 +112,9 @@ class Manifest:
                 "action_low": list(self.action_low), "action_high": list(self.action_high),
                 "net_arch": list(self.net_arch), "activation": self.activation,
                 "normalized": self.normalized, "files": self.files,
-                "provenance": self.provenance}
+                "provenance": self.provenance,
+                **({} if self.robot_kinematics is None
+                   else {"robot_kinematics": self.robot_kinematics})}
 
     @classmethod
     def read(cls, folder: Path) -> "Manifest":
@@ -130,7 +138,9 @@ class Manifest:
                     tuple(_number(v) for v in _items(data["action_high"])),
                     tuple(_whole(v) for v in _items(data["net_arch"])), _text(data["activation"]),
                     _flag(data["normalized"]), _files(data["files"]),
-                    dict(data.get("provenance", {})))
+                    dict(data.get("provenance", {})),
+                    None if data.get("robot_kinematics") is None
+                    else robot_match.parsed(data["robot_kinematics"]))
         except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise PolicyFileError(path, f"manifest field missing or malformed ({describe(exc)})",
                                   hint="Re-export or re-train the policy") from None
@@ -170,6 +180,10 @@ class Manifest:
         robot = getattr(getattr(u, "robot", None), "name", None)
         if self.robot and robot and robot != self.robot:
             problems.append(f"robot {robot} (policy: {self.robot})")
+        elif self.robot_kinematics is not None and getattr(u, "engine", None) is not None:
+            # the same name is not the same arm: a file's name is its stem
+            problems += [f"robot {robot}: {d}"
+                         for d in robot_match.differences(self.robot_kinematics, env)]
         control = getattr(u, "control", None)
         if self.control and control and control != self.control:
             problems.append(f"control {control} (policy: {self.control})")

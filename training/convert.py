@@ -65,7 +65,7 @@ def bundle_from_model(model, vecnormalize, folder, env_info: dict, provenance: d
         action_low=tuple(float(v) for v in np.ravel(space.low)),
         action_high=tuple(float(v) for v in np.ravel(space.high)),
         net_arch=_net_arch(policy), activation=_activation(policy), normalized=False,
-        files={}, provenance=provenance)
+        files={}, provenance=provenance, robot_kinematics=env_info.get("robot_kinematics"))
     return write_bundle(Path(folder), actor_state(policy), manifest, _normalizer(vecnormalize))
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.progress import progress
 
-from . import env_id, require_rl
+from . import env_id, require_rl, robot_match
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -207,7 +207,8 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
                 batch_size=2, policy_kwargs={"net_arch": list(cfg.net_arch)})
     student = _Student(model, norm, cfg.clip_obs)
     env_ = venv.envs[0]
-    env_info = {"env": full, "robot": env_.robot.name, "control": env_.control}
+    env_info = {"env": full, "robot": env_.robot.name, "control": env_.control,
+                "robot_kinematics": robot_match.kinematics(env_)}
     expert_class = demonstrator(env)
     expert = expert_class(env_)
     rng = np.random.default_rng(seed)

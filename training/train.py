@@ -18,7 +18,7 @@ from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.outputs import OutputFolder, sha256
-from . import env_id, is_bridge_env, make_env, require_rl
+from . import env_id, is_bridge_env, make_env, require_rl, robot_match
 from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError
 from .convert import bundle_from_model
 
@@ -138,7 +138,9 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
     kwargs = dict(env_kwargs or {})
     probe = make_env(full, backend, **kwargs)  # fail fast, with our error, on a bad env/backend
     env_info = {"env": full, "robot": getattr(getattr(probe.unwrapped, "robot", None), "name", None),
-                "control": getattr(probe.unwrapped, "control", None)}
+                "control": getattr(probe.unwrapped, "control", None),
+                "robot_kinematics": robot_match.kinematics(probe)
+                if is_bridge_env(full) else None}
     probe.close()
     folder.prepare()
     try:

@@ -1,0 +1,111 @@
+"""The robot a policy was trained on, recorded in its manifest and compared with the robot of
+the env it is run on.
+
+A robot is known to an env by its name, and a model file's name is its stem, so a policy for
+`ur10_robot.urdf` would run on any other arm saved under that name, with no error and nonsense
+actions. What the policy learned depends on the arm's kinematics, so that is what is recorded:
+the joint names, their limits, the end-effector link, and its Jacobian at the policy's home pose
+(link lengths and axes, independent of the masses that domain randomisation changes and of the
+inertials that `urdf-fix` repairs). Both engines compute the Jacobian alike (they agree to the
+recorded 1e-6 on the bundled Panda). The home itself is not compared: a copy of a bundled arm
+gets a home derived from its file, and starting elsewhere is not being another arm.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# [rad or m, and m/rad] entries closer than this are the same robot: far above the two engines'
+# disagreement, far below any change of a link length or a limit that a policy would notice
+TOLERANCE = 1e-3
+DIGITS = 6   # recorded to 1e-6
+
+
+def kinematics(env) -> dict:
+    """The record of the env's robot: joint names, limits, the end-effector link, the home
+    pose and the end effector's Jacobian there."""
+    u = env.unwrapped
+    return {"joints": list(u.engine.joint_names),
+            "lower": [_limit(v) for v in u.lower], "upper": [_limit(v) for v in u.upper],
+            "ee_link": u.robot.ee_link, "home": [round(float(v), DIGITS) for v in u.home],
+            "ee_jacobian_at_home": _jacobian(u, u.robot.ee_link, u.home)}
+
+
+def _jacobian(u, link: str, q) -> list:
+    jac = u.engine.jacobian(link, np.asarray(q, dtype=float))
+    return [[round(float(v), DIGITS) for v in row] for row in jac]
+
+
+def _limit(v) -> float | None:
+    """A limit as recorded: None for a joint without one (JSON has no infinity)."""
+    return round(float(v), DIGITS) if math.isfinite(v) else None
+
+
+def parsed(data) -> dict:
+    """A manifest's record, checked for shape and finite numbers (ValueError otherwise, naming
+    the field, which the manifest reader reports as malformed)."""
+    try:
+        return _parsed(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        detail = f"no {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise ValueError(f"robot_kinematics: {detail}") from None
+
+
+def _parsed(data) -> dict:
+    if not isinstance(data, dict):
+        raise TypeError(f"an object expected, got {type(data).__name__}")
+    joints = data["joints"]
+    if not isinstance(joints, list) or not all(isinstance(j, str) for j in joints):
+        raise TypeError("joints must be a list of joint names")
+    n = len(joints)
+    lower, upper = _numbers(data["lower"], n, True), _numbers(data["upper"], n, True)
+    if not isinstance(data["ee_link"], str):
+        raise TypeError("ee_link must be a link name")
+    rows = data["ee_jacobian_at_home"]
+    if not isinstance(rows, list) or len(rows) != 6:
+        raise ValueError("ee_jacobian_at_home must have 6 rows")
+    return {"joints": joints, "lower": lower, "upper": upper, "ee_link": data["ee_link"],
+            "home": _numbers(data["home"], n),
+            "ee_jacobian_at_home": [_numbers(row, n) for row in rows]}
+
+
+def _numbers(values, n: int, limits: bool = False) -> list:
+    if not isinstance(values, list) or len(values) != n:
+        raise ValueError(f"expected a list of {n} numbers, one per joint")
+    out = []
+    for v in values:
+        if v is None and limits:
+            out.append(None)
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"expected finite numbers, got {v!r}")
+        out.append(float(v))
+    return out
+
+
+def _shown(v) -> str:
+    return "none" if v is None else f"{v:.4g}"
+
+
+def differences(recorded: dict, env) -> list[str]:
+    """What differs between the recorded robot and the env's, in words (empty if nothing).
+    The Jacobian is compared at the recorded home: an env whose home was derived from the
+    model file (a copy of a bundled arm) starts elsewhere, which is no other arm."""
+    now = kinematics(env)
+    if now["joints"] != recorded["joints"]:
+        return [f"joints {now['joints']} (policy: {recorded['joints']})"]
+    if now["ee_link"] != recorded["ee_link"]:
+        return [f"end-effector link {now['ee_link']} (policy: {recorded['ee_link']})"]
+    out = []
+    for key, what in (("lower", "lower limit"), ("upper", "upper limit")):
+        for name, a, b in zip(now["joints"], now[key], recorded[key]):
+            if (a is None) != (b is None) or (a is not None and abs(a - b) > TOLERANCE):
+                out.append(f"{name} {what} {_shown(a)} (policy: {_shown(b)})")
+    here = _jacobian(env.unwrapped, recorded["ee_link"], recorded["home"])
+    gap = float(np.max(np.abs(np.subtract(here, recorded["ee_jacobian_at_home"]))))
+    if gap > TOLERANCE:
+        out.append(f"end-effector Jacobian at home differs by up to {gap:.3g} (link lengths "
+                   "or joint axes differ)")
+    return out
