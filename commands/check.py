@@ -19,7 +19,8 @@ import numpy as np
 
 from physics_bridge import agreement, available_backends, load_robot_model, make_engine
 from physics_bridge.agreement import BOX_FORCE_RTOL, TARGETS
-from physics_bridge.errors import BackendNotAvailable
+from physics_bridge.drive_profile import DriveProfile, profile_path
+from physics_bridge.errors import BackendNotAvailable, ModelLoadError
 from physics_bridge.model.mjcf_twin import converted
 from physics_bridge.model.source import is_mjcf
 from physics_bridge.robots import resolve_robot, robot_spec
@@ -52,6 +53,7 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
     else:
         path = resolve_robot(robot)[0]
     model = load_robot_model(path, home=home)
+    drive = _drive_profile(path, model)
     say("loading the robot in both engines")
     engines = [make_engine(b, model, dt=dt, ground=False) for b in backends[:2]]
     try:
@@ -106,12 +108,29 @@ def run_check(robot, dt: float = 0.001, duration: float = 5.0, n_configs: int = 
         "all_passed": all_passed, "explanations": [e.to_dict() for e in explanations],
         "explained": explained, "ok": all_passed or explained,
         "seconds": time.perf_counter() - started,
+        "drive_profile": drive,
         "mjcf": None if conversion is None else {
             "urdf_twin": str(conversion.urdf), "root_link": conversion.root_link,
             "without_urdf_equivalent": [u.to_dict() for u in conversion.unsupported
                                         if u.severity == "warning"]},
     }
     return AgreementReport(result, traces, list(model.joint_names))
+
+
+def _drive_profile(path, model) -> str | None:
+    """The drive profile beside the model file (`diagnose --write-model` writes one), read and
+    checked against the model's joints as `make_engine` will read it, or None. The battery
+    does not apply it: it compares the two engines, and a profile acts alike in both."""
+    where = profile_path(path)
+    if not Path(path).is_file() or not where.is_file():
+        return None
+    profile = DriveProfile.load(where)
+    unknown = sorted(set(profile.joints) - set(model.joint_names))
+    if unknown:
+        raise ModelLoadError(where, f"names joints the model lacks: {unknown}", "joints",
+                             f"The model's joints are {', '.join(model.joint_names)}; write "
+                             "the profile again for this model, or remove it")
+    return str(where)
 
 
 def _mjcf_twin(robot, say):
@@ -175,6 +194,10 @@ def print_report(result: dict, console) -> None:
                          "moves there:" if lost else ""))
         for u in lost:
             console.print(f"  {u['element']}: {u['property']}: {u['action']}")
+    if result.get("drive_profile"):
+        console.print(f"drive profile {result['drive_profile']}: read and valid; not applied "
+                      "here (the battery compares the engines, and make_engine applies the "
+                      "profile alike in both)")
     for e in result["explanations"]:
         mark = "[green]explained[/]" if e["explains"] else "not explained"
         console.print(f"{mark}: {e['text']}")
