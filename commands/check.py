@@ -19,8 +19,8 @@ import numpy as np
 
 from physics_bridge import agreement, available_backends, load_robot_model, make_engine
 from physics_bridge.agreement import BOX_FORCE_RTOL, TARGETS
-from physics_bridge.drive_profile import DriveProfile, profile_path
-from physics_bridge.errors import BackendNotAvailable, ModelLoadError
+from physics_bridge.drive_profile import find_profile, profile_path
+from physics_bridge.errors import BackendNotAvailable
 from physics_bridge.model.mjcf_twin import converted
 from physics_bridge.model.source import is_mjcf
 from physics_bridge.robots import resolve_robot, robot_spec
@@ -121,16 +121,9 @@ def _drive_profile(path, model) -> str | None:
     """The drive profile beside the model file (`diagnose --write-model` writes one), read and
     checked against the model's joints as `make_engine` will read it, or None. The battery
     does not apply it: it compares the two engines, and a profile acts alike in both."""
-    where = profile_path(path)
-    if not Path(path).is_file() or not where.is_file():
+    if not Path(path).is_file() or find_profile(path, model.joint_names) is None:
         return None
-    profile = DriveProfile.load(where)
-    unknown = sorted(set(profile.joints) - set(model.joint_names))
-    if unknown:
-        raise ModelLoadError(where, f"names joints the model lacks: {unknown}", "joints",
-                             f"The model's joints are {', '.join(model.joint_names)}; write "
-                             "the profile again for this model, or remove it")
-    return str(where)
+    return str(profile_path(path))
 
 
 def _mjcf_twin(robot, say):

@@ -36,11 +36,18 @@ def make_engine(backend: str, robot, objects: Sequence[SceneObject] = (), dt: fl
     """
     cls = engine_class(backend)
     model = robot if isinstance(robot, RobotModel) else load_robot_model(robot, packages, home)
+    if isinstance(drive, str) and drive == "auto":  # read first: a bad profile loads no engine
+        drive = None if isinstance(robot, RobotModel) else drive_profile.find_profile(
+            model.path, model.joint_names)
     engine = cls(model, objects=tuple(objects), dt=dt, gravity=gravity, fixed_base=fixed_base,
                  ground=ground, self_collision=self_collision)
-    if isinstance(drive, str) and drive == "auto":
-        drive = None if isinstance(robot, RobotModel) else drive_profile.find_profile(model.path)
-    return engine if drive is None else drive_profile.DrivenEngine(engine, drive)
+    if drive is None:
+        return engine
+    try:
+        return drive_profile.DrivenEngine(engine, drive)
+    except BaseException:
+        engine.close()
+        raise
 
 
 __all__ = [

@@ -182,10 +182,19 @@ def profile_path(model_path) -> Path:
     return model_path.with_name(model_path.stem + SUFFIX)
 
 
-def find_profile(model_path) -> DriveProfile | None:
-    """The profile beside `model_path`, or None."""
+def find_profile(model_path, joints=None) -> DriveProfile | None:
+    """The profile beside `model_path`, or None; with the model's `joints`, a profile that
+    names any other joint is refused here, naming its file (ModelLoadError)."""
     path = profile_path(model_path)
-    return DriveProfile.load(path) if path.is_file() else None
+    if not path.is_file():
+        return None
+    profile = DriveProfile.load(path)
+    unknown = sorted(set(profile.joints) - set(joints)) if joints is not None else []
+    if unknown:
+        raise ModelLoadError(path, f"names joints the model lacks: {unknown}", "joints",
+                             f"The model's joints are {', '.join(joints)}; write the profile "
+                             "again for this model, or remove it")
+    return profile
 
 
 # ----- application while stepping an engine (causal) -----------------------------------------

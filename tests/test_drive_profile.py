@@ -124,3 +124,22 @@ def test_each_joint_lags_by_the_delay_plus_its_timing(iiwa):
         applied.append(e._applied[5:].copy())
     assert [list(a) for a in applied] == [[0, 0]] * 3 + [[1, 0]] * 2 + [[1, 1]] * 2
     driven.close()
+
+
+@pytest.mark.parametrize("backend", pb.available_backends())
+def test_a_profile_for_another_model_is_refused_by_make_engine_naming_its_file(backend,
+                                                                              tmp_path):
+    """A profile beside the model that names a joint the model lacks: the error names the
+    profile file and the joint (it said neither before), and no engine is loaded for it."""
+    import pybullet_data
+
+    model = tmp_path / "iiwa.urdf"
+    base = f"{pybullet_data.getDataPath()}/kuka_iiwa"
+    (tmp_path / "meshes").symlink_to(f"{base}/meshes")
+    model.write_bytes(open(f"{base}/model.urdf", "rb").read())
+    profile_path(model).write_text('{"version": 1, "joints": {"panda_joint2": '
+                                   '{"encoder_offset": 0.01}}}')
+    with pytest.raises(ModelLoadError) as caught:
+        pb.make_engine(backend, model)
+    for name in ("iiwa.drive.json", "panda_joint2", "lbr_iiwa_joint_1"):
+        assert name in str(caught.value), str(caught.value)
