@@ -56,6 +56,9 @@ def test_short_training_of_each_task_end_to_end(task, backend, tmp_path):
     pol = load_policy(r.out)
     assert (pol.manifest.env, pol.manifest.robot, pol.manifest.control) == (
         f"physics_bridge/{task}-v0", "panda", "joint_delta")
+    # the arm it was trained on, as the bundled policies record it
+    bundled = load_policy(f"reach_{backend}").manifest.robot_kinematics
+    assert pol.manifest.robot_kinematics["ee_jacobian_at_home"] == bundled["ee_jacobian_at_home"]
     v = validate(r.out, task, [backend], episodes=2, seed=1_000_000)
     assert v["per_backend"][backend]["episodes"] == 2
     flag = {"Pick": "dropped", "ReachAvoid": "collided"}[task]
@@ -115,6 +118,7 @@ def test_imitation_end_to_end(tmp_path):
     assert rounds[1]["samples"] > rounds[0]["samples"] > 0  # DAgger adds the policy's states
     pol = load_policy(r.out)
     assert pol.manifest.net_arch == (32, 32) and pol.manifest.env == "physics_bridge/Pick-v0"
+    assert pol.manifest.robot_kinematics["joints"][:1] == ["panda_joint1"]
     assert pol.normalizer is not None and pol.normalizer.var.max() > 0  # from the data
     ex = export(r.out, tmp_path / "bc.onnx", n_check=50)
     assert ex.max_abs_diff <= PARITY_TOLERANCE
