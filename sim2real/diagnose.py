@@ -156,7 +156,9 @@ def prepare(model_path, trajectory: TrajectoryLog, backend: str, settings: Setti
     robot = load_robot_model(model_path)
     given = profile is not None
     if not given:
-        profile = find_profile(model_path) if Path(model_path).is_file() else None
+        # with the model's joints: a profile for another model would be applied in part
+        profile = (find_profile(model_path, robot.joint_names) if Path(model_path).is_file()
+                   else None)
     # the profile is applied to the log below, so the engine is the model file's alone
     engine = make_engine(backend, robot, dt=1e-3, ground=False)
     if profile is not None and profile.gravity is not None:

@@ -149,3 +149,21 @@ def test_readings_a_little_past_a_joint_limit_are_diagnosed(payload, tmp_path):
     d = diagnose_log(str(model), payload)
     assert [f["effect"] for f in d.findings] == ["payload_mass"]
     assert d.findings[0]["params"]["mass"] == pytest.approx(1.0, rel=0.1)
+
+
+def test_a_drive_profile_for_another_model_is_an_error_naming_it(clean, tmp_path, capsys):
+    """A profile beside the model naming a joint the model lacks was applied in part, the
+    joints it names silently ignored; it is refused before any fit, naming the profile."""
+    from pathlib import Path
+
+    src = Path(PANDA)
+    (tmp_path / "meshes").symlink_to(src.parent / "meshes")
+    model = tmp_path / "panda.urdf"
+    model.write_bytes(src.read_bytes())
+    (tmp_path / "panda.drive.json").write_text(
+        '{"version": 1, "delay": 0.004, "joints": {"lbr_iiwa_joint_2": {"encoder_offset": 0.02}}}')
+    log = write_log(tmp_path / "clean.csv", clean)
+    assert main(["diagnose", str(model), str(log)]) == 2
+    err = capsys.readouterr().err
+    assert "panda.drive.json" in err and "lbr_iiwa_joint_2" in err and "panda_joint1" in err
+    assert "Traceback" not in err
