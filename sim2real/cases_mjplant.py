@@ -17,10 +17,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from physics_bridge.mujoco_messages import route_to_logging
+
 from . import case_rules
 from .mjplant import Planted, PlantSettings, PlantUnstable, run_plant
 from .mjplant.model import effective_inertia, gravity_and_inertia, inverse_dynamics
 from .mjplant.plant import BACKLASH_FORMS, EFFECTS, controller_gains, experiment
+
+route_to_logging()  # the plant reports its divergence as PlantUnstable, on no stdout or file
 
 RATED_PAYLOAD = {"panda": 3.0, "iiwa": 7.0, "xarm6": 5.0}   # [kg], the vendors' figures
 MULTI_OTHERS = tuple(e for e in EFFECTS if e != "joint_friction")

@@ -6,6 +6,9 @@ the argument, joint, link or file (tests/hostile.py)."""
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -14,7 +17,7 @@ from hypothesis import strategies as st
 
 import physics_bridge as pb
 from physics_bridge.robots import bundled_robot
-from tests.hostile import PENDULUM, python, tree
+from tests.hostile import PENDULUM, ROOT, python, tree
 
 NAN, INF = float("nan"), float("inf")
 
@@ -368,6 +371,52 @@ def test_an_unstable_state_reports_the_time_it_happened(backend, tmp_path):
         eng.reset([0.0], [1e12])
         err = raises(pb.SimulationDiverged, lambda: eng.step(500), "hinge")
         assert err.time <= 0.002 + 1e-12
+
+
+_NAN_STATE = """
+import sys
+import physics_bridge as pb
+{setup}
+with pb.make_engine("mujoco", sys.argv[1], ground=False) as eng:
+    eng.reset([0.0], [1e300])
+    try:
+        eng.step(1)
+    except pb.SimulationDiverged as err:
+        print("diverged at", err.time)
+"""
+
+
+def _nan_state_in(folder, urdf, setup=""):
+    """A MuJoCo engine stepped from a NaN state, in its own interpreter with `folder` as the
+    working directory: (stdout, stderr, the files left in `folder`)."""
+    proc = subprocess.run([sys.executable, "-c", _NAN_STATE.format(setup=setup), str(urdf)],
+                          cwd=folder, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout, proc.stderr, sorted(p.name for p in folder.iterdir())
+
+
+@pytest.mark.hostile("data_loss")
+def test_a_diverged_mujoco_step_writes_no_log_file_and_nothing_on_stdout(tmp_path, pendulum_path):
+    """MuJoCo's own handler printed "WARNING: Nan, Inf or huge value in QVEL ..." on stdout,
+    where a command's JSON goes, and wrote MUJOCO_LOG.TXT into the user's working directory.
+    The error still names the time; MuJoCo's text goes to the debug log."""
+    folder = tmp_path / "cwd"
+    folder.mkdir()
+    stdout, stderr, files = _nan_state_in(folder, pendulum_path)
+    assert stdout.strip() == "diverged at 0.0" and files == []
+    assert "WARNING" not in stderr
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_a_mujoco_warning_handler_the_user_installed_is_kept(tmp_path, pendulum_path):
+    folder = tmp_path / "cwd"
+    folder.mkdir()
+    setup = ("import mujoco\nmujoco.set_mju_user_warning("
+             "lambda text: print('mine:', text.split('.')[0]))")
+    stdout, _, files = _nan_state_in(folder, pendulum_path, setup)
+    assert stdout.splitlines() == ["mine: Nan, Inf or huge value in QVEL at DOF 0",
+                                   "diverged at 0.0"] and files == []
 
 
 @pytest.mark.hostile("silent_wrong")

@@ -26,10 +26,13 @@ from ..engine import (GROUND, NATIVE, UNSUPPORTED, BasePhysicsEngine, Capabiliti
 from ..errors import CapabilityMissing, ModelLoadError, SimulationDiverged
 from ..model import Inertial
 from ..model.meshes import MUJOCO_FORMATS, with_readable_meshes
+from ..mujoco_messages import route_to_logging
 from ..model.mujoco_spec import (DEFAULT_FRICTION, actuator_name, add_torque_actuators,
                                  apply_joint_properties, exclude_self_collision_pairs,
                                  urdf_for_mujoco)
 from ..objects import SceneObject
+
+route_to_logging()  # not MuJoCo's stdout and MUJOCO_LOG.TXT: steps raise SimulationDiverged
 
 # Collision bit masks. Robot geoms are type 1 and collide with type 2 (world, objects); objects
 # and the ground are type 2 and collide with both. Self-collision adds bit 1 to the robot's
