@@ -87,6 +87,25 @@ def python(code: str, timeout=300) -> Outcome:
     return Outcome(proc.returncode, proc.stdout, proc.stderr)
 
 
+def pybullet_data_copy(folder: Path, model: str, name: str | None = None,
+                       replace: tuple[str, str] | None = None) -> Path:
+    """pybullet_data's `model` (e.g. "kuka_iiwa/model.urdf") saved in `folder` as `name` (its
+    own name by default), its meshes linked beside it, with the one occurrence of replace[0]
+    replaced by replace[1]. A model file is known by its name and its folder: a copy is how a
+    user's own file under a bundled robot's name, or with a profile beside it, is made."""
+    import pybullet_data
+
+    src = Path(pybullet_data.getDataPath()) / model
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "meshes").symlink_to(src.parent / "meshes")
+    text = src.read_text()
+    if replace is not None:
+        assert text.count(replace[0]) == 1, replace[0]
+        text = text.replace(*replace)
+    path = folder / (name or src.name)
+    path.write_text(text)
+    return path
+
 def cases(table: dict) -> list:
     """pytest.param per entry of {id: (..., failure class)}, tagged with its class."""
     return [pytest.param(key, marks=pytest.mark.hostile(table[key][-1]), id=key)

@@ -6,6 +6,7 @@ import json
 
 from commands.cli import main
 from tests.conftest import need_two_backends
+from tests.hostile import pybullet_data_copy
 
 
 def test_check_writes_json_and_passes_on_iiwa(tmp_path, capsys):
@@ -39,23 +40,11 @@ def test_check_on_a_model_with_no_arm_exits_2_naming_its_joints(tmp_path, capsys
     assert "arm_joints" in err and "Traceback" not in err
 
 
-def _iiwa_copy(tmp_path):
-    """pybullet_data's iiwa in a folder of its own (its meshes linked beside it)."""
-    import pybullet_data
-    from pathlib import Path
-
-    src = Path(pybullet_data.getDataPath()) / "kuka_iiwa"
-    (tmp_path / "meshes").symlink_to(src / "meshes")
-    model = tmp_path / "iiwa.urdf"
-    model.write_bytes((src / "model.urdf").read_bytes())
-    return model
-
-
 def test_check_reads_the_drive_profile_beside_the_model(tmp_path, capsys):
     """A profile written by `diagnose --write-model` is read and named; the battery compares
     the engines without it (it acts alike in both)."""
     need_two_backends()
-    model = _iiwa_copy(tmp_path)
+    model = pybullet_data_copy(tmp_path, "kuka_iiwa/model.urdf", "iiwa.urdf")
     profile = tmp_path / "iiwa.drive.json"
     profile.write_text(json.dumps({"version": 1, "delay": 0.004,
                                    "joints": {"lbr_iiwa_joint_2": {"encoder_offset": 0.01}}}))
@@ -69,7 +58,7 @@ def test_check_reads_the_drive_profile_beside_the_model(tmp_path, capsys):
 def test_check_refuses_a_drive_profile_for_another_model(tmp_path, capsys):
     """A profile naming a joint the model lacks would stop make_engine later; check says so
     now, naming the profile and the joint, before any engine runs, and changes no file."""
-    model = _iiwa_copy(tmp_path)
+    model = pybullet_data_copy(tmp_path, "kuka_iiwa/model.urdf", "iiwa.urdf")
     profile = tmp_path / "iiwa.drive.json"
     profile.write_text(json.dumps({"version": 1, "joints": {"panda_joint2": {"encoder_offset": 0.01}}}))
     before = (model.read_bytes(), profile.read_bytes())

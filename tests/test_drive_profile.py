@@ -8,6 +8,7 @@ import physics_bridge as pb
 from physics_bridge.drive_profile import (DriveProfile, DrivenEngine, JointDrive, find_profile,
                                           profile_path)
 from physics_bridge.errors import InvalidArgument, ModelLoadError
+from tests.hostile import pybullet_data_copy
 
 
 def test_a_profile_round_trips_and_lives_beside_its_model(tmp_path):
@@ -131,12 +132,7 @@ def test_a_profile_for_another_model_is_refused_by_make_engine_naming_its_file(b
                                                                               tmp_path):
     """A profile beside the model that names a joint the model lacks: the error names the
     profile file and the joint (it said neither before), and no engine is loaded for it."""
-    import pybullet_data
-
-    model = tmp_path / "iiwa.urdf"
-    base = f"{pybullet_data.getDataPath()}/kuka_iiwa"
-    (tmp_path / "meshes").symlink_to(f"{base}/meshes")
-    model.write_bytes(open(f"{base}/model.urdf", "rb").read())
+    model = pybullet_data_copy(tmp_path, "kuka_iiwa/model.urdf", "iiwa.urdf")
     profile_path(model).write_text('{"version": 1, "joints": {"panda_joint2": '
                                    '{"encoder_offset": 0.01}}}')
     with pytest.raises(ModelLoadError) as caught:

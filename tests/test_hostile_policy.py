@@ -18,7 +18,8 @@ import pytest
 
 import physics_bridge as pb
 from commands.cli import main
-from tests.hostile import assert_error, assert_ok, cases, cli, tree, unwritable
+from tests.hostile import (assert_error, assert_ok, cases, cli, pybullet_data_copy, tree,
+                           unwritable)
 from training.bundle import bundled_policy
 
 SOURCE = bundled_policy("reach_pybullet")
@@ -255,19 +256,10 @@ def test_a_policy_for_another_env_exits_2_before_any_episode(source, bundle, cap
 
 
 def _panda_copy(tmp_path, forearm: str = "0.384") -> Path:
-    """pybullet_data's Panda saved as `panda.urdf` in a folder of its own (its meshes linked
-    beside it), with the forearm (joint 5's offset from joint 4, 0.384 m) as given."""
-    import pybullet_data
-
-    src = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
-    folder = tmp_path / f"panda_{forearm}"
-    folder.mkdir()
-    (folder / "meshes").symlink_to(src.parent / "meshes")
-    text = src.read_text()
-    assert text.count('xyz="-0.0825 0.384 0"') == 1
-    (folder / "panda.urdf").write_text(text.replace('xyz="-0.0825 0.384 0"',
-                                                    f'xyz="-0.0825 {forearm} 0"'))
-    return folder / "panda.urdf"
+    """pybullet_data's Panda saved as `panda.urdf`, with the forearm (joint 5's offset from
+    joint 4, 0.384 m) as given."""
+    return pybullet_data_copy(tmp_path / f"panda_{forearm}", "franka_panda/panda.urdf",
+                              replace=('xyz="-0.0825 0.384 0"', f'xyz="-0.0825 {forearm} 0"'))
 
 
 @pytest.mark.hostile("silent_wrong")

@@ -11,6 +11,7 @@ from sim2real.benchmark import robot_path
 from sim2real.diagnose import diagnose_log
 from sim2real.log_io import LogError, write_log
 from sim2real.proxy import HiddenEffect, run_proxy
+from tests.hostile import pybullet_data_copy
 
 PANDA = robot_path("panda")
 
@@ -154,12 +155,7 @@ def test_readings_a_little_past_a_joint_limit_are_diagnosed(payload, tmp_path):
 def test_a_drive_profile_for_another_model_is_an_error_naming_it(clean, tmp_path, capsys):
     """A profile beside the model naming a joint the model lacks was applied in part, the
     joints it names silently ignored; it is refused before any fit, naming the profile."""
-    from pathlib import Path
-
-    src = Path(PANDA)
-    (tmp_path / "meshes").symlink_to(src.parent / "meshes")
-    model = tmp_path / "panda.urdf"
-    model.write_bytes(src.read_bytes())
+    model = pybullet_data_copy(tmp_path, "franka_panda/panda.urdf")
     (tmp_path / "panda.drive.json").write_text(
         '{"version": 1, "delay": 0.004, "joints": {"lbr_iiwa_joint_2": {"encoder_offset": 0.02}}}')
     log = write_log(tmp_path / "clean.csv", clean)

@@ -27,10 +27,14 @@ def kinematics(env) -> dict:
     """The record of the env's robot: joint names, limits, the end-effector link, the home
     pose and the end effector's Jacobian there."""
     u = env.unwrapped
+    return {**_joints_and_link(u), "home": [round(float(v), DIGITS) for v in u.home],
+            "ee_jacobian_at_home": _jacobian(u, u.robot.ee_link, u.home)}
+
+
+def _joints_and_link(u) -> dict:
     return {"joints": list(u.engine.joint_names),
             "lower": [_limit(v) for v in u.lower], "upper": [_limit(v) for v in u.upper],
-            "ee_link": u.robot.ee_link, "home": [round(float(v), DIGITS) for v in u.home],
-            "ee_jacobian_at_home": _jacobian(u, u.robot.ee_link, u.home)}
+            "ee_link": u.robot.ee_link}
 
 
 def _jacobian(u, link: str, q) -> list:
@@ -93,7 +97,7 @@ def differences(recorded: dict, env) -> list[str]:
     """What differs between the recorded robot and the env's, in words (empty if nothing).
     The Jacobian is compared at the recorded home: an env whose home was derived from the
     model file (a copy of a bundled arm) starts elsewhere, which is no other arm."""
-    now = kinematics(env)
+    now = _joints_and_link(env.unwrapped)  # the Jacobian is taken at the recorded home
     if now["joints"] != recorded["joints"]:
         return [f"joints {now['joints']} (policy: {recorded['joints']})"]
     if now["ee_link"] != recorded["ee_link"]:
