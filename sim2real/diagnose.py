@@ -444,7 +444,8 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     misfit_joints = [n for j, n in enumerate(names)
                      if gap["per_joint_after"][n] > max(UNEXPLAINED_SHARE * ctx.scale[j], 0.1)]
     if misfit_joints:
-        bound = [lab for lab, reasons in outcome.rejected if any("bound" in x for x in reasons)]
+        bound = list(dict.fromkeys(  # a label is rejected once per round: named once
+            lab for lab, reasons in outcome.rejected if any("bound" in x for x in reasons)))
         hint = (f"; the closest hypotheses ({', '.join(bound[:3])}) need unphysical values"
                 if bound else "")
         warnings.append(

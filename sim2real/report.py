@@ -65,7 +65,9 @@ def summary_lines(d: Diagnosis) -> list[str]:
               f"{len(d.findings)} finding(s); unexplained {d.unexplained:.0%}")]
     for w in d.where[:5]:
         lines.append(f"  where: {w['joint']} during {w['phase']}: {w['share']:.0%} of the residual")
-    if not d.findings:
+    if not d.findings and d.misfit:  # a gap is there, and nothing physical explains it
+        lines.append("findings: none that is physical (see the warning on the unexplained gap)")
+    elif not d.findings:
         lines.append("findings: none (no unmodelled effect is significant)")
     grouped = {(grp["effect"], j): grp for grp in d.groups for j in grp["joints"]}
     shown, i = set(), 0

@@ -130,6 +130,23 @@ def test_an_unexplained_gap_is_reported_and_exits_1(clean, tmp_path, capsys):
     assert main(["diagnose", PANDA, str(write_log(tmp_path / "flip.csv", flipped))]) == 1
     out = capsys.readouterr().out
     assert "no physical effect of the catalogue explains the gap on panda_joint2" in out
+    assert "no unmodelled effect is significant" not in out
+    hint = out.split("closest hypotheses (")[-1].split(")")[0].split(", ")
+    assert len(hint) == len(set(hint)), hint  # each rejected hypothesis named once
+
+
+def test_no_finding_beside_an_unexplained_gap_is_not_called_insignificant():
+    """A gap that no physical effect explains, with nothing found (the second plant's large
+    rotor-side backlash does this): the summary said "no unmodelled effect is significant"
+    above the warning that a 0.5 N·m residual is unexplained."""
+    from sim2real.diagnose import Diagnosis
+    from sim2real.report import summary_lines
+
+    gap = {"metric": "rms", "total": 0.27, "total_after": 0.27}
+    unexplained = summary_lines(Diagnosis(gap, [], [], 1.0, misfit=True))
+    clean = summary_lines(Diagnosis(gap, [], [], 1.0, misfit=False))
+    assert "findings: none that is physical (see the warning on the unexplained gap)" in unexplained
+    assert "findings: none (no unmodelled effect is significant)" in clean
 
 
 def test_readings_a_little_past_a_joint_limit_are_diagnosed(payload, tmp_path):
