@@ -369,8 +369,9 @@ def run(cands, r0, ctx, gate: Gate, max_rounds: int, progress=None) -> Outcome:
     while round_ < max_rounds:
         ctx.weights = _weights(floor)
         skip = {s.cand.label for s in selected} | _contained(selected, cands, ctx)
-        scored, base = _score(cands, r, ctx, warm, skip, progress, f"round {round_ + 1}",
-                              selected)
+        label = f"round {round_ + 1}" + (f", ranked again with a lower floor ({redo})"
+                                         if redo else "")
+        scored, base = _score(cands, r, ctx, warm, skip, progress, label, selected)
         accepted, lower, failed = None, floor, []
         for gain, cand, fit, trial in _tried(_rerank(scored, selected, r0, r, ctx, base)):
             if gain <= 0:
