@@ -9,6 +9,10 @@ Every command that writes goes through this module:
   and hard links count;
 - files are written under a temporary name and renamed into place (`replacing`), so an
   interrupted run leaves the old file, not half a new one; a replaced file keeps its mode;
+- a path that names a stream, not a file (a pipe such as /dev/stdout, a terminal, /dev/null),
+  is written into once the output is complete; there is nothing to rename over, and renaming
+  over it would replace a device node or /dev/stdout's link with a regular file. Any other
+  device or special file is refused before the work;
 - a folder output (`OutputFolder`) records what it wrote in a manifest. A folder that is not
   the command's own earlier output is refused when it holds anything, unless `force`; a refresh
   replaces only the files of that manifest (and not those the user changed since), deletes
@@ -69,6 +73,49 @@ def _existing_ancestor(path: Path) -> Path:
     return Path(path.anchor or ".")
 
 
+# character devices an output may be written into: the null device, and terminals (Linux's tty
+# majors: 4 ttyN and serial, 5 tty and console, 136-143 pseudo-terminals)
+_TTY_MAJORS = frozenset({4, 5, *range(136, 144)})
+
+
+def _kind(path: Path) -> str:
+    """"file" for a regular file or nothing yet, "folder", "stream" for a pipe, a terminal or
+    the null device (symlinks followed: /dev/stdout), "special" for any other device, socket
+    or such. Told from stat alone: opening a device can act on it."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return "file"  # nothing there yet (or a dangling link, which a rename replaces)
+    mode = st.st_mode
+    if stat.S_ISREG(mode):
+        return "file"
+    if stat.S_ISDIR(mode):
+        return "folder"
+    if stat.S_ISFIFO(mode):
+        return "stream"
+    if stat.S_ISCHR(mode):
+        try:
+            null = os.stat(os.devnull).st_rdev
+        except OSError:
+            null = None
+        if st.st_rdev == null or os.major(st.st_rdev) in _TTY_MAJORS:
+            return "stream"
+    return "special"
+
+
+def _probe(folder: Path, path: Path, what: str) -> None:
+    """A file can be created in `folder`: permission bits do not bind root, and a read-only
+    mount or /proc refuse what os.access allows. The probe is this call's own file, removed
+    at once."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"{what} {path}: cannot create a file in {folder} "
+                          f"({exc.strerror or exc}); choose a folder you can write to") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 def _check_location(path: Path, folder: Path, what: str) -> None:
     """`folder` (which will hold `path`, or be it) exists or can be made, and is writable."""
     ancestor = _existing_ancestor(folder)
@@ -88,16 +135,24 @@ def output_file(path, inputs: Iterable = (), what: str = "output") -> Path:
     if path is None or str(path).strip() == "":
         raise OutputError(f"{what}: empty path; give a file name")
     p = Path(path).expanduser().absolute()
-    if p.is_dir():
+    kind = _kind(p)
+    if kind == "folder":
         raise OutputError(f"{what} {p} is a folder; give a file name, e.g. {p / 'out.json'}")
+    if kind == "special":
+        raise OutputError(f"{what} {p} is a device or special file, not a file; give a file "
+                          "name (a pipe, a terminal and /dev/null are accepted)")
     for item in inputs:
         if item is not None and Path(item).exists() and same_file(p, item):
             raise OutputError(f"{what} {p} is an input of this command ({item}); writing it "
                               "would destroy that input. Choose another file name")
+    if kind == "stream":
+        return p  # written into, not renamed over: its folder does not matter
     _check_location(p, p.parent, what)
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputError(f"{what} {p} is read-only; choose another file name or make it "
                           "writable")
+    if p.parent.is_dir():
+        _probe(p.parent, p, what)
     return p
 
 
@@ -139,8 +194,11 @@ def replacing(path) -> Iterator[Path]:
     success it is renamed over `path`, keeping the mode of the file it replaces (or the
     umask's), and on failure it is removed together with any folder made for it."""
     path = Path(path)
-    created = _make_dirs(path.parent)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    stream = _kind(path) == "stream"
+    created = [] if stream else _make_dirs(path.parent)
+    # a stream's output is built in the temporary folder: /dev or a pipe's folder is no place
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                               dir=None if stream else path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -168,7 +226,15 @@ def staging_beside(path) -> Iterator[Path]:
 
 def install(src: Path, path: Path, mode: int | None = None) -> None:
     """Rename a finished file over `path` (same file system), with the mode of the file it
-    replaces, or `mode`, or the umask's."""
+    replaces, or `mode`, or the umask's. A stream (`_kind`) is written into instead."""
+    if _kind(path) == "stream":
+        try:
+            with open(src, "rb") as data, open(path, "wb") as out:
+                shutil.copyfileobj(data, out)
+        except OSError as exc:
+            raise OutputError(f"{path}: writing failed ({exc.strerror or exc})") from None
+        os.unlink(src)
+        return
     if mode is None:
         try:
             mode = stat.S_IMODE(os.stat(path).st_mode)

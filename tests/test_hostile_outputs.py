@@ -345,3 +345,65 @@ def test_diagnose_replaces_its_outputs_whole(tmp_path, capsys):
     for p in out.iterdir():
         assert p.read_bytes() != b"old" and stat.S_IMODE(p.stat().st_mode) == 0o640
     assert json.loads((out / "d.json").read_text())["gap"]["total"] >= 0
+
+
+# ----- streams and devices given as outputs --------------------------------------------------
+@pytest.mark.hostile("data_loss")
+def test_a_device_or_socket_given_as_an_output_is_refused_before_the_work(tmp_path):
+    """`diagnose ... --json /dev/full` replaced the device node /dev/full with a regular file
+    holding the JSON (the output was renamed over it). A socket stands in for any device that
+    is not a stream: refused, named, and left as it was."""
+    import socket
+
+    path = tmp_path / "s.sock"
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(path))
+    try:
+        with pytest.raises(OutputError, match="--json .*s.sock is a device or special file"):
+            output_file(path, what="--json")
+        assert [p.name for p in tmp_path.iterdir()] == ["s.sock"]
+        assert stat.S_ISSOCK(os.lstat(path).st_mode)
+    finally:
+        server.close()
+
+
+@pytest.mark.hostile("data_loss")
+def test_a_link_to_the_null_device_is_written_into_not_replaced(tmp_path):
+    """`--json /dev/stdout` renamed a regular file over /dev/stdout's link; a link in the test's
+    folder to /dev/null plays it here, so that a regression replaces only that link."""
+    link = tmp_path / "discard.json"
+    link.symlink_to(os.devnull)
+    assert output_file(link, what="--json") == link
+    write_file(link, "{}\n")
+    assert os.readlink(link) == os.devnull and stat.S_ISCHR(os.stat(link).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["discard.json"]
+
+
+@pytest.mark.hostile("data_loss")
+def test_check_writes_its_json_into_a_pipe(tmp_path, capsys):
+    """A named pipe (what `--json >(jq .)` or /dev/stdout in a pipeline is) gets the whole JSON
+    and stays a pipe; nothing is left beside it."""
+    import threading
+
+    model = tmp_path / "in" / "robot.urdf"
+    model.parent.mkdir()
+    model.write_text(PENDULUM)
+    fifo = tmp_path / "out.json"
+    os.mkfifo(fifo)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()))
+    reader.start()
+    outcome = cli(main, ["check", model, "--json", fifo], capsys)
+    reader.join(timeout=120)
+    assert outcome.rc in (0, 1), outcome.err
+    assert json.loads(received[0])["robot"] and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in", "out.json"]
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc")
+def test_a_folder_that_refuses_new_files_is_found_before_the_work():
+    """`--json /proc/version`: os.access allows it for root, and the write failed after the
+    whole diagnosis naming a temporary file. A probe file finds it first."""
+    with pytest.raises(OutputError, match="--json /proc/out.json: cannot create a file in /proc"):
+        output_file("/proc/out.json", what="--json")
