@@ -33,6 +33,9 @@ MIN_SAMPLES = 200
 MIN_RATE = 50.0         # [Hz] the analysis filter passes 8 Hz; below this nothing is left
 BLOCK_BYTES = 4_000_000  # text parsed per block
 MAX_RATE = 20_000.0     # [Hz] above this a unit guess is not a robot log
+# [rad, rad/s, N·m] no joint of an arm reads more: a larger number is a corrupt cell, and
+# squares of 1e300 overflow in the fits
+MAX_READING = 1e6
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
@@ -101,12 +104,24 @@ class _Progress:
             self.next = np.floor(frac * 10) / 10 + 0.1
 
 
+def _shown(name: str, limit: int = 60) -> str:
+    """A header name as a message quotes it: a 50 MB name is not echoed whole."""
+    return repr(name) if len(name) <= limit else f"{name[:limit]!r}... ({len(name)} characters)"
+
+
 def _open_text(path: Path):
     """The file as text, with the encoding problems spreadsheets cause turned into errors."""
     try:
         head = path.open("rb").read(4)
     except OSError as exc:
         raise LogError(f"{path}: cannot read log: {exc}") from None
+    for magic, kind, undo in ((b"\x1f\x8b", "gzip-compressed", "gunzip it"),
+                              (b"PK\x03\x04", "a zip archive (or an .xlsx workbook)",
+                               "unzip it, or export the sheet to CSV"),
+                              (b"BZh", "bzip2-compressed", "bunzip2 it")):
+        if head.startswith(magic):
+            raise LogError(f"{path}: the file is {kind}, not CSV text; {undo} and give the "
+                           "CSV")
     if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
         raise LogError(f"{path}: the file is UTF-16 text (Excel's 'Unicode text'); save it as "
                        "'CSV UTF-8' or plain CSV")
@@ -245,6 +260,11 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
     called while a large file is read.
     """
     path = Path(path)
+    if path.is_dir():
+        raise LogError(f"{path}: is a folder; give the log's CSV file")
+    if path.exists() and not path.is_file():
+        raise LogError(f"{path}: is not a regular file (a pipe, a socket or a device); save the "
+                       "log to a CSV file and give that")
     if not path.is_file():
         raise LogError(f"{path}: log file not found")
     if path.suffix.lower() in (".parquet", ".xlsx", ".xls"):
@@ -268,7 +288,8 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
                 continue
             joint, dot, fld = col.rpartition(".")
             if not dot or fld not in FIELDS:
-                problems.append(f"column {col!r} is not '<joint>.<{'|'.join(FIELDS)}>'")
+                problems.append(f"column {_shown(col)} is not "
+                                f"'<joint>.<{'|'.join(FIELDS)}>'")
                 continue
             if joint not in joint_names:
                 unknown.setdefault(joint, col)
@@ -276,7 +297,7 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
             logged.setdefault(joint, {})[fld] = i
         if unknown:
             names = list(unknown)
-            shown = ", ".join(f"{j!r} (column {unknown[j]!r})" for j in names[:4])
+            shown = ", ".join(f"{_shown(j)} (column {_shown(unknown[j])})" for j in names[:4])
             more = f" and {len(names) - 4} more" if len(names) > 4 else ""
             hint = "; is the log from another robot?" if not logged else ""
             problems.append(f"unknown joint{'s' if len(names) > 1 else ''} {shown}{more}; the "
@@ -312,6 +333,14 @@ def read_log(path, joint_names, effort_limits=None, progress=None) -> Trajectory
         raise LogError(f"{path}: NaN, infinite or empty values in {len(rows_bad)} rows (first "
                        f"at data row {rows_bad[0] + 1}) in columns {', '.join(sorted(bad_cols))}; "
                        "drop or interpolate those rows")
+    huge = [k for k, v in columns.items() if k != "time" and np.abs(v).max() > MAX_READING]
+    if huge:
+        k = huge[0]
+        row = int(np.argmax(np.abs(columns[k]) > MAX_READING))
+        raise LogError(f"{path}: {columns[k][row]:.4g} in column {k} at data row {row + 1}"
+                       f"{f' (and in {len(huge) - 1} more columns)' if len(huge) > 1 else ''}"
+                       f" is no reading of an arm joint (more than {MAX_READING:.0e}); fix or "
+                       "drop that row")
     if len(t) < MIN_SAMPLES:
         raise LogError(f"{path}: only {len(t)} samples; at least {MIN_SAMPLES} are needed")
     dt = np.diff(t)

@@ -2,13 +2,15 @@
 wrong finding. Real MuJoCo engine, logs from the hardware proxy."""
 
 import copy
+import gzip
+import os
 
 import numpy as np
 import pytest
 
 from commands.cli import main
 from sim2real.benchmark import robot_path
-from sim2real.diagnose import diagnose_log
+from sim2real.diagnose import diagnose, diagnose_log
 from sim2real.log_io import LogError, write_log
 from sim2real.proxy import HiddenEffect, run_proxy
 from tests.hostile import pybullet_data_copy
@@ -110,6 +112,66 @@ def test_an_encoder_wrap_around_is_unwrapped_with_a_warning(clean):
     d = diagnose_log(PANDA, wrapped)
     assert any("panda_joint6 jumps by 6.28 rad" in w and "wrap-around" in w for w in d.warnings)
     assert d.findings == []
+
+
+def test_isolated_glitches_are_replaced_with_a_warning_and_the_effect_still_found(payload):
+    """One sample of panda_joint4.q at -0.5 rad (inside its limits) and one of panda_joint2.tau
+    at 5000 N·m, each with sane neighbours: on such a log a 2 N·m friction gave "no finding"
+    with exit 0. Each glitch is named by column and row and replaced; the payload is found as
+    on the log without them."""
+    glitched = copy.deepcopy(payload)
+    glitched.q[3000, 3] = -0.5
+    glitched.tau[4000, 1] = 5000.0
+    d = diagnose_log(PANDA, glitched)
+    for column, row in (("panda_joint4.q", 3001), ("panda_joint2.tau", 4001)):
+        assert any(w.startswith(f"{column}: 1 sample far off") and f"data row {row}" in w
+                   for w in d.warnings), d.warnings
+    assert [f["effect"] for f in d.findings] == ["payload_mass"]
+    assert d.findings[0]["params"]["mass"] == pytest.approx(1.0, rel=0.1)
+
+
+def test_no_glitch_is_seen_on_clean_or_effect_logs(clean, payload):
+    """The glitch rule never fires on the proxy's logs (nor, measured, on the 276 benchmark
+    logs of seeds 78 and 2020 on both plants)."""
+    from sim2real.log_checks import remove_spikes
+
+    for trajectory in (clean, payload):
+        assert remove_spikes(copy.deepcopy(trajectory)) == []
+
+
+@pytest.mark.hostile("traceback")
+def test_a_huge_reading_is_an_error_naming_its_row_and_column(clean, tmp_path):
+    """1e300 N·m in one cell passed the finite check and failed the fit (exit 3, "bounds must
+    be finite scalars")."""
+    huge = copy.deepcopy(clean)
+    huge.tau[10, 0] = 1e300
+    path = write_log(tmp_path / "huge.csv", huge)
+    with pytest.raises(LogError, match="1e.300 in column panda_joint1.tau at data row 11"):
+        diagnose(PANDA, path)
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("make,says", [
+    (lambda p: p.write_bytes(gzip.compress(b"time,panda_joint1.q\n")), "gzip-compressed"),
+    (lambda p: p.mkdir(), "is a folder"),
+    (lambda p: os.mkfifo(p), "not a regular file"),
+], ids=["gzip", "folder", "fifo"])
+def test_a_log_that_is_no_csv_file_says_what_it_is(make, says, tmp_path):
+    """A gzip log was "not UTF-8 text", and a folder or a named pipe "log file not found"."""
+    path = tmp_path / "log.csv"
+    make(path)
+    with pytest.raises(LogError, match=f"log.csv: .*{says}"):
+        diagnose(PANDA, path)
+
+
+def test_a_drive_profile_beside_the_model_is_named_as_applied(clean, tmp_path):
+    """The profile changes every figure of the diagnosis, and nothing said it was read."""
+    model = pybullet_data_copy(tmp_path, "franka_panda/panda.urdf")
+    (tmp_path / "panda.drive.json").write_text('{"version": 1, "delay": 0.004, "joints": '
+                                               '{"panda_joint2": {"encoder_offset": 0.02}}}')
+    d = diagnose_log(model, clean)
+    assert any("drive profile beside the model is applied" in w and "panda.drive.json" in w
+               and "delay 4 ms; panda_joint2: encoder_offset" in w for w in d.warnings)
 
 
 def test_time_in_milliseconds_is_detected_and_diagnoses_like_seconds(payload, tmp_path, capsys):
