@@ -30,6 +30,8 @@ BACKLASH_FORMS = ("", "torque", "motion", "load")
 # (10 s at dt = 1e-4 is 10^5 of them), and no drive between a controller and its joints lags
 # by more; a profile's 1e9 s ran an engine out of memory
 MAX_DELAY = 10.0
+MAX_PLAY = 1.0      # [rad] a backlash wider than this is a unit error, not a gear's play
+MAX_GRAVITY = 100.0  # [m/s²] ten times Earth's: a larger base-frame gravity is a unit error
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,9 @@ class JointDrive:
             raise InvalidArgument(f"encoder_offset must be within a turn (±2π rad), got "
                                   f"{self.encoder_offset}: a larger one is a wrap-around or a "
                                   "unit error (degrees?)")
+        if not self.backlash <= MAX_PLAY:
+            raise InvalidArgument(f"backlash must be at most {MAX_PLAY:g} rad, got "
+                                  f"{self.backlash}: a wider play is no gear's (degrees?)")
         if not abs(self.timing) <= MAX_DELAY:
             raise InvalidArgument(f"timing must be within ±{MAX_DELAY:g} s, got {self.timing}")
         if self.backlash > 0 and not self.backlash_form:
@@ -120,9 +125,25 @@ class DriveProfile:
         if self.gravity is not None and (len(self.gravity) != 3 or
                                          not all(math.isfinite(g) for g in self.gravity)):
             raise InvalidArgument(f"gravity must be 3 finite numbers, got {self.gravity}")
+        if self.gravity is not None and math.hypot(*self.gravity) > MAX_GRAVITY:
+            raise InvalidArgument(f"gravity must be at most {MAX_GRAVITY:g} m/s² in magnitude "
+                                  f"(the base frame's gravity, 9.81 on Earth), got "
+                                  f"{list(self.gravity)}")
 
     def joint(self, name: str) -> JointDrive:
         return self.joints.get(name, JointDrive())
+
+    def summary(self) -> str:
+        """What the profile changes, in one line (for reports that apply it)."""
+        parts = [f"delay {self.delay * 1e3:.3g} ms"] if self.delay else []
+        if self.gravity is not None:
+            parts.append(f"gravity [{', '.join(f'{g:.4g}' for g in self.gravity)}] m/s²")
+        for name, drive in self.joints.items():
+            changed = [f.name for f in fields(JointDrive)
+                       if getattr(drive, f.name) != f.default]
+            if changed:
+                parts.append(f"{name}: {', '.join(changed)}")
+        return "; ".join(parts) or "nothing"
 
     def to_dict(self) -> dict:
         def clean(d):  # the fields that differ from their defaults; JSON has no infinity
@@ -142,7 +163,7 @@ class DriveProfile:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, RecursionError) as exc:  # RecursionError: nested deep
             raise ModelLoadError(path, f"cannot read the drive profile: {exc}") from None
         if not isinstance(data, dict) or data.get("version") != VERSION:
             raise ModelLoadError(path, f"not a version-{VERSION} drive profile",
@@ -169,11 +190,21 @@ class DriveProfile:
                 raise ModelLoadError(path, str(exc), f"joints/{name}") from None
         try:
             gravity = data.get("gravity")
-            return cls(float(data.get("delay", 0.0)),
-                       tuple(float(g) for g in gravity) if gravity is not None else None, joints)
+            if gravity is not None and not isinstance(gravity, list):
+                raise InvalidArgument(f"gravity must be 3 numbers or null, got {gravity!r}")
+            return cls(_number("delay", data.get("delay", 0.0)),
+                       tuple(_number("gravity", g) for g in gravity) if gravity is not None
+                       else None, joints)
         except (InvalidArgument, TypeError, ValueError) as exc:
             raise ModelLoadError(path, str(exc), hint="delay is a number of seconds and gravity "
                                  "three numbers or null") from None
+
+
+def _number(name: str, value) -> float:
+    """A JSON number: float() would read true as 1 s of delay and "0.01" as a number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidArgument(f"{name} must be a number, got {value!r}")
+    return float(value)
 
 
 def profile_path(model_path) -> Path:
@@ -187,6 +218,9 @@ def find_profile(model_path, joints=None) -> DriveProfile | None:
     names any other joint is refused here, naming its file (ModelLoadError)."""
     path = profile_path(model_path)
     if not path.is_file():
+        if path.exists():  # a folder or a device by that name: not silently "no profile"
+            raise ModelLoadError(path, "is not a file, so it cannot be the model's drive "
+                                 "profile", hint="Rename or remove it")
         return None
     profile = DriveProfile.load(path)
     unknown = sorted(set(profile.joints) - set(joints)) if joints is not None else []

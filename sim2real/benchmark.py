@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import tempfile
 from pathlib import Path
 
@@ -32,6 +33,8 @@ from .significance import Gate
 log = logging.getLogger(__name__)
 
 PLANTS = ("proxy", "mjplant")
+# [s] the shortest case log: the reader needs 2 s, and the plants settle and excite first
+MIN_CASE_DURATION = 3.0
 NULL = "none"
 GLOBAL = ("actuation_delay", "payload_mass", "base_tilt")   # located by their name alone
 
@@ -125,6 +128,19 @@ def run_benchmark(cases: int = 50, seed: int = 0, robots=ARMS, plant: str = "mjp
     depend on where the cases ran."""
     if cases < 1:
         raise InvalidArgument(f"--cases must be >= 1, got {cases}")
+    if not duration >= MIN_CASE_DURATION or not math.isfinite(duration):
+        raise InvalidArgument(f"--duration must be a number of seconds >= "
+                              f"{MIN_CASE_DURATION:g} (a case's log; 10-12 s is usual), got "
+                              f"{duration}")
+    for what, share in (("--null-fraction", null_fraction), ("--multi-fraction", multi_fraction)):
+        if not 0.0 <= share <= 1.0:
+            raise InvalidArgument(f"{what} must be a share in [0, 1], got {share}")
+    if null_fraction + multi_fraction > 1.0:
+        raise InvalidArgument(f"--null-fraction and --multi-fraction add up to "
+                              f"{null_fraction + multi_fraction:g}; together they are at most 1 "
+                              "(the rest are single-effect cases)")
+    if not robots:
+        raise InvalidArgument(f"--robots names no robot; choose from {', '.join(ARMS)}")
     if plant not in PLANTS:
         raise InvalidArgument(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
     for r in robots:

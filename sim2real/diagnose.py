@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from physics_bridge import load_robot_model, make_engine
-from physics_bridge.drive_profile import find_profile
+from physics_bridge.drive_profile import find_profile, profile_path
 from physics_bridge.errors import InvalidArgument
 from . import search
 from .effects import INFO, build_candidates
@@ -380,6 +380,10 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     notes, stuck = check_against_model(trajectory, model)
     warnings = list(trajectory.warnings) + notes
     robot, engine, ctx, r0 = prepare(model_path, trajectory, backend, settings, stuck)
+    beside = profile_path(model_path)
+    if Path(model_path).is_file() and beside.is_file():  # it changes every figure: say so
+        warnings.append(f"the drive profile beside the model is applied ({beside}): "
+                        f"{find_profile(model_path).summary()}")
     lag = velocity_lag(trajectory, ctx.fine)
     if lag is not None and lag > 0.002:
         warnings.append(f"logged dq lags the derivative of q by {lag * 1e3:.0f} ms; "

@@ -95,11 +95,23 @@ def test_a_play_taken_up_over_a_torque_band_reads_ahead_by_its_tanh(iiwa):
     ('{"version": 1, "joints": {"j1": {"encoder_offset": 1e400}}}', ["encoder_offset", "finite"]),
     ('{"version": 1, "delay": 0.001, "joints": {"j1": {"timing": -0.002}}}',
      ["j1", "timing", "negative"]),
+    ('{"version": 1, "delay": true}', ["delay must be a number", "True"]),
+    ('{"version": 1, "delay": "0.01"}', ["delay must be a number", "'0.01'"]),
+    ('{"version": 1, "gravity": [0, 0, -1e6]}', ["gravity", "at most 100 m/s²"]),
+    ('{"version": 1, "gravity": "down"}', ["gravity must be 3 numbers"]),
+    ('{"version": 1, "joints": {"j1": {"backlash": 1e6, "backlash_form": "motion"}}}',
+     ["joints/j1", "backlash must be at most 1 rad"]),
+    ('{"version": 1, "joints": ' + "[" * 100000 + "]" * 100000 + "}",
+     ["cannot read the drive profile"]),
 ], ids=["delay_1e9", "delay_text", "joints_a_list", "joint_not_a_table", "offset_infinite",
-        "timing_before_the_command"])
+        "timing_before_the_command", "delay_true", "delay_a_string", "gravity_huge",
+        "gravity_a_word", "backlash_a_million", "nested_deep"])
 def test_a_profile_out_of_range_is_refused_naming_the_file(tmp_path, text, names):
     """A delay of 1e9 s ran make_engine out of memory building its delay line (exit 3 in
-    train); a joints table that was a list, or a joint that was a number, raised TypeError."""
+    train); a joints table that was a list, or a joint that was a number, raised TypeError.
+    `"delay": true` was read as 1 s and "0.01" as a number; a play of 1e6 rad was accepted and
+    failed the search later naming another field; 10^5 nested brackets raised RecursionError
+    (exit 3); a gravity of 1e6 m/s² failed in the engine without naming the profile."""
     path = tmp_path / "arm.drive.json"
     path.write_text(text)
     with pytest.raises(ModelLoadError) as caught:
@@ -139,3 +151,10 @@ def test_a_profile_for_another_model_is_refused_by_make_engine_naming_its_file(b
         pb.make_engine(backend, model)
     for name in ("iiwa.drive.json", "panda_joint2", "lbr_iiwa_joint_1"):
         assert name in str(caught.value), str(caught.value)
+
+
+def test_a_folder_named_like_the_profile_is_refused_not_ignored(tmp_path):
+    """A folder `arm.drive.json` beside the model read as "no profile" without a word."""
+    (tmp_path / "arm.drive.json").mkdir()
+    with pytest.raises(ModelLoadError, match="arm.drive.json.*is not a file"):
+        find_profile(tmp_path / "arm.urdf")

@@ -82,6 +82,27 @@ def test_the_benchmark_command_refuses_an_unknown_arm(capsys):
     assert "unknown robot 'ur5'" in capsys.readouterr().err
 
 
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("argv,says", [
+    (["--duration", "0"], "--duration must be a number of seconds >= 3"),
+    (["--duration", "nan"], "--duration must be"),
+    (["--duration", "1"], "--duration must be"),
+    (["--robots", ","], "--robots names no robot"),
+    (["--null-fraction", "nan"], "--null-fraction must be a share in [0, 1]"),
+    (["--null-fraction", "2"], "--null-fraction must be a share"),
+    (["--multi-fraction", "-1"], "--multi-fraction must be a share"),
+    (["--null-fraction", "0.6", "--multi-fraction", "0.6"], "add up to 1.2"),
+], ids=["duration_0", "duration_nan", "duration_1", "no_robot", "null_nan", "null_2",
+        "multi_negative", "fractions_over_1"])
+def test_the_benchmark_refuses_sizes_it_cannot_draw(argv, says, capsys):
+    """--duration 0, -1 or nan, and --robots ',' ended in IndexError, ValueError and
+    ZeroDivisionError (exit 3); --duration 1 drew experiments for 13 s before its NoFairCase;
+    fractions of 2 or -1 ran."""
+    assert main(["s2r-benchmark", "--plant", "proxy", "--cases", "1", *argv]) == 2
+    err = capsys.readouterr().err
+    assert says in err and "internal error" not in err
+
+
 # ----- the case rules: a fair case is one whose effect can be seen (`case_rules`) ----------
 PANDA = robot_path("panda")
 
