@@ -130,6 +130,7 @@ class PolicyRun:
             for b in backends:
                 self.envs.append(make_env(env, b, robot=target.arg))
                 self.policy.check_env(self.envs[-1])
+            self.policy.warn_of_another_task(self.envs[0])
         except BaseException:
             self.close()
             raise

@@ -194,10 +194,23 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
             if not path.is_file():
                 raise InvalidArgument(f"unknown robot {text!r}: not a model file, and not one "
                                       f"of the known robots: {', '.join(ROBOTS)}")
-            base = RobotSpec(name=path.stem, file=str(path.resolve()))
+            # the very file of a bundled robot is that robot: its registry home and goal
+            # region, not ones derived from the file, which a policy trained on it never saw
+            base = _bundled_file(path) or RobotSpec(name=path.stem, file=str(path.resolve()))
     spec = dataclasses.replace(base, **{k: tuple(v) if isinstance(v, (list, np.ndarray))
                                         else v for k, v in overrides.items()})
     return spec if spec.complete else _completed(spec, dt, frozenset(overrides))
+
+
+def _bundled_file(path: Path) -> RobotSpec | None:
+    """The registry entry whose shipped model file `path` is (the same file, by any path)."""
+    for spec in ROBOTS.values():
+        try:
+            if os.path.samefile(spec.shipped_path, path):
+                return spec
+        except OSError:  # the package that ships it is not installed here
+            continue
+    return None
 
 
 # ----- derivation ---------------------------------------------------------------------------

@@ -275,6 +275,40 @@ def test_a_policy_refuses_another_arm_saved_under_its_robots_name(bundle, tmp_pa
 
 
 @pytest.mark.hostile("silent_wrong")
+def test_the_bundled_robots_own_file_gets_the_bundled_spec():
+    """pybullet_data's panda.urdf is the bundled Panda: it got a home and a goal region derived
+    from the file (home joint 7 at 2.0 rad, goal centre (0.05, 0.13, 0.51)), so the bundled
+    Reach policy succeeded in 10% of its episodes there and in 100% under the name."""
+    import pybullet_data
+
+    from physics_bridge.robots import robot_spec
+
+    by_path = robot_spec(Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf")
+    by_name = robot_spec("panda")
+    assert by_path.home == by_name.home
+    assert (by_path.goal_centre, by_path.goal_half_extent) == \
+        (by_name.goal_centre, by_name.goal_half_extent)
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_a_copy_of_the_arm_with_its_own_home_is_run_with_a_warning(tmp_path, capsys, caplog):
+    """A copy of the Panda fits the policy's kinematics but starts from the home derived from
+    its file: the episodes run, but only after a warning naming the joint whose home differs."""
+    copy = pybullet_data_copy(tmp_path / "copy", "franka_panda/panda.urdf")
+    outcome = cli(main, ["validate", "reach_mujoco", "--env", "Reach", "--robot", copy,
+                         "--backends", "mujoco", "--episodes", "2", "--no-progress"], capsys)
+    assert_ok(outcome)
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("home pose differs from the policy's" in m and "panda_joint" in m
+               and "another task" in m for m in warned), warned
+    caplog.clear()
+    # the bundled name starts where the policy was trained: no warning
+    assert_ok(cli(main, ["validate", "reach_mujoco", "--env", "Reach", "--robot", "panda",
+                         "--backends", "mujoco", "--episodes", "2", "--no-progress"], capsys))
+    assert not [r for r in caplog.records if "home pose" in r.getMessage()]
+
+
+@pytest.mark.hostile("silent_wrong")
 def test_robot_kinematics_in_a_manifest_are_checked_when_read(bundle, capsys):
     manifest = json.loads((bundle / "manifest.json").read_text())
     manifest["robot_kinematics"]["ee_jacobian_at_home"][0][0] = float("nan")

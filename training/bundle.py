@@ -193,6 +193,13 @@ class Manifest:
                                   "was trained for")
 
 
+    def task_differences(self, env) -> list[str]:
+        """Where the env's start pose or goal region is not the policy's (`robot_match`)."""
+        if self.robot_kinematics is None or getattr(env.unwrapped, "home", None) is None:
+            return []
+        return robot_match.task_differences(self.robot_kinematics, env)
+
+
 def _text(v) -> str:
     if not isinstance(v, str):
         raise TypeError(f"expected a string, got {type(v).__name__}")

@@ -9,6 +9,7 @@ ONNX by onnxruntime. SB3 `.zip` and `.pkl` files are refused with the conversion
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,8 @@ from physics_bridge.errors import BackendNotAvailable, InvalidArgument, describe
 
 from .bundle import (ACTOR, MANIFEST, ONNX, Manifest, ObsNormalizer, PolicyFileError,
                      bundled_policy, read_normalizer, verify_files)
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Policy", "TorchPolicy", "OnnxPolicy", "load_policy", "resolve", "actor_module"]
 
@@ -66,6 +69,14 @@ class Policy:
                                       f"{obs} (policy: {self.obs_dim}); action size {act} "
                                       f"(policy: {self.low.size})",
                                       hint="Use the env it was trained on")
+
+    def warn_of_another_task(self, env) -> None:
+        """Log a warning, before the episodes, when `env` fits the policy but starts from
+        another home pose or draws its goals from another region than it was trained on."""
+        differences = [] if self.manifest is None else self.manifest.task_differences(env)
+        if differences:
+            log.warning("%s: %s; the policy was trained on its own, so success here measures "
+                        "another task", self.path, "; ".join(differences))
 
     def act(self, obs) -> np.ndarray:
         """Action for one observation (shape (obs_dim,)) or a batch (shape (n, obs_dim))."""

@@ -8,7 +8,9 @@ the joint names, their limits, the end-effector link, and its Jacobian at the po
 (link lengths and axes, independent of the masses that domain randomisation changes and of the
 inertials that `urdf-fix` repairs). Both engines compute the Jacobian alike (they agree to the
 recorded 1e-6 on the bundled Panda). The home itself is not compared: a copy of a bundled arm
-gets a home derived from its file, and starting elsewhere is not being another arm.
+gets a home derived from its file, and starting elsewhere is not being another arm. It is
+another task, though: `task_differences` names a home (or goal region, where the manifest
+records one) that is not the policy's, for the commands to warn of before the episodes.
 """
 
 from __future__ import annotations
@@ -28,7 +30,17 @@ def kinematics(env) -> dict:
     pose and the end effector's Jacobian there."""
     u = env.unwrapped
     return {**_joints_and_link(u), "home": [round(float(v), DIGITS) for v in u.home],
-            "ee_jacobian_at_home": _jacobian(u, u.robot.ee_link, u.home)}
+            "ee_jacobian_at_home": _jacobian(u, u.robot.ee_link, u.home),
+            **_goal_region(u)}
+
+
+def _goal_region(u) -> dict:
+    """The box [m] Reach draws its targets from, when the robot has one."""
+    robot = u.robot
+    if not (robot.goal_centre and robot.goal_half_extent):
+        return {}
+    return {"goal_centre": [round(float(v), DIGITS) for v in robot.goal_centre],
+            "goal_half_extent": [round(float(v), DIGITS) for v in robot.goal_half_extent]}
 
 
 def _joints_and_link(u) -> dict:
@@ -70,14 +82,16 @@ def _parsed(data) -> dict:
     rows = data["ee_jacobian_at_home"]
     if not isinstance(rows, list) or len(rows) != 6:
         raise ValueError("ee_jacobian_at_home must have 6 rows")
+    goal = {k: _numbers(data[k], 3) for k in ("goal_centre", "goal_half_extent")
+            if data.get(k) is not None}  # absent from bundles written before it was recorded
     return {"joints": joints, "lower": lower, "upper": upper, "ee_link": data["ee_link"],
             "home": _numbers(data["home"], n),
-            "ee_jacobian_at_home": [_numbers(row, n) for row in rows]}
+            "ee_jacobian_at_home": [_numbers(row, n) for row in rows], **goal}
 
 
 def _numbers(values, n: int, limits: bool = False) -> list:
     if not isinstance(values, list) or len(values) != n:
-        raise ValueError(f"expected a list of {n} numbers, one per joint")
+        raise ValueError(f"expected a list of {n} numbers")
     out = []
     for v in values:
         if v is None and limits:
@@ -113,3 +127,31 @@ def differences(recorded: dict, env) -> list[str]:
         out.append(f"end-effector Jacobian at home differs by up to {gap:.3g} (link lengths "
                    "or joint axes differ)")
     return out
+
+
+def task_differences(recorded: dict, env) -> list[str]:
+    """Where the env's task is not the one the policy was trained on, in words (empty if
+    nothing): its start pose, and its goal region when the manifest records one. An arm of the
+    policy's kinematics that starts elsewhere runs, but its success rate measures another task."""
+    u = env.unwrapped
+    out = []
+    home, theirs = np.asarray(u.home, dtype=float), np.asarray(recorded["home"], dtype=float)
+    if home.shape == theirs.shape:
+        gap = np.abs(home - theirs)
+        worst = int(np.argmax(gap))
+        if gap[worst] > TOLERANCE:
+            joint = u.engine.model.joints[worst]
+            unit = "m" if joint.type == "prismatic" else "rad"
+            out.append(f"the env's home pose differs from the policy's by up to "
+                       f"{gap[worst]:.3g} {unit} at {joint.name}")
+    for key, what in (("goal_centre", "centre"), ("goal_half_extent", "half extent")):
+        if key in recorded:
+            here = np.asarray(getattr(u.robot, key, ()), dtype=float)
+            if here.shape != (3,) or np.max(np.abs(here - recorded[key])) > TOLERANCE:
+                out.append(f"the env's goal region {what} is {_xyz(here)} m (policy's: "
+                           f"{_xyz(recorded[key])} m)")
+    return out
+
+
+def _xyz(v) -> str:
+    return "(" + ", ".join(f"{float(x):.3g}" for x in v) + ")"

@@ -232,6 +232,8 @@ def check_policy(policy, env: str, backend: str, env_kwargs: dict | None = None)
     e = make_env(env, backend, **(env_kwargs or {}))
     try:
         policy.check_env(e)
+        if hasattr(policy, "warn_of_another_task"):
+            policy.warn_of_another_task(e)
     finally:
         e.close()
 
