@@ -459,10 +459,16 @@ def _train(out, *extra):
     (["--randomize", '{"latency_steps": [0.5, 1.9]}'], ["latency_steps", "whole numbers"]),
     (["--randomize", '{"latency_steps": [0, 100000000]}'], ["latency_steps", "<= 100"]),
     (["--randomize", '{"obs_noise_std": 1e308}'], ["obs_noise_std", "[0, 1]"]),
+    # trained, then refused by validate and export; or 80 GB asked of torch (exit 3)
+    (["--ppo", '{"net_arch": [0, 0]}'], ["--ppo", "net_arch", "1..4096"]),
+    (["--ppo", '{"net_arch": [5000]}'], ["--ppo", "net_arch", "1..4096"]),
+    (["--ppo", '{"net_arch": [100000, 100000]}'], ["--ppo", "net_arch", "1..4096"]),
+    (["--ppo", '{"net_arch": 64}'], ["--ppo", "net_arch"]),
 ], ids=["lr_nan", "lr_zero", "lr_negative", "lr_inf", "seed_negative", "seed_too_large",
         "randomize_not_json", "randomize_bad_field", "randomize_not_a_range",
         "randomize_noise_string", "randomize_unknown_field", "randomize_latency_fraction",
-        "randomize_latency_huge", "randomize_noise_huge"])
+        "randomize_latency_huge", "randomize_noise_huge", "net_arch_zero", "net_arch_wide",
+        "net_arch_huge", "net_arch_not_a_list"])
 def test_bad_train_options_exit_2_and_write_nothing(argv, names, tmp_path, capsys):
     """`train --lr nan` gave a torch traceback; `--lr 0` was silently ignored."""
     before = tree(tmp_path)
@@ -481,6 +487,20 @@ def test_train_never_replaces_what_is_there(target, bundle, tmp_path, capsys):
                  "file": (bundle / "manifest.json", "is a file")}[target]
     before = tree(tmp_path)
     assert_error(cli(main, _train(out), capsys), says)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("sizes", ["0,0", "0", "5000", "100000,100000", "64,x"],
+                         ids=["zeros", "zero", "wide", "huge", "not_a_number"])
+def test_imitate_refuses_network_sizes_validate_refuses(sizes, tmp_path, capsys):
+    """`--net-arch 0,0` trained and wrote a bundle that validate and export refused; 100000,100000
+    ran out of memory (exit 3). The bundle loader's rule applies before any episode."""
+    before = tree(tmp_path)
+    outcome = cli(main, ["imitate", "Reach", "--backend", "mujoco", "--episodes", "1",
+                         "--rounds", "0", "--epochs", "1", "--no-progress", "--net-arch", sizes,
+                         "--out", tmp_path / "run"], capsys)
+    assert_error(outcome, "--net-arch", "128,128")
     assert tree(tmp_path) == before
 
 

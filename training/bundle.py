@@ -37,6 +37,21 @@ ACTIVATIONS = ("tanh", "relu")
 # size of 1e9 would make torch allocate a 256 GB first layer before any check could fail).
 MAX_SIZE = 65_536
 MAX_LAYERS = 16
+MAX_UNITS = 4096
+
+
+def net_arch_problem(net_arch) -> str | None:
+    """Why `net_arch` is no network a bundle may hold (None if it is one): one rule for the
+    manifests read and the networks train and imitate build, so no run makes a policy that
+    validate and export refuse, or asks for more memory than the machine has."""
+    layers = list(net_arch) if isinstance(net_arch, (list, tuple)) else None
+    if layers is None or len(layers) > MAX_LAYERS or not all(
+            isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_UNITS
+            for n in layers):
+        shown = layers[:8] if layers is not None else net_arch
+        return (f"net_arch {shown!r} must be at most {MAX_LAYERS} layers of 1..{MAX_UNITS} "
+                "units")
+    return None
 
 
 class PolicyFileError(ModelLoadError):
@@ -155,9 +170,8 @@ class Manifest:
                             f"values for {m.action_size} actions")
         elif not all(lo < hi for lo, hi in zip(m.action_low, m.action_high)):
             problems.append("an action's low bound is not below its high bound")
-        if not (len(m.net_arch) <= MAX_LAYERS and all(0 < n <= 4096 for n in m.net_arch)):
-            problems.append(f"net_arch {list(m.net_arch)[:8]} must be at most {MAX_LAYERS} layers "
-                            "of 1..4096 units")
+        if net_arch_problem(m.net_arch):
+            problems.append(net_arch_problem(m.net_arch))
         if problems:
             raise PolicyFileError(path, "inconsistent manifest: " + "; ".join(problems),
                                   hint="Re-export or re-train the policy")

@@ -58,7 +58,7 @@ def cmd_train(args) -> int:
     overrides = _json_object(args.ppo, "--ppo", '{"gamma": 0.98, "net_arch": [128, 128]}')
     if args.lr is not None:  # --lr 0 is bad input, not "unset"
         overrides["learning_rate"] = args.lr
-    if "net_arch" in overrides:
+    if isinstance(overrides.get("net_arch"), list):
         overrides["net_arch"] = tuple(overrides["net_arch"])
     try:
         cfg = config_for(args.env, **overrides)
@@ -108,7 +108,11 @@ def cmd_imitate(args) -> int:
     if args.anneal:
         fields["anneal"] = True
     if args.net_arch:
-        fields["net_arch"] = tuple(int(v) for v in args.net_arch.split(","))
+        try:
+            fields["net_arch"] = tuple(int(v) for v in args.net_arch.split(","))
+        except ValueError:
+            raise InvalidArgument(f"--net-arch takes comma-separated layer sizes, e.g. 128,128; "
+                                  f"got {args.net_arch!r}") from None
     env_kwargs = {"robot": args.robot} if args.robot else {}
     randomize = _json_object(args.randomize, "--randomize", '{"latency_steps": [0, 1]}')
     if args.randomize:

@@ -28,6 +28,7 @@ from physics_bridge.errors import InvalidArgument
 from physics_bridge.progress import progress
 
 from . import env_id, require_rl, robot_match
+from .bundle import net_arch_problem
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -68,6 +69,9 @@ class ImitationConfig:
     goal_radius: float = 0.04
 
     def __post_init__(self):
+        if net_arch_problem(self.net_arch):
+            raise InvalidArgument(f"--net-arch: {net_arch_problem(self.net_arch)}, e.g. "
+                                  "128,128")
         if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
             raise InvalidArgument(f"imitation sizes must be positive, got {self}")
         if not (0 <= self.noise < 2 and 0 <= self.round_noise < 2 and 0 <= self.beta <= 1

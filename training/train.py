@@ -19,7 +19,7 @@ from pathlib import Path
 from physics_bridge.errors import InvalidArgument
 from physics_bridge.outputs import OutputFolder, sha256
 from . import env_id, is_bridge_env, make_env, require_rl, robot_match
-from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError
+from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError, net_arch_problem
 from .convert import bundle_from_model
 
 log = logging.getLogger(__name__)
@@ -67,6 +67,8 @@ class PPOConfig:
                 and 0 <= self.vf_coef < math.inf and 0 < self.max_grad_norm < math.inf
                 and math.isfinite(self.log_std_init) and 0 < self.clip_obs < math.inf):
             raise InvalidArgument(f"PPO coefficients must be finite and positive, got {self}")
+        if net_arch_problem(self.net_arch):
+            raise InvalidArgument(f"--ppo: {net_arch_problem(self.net_arch)}, e.g. [128, 128]")
 
 
 # Per-task settings that differ from PPOConfig's defaults (tuned on this project's tasks).
