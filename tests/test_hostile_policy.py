@@ -504,6 +504,22 @@ def test_imitate_refuses_network_sizes_validate_refuses(sizes, tmp_path, capsys)
     assert tree(tmp_path) == before
 
 
+@pytest.mark.hostile("traceback")
+@pytest.mark.parametrize("argv,names", [
+    (["--rounds", "-1"], ["--rounds", ">= 0"]), (["--noise", "nan"], ["--noise", "[0, 2)"]),
+    (["--beta", "2"], ["--beta", "[0, 1]"]), (["--goal-weight", "-1"], ["--goal-weight", "> 0"]),
+], ids=["rounds_negative", "noise_nan", "beta_above_one", "goal_weight_negative"])
+def test_bad_imitate_options_exit_2_naming_the_flag(argv, names, tmp_path, capsys):
+    """The error printed the whole ImitationConfig repr and called --rounds, where 0 is
+    accepted, a size that "must be positive"."""
+    before = tree(tmp_path)
+    outcome = cli(main, ["imitate", "Reach", "--backend", "mujoco", "--no-progress", "--out",
+                         tmp_path / "run", *argv], capsys)
+    assert_error(outcome, *names)
+    assert "ImitationConfig(" not in outcome.err + outcome.out
+    assert tree(tmp_path) == before
+
+
 @pytest.mark.hostile("data_loss")
 def test_imitate_never_writes_into_a_foreign_folder(tmp_path, capsys):
     """imitate --out <a folder of someone's files> wrote its manifest.json and actor.pt among

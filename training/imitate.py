@@ -18,6 +18,7 @@ bitwise the same across machines with another BLAS.
 from __future__ import annotations
 
 import logging
+import math
 import platform
 import time
 from dataclasses import asdict, dataclass
@@ -72,16 +73,28 @@ class ImitationConfig:
         if net_arch_problem(self.net_arch):
             raise InvalidArgument(f"--net-arch: {net_arch_problem(self.net_arch)}, e.g. "
                                   "128,128")
-        if self.episodes < 1 or self.rounds < 0 or self.epochs < 1 or self.batch_size < 2:
-            raise InvalidArgument(f"imitation sizes must be positive, got {self}")
-        if not (0 <= self.noise < 2 and 0 <= self.round_noise < 2 and 0 <= self.beta <= 1
-                and self.learning_rate > 0):
-            raise InvalidArgument(f"noise and round_noise must be in [0, 2), beta in [0, 1] and "
-                                  f"the learning rate > 0, got {self}")
-        if not (self.goal_weight > 0 and self.goal_radius > 0):
-            raise InvalidArgument(f"goal_weight and goal_radius must be > 0, got {self}")
-        if not 0 <= self.reset_spread <= np.pi:
-            raise InvalidArgument(f"reset_spread must be in [0, pi] rad, got {self.reset_spread}")
+        # each field with its flag and allowed range; NaN passes no comparison, so is refused
+        problems = [f"{flag} must be {allowed}, got {value!r}"
+                    for flag, value, ok, allowed in (
+                        ("--episodes", self.episodes, self.episodes >= 1, "a whole number >= 1"),
+                        ("--rounds", self.rounds, self.rounds >= 0, "a whole number >= 0"),
+                        ("--epochs", self.epochs, self.epochs >= 1, "a whole number >= 1"),
+                        ("batch_size", self.batch_size, self.batch_size >= 2, ">= 2"),
+                        ("--noise", self.noise, 0 <= self.noise < 2, "in [0, 2)"),
+                        ("--round-noise", self.round_noise, 0 <= self.round_noise < 2,
+                         "in [0, 2)"),
+                        ("--beta", self.beta, 0 <= self.beta <= 1, "in [0, 1]"),
+                        ("learning_rate", self.learning_rate,
+                         0 < self.learning_rate < math.inf, "a finite number > 0"),
+                        ("--goal-weight", self.goal_weight, 0 < self.goal_weight < math.inf,
+                         "a finite number > 0"),
+                        ("--goal-radius", self.goal_radius, 0 < self.goal_radius < math.inf,
+                         "a finite number > 0 [m]"),
+                        ("--reset-spread", self.reset_spread, 0 <= self.reset_spread <= np.pi,
+                         "in [0, pi] rad"))
+                    if not ok]
+        if problems:
+            raise InvalidArgument("; ".join(problems))
 
 
 class _Student:
