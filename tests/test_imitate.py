@@ -99,3 +99,22 @@ def test_goal_weight_and_radius_must_be_positive():
         ImitationConfig(goal_weight=0.0)
     with pytest.raises(InvalidArgument, match="goal_radius"):
         ImitationConfig(goal_radius=-0.01)
+
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_a_demonstrator_that_fails_on_the_arm_is_warned_of(tmp_path, caplog):
+    """On Unitree's Z1 the scripted Pick controller never succeeds (round 0: success 0%); the
+    run exited 0 in silence, having written a clone of a controller that always fails."""
+    from .corpus import ERD
+
+    z1 = ERD / "z1_description" / "urdf" / "z1.urdf"
+    if not z1.is_file():
+        pytest.skip("example-robot-data is not installed")
+    result = imitate("Pick", BACKENDS[0], seed=0, out=tmp_path / "z1",
+                     config=ImitationConfig(episodes=2, rounds=0, epochs=1, net_arch=(16,)),
+                     env_kwargs={"robot": str(z1)}, progress_bar=False)
+    assert result.meta["rounds"][0]["success"] == 0.0
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("succeeds in 0% of round 0's episodes" in m and "cannot do better" in m
+               for m in warned), warned

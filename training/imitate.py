@@ -243,6 +243,14 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
                                      None if r == 0 else student, cfg, rng, data)
                     tick()
                 steps += len(data[0]) - before
+                if r == 0 and wins < cfg.episodes / 2:
+                    # the labels are the controller's: a clone learns its failures too
+                    log.warning("the scripted controller (%s) succeeds in %.0f%% of round 0's "
+                                "episodes on %s; a clone of it cannot do better, so the policy "
+                                "this run writes will fail as often. Give the controller an arm "
+                                "it can solve the task on, or train with `train` (PPO) instead",
+                                expert_class.__name__, 100 * wins / cfg.episodes,
+                                env_.robot.name)
                 obs, actions = np.array(data[0]), np.array(data[1])
                 student.set_statistics(obs)
                 loss = student.fit(obs, actions, cfg, rng, np.array(data[2]))
