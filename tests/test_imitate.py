@@ -118,3 +118,17 @@ def test_a_demonstrator_that_fails_on_the_arm_is_warned_of(tmp_path, caplog):
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert any("succeeds in 0% of round 0's episodes" in m and "cannot do better" in m
                for m in warned), warned
+
+
+def test_a_new_bundle_records_the_installed_library_versions(tmp_path):
+    """pybullet has no __version__: every manifest recorded versions.pybullet as "?"."""
+    import json
+    from importlib import metadata
+
+    result = imitate("Reach", BACKENDS[0], seed=0, out=tmp_path / "run",
+                     config=ImitationConfig(episodes=1, rounds=0, epochs=1, net_arch=(16,)),
+                     progress_bar=False)
+    versions = json.loads((result.out / "manifest.json").read_text())["provenance"]["versions"]
+    assert versions["pybullet"] == metadata.version("pybullet")
+    assert versions["mujoco"] == metadata.version("mujoco")
+    assert "?" not in versions.values(), versions

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from physics_bridge.errors import InvalidArgument
+from physics_bridge.installation import installed_version
 from physics_bridge.outputs import OutputFolder, sha256
 from . import env_id, is_bridge_env, make_env, require_rl, robot_match
 from .bundle import ACTOR, MANIFEST, NORM, ONNX, Manifest, PolicyFileError, net_arch_problem
@@ -103,11 +104,12 @@ def config_for(env: str, **overrides) -> PPOConfig:
 def library_versions() -> dict:
     """Versions of the libraries a run depends on, for the record in its manifest."""
     out = {"python": platform.python_version()}
+    # from the installed distributions' metadata, as --version reads them: pybullet has no
+    # __version__ attribute, so asking the module recorded "?" for it
     for module in ("stable_baselines3", "torch", "gymnasium", "mujoco", "pybullet", "numpy"):
-        try:
-            out[module] = getattr(__import__(module), "__version__", "?")
-        except ModuleNotFoundError:
-            pass
+        version = installed_version(module.replace("_", "-"))
+        if version is not None:
+            out[module] = version
     return out
 
 
