@@ -129,7 +129,7 @@ class PolicyRun:
         try:
             for b in backends:
                 self.envs.append(make_env(env, b, robot=target.arg))
-                self.policy.check_env(self.envs[-1])
+                self.policy.check_env(self.envs[-1], robot_arg="the ROBOT argument")
             self.policy.warn_of_another_task(self.envs[0])
         except BaseException:
             self.close()

@@ -53,6 +53,18 @@ def test_bad_input_exits_2_without_traceback(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_policy_for_another_robot_names_views_robot_argument(tmp_path, capsys):
+    """view's robot is its positional ROBOT argument; the error told the user to fix --robot,
+    which view does not have."""
+    from commands.cli import main
+
+    assert main(["view", "iiwa", "--policy", "reach_mujoco", "--env", "Reach", "--backend",
+                 "mujoco", "--offscreen", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "does not fit" in err and "ROBOT argument" in err and "--robot" not in err, err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+
 def test_an_mjcf_runs_in_pybullet_as_its_twin(tmp_path):
     """view refused an MJCF in PyBullet ("PyBullet loads URDF only"), under the default
     --backend both too, where make_engine, check and validate run its URDF twin."""

@@ -177,8 +177,10 @@ class Manifest:
                                   hint="Re-export or re-train the policy")
         return m
 
-    def check_env(self, env, path="policy", what: str = "the env") -> None:
-        """Raise PolicyFileError when the env is not the one the policy was trained for."""
+    def check_env(self, env, path="policy", what: str = "the env",
+                  robot_arg: str = "--robot") -> None:
+        """Raise PolicyFileError when the env is not the one the policy was trained for;
+        robot_arg is how the command the user ran names its robot."""
         u = env.unwrapped
         problems = []
         obs = int(np.prod(env.observation_space.shape))
@@ -203,8 +205,8 @@ class Manifest:
             problems.append(f"control {control} (policy: {self.control})")
         if problems:
             raise PolicyFileError(path, f"does not fit {what}: " + "; ".join(problems),
-                                  hint="Run it on the env, robot (--robot) and control mode it "
-                                  "was trained for")
+                                  hint=f"Run it on the env, robot ({robot_arg}) and control mode "
+                                  "it was trained for")
 
 
     def task_differences(self, env) -> list[str]:

@@ -57,10 +57,11 @@ class Policy:
         self.path, self.manifest = path, manifest
         self.low, self.high, self.obs_dim = low, high, obs_dim
 
-    def check_env(self, env) -> None:
-        """Raise PolicyFileError when `env` is not the env this policy was trained for."""
+    def check_env(self, env, robot_arg: str = "--robot") -> None:
+        """Raise PolicyFileError when `env` is not the env this policy was trained for;
+        robot_arg is how the command the user ran names its robot."""
         if self.manifest is not None:
-            self.manifest.check_env(env, self.path)
+            self.manifest.check_env(env, self.path, robot_arg=robot_arg)
         else:
             obs = int(np.prod(env.observation_space.shape))
             act = int(np.prod(env.action_space.shape))
