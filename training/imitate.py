@@ -35,6 +35,11 @@ from .convert import bundle_from_model
 log = logging.getLogger(__name__)
 
 
+# the imitate command's flag for each ImitationConfig field it sets
+_FLAGS = {name: f"--{name.replace('_', '-')} ({name})" for name in (
+    "episodes", "rounds", "epochs", "noise", "round_noise", "beta", "goal_weight",
+    "goal_radius", "reset_spread")}
+
 @dataclass(frozen=True)
 class ImitationConfig:
     """rounds of DAgger after round 0, `episodes` per round; `noise` is the std of the
@@ -73,25 +78,23 @@ class ImitationConfig:
         if net_arch_problem(self.net_arch):
             raise InvalidArgument(f"--net-arch: {net_arch_problem(self.net_arch)}, e.g. "
                                   "128,128")
-        # each field with its flag and allowed range; NaN passes no comparison, so is refused
-        problems = [f"{flag} must be {allowed}, got {value!r}"
-                    for flag, value, ok, allowed in (
-                        ("--episodes", self.episodes, self.episodes >= 1, "a whole number >= 1"),
-                        ("--rounds", self.rounds, self.rounds >= 0, "a whole number >= 0"),
-                        ("--epochs", self.epochs, self.epochs >= 1, "a whole number >= 1"),
-                        ("batch_size", self.batch_size, self.batch_size >= 2, ">= 2"),
-                        ("--noise", self.noise, 0 <= self.noise < 2, "in [0, 2)"),
-                        ("--round-noise", self.round_noise, 0 <= self.round_noise < 2,
-                         "in [0, 2)"),
-                        ("--beta", self.beta, 0 <= self.beta <= 1, "in [0, 1]"),
-                        ("learning_rate", self.learning_rate,
-                         0 < self.learning_rate < math.inf, "a finite number > 0"),
-                        ("--goal-weight", self.goal_weight, 0 < self.goal_weight < math.inf,
+        # each field with its allowed range, named by its flag and by the field (for callers
+        # of the library); NaN passes no comparison, so is refused
+        problems = [f"{_FLAGS.get(name, name)} must be {allowed}, got {getattr(self, name)!r}"
+                    for name, ok, allowed in (
+                        ("episodes", self.episodes >= 1, "a whole number >= 1"),
+                        ("rounds", self.rounds >= 0, "a whole number >= 0"),
+                        ("epochs", self.epochs >= 1, "a whole number >= 1"),
+                        ("batch_size", self.batch_size >= 2, ">= 2"),
+                        ("noise", 0 <= self.noise < 2, "in [0, 2)"),
+                        ("round_noise", 0 <= self.round_noise < 2, "in [0, 2)"),
+                        ("beta", 0 <= self.beta <= 1, "in [0, 1]"),
+                        ("learning_rate", 0 < self.learning_rate < math.inf,
                          "a finite number > 0"),
-                        ("--goal-radius", self.goal_radius, 0 < self.goal_radius < math.inf,
+                        ("goal_weight", 0 < self.goal_weight < math.inf, "a finite number > 0"),
+                        ("goal_radius", 0 < self.goal_radius < math.inf,
                          "a finite number > 0 [m]"),
-                        ("--reset-spread", self.reset_spread, 0 <= self.reset_spread <= np.pi,
-                         "in [0, pi] rad"))
+                        ("reset_spread", 0 <= self.reset_spread <= np.pi, "in [0, pi] rad"))
                     if not ok]
         if problems:
             raise InvalidArgument("; ".join(problems))
