@@ -203,8 +203,12 @@ def robot_spec(robot, dt: float = TASK_DT, **overrides) -> RobotSpec:
 
 
 def _bundled_file(path: Path) -> RobotSpec | None:
-    """The registry entry whose shipped model file `path` is (the same file, by any path)."""
+    """The registry entry whose shipped model file `path` is (the same file, by any path).
+    An entry that loads a repaired copy of its file (the xArm6) is not matched: the raw file
+    given by its path is loaded as it is, not silently repaired."""
     for spec in ROBOTS.values():
+        if spec.repair_inertias:
+            continue
         try:
             if os.path.samefile(spec.shipped_path, path):
                 return spec

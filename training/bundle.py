@@ -208,7 +208,6 @@ class Manifest:
                                   hint=f"Run it on the env, robot ({robot_arg}) and control mode "
                                   "it was trained for")
 
-
     def task_differences(self, env) -> list[str]:
         """Where the env's start pose or goal region is not the policy's (`robot_match`)."""
         if self.robot_kinematics is None or getattr(env.unwrapped, "home", None) is None:
