@@ -371,6 +371,25 @@ def _unexcited(ctx, moving) -> list[str]:
     return out
 
 
+def _opposite_signs(ctx, r0, engine) -> list[str]:
+    """Warnings for joints whose logged torque fits the model's with its sign flipped: the
+    residual with -tau is less than half the one with tau, on a gap that is above the misfit
+    share of the joint's torque. Every joint flipped is an error: what the fit would find
+    there (a 40 N·m Coulomb level, a 24 N·m/rad stiffness) only mirrors the sign."""
+    as_logged = np.sqrt(np.mean(r0 ** 2, axis=0))
+    flipped = np.sqrt(np.mean((r0 - 2.0 * ctx.data.tau) ** 2, axis=0))
+    opposite = [n for n, a, b, s in zip(ctx.names, as_logged, flipped, ctx.scale)
+                if b < 0.5 * a and a > UNEXPLAINED_SHARE * s]
+    if opposite and len(opposite) == len(ctx.names):
+        engine.close()
+        raise LogError(f"the logged torque has the model's opposite sign on every joint "
+                       f"({', '.join(opposite)}): the log's sign convention is not the model's. "
+                       "Negate the tau columns (or log the torque the joint applies to the link)")
+    return [f"{n}.tau fits the model's torque with its sign flipped (the residual falls from "
+            f"{a:.3g} to {b:.3g} N·m): a sign convention or a motor mounted the other way"
+            for n, a, b in zip(ctx.names, as_logged, flipped) if n in opposite]
+
+
 def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
                  settings: Settings | None = None, progress=None) -> Diagnosis:
     """Diagnose a validated log against the model at `model_path`."""
@@ -380,6 +399,7 @@ def diagnose_log(model_path, trajectory: TrajectoryLog, backend: str = "mujoco",
     notes, stuck = check_against_model(trajectory, model)
     warnings = list(trajectory.warnings) + notes
     robot, engine, ctx, r0 = prepare(model_path, trajectory, backend, settings, stuck)
+    warnings += _opposite_signs(ctx, r0, engine)
     beside = profile_path(model_path)
     if Path(model_path).is_file() and beside.is_file():  # it changes every figure: say so
         warnings.append(f"the drive profile beside the model is applied ({beside}): "

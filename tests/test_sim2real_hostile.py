@@ -195,6 +195,17 @@ def test_an_unexplained_gap_is_reported_and_exits_1(clean, tmp_path, capsys):
     assert "no unmodelled effect is significant" not in out
     hint = out.split("closest hypotheses (")[-1].split(")")[0].split(", ")
     assert len(hint) == len(set(hint)), hint  # each rejected hypothesis named once
+    assert "panda_joint2.tau fits the model's torque with its sign flipped" in out
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_torque_of_the_opposite_sign_on_every_joint_is_an_error(clean):
+    """Every tau negated gave 5 findings (a 40 N·m Coulomb level, a stiffness of 24 N·m/rad on
+    panda_joint1) beside the generic misfit warning."""
+    flipped = copy.deepcopy(clean)
+    flipped.tau *= -1
+    with pytest.raises(LogError, match="opposite sign on every joint .*panda_joint1.*Negate"):
+        diagnose_log(PANDA, flipped)
 
 
 def test_no_finding_beside_an_unexplained_gap_is_not_called_insignificant():
