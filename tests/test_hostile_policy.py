@@ -558,3 +558,42 @@ def test_convert_never_writes_over_files_of_the_same_name(tmp_path, capsys):
     before = tree(tmp_path)
     assert_error(cli(main, ["convert-policy", folder], capsys), "actor.pt")
     assert tree(tmp_path) == before
+
+
+def _sb3_run(folder: Path) -> Path:
+    """An SB3 run folder as SB3 alone writes it (policy.zip, vecnormalize.pkl, no train.json),
+    of an untrained PPO on MuJoCo Reach."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from training import make_env
+
+    venv = VecNormalize(DummyVecEnv([lambda: make_env("Reach", "mujoco")]))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu",
+                policy_kwargs={"net_arch": [16]})
+    folder.mkdir()
+    model.save(folder / "policy.zip")
+    venv.save(str(folder / "vecnormalize.pkl"))
+    venv.close()
+    return folder
+
+
+@pytest.mark.hostile("silent_wrong")
+def test_a_converted_sb3_run_is_a_bundle_the_commands_run(tmp_path, capsys):
+    """convert-policy recorded env "unknown" and robot "panda" (whatever the run was) and no
+    kinematics: exit 0, and then every command refused the bundle. Without train.json it now
+    asks for --env; with it, validate runs the bundle."""
+    run = _sb3_run(tmp_path / "sb3")
+    assert_error(cli(main, ["convert-policy", run, "--out", tmp_path / "a"], capsys),
+                 "records no env", "--env")
+    assert not (tmp_path / "a").exists()
+    assert_error(cli(main, ["convert-policy", run, "--out", tmp_path / "b", "--env", "Pick"],
+                     capsys), "observations", "--env, --robot")
+    out = tmp_path / "c"
+    assert_ok(cli(main, ["convert-policy", run, "--out", out, "--env", "Reach"], capsys))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["env"] == "physics_bridge/Reach-v0" and manifest["robot"] == "panda"
+    assert len(manifest["robot_kinematics"]["joints"]) == 9
+    outcome = cli(main, ["validate", out, "--env", "Reach", "--episodes", "2",
+                         "--backends", "mujoco"], capsys)
+    assert outcome.rc in (0, 1), outcome.err

@@ -208,7 +208,7 @@ def cmd_export(args) -> int:
 def cmd_convert(args) -> int:
     from .convert import convert_policy
 
-    folder = convert_policy(args.src, args.out)
+    folder = convert_policy(args.src, args.out, args.env, args.robot)
     print(f"wrote the policy bundle {folder} (manifest.json, actor.pt"
           f"{', obs_norm.json' if (folder / 'obs_norm.json').exists() else ''})")
     return 0
@@ -365,4 +365,7 @@ def add_commands(subparsers) -> None:
         "it only on folders you trust. The bundle it writes loads without running code.")
     p.add_argument("src", metavar="SB3_DIR", help="folder holding policy.zip (and vecnormalize.pkl)")
     p.add_argument("--out", metavar="DIR", help="bundle folder (default: SB3_DIR itself)")
+    p.add_argument("--env", default=None, help="the task it was trained on (Reach, Pick, "
+                   "ReachAvoid; default: the run's train.json)")
+    robot_argument(p)
     p.set_defaults(func=cmd_convert)

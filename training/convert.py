@@ -69,9 +69,44 @@ def bundle_from_model(model, vecnormalize, folder, env_info: dict, provenance: d
     return write_bundle(Path(folder), actor_state(policy), manifest, _normalizer(vecnormalize))
 
 
-def convert_policy(src, out=None) -> Path:
+def _env_record(meta: dict, model, env: str | None, robot: str | None, zip_path: Path) -> dict:
+    """The env the bundle is for (`--env`/`--robot`, else train.json's), built once: its record
+    as train writes it (robot name and kinematics), and its sizes checked against the model's.
+    Without them a bundle recorded env "unknown" and robot "panda" whatever the policy was, and
+    no command would run it."""
+    from envs.registration import env_id
+
+    from . import make_env, robot_match
+
+    name = env or meta.get("env")
+    if not name:
+        raise InvalidArgument(f"{zip_path.parent}: the SB3 run records no env; name the one it "
+                              "was trained on with --env (e.g. --env Reach), and its robot with "
+                              "--robot if it is not the Panda")
+    kwargs = dict(meta.get("env_kwargs", {}))
+    if robot is not None:
+        kwargs["robot"] = robot
+    full = env_id(name)
+    probe = make_env(full, "mujoco", **kwargs)
+    try:
+        record = robot_match.env_record(full, probe)
+        sizes = (int(np.prod(probe.observation_space.shape)),
+                 int(np.prod(probe.action_space.shape)))
+    finally:
+        probe.close()
+    theirs = (int(np.prod(model.observation_space.shape)), int(np.prod(model.action_space.shape)))
+    if sizes != theirs:
+        raise PolicyFileError(zip_path, f"takes {theirs[0]} observations and gives {theirs[1]} "
+                              f"actions, where {full} on robot {record['robot']} has {sizes[0]} "
+                              f"and {sizes[1]}", hint="Name the env and robot it was trained on "
+                              "(--env, --robot)")
+    return record
+
+
+def convert_policy(src, out=None, env: str | None = None, robot: str | None = None) -> Path:
     """Convert an SB3 run folder (policy.zip, vecnormalize.pkl, train.json) into a bundle in
-    `out` (default: `src` itself). This UNPICKLES the zip and the pkl: trust the source."""
+    `out` (default: `src` itself), for `env` on `robot` (default: train.json's env and robot).
+    This UNPICKLES the zip and the pkl: trust the source."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -101,8 +136,6 @@ def convert_policy(src, out=None) -> Path:
                                   "SB3's VecNormalize", hint="Convert a folder written by SB3")
     meta_path = zip_path.parent / "train.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    env_kwargs = meta.get("env_kwargs", {})
-    info = {"env": meta.get("env", "unknown"), "robot": env_kwargs.get("robot", "panda"),
-            "control": env_kwargs.get("control", "joint_delta")}
+    info = _env_record(meta, model, env, robot, zip_path)
     provenance = {**meta, "converted_from": zip_path.name}
     return bundle_from_model(model, vecnormalize, folder, info, provenance)

@@ -227,8 +227,7 @@ def imitate(env: str, backend: str, seed: int = 0, out="runs/bc",
                 batch_size=2, policy_kwargs={"net_arch": list(cfg.net_arch)})
     student = _Student(model, norm, cfg.clip_obs)
     env_ = venv.envs[0]
-    env_info = {"env": full, "robot": env_.robot.name, "control": env_.control,
-                "robot_kinematics": robot_match.kinematics(env_)}
+    env_info = robot_match.env_record(full, env_)
     expert_class = demonstrator(env)
     expert = expert_class(env_)
     rng = np.random.default_rng(seed)

@@ -155,3 +155,13 @@ def task_differences(recorded: dict, env) -> list[str]:
 
 def _xyz(v) -> str:
     return "(" + ", ".join(f"{float(x):.3g}" for x in v) + ")"
+
+
+def env_record(full: str, env) -> dict:
+    """What a bundle records of the env it was made for: the env id, the robot's name, the
+    control mode and the robot's kinematics (None for an env that is not this package's)."""
+    u = env.unwrapped
+    robot = getattr(u, "robot", None)
+    return {"env": full, "robot": getattr(robot, "name", None),
+            "control": getattr(u, "control", None),
+            "robot_kinematics": kinematics(env) if robot is not None else None}

@@ -141,10 +141,7 @@ def train(env: str, backend: str, steps: int, seed: int = 0, out="runs/ppo",
     full = env_id(env)
     kwargs = dict(env_kwargs or {})
     probe = make_env(full, backend, **kwargs)  # fail fast, with our error, on a bad env/backend
-    env_info = {"env": full, "robot": getattr(getattr(probe.unwrapped, "robot", None), "name", None),
-                "control": getattr(probe.unwrapped, "control", None),
-                "robot_kinematics": robot_match.kinematics(probe)
-                if is_bridge_env(full) else None}
+    env_info = robot_match.env_record(full, probe)
     probe.close()
     folder.prepare()
     try:
