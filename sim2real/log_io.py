@@ -206,7 +206,7 @@ def _parse_block(lines, delim, decimal_comma, ncols, usecols, first_row, path, h
                 values.append(float(v))
             except ValueError:
                 hint = (" (a decimal comma? the separator is ',')" if re.fullmatch(
-                    r"-?\d+,\d+", v) else "")
+                    r"-?\d+,\d+([eE][-+]?\d+)?", v) else "")
                 raise LogError(f"{path}: data row {data_row}, column {header[c]!r}: "
                                f"{v[:30]!r} is not a number{hint}") from None
         rows.append(values)
@@ -223,7 +223,9 @@ def _read_table(path: Path, wanted, progress=None):
             first = fh.readline()
             while first and (not first.strip() or first.lstrip().startswith("#")):
                 first = fh.readline()
-            decimal_comma = delim == ";" and bool(re.search(r"\d,\d", first))
+            # a comma between digits is a decimal comma wherever it is not the separator (a
+            # German Excel writes ';', other exports a tab)
+            decimal_comma = delim != "," and bool(re.search(r"\d,\d", first))
             if delim != ",":
                 warnings.append(f"columns are separated by {delim!r}" + (
                     " with decimal commas" if decimal_comma else "") + "; read as such")

@@ -100,12 +100,15 @@ def test_excel_byte_order_mark_is_accepted(tmp_path):
     assert traj.time[1] == pytest.approx(1e-3)
 
 
-def test_semicolon_separators_with_decimal_commas_are_read_and_noted(tmp_path):
-    text = "time;j1.q;j1.tau\n" + "\n".join(_csv_lines(sep=";", decimal=","))
+@pytest.mark.parametrize("sep", [";", "\t"], ids=["semicolons", "tabs"])
+def test_separators_with_decimal_commas_are_read_and_noted(tmp_path, sep):
+    """Tab-separated values with decimal commas were refused ("'5,6e-06' is not a number",
+    without the decimal-comma hint): decimal commas were recognised beside ';' only."""
+    text = f"time{sep}j1.q{sep}j1.tau\n" + "\n".join(_csv_lines(sep=sep, decimal=","))
     traj = read_log(_write_text(tmp_path, text), JOINTS)
     assert traj.tau[0, 0] == pytest.approx(0.5)
     assert traj.q[1000, 0] == pytest.approx(0.1 * np.sin(1.0), abs=1e-6)
-    assert any("';'" in w and "decimal commas" in w for w in traj.warnings)
+    assert any(repr(sep) in w and "decimal commas" in w for w in traj.warnings)
 
 
 def test_a_truncated_last_row_is_dropped_with_a_warning_naming_it(tmp_path):
