@@ -274,6 +274,20 @@ def test_a_policy_refuses_another_arm_saved_under_its_robots_name(bundle, tmp_pa
     assert_ok(cli(main, _validate(bundle, "--robot", str(_panda_copy(tmp_path))), capsys))
 
 
+def test_the_same_arm_under_another_file_name_runs_and_another_arm_is_named(bundle, tmp_path,
+                                                                          capsys):
+    """urdf-fix renames a file (xarm7.urdf becomes UF_ROBOT.urdf), and a model's robot name is
+    its stem: a policy was refused on its own arm for the name alone. The recorded kinematics
+    decide now; another arm is still refused, named with both names."""
+    import pybullet_data
+
+    renamed = pybullet_data_copy(tmp_path / "renamed", "franka_panda/panda.urdf", "my_panda.urdf")
+    assert_ok(cli(main, _validate(bundle, "--robot", str(renamed)), capsys))
+    iiwa = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
+    assert_error(cli(main, _validate(bundle, "--robot", iiwa), capsys),
+                 "robot iiwa (policy: panda): joints")
+
+
 @pytest.mark.hostile("silent_wrong")
 def test_the_bundled_robots_own_file_gets_the_bundled_spec():
     """pybullet_data's panda.urdf is the bundled Panda: it got a home and a goal region derived

@@ -194,12 +194,16 @@ class Manifest:
         if spec_id and spec_id != self.env:
             problems.append(f"env {spec_id} (policy: {self.env})")
         robot = getattr(getattr(u, "robot", None), "name", None)
-        if self.robot and robot and robot != self.robot:
+        renamed = bool(self.robot and robot and robot != self.robot)
+        if self.robot_kinematics is not None and getattr(u, "engine", None) is not None:
+            # a model file's robot name is its stem: the same name is not the same arm, and
+            # the same arm saved under another name (urdf-fix renames UF_ROBOT.urdf) is no other
+            # arm. The recorded kinematics decide; the names only label the message
+            differences = robot_match.differences(self.robot_kinematics, env)
+            label = f"robot {robot} (policy: {self.robot})" if renamed else f"robot {robot}"
+            problems += [f"{label}: {d}" for d in differences]
+        elif renamed:  # a bundle without the record: its robot's name is all there is
             problems.append(f"robot {robot} (policy: {self.robot})")
-        elif self.robot_kinematics is not None and getattr(u, "engine", None) is not None:
-            # the same name is not the same arm: a file's name is its stem
-            problems += [f"robot {robot}: {d}"
-                         for d in robot_match.differences(self.robot_kinematics, env)]
         control = getattr(u, "control", None)
         if self.control and control and control != self.control:
             problems.append(f"control {control} (policy: {self.control})")
