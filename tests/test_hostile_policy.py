@@ -282,7 +282,11 @@ def test_the_same_arm_under_another_file_name_runs_and_another_arm_is_named(bund
     import pybullet_data
 
     renamed = pybullet_data_copy(tmp_path / "renamed", "franka_panda/panda.urdf", "my_panda.urdf")
-    assert_ok(cli(main, _validate(bundle, "--robot", str(renamed)), capsys))
+    report = tmp_path / "v.json"
+    assert_ok(cli(main, _validate(bundle, "--robot", str(renamed), "--json", report), capsys))
+    # the report names the arm and the policy by absolute paths (it named neither arm nor cwd)
+    recorded = json.loads(report.read_text())
+    assert recorded["robot"] == str(renamed) and recorded["policy"] == str(bundle)
     iiwa = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
     assert_error(cli(main, _validate(bundle, "--robot", iiwa), capsys),
                  "robot iiwa (policy: panda): joints")

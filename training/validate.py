@@ -9,6 +9,7 @@ other from the same seed and the joint and end-effector trajectories are compare
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -223,6 +224,14 @@ def evaluate(policy, env: str, backend: str, seeds: Sequence[int], env_kwargs: d
         return EngineReport(backend, episodes)
     finally:
         e.close()
+
+
+def _robot_shown(robot) -> str | None:
+    """A robot as a report records it: a model file by its absolute path, else as given (a
+    bundled name, or None for the env's default arm)."""
+    if robot is None or not isinstance(robot, (str, Path)):
+        return None if robot is None else str(robot)
+    return str(Path(robot).absolute()) if Path(robot).is_file() else str(robot)
 
 
 def check_policy(policy, env: str, backend: str, env_kwargs: dict | None = None) -> None:
@@ -466,7 +475,9 @@ def validate(policy, env: str, backends: Sequence[str] | None = None,
 
     onnx = check_onnx(pol.path) if getattr(pol, "kind", "") == "torch" else None
     return ValidationResult({
-        "env": env_id(env), "policy": str(getattr(pol, "path", policy)), "backends": list(backends),
+        "env": env_id(env), "policy": str(Path(getattr(pol, "path", policy)).absolute()),
+        # the arm the seeds ran on: a file path, made absolute, or a bundled robot's name
+        "robot": _robot_shown((env_kwargs or {}).get("robot")), "backends": list(backends),
         "episodes": episodes, "seeds": [seeds[0], seeds[-1]],
         "perturbed": {b: [getattr(w, "label", getattr(w, "__name__", repr(w))) for w in ws]
                       for b, ws in wrappers.items()},
