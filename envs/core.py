@@ -33,6 +33,7 @@ from . import observation as ob
 from . import randomization as rz
 
 log = logging.getLogger(__name__)
+_DOUBTS_SAID: set = set()  # (task, robot file, doubt) already logged in this process
 
 CONTROLS = ("joint_delta", "ee_delta")
 REWARDS = ("dense", "sparse")
@@ -105,6 +106,11 @@ class Task(abc.ABC):
     outcome_flags: tuple = ()
 
     def objects(self, robot: RobotSpec) -> list[pb.SceneObject]:
+        return []
+
+    def doubts(self, robot: RobotSpec) -> list[str]:
+        """What makes this task on `robot` less than it looks (logged once per robot file when
+        an env is built): e.g. a goal region no larger than the success radius."""
         return []
 
     @abc.abstractmethod
@@ -180,6 +186,10 @@ class BridgeEnv(gym.Env):
             raise InvalidArgument(f"task {task.name!r} needs a gripper; robot "
                                   f"{self.robot.name!r} has none (use robot='panda', or name "
                                   "the finger joints with robot_options={'gripper_joints': ...})")
+        for doubt in task.doubts(self.robot):
+            if (task.name, self.robot.file, doubt) not in _DOUBTS_SAID:  # not once per env
+                _DOUBTS_SAID.add((task.name, self.robot.file, doubt))
+                log.warning("%s on %s: %s", task.name, self.robot.name, doubt)
         self.backend, self.control, self.reward_type = backend, control, reward
         self.render_mode = render_mode
         try:

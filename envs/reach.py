@@ -25,6 +25,19 @@ class ReachTask(Task):
     def __init__(self):
         self.goal = np.zeros(3)
 
+    def doubts(self, robot) -> list[str]:
+        # a box whose half-diagonal is within twice the success radius puts many goals within
+        # reach of the start: success there says little (a model whose joints cannot move, or
+        # a very small arm, gets such a box derived)
+        half = float(np.linalg.norm(robot.goal_half_extent))
+        if half >= 2 * SUCCESS_DISTANCE:
+            return []
+        return [f"the goal region is {2 * half * 100:.1f} cm across (half extents "
+                f"{', '.join(f'{100 * h:.1f}' for h in robot.goal_half_extent)} cm), against a "
+                f"{100 * SUCCESS_DISTANCE:.0f} cm success radius: many goals are reached at the "
+                "start, so success measures little. Check the joint ranges and the reach in the "
+                "model (`physics-bridge check`), or set goal_half_extent"]
+
     @staticmethod
     def sample_goal(env: BridgeEnv, rng: np.random.Generator) -> np.ndarray:
         """A target drawn uniformly in the robot's goal box (RobotSpec.goal_centre and

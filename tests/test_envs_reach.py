@@ -72,3 +72,20 @@ def test_sparse_reward_and_invalid_arguments():
         envs.ReachEnv(control="torque")
     with pytest.raises(ValueError, match="known robots"):
         envs.ReachEnv(robot="ur5")
+
+
+def test_a_goal_region_about_the_success_radius_is_warned_of_once(caplog, monkeypatch):
+    """example-robot-data's double pendulum (joint ranges of zero width in its file) gets a goal
+    box 7 cm across: 60% of seeds started within the 2 cm success radius, and imitate reported
+    100% success without a word. Its envs are built with a warning, logged once per process;
+    the Panda's 30 cm box gives none."""
+    from tests.corpus import ERD
+
+    pendulum = ERD / "double_pendulum_description" / "urdf" / "double_pendulum.urdf"
+    monkeypatch.setattr(envs.core, "_DOUBTS_SAID", set())  # as in a fresh process
+    with caplog.at_level("WARNING", logger="envs.core"):
+        for robot in (pendulum, pendulum, "panda"):
+            envs.make("Reach", backend="mujoco", robot=str(robot)).close()
+    said = [r.getMessage() for r in caplog.records if r.name == "envs.core"]
+    assert len(said) == 1 and "goal region is 7.4 cm across" in said[0], said
+    assert "2 cm success radius" in said[0]
