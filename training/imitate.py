@@ -40,6 +40,7 @@ _FLAGS = {name: f"--{name.replace('_', '-')} ({name})" for name in (
     "episodes", "rounds", "epochs", "noise", "round_noise", "beta", "goal_weight",
     "goal_radius", "reset_spread")}
 
+
 @dataclass(frozen=True)
 class ImitationConfig:
     """rounds of DAgger after round 0, `episodes` per round; `noise` is the std of the

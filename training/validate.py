@@ -241,8 +241,9 @@ def check_policy(policy, env: str, backend: str, env_kwargs: dict | None = None)
     e = make_env(env, backend, **(env_kwargs or {}))
     try:
         policy.check_env(e)
-        if hasattr(policy, "warn_of_another_task"):
-            policy.warn_of_another_task(e)
+        warn = getattr(policy, "warn_of_another_task", None)  # a caller's own policy may lack it
+        if warn is not None:
+            warn(e)
     finally:
         e.close()
 
