@@ -327,6 +327,25 @@ def test_a_copy_of_the_arm_with_its_own_home_is_run_with_a_warning(tmp_path, cap
 
 
 @pytest.mark.hostile("silent_wrong")
+def test_an_exported_onnx_alone_refuses_another_arm_of_the_same_sizes(bundle, tmp_path, capsys):
+    """An .onnx away from its bundle was checked by its sizes alone: a UR10 saved under the
+    UR5's name ran a UR5 policy. The export now carries the arm's record in its metadata."""
+    import onnx
+
+    bare = tmp_path / "alone" / "reach.onnx"
+    assert_ok(cli(main, ["export", bundle, "--onnx", bare, "--n-check", "5"], capsys))
+    longer = _panda_copy(tmp_path, "0.434")
+    assert_error(cli(main, _validate(bare, "--robot", str(longer)), capsys),
+                 "reach.onnx", "does not fit", "Jacobian")
+    assert_ok(cli(main, _validate(bare, "--robot", str(_panda_copy(tmp_path))), capsys))
+    model = onnx.load(str(bare))
+    entry = next(e for e in model.metadata_props if e.key == "robot_kinematics")
+    entry.value = json.dumps({"joints": "panda_joint1"})
+    onnx.save(model, str(bare))
+    assert_error(cli(main, _validate(bare), capsys), "reach.onnx", "not an ONNX policy")
+
+
+@pytest.mark.hostile("silent_wrong")
 def test_robot_kinematics_in_a_manifest_are_checked_when_read(bundle, capsys):
     manifest = json.loads((bundle / "manifest.json").read_text())
     manifest["robot_kinematics"]["ee_jacobian_at_home"][0][0] = float("nan")

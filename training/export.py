@@ -95,10 +95,15 @@ def export(policy_path, onnx_path=None, n_check: int = 1000, seed: int = 0,
                               dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
                               opset_version=OPSET, dynamo=False)
         model = onnx.load(str(tmp))
+        kinematics = getattr(policy.manifest, "robot_kinematics", None)
         for key, value in (("action_low", json.dumps(policy.low.tolist())),
                            ("action_high", json.dumps(policy.high.tolist())),
                            ("source", src.name),
-                           ("output", "policy mean (deterministic action) before clipping")):
+                           ("output", "policy mean (deterministic action) before clipping"),
+                           # the arm it was trained on, so that the file alone, away from its
+                           # bundle, still refuses another arm of the same sizes
+                           *((("robot_kinematics", json.dumps(kinematics)),) if kinematics
+                             else ())):
             entry = model.metadata_props.add()
             entry.key, entry.value = key, value
         onnx.checker.check_model(model)

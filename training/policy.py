@@ -16,6 +16,7 @@ import numpy as np
 
 from physics_bridge.errors import BackendNotAvailable, InvalidArgument, describe
 
+from . import robot_match
 from .bundle import (ACTOR, MANIFEST, ONNX, Manifest, ObsNormalizer, PolicyFileError,
                      bundled_policy, read_normalizer, verify_files)
 
@@ -70,11 +71,21 @@ class Policy:
                                       f"{obs} (policy: {self.obs_dim}); action size {act} "
                                       f"(policy: {self.low.size})",
                                       hint="Use the env it was trained on")
+            kinematics = getattr(self, "kinematics", None)  # an exported file's own record
+            if kinematics is not None and getattr(env.unwrapped, "engine", None) is not None:
+                differences = robot_match.differences(kinematics, env)
+                if differences:
+                    raise PolicyFileError(self.path, "does not fit the env: " + "; ".join(
+                        differences), hint=f"Run it on the robot ({robot_arg}) it was "
+                        "trained for")
 
     def warn_of_another_task(self, env) -> None:
         """Log a warning, before the episodes, when `env` fits the policy but starts from
         another home pose or draws its goals from another region than it was trained on."""
-        differences = [] if self.manifest is None else self.manifest.task_differences(env)
+        kinematics = getattr(self, "kinematics", None)
+        differences = (self.manifest.task_differences(env) if self.manifest is not None
+                       else robot_match.task_differences(kinematics, env)
+                       if kinematics is not None else [])
         if differences:
             log.warning("%s: %s; the policy was trained on its own, so success here measures "
                         "another task", self.path, "; ".join(differences))
@@ -215,6 +226,9 @@ class OnnxPolicy(Policy):
             if np.shape(probe) != (1, low.size):
                 raise ValueError(f"the graph maps ({1}, {obs_dim}) to {np.shape(probe)}, not "
                                  f"(1, {low.size}) actions")
+            # files exported before the record was kept have none: checked by sizes alone
+            self.kinematics = (robot_match.parsed(json.loads(meta["robot_kinematics"]))
+                               if "robot_kinematics" in meta else None)
         except Exception as exc:  # onnxruntime raises its own types on a damaged model
             raise PolicyFileError(path, f"not an ONNX policy from `physics-bridge export` "
                                   f"({type(exc).__name__}: {describe(exc)})",
